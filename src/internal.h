@@ -1,0 +1,153 @@
+/* internal.h - rs__ helpers shared by the library's files, and the contracts of the compute stages.
+ *
+ * Dependency rules (also in README.md): compute stages (knn, normals, nbhd, meanshift, cluster, splat,
+ * linalg) do no I/O, no threading, no printing and do not call each other, except linalg and the kd-tree
+ * they are handed. pipeline.c chains them for one tile; stream.c chains tiles; io_*.c read and write. */
+#ifndef RS_INTERNAL_H
+#define RS_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#include "resplat.h"
+
+#define RS_TRY(e)                    \
+    do {                             \
+        int rs__rc = (e);            \
+        if (rs__rc < 0) return rs__rc; \
+    } while (0)
+
+#define RS_MIN(a, b) ((a) < (b) ? (a) : (b))
+#define RS_MAX(a, b) ((a) > (b) ? (a) : (b))
+
+/* ---- memory (alloc.c) -------------------------------------------------------------------------- */
+/* malloc(n * elem) with overflow check; NULL on overflow or failure. n == 0 gives a valid pointer. */
+void *rs__malloc_array(size_t n, size_t elem);
+void *rs__calloc_array(size_t n, size_t elem);
+/* realloc with overflow check; on failure the old block is left alone and NULL returned. */
+void *rs__realloc_array(void *p, size_t n, size_t elem);
+/* Grow *p (holding *cap elements) to at least need elements, doubling. 0 or RS_ENOMEM. */
+int rs__grow(void **p, size_t *cap, size_t need, size_t elem);
+
+/* ---- misc (util.c) ----------------------------------------------------------------------------- */
+/* Monotonic wall clock, seconds. */
+double rs__now(void);
+/* snprintf into ctx's error buffer; returns status unchanged so callers can `return rs__ctx_fail(...)`. */
+int rs__ctx_fail(rs_ctx *ctx, int status, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+struct rs_ctx {
+    rs_params params;
+    char error[512];
+};
+
+/* ---- parallel for on libuv's thread pool (pool.c: the only compute-side file with <uv.h>) ------ */
+typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
+/* Run fn over [0, n) in chunks of at least grain items on up to threads workers and wait. Chunk
+ * boundaries depend only on n, threads and grain, so results written per item are deterministic. */
+int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
+
+/* ---- linear algebra (linalg.c) ----------------------------------------------------------------- */
+/* Eigen-decomposition of a symmetric 3x3 matrix a (row-major 9): eigenvalues ascending in w[3],
+ * unit eigenvectors as columns... stored as rows v[i*3..] for eigenvalue w[i]. Jacobi, exact to ~1e-15. */
+void rs__eig3(const double a[9], double w[3], double v[9]);
+/* Solve the n x n symmetric positive system a x = b (a row-major n*n, destroyed) by Cholesky with a
+ * tiny ridge. Returns 0, or -1 if a is not positive definite (x untouched). n <= 10. */
+int rs__solve_spd(double *a, double *b, double *x, int n);
+
+/* ---- k-nearest neighbours (knn.c) -------------------------------------------------------------- */
+typedef struct rs__kdtree rs__kdtree;
+
+/* Hits of a radius query, sorted by (squared distance, index). Owned by the caller. */
+typedef struct rs__hits {
+    uint32_t *idx;
+    double *d2;
+    size_t count, cap;
+} rs__hits;
+void rs__hits_free(rs__hits *h);
+
+/* Build a kd-tree over n points xyz (borrowed: must outlive the tree). n < 2^32. */
+int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n);
+void rs__kd_free(rs__kdtree *kd);
+/* The k nearest points to q (q itself included if it is a point of the tree), sorted by
+ * (squared distance, index): exact, ties broken by the smaller index. Returns the count found,
+ * min(k, n). out_idx and out_d2 hold k entries. Thread-safe (the tree is read only). */
+size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2);
+/* All points with |p - q| <= r into out (reset first), sorted by (squared distance, index). */
+int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
+
+/* ---- normals (normals.c) ----------------------------------------------------------------------- */
+/* For points [begin, end): unit PCA normal (eigenvector of the smallest eigenvalue of the covariance
+ * of the point's nbr_k nearest neighbours, row i of nbr holds k indices). Sign arbitrary. */
+void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t begin,
+                     size_t end);
+/* Make the sign of nrm consistent along the kNN graph: breadth-first from the extreme point (largest x)
+ * of each connected component, whose normal is turned to +x; each visited neighbour is flipped to agree
+ * with the point it was reached from. Deterministic. */
+int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n);
+
+/* ---- adaptive neighbourhood (nbhd.c) ----------------------------------------------------------- */
+/* For points [begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
+ * neighbours whose normal lies within the cone (dot >= cos_cone, or |dot| if !signed_normals) of the
+ * point's normal; out_count[i] = kept count (the point itself always kept); out_h[i] = largest distance
+ * to a kept neighbour (the adaptive bandwidth), or the nearest other point's distance if none kept. */
+void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double *xyz,
+                  const float *nrm, int signed_normals, size_t k, double cos_cone, size_t begin,
+                  size_t end);
+
+/* ---- mean-shift (meanshift.c) ------------------------------------------------------------------ */
+typedef struct rs__ms_params {
+    double sigma_pos, sigma_normal;  /* Gaussian profiles */
+    double h_normal;                 /* normal bandwidth (chord of the cone: 2 sin(cone/2)) */
+    double tolerance;                /* relative to h */
+    unsigned max_iter;
+    int signed_normals;              /* 0: align each sample normal to the current estimate */
+} rs__ms_params;
+/* For points [begin, end): iterate the joint position/normal mean-shift of point i over its adaptive
+ * neighbourhood (first nbr_count[i] entries of row i of nbr) with bandwidth h[i] until a step is below
+ * tolerance, or max_iter. Writes out_pos[3i..], out_nrm[3i..] (unit). Returns iterations summed. */
+uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
+                       const uint32_t *nbr, const uint8_t *nbr_count, const float *h, size_t k,
+                       const rs__ms_params *mp, size_t begin, size_t end);
+
+/* ---- hierarchical clustering of the modes (cluster.c) ------------------------------------------ */
+/* Variation of the set idx[0..n) of modes: D_pos, D_nrm in [0, 1] (definitions in README.md).
+ * Returns w_pos * D_pos + w_normal * D_nrm. */
+double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, size_t n,
+                     double w_pos, double w_normal, double *out_dpos, double *out_dnrm);
+/* Split the set order[0..n) top-down (binary, by the plane through the centroid normal to the major
+ * axis) while a set holds more than max_cluster modes or its variation exceeds threshold. On return
+ * order is permuted so each cluster is contiguous and *out_starts (malloc'd, owned by the caller) holds
+ * *out_count + 1 offsets. Deterministic. */
+int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
+                const double *pos, const float *nrm, const rs_params *p);
+
+/* ---- splat fitting (splat.c) ------------------------------------------------------------------- */
+/* One splat for the cluster members[0..m) (indices into the tile's xyz/nrm/h): centroid, PCA frame,
+ * weighted least-squares quadric over the tile points within the fit radius, principal curvatures and
+ * directions, elliptical axes covering the members. scratch is reused between calls. */
+int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
+                  const float *h, const uint32_t *members, size_t m, const rs_params *p,
+                  rs__hits *scratch);
+
+/* ---- one tile through every stage (pipeline.c) ------------------------------------------------- */
+typedef struct rs__analysis {
+    size_t n, core, k;
+    rs__kdtree *kd;
+    float *nrm;          /* 3n: input normals or oriented PCA normals */
+    uint32_t *nbr;       /* n*k: kNN; the adaptive neighbourhood first (core points) */
+    uint8_t *nbr_count;  /* core: adaptive neighbourhood sizes */
+    float *h;            /* n: adaptive bandwidth (core), kNN radius (halo) */
+    double *mode_pos;    /* 3*core */
+    float *mode_nrm;     /* 3*core */
+    uint64_t iterations; /* mean-shift iterations summed */
+} rs__analysis;
+/* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points. */
+int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
+void rs__analysis_free(rs__analysis *a);
+
+#endif /* RS_INTERNAL_H */

@@ -1,0 +1,11 @@
+/* util.c - clock. */
+#include <time.h>
+
+#include "internal.h"
+
+double rs__now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}

@@ -1,0 +1,56 @@
+/* testlib.c - support for test.h: runner, data paths, seeded random numbers. */
+#include "test.h"
+
+#include <unistd.h>
+
+int rs_test_failures;
+int rs_test_checks;
+static int tests_run, tests_failed;
+
+void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv)
+{
+    if (argc > 1 && strcmp(argv[1], "--list") == 0) {
+        printf("%s\n", name);
+        return;
+    }
+    if (argc > 1 && strcmp(argv[1], name) != 0) return;
+    int before = rs_test_failures;
+    fn();
+    tests_run++;
+    if (rs_test_failures != before) {
+        tests_failed++;
+        fprintf(stderr, "FAIL %s\n", name);
+    } else if (getenv("RS_TEST_VERBOSE")) {
+        fprintf(stderr, "ok   %s\n", name);
+    }
+}
+
+int rs_test_finish(const char *prog)
+{
+    const char *base = strrchr(prog, '/');
+    printf("%s: %d passed, %d failed\n", base ? base + 1 : prog, tests_run - tests_failed, tests_failed);
+    return tests_failed ? 1 : 0;
+}
+
+const char *rs_test_data(const char *rel)
+{
+    static char path[4096];
+    const char *root = getenv("RS_SHARED_DATA");
+    snprintf(path, sizeof path, "%s/%s", root ? root : "../shared/data", rel);
+    return access(path, R_OK) == 0 ? path : NULL;
+}
+
+double rs_test_rand(unsigned long long *s)
+{
+    *s ^= *s << 13;
+    *s ^= *s >> 7;
+    *s ^= *s << 17;
+    return (double)(*s >> 11) * (1.0 / 9007199254740992.0);
+}
+
+double rs_test_gauss(unsigned long long *s)
+{
+    double u = rs_test_rand(s), v = rs_test_rand(s);
+    if (u < 1e-300) u = 1e-300;
+    return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v);
+}

@@ -6,7 +6,8 @@
 void *rs__malloc_array(size_t n, size_t elem)
 {
     if (elem && n > SIZE_MAX / elem) return NULL;
-    return malloc(n * elem ? n * elem : 1);
+    size_t bytes = n * elem;
+    return malloc(bytes ? bytes : 1);
 }
 
 void *rs__calloc_array(size_t n, size_t elem)
@@ -18,7 +19,8 @@ void *rs__calloc_array(size_t n, size_t elem)
 void *rs__realloc_array(void *p, size_t n, size_t elem)
 {
     if (elem && n > SIZE_MAX / elem) return NULL;
-    return realloc(p, n * elem ? n * elem : 1);
+    size_t bytes = n * elem;
+    return realloc(p, bytes ? bytes : 1);
 }
 
 int rs__grow(void **p, size_t *cap, size_t need, size_t elem)

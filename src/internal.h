@@ -73,6 +73,9 @@ void rs__hits_free(rs__hits *h);
 /* Build a kd-tree over n points xyz (borrowed: must outlive the tree). n < 2^32. */
 int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n);
 void rs__kd_free(rs__kdtree *kd);
+/* The n point indices in tree (spatially coherent) order: per-point loops that follow it read
+ * neighbouring data from cache. Owned by the tree. */
+const uint32_t *rs__kd_order(const rs__kdtree *kd);
 /* The k nearest points to q (q itself included if it is a point of the tree), sorted by
  * (squared distance, index): exact, ties broken by the smaller index. Returns the count found,
  * min(k, n). out_idx and out_d2 hold k entries. Thread-safe (the tree is read only). */
@@ -81,23 +84,26 @@ size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *o
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
 
 /* ---- normals (normals.c) ----------------------------------------------------------------------- */
-/* For points [begin, end): unit PCA normal (eigenvector of the smallest eigenvalue of the covariance
+/* Stages below that take (order, begin, end) process the points order[t] for t in [begin, end), or
+ * t itself if order is NULL; pass rs__kd_order() for cache-friendly traversal. */
+
+/* For those points: unit PCA normal (eigenvector of the smallest eigenvalue of the covariance
  * of the point's nbr_k nearest neighbours, row i of nbr holds k indices). Sign arbitrary. */
-void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t begin,
-                     size_t end);
+void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k,
+                     const uint32_t *order, size_t begin, size_t end);
 /* Make the sign of nrm consistent along the kNN graph: breadth-first from the extreme point (largest x)
  * of each connected component, whose normal is turned to +x; each visited neighbour is flipped to agree
  * with the point it was reached from. Deterministic. */
 int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n);
 
 /* ---- adaptive neighbourhood (nbhd.c) ----------------------------------------------------------- */
-/* For points [begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
+/* For points order[begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
  * neighbours whose normal lies within the cone (dot >= cos_cone, or |dot| if !signed_normals) of the
  * point's normal; out_count[i] = kept count (the point itself always kept); out_h[i] = largest distance
  * to a kept neighbour (the adaptive bandwidth), or the nearest other point's distance if none kept. */
 void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double *xyz,
-                  const float *nrm, int signed_normals, size_t k, double cos_cone, size_t begin,
-                  size_t end);
+                  const float *nrm, int signed_normals, size_t k, double cos_cone,
+                  const uint32_t *order, size_t begin, size_t end);
 
 /* ---- mean-shift (meanshift.c) ------------------------------------------------------------------ */
 typedef struct rs__ms_params {
@@ -107,12 +113,12 @@ typedef struct rs__ms_params {
     unsigned max_iter;
     int signed_normals;              /* 0: align each sample normal to the current estimate */
 } rs__ms_params;
-/* For points [begin, end): iterate the joint position/normal mean-shift of point i over its adaptive
+/* For points order[begin, end): iterate the joint position/normal mean-shift of point i over its adaptive
  * neighbourhood (first nbr_count[i] entries of row i of nbr) with bandwidth h[i] until a step is below
  * tolerance, or max_iter. Writes out_pos[3i..], out_nrm[3i..] (unit). Returns iterations summed. */
 uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
                        const uint32_t *nbr, const uint8_t *nbr_count, const float *h, size_t k,
-                       const rs__ms_params *mp, size_t begin, size_t end);
+                       const rs__ms_params *mp, const uint32_t *order, size_t begin, size_t end);
 
 /* ---- hierarchical clustering of the modes (cluster.c) ------------------------------------------ */
 /* Variation of the set idx[0..n) of modes: D_pos, D_nrm in [0, 1] (definitions in README.md).

@@ -1,0 +1,88 @@
+/* linalg.c - the small dense linear algebra the stages need: symmetric 3x3 eigen-decomposition
+ * (cyclic Jacobi, accurate for the nearly degenerate covariances of flat patches) and Cholesky solves
+ * of the small normal equations of least-squares fits. */
+#include <math.h>
+#include <string.h>
+
+#include "internal.h"
+
+/* One Jacobi rotation zeroing a[p][q] of the symmetric matrix a, accumulated into v (columns). */
+static void jacobi_rotate(double a[3][3], double v[3][3], int p, int q)
+{
+    if (a[p][q] == 0.0) return;
+    double theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+    double t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+    double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+    for (int k = 0; k < 3; k++) {
+        double akp = a[k][p], akq = a[k][q];
+        a[k][p] = c * akp - s * akq;
+        a[k][q] = s * akp + c * akq;
+    }
+    for (int k = 0; k < 3; k++) {
+        double apk = a[p][k], aqk = a[q][k];
+        a[p][k] = c * apk - s * aqk;
+        a[q][k] = s * apk + c * aqk;
+    }
+    for (int k = 0; k < 3; k++) {
+        double vkp = v[k][p], vkq = v[k][q];
+        v[k][p] = c * vkp - s * vkq;
+        v[k][q] = s * vkp + c * vkq;
+    }
+}
+
+void rs__eig3(const double m[9], double w[3], double vout[9])
+{
+    double a[3][3], v[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    memcpy(a, m, sizeof a);
+    for (int sweep = 0; sweep < 32; sweep++) {
+        double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
+        double diag = fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2]);
+        if (off <= 1e-300 || off <= diag * 1e-17) break;
+        jacobi_rotate(a, v, 0, 1);
+        jacobi_rotate(a, v, 0, 2);
+        jacobi_rotate(a, v, 1, 2);
+    }
+    int order[3] = {0, 1, 2};
+    for (int i = 0; i < 3; i++)
+        for (int j = i + 1; j < 3; j++)
+            if (a[order[j]][order[j]] < a[order[i]][order[i]]) {
+                int t = order[i];
+                order[i] = order[j];
+                order[j] = t;
+            }
+    for (int i = 0; i < 3; i++) {
+        w[i] = a[order[i]][order[i]];
+        for (int k = 0; k < 3; k++) vout[i * 3 + k] = v[k][order[i]];
+    }
+}
+
+int rs__solve_spd(double *a, double *b, double *x, int n)
+{
+    double ridge = 0;
+    for (int i = 0; i < n; i++) ridge += a[i * n + i];
+    ridge = ridge * 1e-12 / n;
+    for (int j = 0; j < n; j++) {
+        double d = a[j * n + j] + ridge;
+        for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
+        if (!(d > 0)) return -1;
+        d = sqrt(d);
+        a[j * n + j] = d;
+        for (int i = j + 1; i < n; i++) {
+            double s = a[i * n + j];
+            for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
+            a[i * n + j] = s / d;
+        }
+    }
+    double y[16];
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= a[i * n + k] * y[k];
+        y[i] = s / a[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < n; k++) s -= a[k * n + i] * x[k];
+        x[i] = s / a[i * n + i];
+    }
+    return 0;
+}

@@ -1,0 +1,160 @@
+/* pipeline.c - one tile through every stage: kNN, normals, adaptive neighbourhoods (differential
+ * estimation), mean-shift (iteration), hierarchical splitting and splat fitting (clustering). The
+ * per-point stages run in parallel over point ranges; every result is written per point, so the output
+ * does not depend on the thread count. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "internal.h"
+
+#define GRAIN 2048
+
+typedef struct stage_job {
+    rs__analysis *a;
+    const rs_tile *tile;
+    const rs_params *p;
+    rs__ms_params mp;
+    const uint32_t *order;      /* all points in tree order */
+    uint32_t *core_order;       /* core points in tree order */
+    uint64_t *chunk_iters;      /* mean-shift iterations per chunk (no shared counter) */
+} stage_job;
+
+/* kNN rows for points [b, e); h of halo points = their kNN radius. */
+static void knn_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__analysis *a = j->a;
+    double d2[256];
+    for (size_t t = b; t < e; t++) {
+        size_t i = j->order[t];
+        size_t got = rs__kd_knn(a->kd, &j->tile->points.xyz[3 * i], a->k, &a->nbr[i * a->k], d2);
+        for (size_t g = got; g < a->k; g++) a->nbr[i * a->k + g] = a->nbr[i * a->k + got - 1];
+        a->h[i] = (float)sqrt(d2[got - 1]);
+    }
+}
+
+static void pca_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__normals_pca(j->a->nrm, j->tile->points.xyz, j->a->nbr, j->a->k, j->order, b, e);
+}
+
+static void nbhd_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__analysis *a = j->a;
+    double cos_cone = cos(j->p->cone_deg * 3.14159265358979323846 / 180.0);
+    rs__nbhd_cut(a->nbr, a->nbr_count, a->h, j->tile->points.xyz, a->nrm, j->mp.signed_normals, a->k,
+                 cos_cone, j->core_order, b, e);
+}
+
+static void meanshift_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__analysis *a = j->a;
+    uint64_t it = rs__meanshift(a->mode_pos, a->mode_nrm, j->tile->points.xyz, a->nrm, a->nbr,
+                                a->nbr_count, a->h, a->k, &j->mp, j->core_order, b, e);
+    j->chunk_iters[b / GRAIN] += it;
+}
+
+/* Allocate the analysis arrays for n points of which core are core points. */
+static int analysis_alloc(rs__analysis *a, size_t n, size_t core, size_t k)
+{
+    memset(a, 0, sizeof *a);
+    a->n = n, a->core = core, a->k = k;
+    a->nrm = rs__malloc_array(n, 3 * sizeof(float));
+    a->nbr = rs__malloc_array(n, k * sizeof(uint32_t));
+    a->nbr_count = rs__malloc_array(core, 1);
+    a->h = rs__malloc_array(n, sizeof(float));
+    a->mode_pos = rs__malloc_array(core, 3 * sizeof(double));
+    a->mode_nrm = rs__malloc_array(core, 3 * sizeof(float));
+    if (!a->nrm || !a->nbr || !a->nbr_count || !a->h || !a->mode_pos || !a->mode_nrm) return RS_ENOMEM;
+    return 0;
+}
+
+void rs__analysis_free(rs__analysis *a)
+{
+    if (!a) return;
+    rs__kd_free(a->kd);
+    free(a->nrm);
+    free(a->nbr);
+    free(a->nbr_count);
+    free(a->h);
+    free(a->mode_pos);
+    free(a->mode_nrm);
+    memset(a, 0, sizeof *a);
+}
+
+/* The mean-shift parameters derived from the user's: the normal bandwidth is the chord of the cone. */
+static rs__ms_params ms_params(const rs_params *p, int signed_normals)
+{
+    rs__ms_params mp;
+    mp.sigma_pos = p->sigma_pos;
+    mp.sigma_normal = p->sigma_normal;
+    mp.h_normal = 2.0 * sin(0.5 * p->cone_deg * 3.14159265358979323846 / 180.0);
+    mp.tolerance = p->tolerance;
+    mp.max_iter = p->max_iter;
+    mp.signed_normals = signed_normals;
+    return mp;
+}
+
+/* Tree orders of all points and of the core points. */
+static int core_order(stage_job *j, size_t n, size_t core)
+{
+    j->order = rs__kd_order(j->a->kd);
+    j->core_order = rs__malloc_array(core, sizeof *j->core_order);
+    if (!j->core_order) return RS_ENOMEM;
+    size_t c = 0;
+    for (size_t t = 0; t < n; t++)
+        if (j->order[t] < core) j->core_order[c++] = j->order[t];
+    return 0;
+}
+
+/* Normals: the input's where given (renormalised), else PCA + orientation. */
+static int tile_normals(stage_job *j, unsigned threads)
+{
+    rs__analysis *a = j->a;
+    const rs_points *pts = &j->tile->points;
+    if (pts->normals) {
+        for (size_t i = 0; i < a->n; i++) {
+            const float *s = &pts->normals[3 * i];
+            float l = sqrtf(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+            for (int d = 0; d < 3; d++) a->nrm[3 * i + d] = l > 0 ? s[d] / l : (d == 2);
+        }
+        return 0;
+    }
+    RS_TRY(rs__parallel_for(threads, a->n, GRAIN, pca_range, j));
+    return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n);
+}
+
+int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_times *times)
+{
+    const rs_params *p = &ctx->params;
+    size_t n = tile->points.count, core = tile->core_count;
+    if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
+    size_t k = RS_MIN((size_t)p->k, n ? n : 1);
+    double t0 = rs__now();
+    stage_job j = {a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL};
+    int rc = analysis_alloc(a, n, core, k);
+    if (rc == 0 && n) rc = rs__kd_build(&a->kd, tile->points.xyz, n);
+    if (rc == 0 && n) rc = core_order(&j, n, core);
+    if (rc == 0 && n) rc = rs__parallel_for(p->threads, n, GRAIN, knn_range, &j);
+    if (rc == 0 && n) rc = tile_normals(&j, p->threads);
+    if (rc == 0 && core) rc = rs__parallel_for(p->threads, core, GRAIN, nbhd_range, &j);
+    double t1 = rs__now();
+    if (rc == 0 && core) {
+        j.chunk_iters = rs__calloc_array(core / GRAIN + 1, sizeof *j.chunk_iters);
+        rc = j.chunk_iters ? rs__parallel_for(p->threads, core, GRAIN, meanshift_range, &j) : RS_ENOMEM;
+        for (size_t c = 0; rc == 0 && c <= core / GRAIN; c++) a->iterations += j.chunk_iters[c];
+        free(j.chunk_iters);
+    }
+    free(j.core_order);
+    double t2 = rs__now();
+    if (times) times->differential += t1 - t0, times->iteration += t2 - t1;
+    if (rc < 0) {
+        rs__analysis_free(a);
+        return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
+    }
+    return 0;
+}

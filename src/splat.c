@@ -1,0 +1,233 @@
+/* splat.c - one elliptical splat per cluster (paper, section 4.2).
+ *
+ * Centroid and PCA frame of the tile points near the cluster, a weighted least-squares quadric
+ * z = a x^2 + b xy + c y^2 + d x + e y + f in that frame, principal curvatures and directions from the
+ * quadric's fundamental forms at the origin, the centre projected onto the quadric (the raw centroid
+ * lies inside convex bumps by about r^2 / 2R), and an ellipse aligned with the principal directions,
+ * axis ratio sqrt(|k_max| / |k_min|) (equal height error along both axes), scaled to cover the members. */
+#include <math.h>
+#include <string.h>
+
+#include "internal.h"
+
+#define MIN_FIT 10         /* fewer points than this in the fit radius: use the MIN_FIT nearest */
+#define MAX_RATIO 4.0      /* cap of the axis ratio (a cylinder would otherwise give an infinite one) */
+#define FLAT_KR 0.02       /* |k| * fit radius below this counts as flat: circular splat */
+
+typedef struct frame {
+    double c[3];           /* origin: the members' centroid */
+    double u[3], v[3], n[3];
+    double rho;            /* fit radius */
+} frame;
+
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+static void normalize3(double *a)
+{
+    double l = sqrt(dot3(a, a));
+    if (l > 0) a[0] /= l, a[1] /= l, a[2] /= l;
+}
+
+/* Centroid of the members, their mean bandwidth and largest distance from the centroid. */
+static void member_stats(double c[3], double *hbar, double *ext, const double *xyz, const float *h,
+                         const uint32_t *mem, size_t m)
+{
+    const double *o = &xyz[3 * (size_t)mem[0]];
+    double s[3] = {0, 0, 0}, hs = 0, e2 = 0;
+    for (size_t a = 0; a < m; a++) {
+        for (int d = 0; d < 3; d++) s[d] += xyz[3 * (size_t)mem[a] + d] - o[d];
+        hs += h[mem[a]];
+    }
+    for (int d = 0; d < 3; d++) c[d] = o[d] + s[d] / (double)m;
+    for (size_t a = 0; a < m; a++) {
+        const double *p = &xyz[3 * (size_t)mem[a]];
+        double d2 = (p[0] - c[0]) * (p[0] - c[0]) + (p[1] - c[1]) * (p[1] - c[1]) + (p[2] - c[2]) * (p[2] - c[2]);
+        if (d2 > e2) e2 = d2;
+    }
+    *hbar = hs / (double)m;
+    *ext = sqrt(e2);
+}
+
+/* Gather the fit set around f->c into hits: the points within f->rho, or the MIN_FIT nearest. */
+static int gather_fit(frame *f, rs__hits *hits, const rs__kdtree *kd)
+{
+    RS_TRY(rs__kd_radius(kd, f->c, f->rho, hits));
+    if (hits->count >= MIN_FIT) return 0;
+    size_t cap = hits->cap;
+    if (rs__grow((void **)&hits->idx, &cap, MIN_FIT, sizeof *hits->idx) < 0 ||
+        rs__grow((void **)&hits->d2, &hits->cap, MIN_FIT, sizeof *hits->d2) < 0)
+        return RS_ENOMEM;
+    hits->count = rs__kd_knn(kd, f->c, MIN_FIT, hits->idx, hits->d2);
+    if (hits->count) f->rho = RS_MAX(f->rho, sqrt(hits->d2[hits->count - 1]));
+    return 0;
+}
+
+/* PCA frame of the fit set; the normal is turned towards the members' normals. Returns the ratio of
+ * the two tangent eigenvalues (small when the set is nearly a line). */
+static double pca_frame(frame *f, const rs__hits *hits, const double *xyz, const float *nrm,
+                        const uint32_t *mem, size_t m)
+{
+    double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
+    for (size_t a = 0; a < hits->count; a++)
+        for (int d = 0; d < 3; d++) mean[d] += xyz[3 * (size_t)hits->idx[a] + d] - f->c[d];
+    for (int d = 0; d < 3; d++) mean[d] /= (double)hits->count;
+    for (size_t a = 0; a < hits->count; a++) {
+        double p[3];
+        for (int d = 0; d < 3; d++) p[d] = xyz[3 * (size_t)hits->idx[a] + d] - f->c[d] - mean[d];
+        for (int r = 0; r < 3; r++)
+            for (int s = 0; s < 3; s++) cov[r * 3 + s] += p[r] * p[s];
+    }
+    rs__eig3(cov, w, v);
+    memcpy(f->n, &v[0], sizeof f->n);
+    memcpy(f->u, &v[6], sizeof f->u);
+    double ns[3] = {0, 0, 0};
+    for (size_t a = 0; a < m; a++)
+        for (int d = 0; d < 3; d++) ns[d] += nrm[3 * (size_t)mem[a] + d];
+    if (dot3(ns, f->n) < 0)
+        for (int d = 0; d < 3; d++) f->n[d] = -f->n[d];
+    f->v[0] = f->n[1] * f->u[2] - f->n[2] * f->u[1];
+    f->v[1] = f->n[2] * f->u[0] - f->n[0] * f->u[2];
+    f->v[2] = f->n[0] * f->u[1] - f->n[1] * f->u[0];
+    return w[2] > 0 ? w[1] / w[2] : 0;
+}
+
+/* Local coordinates of point p in frame f. */
+static void to_local(double out[3], const frame *f, const double *p)
+{
+    double d[3] = {p[0] - f->c[0], p[1] - f->c[1], p[2] - f->c[2]};
+    out[0] = dot3(d, f->u);
+    out[1] = dot3(d, f->v);
+    out[2] = dot3(d, f->n);
+}
+
+/* Weighted least-squares quadric over the fit set, in units of rho; q = {a, b, c, d, e, f} in model
+ * units (z = a x^2 + b xy + c y^2 + d x + e y + f). Returns -1 if the system is singular. */
+static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const double *xyz)
+{
+    double A[36] = {0}, B[6] = {0}, x6[6];
+    for (size_t a = 0; a < hits->count; a++) {
+        double l[3];
+        to_local(l, f, &xyz[3 * (size_t)hits->idx[a]]);
+        double x = l[0] / f->rho, y = l[1] / f->rho, z = l[2] / f->rho;
+        double w = exp(-2.0 * (x * x + y * y));
+        double phi[6] = {x * x, x * y, y * y, x, y, 1.0};
+        for (int r = 0; r < 6; r++) {
+            B[r] += w * phi[r] * z;
+            for (int s = 0; s < 6; s++) A[r * 6 + s] += w * phi[r] * phi[s];
+        }
+    }
+    if (hits->count < 6 || rs__solve_spd(A, B, x6, 6) < 0) return -1;
+    q[0] = x6[0] / f->rho, q[1] = x6[1] / f->rho, q[2] = x6[2] / f->rho;
+    q[3] = x6[3], q[4] = x6[4], q[5] = x6[5] * f->rho;
+    return 0;
+}
+
+/* Principal curvatures kappa[2] (w.r.t. +z, kappa[0] >= kappa[1]) and parameter-space directions t[2][2]
+ * of the graph of q at the origin: roots of det(II - kappa I) = 0. */
+static void shape_operator(double kappa[2], double t[2][2], const double q[6])
+{
+    double d = q[3], e = q[4], g = sqrt(1.0 + d * d + e * e);
+    double I11 = 1 + d * d, I12 = d * e, I22 = 1 + e * e;
+    double L = 2 * q[0] / g, M = q[1] / g, N = 2 * q[2] / g;
+    double qa = I11 * I22 - I12 * I12, qb = -(I11 * N + I22 * L - 2 * I12 * M), qc = L * N - M * M;
+    double disc = sqrt(RS_MAX(0.0, qb * qb - 4 * qa * qc));
+    kappa[0] = (-qb + disc) / (2 * qa);
+    kappa[1] = (-qb - disc) / (2 * qa);
+    for (int i = 0; i < 2; i++) {
+        /* (II - kappa I) t = 0: take the row of larger norm, t orthogonal to it. */
+        double r1x = L - kappa[i] * I11, r1y = M - kappa[i] * I12;
+        double r2x = M - kappa[i] * I12, r2y = N - kappa[i] * I22;
+        double rx = r1x, ry = r1y;
+        if (r2x * r2x + r2y * r2y > r1x * r1x + r1y * r1y) rx = r2x, ry = r2y;
+        double l = sqrt(rx * rx + ry * ry);
+        if (l < 1e-12 * (fabs(L) + fabs(N) + fabs(M) + 1e-300)) {
+            t[i][0] = i == 0 ? 1 : 0, t[i][1] = i == 0 ? 0 : 1;   /* umbilic: any direction */
+        } else {
+            t[i][0] = -ry / l, t[i][1] = rx / l;
+        }
+    }
+}
+
+/* 3D tangent of the quadric for the parameter-space direction t. */
+static void tangent3(double out[3], const frame *f, const double q[6], const double t[2])
+{
+    double dz = q[3] * t[0] + q[4] * t[1];
+    for (int d = 0; d < 3; d++) out[d] = t[0] * f->u[d] + t[1] * f->v[d] + dz * f->n[d];
+    normalize3(out);
+}
+
+/* Semi-axes covering the members: a = max sqrt(x^2 + (ratio y)^2) along (major, minor). */
+static void cover_axes(rs_splat *s, const double *xyz, const uint32_t *mem, size_t m, const double major[3],
+                       const double minor[3], double ratio, double floor_a)
+{
+    double a = 0;
+    for (size_t i = 0; i < m; i++) {
+        const double *p = &xyz[3 * (size_t)mem[i]];
+        double d[3] = {p[0] - s->center[0], p[1] - s->center[1], p[2] - s->center[2]};
+        double x = dot3(d, major), y = dot3(d, minor) * ratio;
+        a = RS_MAX(a, sqrt(x * x + y * y));
+    }
+    a = RS_MAX(a, floor_a);
+    s->axis_major = (float)a;
+    s->axis_minor = (float)(a / ratio);
+    s->radius = (float)a;
+}
+
+/* Write centre, normal, curvatures, axes from the frame and quadric (q NULL: planar fallback). */
+static void finish_splat(rs_splat *s, const frame *f, const double *q, const double *xyz,
+                         const uint32_t *mem, size_t m, double hbar, int raw_centroid)
+{
+    double kappa[2] = {0, 0}, t[2][2] = {{1, 0}, {0, 1}}, nrm[3], dir[2][3];
+    memcpy(nrm, f->n, sizeof nrm);
+    for (int d = 0; d < 3; d++) s->center[d] = f->c[d];
+    if (q) {
+        shape_operator(kappa, t, q);
+        if (!raw_centroid) {
+            for (int d = 0; d < 3; d++) {
+                s->center[d] = f->c[d] + q[5] * f->n[d];
+                nrm[d] = f->n[d] - q[3] * f->u[d] - q[4] * f->v[d];
+            }
+            normalize3(nrm);
+        }
+    }
+    for (int i = 0; i < 2; i++) {
+        tangent3(dir[i], f, q ? q : (const double[6]){0}, t[i]);
+        double pr = dot3(dir[i], nrm);   /* keep the axes in the plane of the output normal */
+        for (int d = 0; d < 3; d++) dir[i][d] -= pr * nrm[d];
+        normalize3(dir[i]);
+    }
+    /* Our sign: positive where the surface bends away from the normal; k1 >= k2. */
+    double k1 = -kappa[1], k2 = -kappa[0];
+    int major = fabs(k1) <= fabs(k2) ? 1 : 0;   /* index into dir: kappa[1] belongs to k1 */
+    double kmax = RS_MAX(fabs(k1), fabs(k2)), kmin = RS_MIN(fabs(k1), fabs(k2));
+    double ratio = 1.0;
+    if (kmax * f->rho >= FLAT_KR) ratio = kmin > 0 ? RS_MIN(MAX_RATIO, sqrt(kmax / kmin)) : MAX_RATIO;
+    const double *dmaj = dir[major], *dmin = dir[1 - major];
+    if (ratio == 1.0) dmaj = f->u, dmin = f->v;
+    for (int d = 0; d < 3; d++) {
+        s->normal[d] = (float)nrm[d];
+        s->major[d] = (float)dmaj[d];
+    }
+    s->k1 = (float)k1;
+    s->k2 = (float)k2;
+    s->point_count = (uint32_t)m;
+    cover_axes(s, xyz, mem, m, dmaj, dmin, ratio, 0.5 * hbar);
+}
+
+int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
+                  const float *h, const uint32_t *members, size_t m, const rs_params *p,
+                  rs__hits *scratch)
+{
+    frame f;
+    double hbar, ext, q[6];
+    if (m == 0) return RS_EPARAM;
+    member_stats(f.c, &hbar, &ext, xyz, h, members, m);
+    f.rho = RS_MAX(ext, hbar);
+    if (!(f.rho > 0)) f.rho = 1e-30;
+    RS_TRY(gather_fit(&f, scratch, kd));
+    double flatness = pca_frame(&f, scratch, xyz, nrm, members, m);
+    int ok = flatness > 1e-3 && fit_quadric(q, &f, scratch, xyz) == 0;
+    memset(out, 0, sizeof *out);
+    finish_splat(out, &f, ok ? q : NULL, xyz, members, m, hbar, p->raw_centroid);
+    return 0;
+}

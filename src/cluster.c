@@ -1,10 +1,12 @@
 /* cluster.c - top-down binary splitting of the mean-shift modes (paper, section 4.1).
  *
  * A set is split while it holds more than max_cluster modes or its variation
- * w_pos * D_pos + w_normal * D_nrm exceeds the threshold. D_pos = sqrt(3 l0 / (l0 + l1 + l2)) from
- * the eigenvalues l0 <= l1 <= l2 of the modes' position covariance (0 flat, 1 isotropic); D_nrm =
- * sqrt(1 - |mean normal|^2), the RMS chord of the normals about their mean (0 parallel, 1 cancelling).
- * A set is cut by the plane through its centroid normal to its major axis. */
+ * w_pos * D_pos + w_normal * D_nrm exceeds the threshold. Both come from covariance analysis of the
+ * modes: D_pos = 3 l0 / (l0 + l1 + l2), the variance across the surface relative to the mean variance
+ * per axis (l0 <= l1 <= l2 eigenvalues of the position covariance; 0 flat, 1 isotropic clump);
+ * D_nrm = sqrt(tr C_n / 2) = sqrt((1 - |mean normal|^2) / 2), the RMS tilt of the unit normals per
+ * tangent axis in radians (0 parallel, 1/sqrt 2 cancelling). README.md gives the measurements behind
+ * these scales. A set is cut by the plane through its centroid normal to its major axis. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -40,12 +42,12 @@ double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, s
         position_moments(pos, idx, n, mean, cov);
         rs__eig3(cov, w, v);
         double sum = RS_MAX(w[0], 0) + RS_MAX(w[1], 0) + RS_MAX(w[2], 0);
-        dpos = sum > 0 ? sqrt(3.0 * RS_MAX(w[0], 0) / sum) : 0;
+        dpos = sum > 0 ? 3.0 * RS_MAX(w[0], 0) / sum : 0;
         double m[3] = {0, 0, 0};
         for (size_t a = 0; a < n; a++)
             for (int d = 0; d < 3; d++) m[d] += nrm[3 * (size_t)idx[a] + d];
         double len2 = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]) / ((double)n * (double)n);
-        dnrm = sqrt(RS_MAX(0.0, 1.0 - len2));
+        dnrm = sqrt(RS_MAX(0.0, 1.0 - len2) / 2);
     }
     if (out_dpos) *out_dpos = dpos;
     if (out_dnrm) *out_dnrm = dnrm;

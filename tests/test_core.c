@@ -302,9 +302,9 @@ static void test_variation_terms(void)
     for (size_t i = 0; i < 40; i++) pos[3 * i + 2] = rs_test_rand(&s);
     ASSERT_TRUE(rs__variation(pos, nrm, idx, 40, p.w_pos, p.w_normal, &dpos, &dnrm) > p.threshold);
     ASSERT_TRUE(dnrm < 1e-6 && dpos > 0.5);
-    /* normal term alone splits at the defaults: flat positions, normals spread by +-20 degrees */
+    /* normal term alone splits at the defaults: flat positions, normals spread by +-30 degrees */
     for (size_t i = 0; i < 40; i++) {
-        double a = (rs_test_rand(&s) - 0.5) * 40 * 3.141592653589793 / 180;
+        double a = (rs_test_rand(&s) - 0.5) * 60 * 3.141592653589793 / 180;
         pos[3 * i + 2] = 0;
         nrm[3 * i] = (float)sin(a), nrm[3 * i + 1] = 0, nrm[3 * i + 2] = (float)cos(a);
     }
@@ -358,31 +358,51 @@ static void test_threads_identical(void)
 
 /* ---- curvature awareness and the paper's controls ---- */
 
+/* A flat unit square and, beside it, nine spheres of radius 6 point spacings: flat and curved parts
+ * sampled at the same density (spacing S_SPACING). */
+#define S_SPACING 0.005
+#define S_RADIUS (6 * S_SPACING)
+#define S_SPHERES 9
+
 typedef struct density {
     size_t splats;
-    double ratio;   /* splats per unit area, wavy part / flat part */
+    double ratio;   /* splats per unit area, curved part / flat part */
     double cv;      /* coefficient of variation of the cluster sizes */
 } density;
 
-#define WAVY_N 120000
+static double *flat_and_curved(size_t *out_n, size_t *out_plane)
+{
+    size_t np = (size_t)(1.0 / (S_SPACING * S_SPACING));
+    size_t ns = (size_t)(4 * 3.141592653589793 * S_RADIUS * S_RADIUS / (S_SPACING * S_SPACING));
+    double *xyz = shape_alloc(np + S_SPHERES * ns);
+    shape_plane(xyz, np, 1.0, 3);
+    for (size_t k = 0; k < S_SPHERES; k++) {
+        double c[3] = {0.2 + 0.3 * (double)(k % 3), 0.2 + 0.3 * (double)(k / 3), 2.0};
+        shape_sphere(xyz + 3 * (np + k * ns), ns, S_RADIUS, c, 100 + k);
+    }
+    *out_n = np + S_SPHERES * ns;
+    *out_plane = np;
+    return xyz;
+}
 
-static density wavy_density(const double *xyz, double threshold, double w_pos, double amp, double lam)
+static density measure_density(const double *xyz, size_t n, double threshold, double w_pos)
 {
     density d = {0, 0, 0};
     rs_result r;
-    if (resample(&r, xyz, NULL, WAVY_N, WAVY_N, threshold, w_pos) < 0) return d;
-    double x0 = 0.5, m = lam / 2, s1 = 0, s2 = 0;
-    size_t flat = 0, wavy = 0;
+    if (resample(&r, xyz, NULL, n, n, threshold, w_pos) < 0) return d;
+    size_t flat = 0, curved = 0;
+    double s1 = 0, s2 = 0;
     for (size_t i = 0; i < r.splat_count; i++) {
-        double x = r.splats[i].center[0], c = r.splats[i].point_count;
-        flat += x < x0 - m;
-        wavy += x > x0 + m;
-        s1 += c, s2 += c * c;
+        const double *c = r.splats[i].center;
+        double m = r.splats[i].point_count;
+        if (c[2] > 1) curved++;
+        else if (c[0] > 0.05 && c[0] < 0.95 && c[1] > 0.05 && c[1] < 0.95) flat++;   /* away from the rim */
+        s1 += m, s2 += m * m;
     }
-    double area_flat = (x0 - m) * 1.0, area_wavy = shape_wavy_area(1.0, amp, lam, x0 + m, 1.0);
+    double area_curved = S_SPHERES * 4 * 3.141592653589793 * S_RADIUS * S_RADIUS, area_flat = 0.9 * 0.9;
     double mean = s1 / (double)r.splat_count;
     d.splats = r.splat_count;
-    d.ratio = ((double)wavy / area_wavy) / ((double)flat / area_flat);
+    d.ratio = ((double)curved / area_curved) / ((double)flat / area_flat);
     d.cv = sqrt(s2 / (double)r.splat_count - mean * mean) / mean;
     rs_result_free(&r);
     return d;
@@ -390,15 +410,13 @@ static density wavy_density(const double *xyz, double threshold, double w_pos, d
 
 static void test_curvature_aware_controls(void)
 {
-    /* waves whose curvature radius is a few point spacings, beside a flat part */
-    double s = 1.0 / sqrt((double)WAVY_N), lam = 14 * s, amp = 3 * s;
-    double *xyz = shape_alloc(WAVY_N);
-    shape_wavy(xyz, WAVY_N, 1.0, amp, lam, 7);
-    density def = wavy_density(xyz, 0.10, 0.2, amp, lam);
+    size_t n, np;
+    double *xyz = flat_and_curved(&n, &np);
+    density def = measure_density(xyz, n, 0.10, 0.2);
     ASSERT_TRUE(def.ratio >= 3.0);
-    density lo = wavy_density(xyz, 0.05, 0.2, amp, lam), hi = wavy_density(xyz, 0.20, 0.2, amp, lam);
+    density lo = measure_density(xyz, n, 0.05, 0.2), hi = measure_density(xyz, n, 0.20, 0.2);
     ASSERT_TRUE(lo.splats > def.splats && def.splats > hi.splats);
-    density wp = wavy_density(xyz, 0.10, 0.8, amp, lam);
+    density wp = measure_density(xyz, n, 0.10, 0.8);
     ASSERT_TRUE(wp.splats < def.splats);   /* fewer */
     ASSERT_TRUE(wp.cv < def.cv);           /* more even cluster sizes */
     ASSERT_TRUE(wp.ratio < def.ratio);     /* and a more uniform density */

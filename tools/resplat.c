@@ -1,0 +1,328 @@
+/* resplat.c - the command line: resample a point cloud (file or stdin) into elliptical splats.
+ *
+ * A client of include/resplat.h only. Exit status: 0 done, 1 bad usage or runtime error, 2 interrupted
+ * (partial output and temporary files removed). Display levels: 0 nothing, 1 errors, 2 summary and
+ * warnings (default), 3 progress, 4 detail; -q and -v step through them. */
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "resplat.h"
+
+/* Set by SIGINT/SIGTERM, read by the library through rs_stream_opts.cancel. */
+static volatile int g_cancel;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    g_cancel = 1;
+}
+
+typedef struct cli {
+    rs_params params;
+    rs_stream_opts stream;
+    const char *in, *out;
+    int verbosity;
+    int progress;          /* -1 auto (stderr is a terminal), 0 off, 1 on */
+    int force;
+    double last_progress;  /* wall time of the last progress line */
+    double start;
+} cli;
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: resplat [options] IN|- [-o OUT|-]\n"
+            "Resample a point cloud into curvature-aware elliptical splats (Miao, Pajarola, Feng).\n"
+            "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ text,\n"
+            "and any of them zstd-compressed. '-' reads stdin / writes stdout.\n\n"
+            "method (paper defaults):\n"
+            "  --threshold T       split while w_pos*D_pos + w_nrm*D_nrm > T        (0.10)\n"
+            "  --weights WP,WN     weights of the position and normal variation    (0.2,0.8)\n"
+            "  --max-cluster N     split while a cluster holds more than N points  (30)\n"
+            "  --k N               nearest neighbours per point                    (16)\n"
+            "  --cone DEG          normal cone of the adaptive neighbourhood       (15)\n"
+            "  --sigma-pos S       spatial Gaussian profile                        (3.0)\n"
+            "  --sigma-normal S    normal Gaussian profile                         (10.0)\n"
+            "  --max-iter N        mean-shift iteration cap                        (30)\n"
+            "  --tolerance E       mean-shift convergence, relative to bandwidth   (1e-3)\n"
+            "  --raw-centroid      splat centre = cluster centroid (not projected on the surface)\n"
+            "engine:\n"
+            "  -j N                worker threads                                  (1)\n"
+            "  --memory SIZE       memory budget, e.g. 256M, 2G (like sort -S)     (512M)\n"
+            "  --tmp DIR           directory for temporary tile files    ($TMPDIR or /tmp)\n"
+            "  --tile-points N     target core points per tile (default: from the budget)\n"
+            "  --zstd-level N      compression level of tile files                 (1)\n"
+            "output:\n"
+            "  -o OUT              output file, '-' for stdout                     (-)\n"
+            "  --format F          ply (binary LE), ply-ascii, ply-be, xyz         (ply)\n"
+            "  -f                  write binary output to a terminal anyway\n"
+            "  -q, -v              less / more messages; --[no-]progress forces the progress line\n"
+            "  -h, --help          this help;  -V, --version  the version\n");
+}
+
+/* Prints "resplat: message" at level >= 1; returns 1 (the exit status of an error). */
+static int fail(const cli *c, const char *fmt, ...)
+{
+    if (c->verbosity >= 1) {
+        va_list ap;
+        va_start(ap, fmt);
+        fputs("resplat: ", stderr);
+        vfprintf(stderr, fmt, ap);
+        fputc('\n', stderr);
+        va_end(ap);
+    }
+    return 1;
+}
+
+/* Parse a double option value within [lo, hi]. */
+static int parse_double(const cli *c, const char *flag, const char *s, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = s ? strtod(s, &end) : 0;
+    if (!s || errno || end == s || *end || !isfinite(v) || v < lo || v > hi)
+        return fail(c, "%s: expected a number in [%g, %g], got '%s'", flag, lo, hi, s ? s : "");
+    *out = v;
+    return 0;
+}
+
+static int parse_uint(const cli *c, const char *flag, const char *s, double lo, double hi, unsigned *out)
+{
+    double v;
+    if (parse_double(c, flag, s, lo, hi, &v)) return 1;
+    if (v != floor(v)) return fail(c, "%s: expected a whole number, got '%s'", flag, s);
+    *out = (unsigned)v;
+    return 0;
+}
+
+/* "256M", "2G", "1048576", "64k": bytes, binary multiples. */
+static int parse_size(const cli *c, const char *flag, const char *s, uint64_t *out)
+{
+    char *end;
+    errno = 0;
+    double v = s ? strtod(s, &end) : 0;
+    if (!s || errno || end == s || !(v > 0)) return fail(c, "%s: expected a size like 256M, got '%s'", flag, s ? s : "");
+    double mul = 1;
+    switch (*end) {
+    case 'k': case 'K': mul = 1024.0; end++; break;
+    case 'm': case 'M': mul = 1024.0 * 1024; end++; break;
+    case 'g': case 'G': mul = 1024.0 * 1024 * 1024; end++; break;
+    case 't': case 'T': mul = 1024.0 * 1024 * 1024 * 1024; end++; break;
+    default: break;
+    }
+    if (*end == 'B' || *end == 'b') end++;
+    if (*end || v * mul > 1e18) return fail(c, "%s: expected a size like 256M, got '%s'", flag, s);
+    *out = (uint64_t)(v * mul);
+    return 0;
+}
+
+static int parse_format(const cli *c, const char *s, rs_format *out)
+{
+    if (s && strcmp(s, "ply") == 0) *out = RS_FMT_PLY_BIN;
+    else if (s && strcmp(s, "ply-ascii") == 0) *out = RS_FMT_PLY_ASCII;
+    else if (s && strcmp(s, "ply-be") == 0) *out = RS_FMT_PLY_BE;
+    else if (s && strcmp(s, "xyz") == 0) *out = RS_FMT_XYZ;
+    else return fail(c, "--format: expected ply, ply-ascii, ply-be or xyz, got '%s'", s ? s : "");
+    return 0;
+}
+
+static int parse_weights(cli *c, const char *s)
+{
+    char buf[128];
+    if (!s || strlen(s) >= sizeof buf || !strchr(s, ','))
+        return fail(c, "--weights: expected WPOS,WNRM such as 0.2,0.8, got '%s'", s ? s : "");
+    strcpy(buf, s);
+    char *comma = strchr(buf, ',');
+    *comma = 0;
+    if (parse_double(c, "--weights", buf, 0, 1e6, &c->params.w_pos)) return 1;
+    return parse_double(c, "--weights", comma + 1, 0, 1e6, &c->params.w_normal);
+}
+
+/* Options that take a value; returns 1 on a bad value, -1 if the flag is not one of these. */
+static int parse_valued(cli *c, const char *f, const char *v)
+{
+    rs_params *p = &c->params;
+    if (!strcmp(f, "--threshold")) return parse_double(c, f, v, 0, 1e6, &p->threshold);
+    if (!strcmp(f, "--weights")) return parse_weights(c, v);
+    if (!strcmp(f, "--max-cluster")) return parse_uint(c, f, v, 1, 1e7, &p->max_cluster);
+    if (!strcmp(f, "--k")) return parse_uint(c, f, v, 3, 255, &p->k);
+    if (!strcmp(f, "--cone")) return parse_double(c, f, v, 0.1, 180, &p->cone_deg);
+    if (!strcmp(f, "--sigma-pos")) return parse_double(c, f, v, 1e-3, 1e6, &p->sigma_pos);
+    if (!strcmp(f, "--sigma-normal")) return parse_double(c, f, v, 1e-3, 1e6, &p->sigma_normal);
+    if (!strcmp(f, "--max-iter")) return parse_uint(c, f, v, 1, 1e5, &p->max_iter);
+    if (!strcmp(f, "--tolerance")) return parse_double(c, f, v, 1e-12, 1, &p->tolerance);
+    if (!strcmp(f, "-j")) return parse_uint(c, f, v, 1, 256, &p->threads);
+    if (!strcmp(f, "--memory")) return parse_size(c, f, v, &c->stream.memory_bytes);
+    if (!strcmp(f, "--tmp")) return (c->stream.tmp_dir = v) ? 0 : fail(c, "--tmp: missing directory");
+    if (!strcmp(f, "--tile-points")) return parse_double(c, f, v, 16, 1e12, &c->stream.tile_points);
+    if (!strcmp(f, "--zstd-level")) {
+        double lvl;
+        if (parse_double(c, f, v, -7, 22, &lvl)) return 1;
+        c->stream.zstd_level = (int)lvl;
+        return 0;
+    }
+    if (!strcmp(f, "--format")) return parse_format(c, v, &c->stream.format);
+    if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
+    return -1;
+}
+
+/* Flags without a value; returns 1 if f is one, 0 if not. Sets *done for -h / -V. */
+static int parse_flag(cli *c, const char *f, int *done)
+{
+    if (!strcmp(f, "-h") || !strcmp(f, "--help")) usage(stdout), *done = 1;
+    else if (!strcmp(f, "-V") || !strcmp(f, "--version")) printf("resplat %s\n", RS_VERSION_STRING), *done = 1;
+    else if (!strcmp(f, "-q")) c->verbosity = c->verbosity > 0 ? c->verbosity - 1 : 0;
+    else if (!strcmp(f, "-v")) c->verbosity++;
+    else if (!strcmp(f, "-f")) c->force = 1;
+    else if (!strcmp(f, "--raw-centroid")) c->params.raw_centroid = 1;
+    else if (!strcmp(f, "--progress")) c->progress = 1;
+    else if (!strcmp(f, "--no-progress")) c->progress = 0;
+    else return 0;
+    return 1;
+}
+
+/* Parse argv into c. Returns 0 to run, 1 on bad usage, -1 when done (help/version printed). */
+static int parse_args(cli *c, int argc, char **argv)
+{
+    int only_paths = 0, done = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (only_paths || a[0] != '-' || !strcmp(a, "-")) {
+            if (c->in) return fail(c, "more than one input ('%s' and '%s'); see --help", c->in, a);
+            c->in = a;
+            continue;
+        }
+        if (!strcmp(a, "--")) {
+            only_paths = 1;
+            continue;
+        }
+        if (parse_flag(c, a, &done)) {
+            if (done) return -1;
+            continue;
+        }
+        const char *eq = strchr(a, '=');
+        char name[64];
+        const char *val;
+        if (eq && a[1] == '-' && (size_t)(eq - a) < sizeof name) {
+            memcpy(name, a, (size_t)(eq - a));
+            name[eq - a] = 0;
+            val = eq + 1;
+        } else {
+            snprintf(name, sizeof name, "%s", a);
+            val = i + 1 < argc ? argv[++i] : NULL;
+        }
+        int rc = parse_valued(c, name, val);
+        if (rc < 0) return fail(c, "unknown option '%s'; see --help", a);
+        if (rc) return 1;
+    }
+    if (!c->in) return fail(c, "no input given; see --help");
+    if (!c->out) c->out = "-";
+    return 0;
+}
+
+static double now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Progress line on stderr, at most 5 updates a second. */
+static void on_progress(void *user, uint64_t points, uint64_t tiles_done, uint64_t tiles_total)
+{
+    cli *c = user;
+    double t = now_seconds();
+    if (t - c->last_progress < 0.2 && tiles_done != tiles_total) return;
+    c->last_progress = t;
+    double el = t - c->start, rate = el > 0 ? (double)points / el : 0;
+    if (tiles_total) {
+        double eta = tiles_done ? el * (double)(tiles_total - tiles_done) / (double)tiles_done : 0;
+        fprintf(stderr, "\rresplat: %llu points read, tiles %llu/%llu, %.2f M points/s, ETA %.0f s   ",
+                (unsigned long long)points, (unsigned long long)tiles_done, (unsigned long long)tiles_total,
+                rate / 1e6, eta);
+    } else {
+        fprintf(stderr, "\rresplat: %llu points read, %.2f M points/s   ", (unsigned long long)points, rate / 1e6);
+    }
+}
+
+static void summary(const cli *c, const rs_stream_stats *st)
+{
+    double pct = st->points_in ? 100.0 * (double)st->splats_out / (double)st->points_in : 0;
+    fprintf(stderr,
+            "resplat: %llu points in, %llu splats out (%.2f%%), %.3f s: differential %.3f s, "
+            "mean-shift iteration %.3f s, mean-shift clustering %.3f s\n",
+            (unsigned long long)st->points_in, (unsigned long long)st->splats_out, pct, st->total_seconds,
+            st->times.differential, st->times.iteration, st->times.clustering);
+    if (c->verbosity >= 4)
+        fprintf(stderr, "resplat: %llu tiles, partition %.3f s\n", (unsigned long long)st->tiles,
+                st->partition_seconds);
+}
+
+/* Install the SIGINT/SIGTERM handlers that ask the library to stop and clean up. */
+static void install_signals(void)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+}
+
+int main(int argc, char **argv)
+{
+    cli c;
+    memset(&c, 0, sizeof c);
+    c.params = rs_params_default();
+    c.stream = rs_stream_opts_default();
+    c.verbosity = 2;
+    c.progress = -1;
+    int prc = parse_args(&c, argc, argv);
+    if (prc) return prc < 0 ? 0 : 1;
+    char msg[256];
+    if (rs_params_check(&c.params, msg, sizeof msg) < 0) return fail(&c, "%s", msg);
+    if (c.stream.format != RS_FMT_XYZ && c.stream.format != RS_FMT_PLY_ASCII && !c.force &&
+        !strcmp(c.out, "-") && isatty(STDOUT_FILENO))
+        return fail(&c, "refusing to write binary output to a terminal (use -o FILE, or -f)");
+    /* Tiles run on libuv's thread pool: make it as large as -j (it is 4 by default). */
+    if (c.params.threads > 4 && !getenv("UV_THREADPOOL_SIZE")) {
+        char n[16];
+        snprintf(n, sizeof n, "%u", c.params.threads);
+        setenv("UV_THREADPOOL_SIZE", n, 1);
+    }
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx, &c.params) < 0) return fail(&c, "out of memory");
+    if (c.stream.memory_bytes < rs_estimate_memory(ctx)) {
+        rs_ctx_free(ctx);
+        return fail(&c, "--memory: at least %llu bytes are needed", (unsigned long long)rs_estimate_memory(ctx));
+    }
+    int show_progress = c.progress == 1 || (c.progress == -1 && c.verbosity >= 2 && isatty(STDERR_FILENO));
+    if (c.verbosity < 1) show_progress = 0;
+    c.start = now_seconds();
+    c.stream.cancel = &g_cancel;
+    if (show_progress) c.stream.progress = on_progress, c.stream.progress_user = &c;
+    install_signals();
+    rs_stream_stats st;
+    memset(&st, 0, sizeof st);
+    int rc = rs_stream_run(ctx, c.in, c.out, &c.stream, &st);
+    if (show_progress) fputc('\n', stderr);
+    int status = 0;
+    if (rc == RS_EINTERRUPTED || g_cancel) {
+        if (c.verbosity >= 1) fprintf(stderr, "resplat: interrupted; partial output removed\n");
+        status = 2;
+    } else if (rc < 0) {
+        const char *detail = rs_ctx_last_error(ctx);
+        status = fail(&c, "%s", detail[0] ? detail : rs_strerror(rc));
+    } else if (c.verbosity >= 2) {
+        summary(&c, &st);
+    }
+    rs_ctx_free(ctx);
+    return status;
+}

@@ -201,6 +201,82 @@ RS_API void rs_writer_abort(rs_writer *w);
 /* Last error message ("" if none). */
 RS_API const char *rs_writer_error(const rs_writer *w);
 
+/* ---- quality measurement and baseline simplifiers (eval.c, baseline.c) ------------------------- */
+/* The geometric error of the paper's section 5.3: for a point q of the original S, d(q, S') = |q - P(q)|,
+ * P the "almost orthogonal" MLS projection (Alexa & Adamson 2004) onto the surface of the simplified
+ * set S': a plane through the Gaussian-weighted mean of q's nearest points of S', normal the weighted
+ * mean of their normals (PCA normals if S' has none), iterated until the foot point is stable. */
+typedef struct rs_eval_opts {
+    unsigned k;            /* points of S' weighted in one projection (10) */
+    unsigned k_bandwidth;  /* bandwidth of a point of S' = distance to its k_bandwidth-th neighbour (2) */
+    unsigned max_iter;     /* projection iterations per neighbour gathering (30) */
+    double tolerance;      /* a projection stops when a step is below tolerance * bandwidth (1e-6) */
+    unsigned threads;      /* worker threads (1) */
+} rs_eval_opts;
+
+typedef struct rs_eval rs_eval;
+
+/* Running totals of d over the original, filled chunk by chunk. Zero-initialise before use. */
+typedef struct rs_eval_stats {
+    uint64_t count;        /* original points seen */
+    double sum;            /* sum of d(q, S') */
+    double max;            /* largest d(q, S') = Delta_max */
+    double lo[3], hi[3];   /* bounding box of the original points seen */
+} rs_eval_stats;
+
+/* Delta values, raw (model units) and normalised by the original's bounding-box diagonal. */
+typedef struct rs_eval_summary {
+    uint64_t count;
+    double delta_max, delta_avg;
+    double diagonal;
+    double delta_max_norm, delta_avg_norm;   /* Delta*_max, Delta*_avg */
+} rs_eval_summary;
+
+RS_API rs_eval_opts rs_eval_opts_default(void);
+/* Build the evaluator of S' = simplified (copied: the view is borrowed for the call; normals may be
+ * NULL). RS_EPARAM if fewer than 3 points or opts out of range; a message in err if err is not NULL. */
+RS_API int rs_eval_create(rs_eval **out, const rs_points *simplified, const rs_eval_opts *opts,
+                          char *err, size_t err_size);
+/* Free an evaluator; accepts NULL. */
+RS_API void rs_eval_free(rs_eval *e);
+/* out_dist[i] = d(q_i, S') for the n points xyz (3n doubles), using opts.threads workers.
+ * Several threads may call this on one e at once (e is read only). 0 or <0. */
+RS_API int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
+/* Fold n points and their distances into s. */
+RS_API void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n);
+/* Delta_max, Delta_avg and their normalised values from s (zeros if s holds no point). */
+RS_API rs_eval_summary rs_eval_stats_summary(const rs_eval_stats *s);
+
+/* Baselines of Pauly, Gross, Kobbelt 2002, "Efficient simplification of point-sampled surfaces",
+ * each driven to a target output count: a parameter of the method is searched for until the count is
+ * within 1% of the target where the method allows it (the result says what was found). */
+typedef enum rs_baseline_method {
+    RS_BASELINE_INCREMENTAL = 0,   /* uniform incremental clustering: region growing within a radius */
+    RS_BASELINE_HIERARCHICAL,      /* binary splits by cluster size and surface variation */
+    RS_BASELINE_VOXEL              /* centroid of the points of each occupied cell of a grid */
+} rs_baseline_method;
+
+/* Output of a baseline; arrays malloc'd, owned by the result until rs_baseline_result_free. */
+typedef struct rs_baseline_result {
+    double *xyz;           /* 3*count: cluster centroids */
+    float *normals;        /* 3*count: unit mean normals of the clusters */
+    size_t count;
+    uint32_t *labels;      /* per input point: index of its cluster */
+    double parameter;      /* radius (incremental), variation bound (hierarchical), cell size (voxel) */
+    unsigned searches;     /* runs of the method made to meet the target */
+} rs_baseline_result;
+
+/* "incremental", "hierarchical", "voxel" (NULL for anything else). */
+RS_API const char *rs_baseline_name(rs_baseline_method m);
+/* Method of a name, or RS_EPARAM. */
+RS_API int rs_baseline_from_name(const char *name, rs_baseline_method *out);
+/* Simplify in (borrowed for the call; PCA normals are computed if in->normals is NULL) into about
+ * target clusters. RS_EPARAM if target is 0 or above in->count; message in err. */
+RS_API int rs_baseline_run(rs_baseline_method m, const rs_points *in, size_t target,
+                           rs_baseline_result *out, char *err, size_t err_size);
+/* Free the arrays of a result and zero it; accepts NULL. */
+RS_API void rs_baseline_result_free(rs_baseline_result *r);
+
 /* ---- streaming (out-of-core) ------------------------------------------------------------------- */
 typedef struct rs_stream_opts {
     uint64_t memory_bytes;         /* budget (default 512 MiB) */

@@ -55,6 +55,10 @@ int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, 
 /* Eigen-decomposition of a symmetric 3x3 matrix a (row-major 9): eigenvalues ascending in w[3],
  * unit eigenvectors as columns... stored as rows v[i*3..] for eigenvalue w[i]. Jacobi, exact to ~1e-15. */
 void rs__eig3(const double a[9], double w[3], double v[9]);
+/* Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix (closed form: trigonometric
+ * eigenvalue, then the largest cross product of two rows of A - l I). -1 if it is not defined
+ * (a multiple of the identity, or two smallest eigenvalues equal); vec untouched then. */
+int rs__eig3_min(const double a[9], double vec[3]);
 /* Solve the n x n symmetric positive system a x = b (a row-major n*n, destroyed) by Cholesky with a
  * tiny ridge. Returns 0, or -1 if a is not positive definite (x untouched). n <= 10. */
 int rs__solve_spd(double *a, double *b, double *x, int n);

@@ -81,13 +81,22 @@ static size_t add_node(rs__kdtree *kd)
     return kd->node_count++;
 }
 
-/* Build the subtree of node ni over perm[b, e). Depth is bounded by log2(n) as splits are medians. */
-static int build_node(rs__kdtree *kd, const double *xyz, size_t ni, size_t b, size_t e)
+/* Build the subtree of node ni over perm[b, e) whose points lie in the box [lo, hi]. The split
+ * dimension is the box's widest, so no pass over the points is needed to choose it; the box is
+ * re-measured from the points only near the root, where it matters most. Depth <= log2(n). */
+static int build_node(rs__kdtree *kd, const double *xyz, size_t ni, size_t b, size_t e, const double lo[3],
+                      const double hi[3], int depth)
 {
     kd->nodes[ni].begin = (uint32_t)b;
     kd->nodes[ni].end = (uint32_t)e;
     if (e - b <= LEAF_SIZE) return 0;
-    int dim = widest_dim(xyz, kd->perm, b, e);
+    int dim = 0;
+    if (depth < 3) {
+        dim = widest_dim(xyz, kd->perm, b, e);
+    } else {
+        for (int d = 1; d < 3; d++)
+            if (hi[d] - lo[d] > hi[dim] - lo[dim]) dim = d;
+    }
     size_t m = b + (e - b) / 2;
     select_median(xyz, kd->perm, b, e, m, dim);
     size_t l = add_node(kd);
@@ -95,9 +104,12 @@ static int build_node(rs__kdtree *kd, const double *xyz, size_t ni, size_t b, si
     if (r == SIZE_MAX || l == SIZE_MAX) return RS_ENOMEM;
     kd->nodes[ni].child = (uint32_t)l;
     kd->nodes[ni].dim = (uint8_t)dim;
-    kd->nodes[ni].split = xyz[3 * (size_t)kd->perm[m] + dim];
-    RS_TRY(build_node(kd, xyz, l, b, m));
-    return build_node(kd, xyz, r, m, e);
+    double split = xyz[3 * (size_t)kd->perm[m] + dim];
+    kd->nodes[ni].split = split;
+    double lhi[3] = {hi[0], hi[1], hi[2]}, rlo[3] = {lo[0], lo[1], lo[2]};
+    lhi[dim] = split, rlo[dim] = split;
+    RS_TRY(build_node(kd, xyz, l, b, m, lo, lhi, depth + 1));
+    return build_node(kd, xyz, r, m, e, rlo, hi, depth + 1);
 }
 
 int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n)
@@ -110,7 +122,10 @@ int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n)
     kd->pts = rs__malloc_array(n, 3 * sizeof(double));
     if (!kd->perm || !kd->pts || add_node(kd) == SIZE_MAX) goto fail;
     for (size_t i = 0; i < n; i++) kd->perm[i] = (uint32_t)i;
-    if (build_node(kd, xyz, 0, 0, n) < 0) goto fail;
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++) lo[d] = RS_MIN(lo[d], xyz[3 * i + d]), hi[d] = RS_MAX(hi[d], xyz[3 * i + d]);
+    if (build_node(kd, xyz, 0, 0, n, lo, hi, 0) < 0) goto fail;
     for (size_t i = 0; i < n; i++) memcpy(&kd->pts[3 * i], &xyz[3 * (size_t)kd->perm[i]], 3 * sizeof(double));
     *out = kd;
     return 0;
@@ -163,35 +178,54 @@ static void knn_offer(knn_state *s, double d, uint32_t i)
     s->idx[pos] = i;
 }
 
+/* Distances of a whole leaf first (a tight loop), then only the candidates within the current k-th
+ * distance go through the ordered insertion. */
 static void knn_leaf(knn_state *s, const kd_node *nd)
 {
     const double *p = s->kd->pts;
-    for (uint32_t j = nd->begin; j < nd->end; j++) {
-        double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
-        knn_offer(s, dx * dx + dy * dy + dz * dz, s->kd->perm[j]);
+    double d[LEAF_SIZE + 1], qx = s->q[0], qy = s->q[1], qz = s->q[2];
+    uint32_t b = nd->begin, m = nd->end - nd->begin;
+    for (uint32_t j = 0; j < m; j++) {
+        const double *pj = &p[3 * (size_t)(b + j)];
+        double dx = pj[0] - qx, dy = pj[1] - qy, dz = pj[2] - qz;
+        d[j] = dx * dx + dy * dy + dz * dz;
+    }
+    double worst = s->count == s->k ? s->d2[s->k - 1] : INFINITY;
+    for (uint32_t j = 0; j < m; j++) {
+        if (d[j] > worst) continue;
+        knn_offer(s, d[j], s->kd->perm[b + j]);
+        if (s->count == s->k) worst = s->d2[s->k - 1];
     }
 }
 
-/* Descend near side first; visit the far side while the splitting plane is within the k-th distance
- * (<=, so that equal distances with smaller indices are never missed). */
-static void knn_node(knn_state *s, size_t ni)
+/* Descend near side first; visit the far side while its cell is within the k-th distance (<=, so that
+ * equal distances with smaller indices are never missed). rd is the squared distance from q to the
+ * node's cell, off[d] its per-dimension parts (the incremental bound of Arya and Mount). */
+static void knn_node(knn_state *s, size_t ni, double rd, double off[3])
 {
     const kd_node *nd = &s->kd->nodes[ni];
     if (!nd->child) {
         knn_leaf(s, nd);
         return;
     }
-    double diff = s->q[nd->dim] - nd->split;
+    int d = nd->dim;
+    double diff = s->q[d] - nd->split;
     size_t near = diff < 0 ? nd->child : nd->child + 1;
-    knn_node(s, near);
-    if (s->count < s->k || diff * diff <= s->d2[s->count - 1]) knn_node(s, near == nd->child ? nd->child + 1 : nd->child);
+    knn_node(s, near, rd, off);
+    double old = off[d], far_rd = rd - old * old + diff * diff;
+    if (s->count < s->k || far_rd <= s->d2[s->count - 1]) {
+        off[d] = diff;
+        knn_node(s, near == nd->child ? nd->child + 1 : nd->child, far_rd, off);
+        off[d] = old;
+    }
 }
 
 size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2)
 {
     if (k == 0 || kd->n == 0) return 0;
     knn_state s = {kd, {q[0], q[1], q[2]}, RS_MIN(k, kd->n), 0, out_idx, out_d2};
-    knn_node(&s, 0);
+    double off[3] = {0, 0, 0};
+    knn_node(&s, 0, 0.0, off);
     return s.count;
 }
 

@@ -86,3 +86,41 @@ int rs__solve_spd(double *a, double *b, double *x, int n)
     }
     return 0;
 }
+
+/* Cross product a x b. */
+static void cross3(const double *a, const double *b, double *out)
+{
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+int rs__eig3_min(const double a[9], double vec[3])
+{
+    double p1 = a[1] * a[1] + a[2] * a[2] + a[5] * a[5];
+    double q = (a[0] + a[4] + a[8]) / 3.0;
+    double d0 = a[0] - q, d1 = a[4] - q, d2 = a[8] - q;
+    double p = sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
+    if (!(p > 0)) return -1;
+    /* det((A - qI) / p) / 2 = cos(3 phi) */
+    double b00 = d0 / p, b11 = d1 / p, b22 = d2 / p, b01 = a[1] / p, b02 = a[2] / p, b12 = a[5] / p;
+    double r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02));
+    r = r < -1 ? -1 : (r > 1 ? 1 : r);
+    double phi = acos(r) / 3.0;
+    double lmin = q + 2.0 * p * cos(phi + 2.0943951023931957);   /* + 2 pi / 3 */
+    double r0[3] = {a[0] - lmin, a[1], a[2]}, r1[3] = {a[1], a[4] - lmin, a[5]}, r2[3] = {a[2], a[5], a[8] - lmin};
+    double c[3][3];
+    cross3(r0, r1, c[0]);
+    cross3(r0, r2, c[1]);
+    cross3(r1, r2, c[2]);
+    int best = 0;
+    double bn = 0;
+    for (int i = 0; i < 3; i++) {
+        double n = c[i][0] * c[i][0] + c[i][1] * c[i][1] + c[i][2] * c[i][2];
+        if (n > bn) bn = n, best = i;
+    }
+    if (!(bn > 0)) return -1;
+    bn = sqrt(bn);
+    for (int d = 0; d < 3; d++) vec[d] = c[best][d] / bn;
+    return 0;
+}

@@ -25,7 +25,12 @@ static void pca_normal(float out[3], const double *xyz, const uint32_t *idx, siz
         out[0] = 0, out[1] = 0, out[2] = 1;
         return;
     }
-    rs__eig3(cov, w, v);
+    double e[3];
+    if (rs__eig3_min(cov, e) == 0) {
+        for (int d = 0; d < 3; d++) out[d] = (float)e[d];
+        return;
+    }
+    rs__eig3(cov, w, v);   /* degenerate spectrum: Jacobi picks a valid eigenvector */
     for (int d = 0; d < 3; d++) out[d] = (float)v[d];
 }
 

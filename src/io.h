@@ -1,0 +1,91 @@
+/* io.h - internal interfaces of the I/O layer: the buffered (optionally zstd-decoded) input stream, the
+ * rs_reader object shared by the format modules (io_ply.c, io_text.c, io_las.c), the triangle sink used
+ * by rs_mesh_load, and the number parser. Readers never seek: everything works from a pipe. Buffers are
+ * bounded (RS__IN_CAP decoded bytes); a text line or a PLY header longer than that is an error. */
+#ifndef RS_IO_H
+#define RS_IO_H
+
+#include "internal.h"
+
+#define RS__IN_CAP ((size_t)1 << 20)  /* decoded input buffer, bytes (also the longest text line) */
+#define RS__HEADER_CAP ((size_t)1 << 20) /* longest PLY header, bytes */
+
+/* Buffered input from a file descriptor, transparently zstd-decoded if it starts with a zstd frame. */
+typedef struct rs__in {
+    int fd, own_fd;
+    void *zds;                 /* ZSTD_DStream *, or NULL for plain input */
+    unsigned char *zbuf;       /* compressed bytes [zpos, zlen) */
+    size_t zpos, zlen, zret;   /* zret: last ZSTD_decompressStream hint (0 = frame complete) */
+    int raw_eof;               /* the descriptor returned 0 */
+    unsigned char *buf;        /* decoded bytes [pos, len), capacity RS__IN_CAP + 1 (room for a NUL) */
+    size_t pos, len;
+    int eof;                   /* no decoded byte will come after buf[len) */
+    uint64_t offset;           /* stream offset of buf[0] */
+    int unterminated;          /* the last line returned by rs__in_line had no '\n' */
+    const char *why;           /* detail of the last failure */
+} rs__in;
+
+/* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0. */
+int rs__in_fill(rs__in *in);
+/* Make at least n (<= RS__IN_CAP) bytes available at buf + pos. 1 if so, 0 if input ends first, <0. */
+int rs__in_need(rs__in *in, size_t n);
+/* Consume n bytes. 1 if done, 0 if input ends first, <0 on error. */
+int rs__in_skip(rs__in *in, uint64_t n);
+/* Next line without its "\n" or "\r\n", NUL-terminated, in place (valid until the next call).
+ * 1: a line, 0: end of input, <0: error (line longer than the buffer, I/O). */
+int rs__in_line(rs__in *in, char **line, size_t *len);
+/* Stream offset of the next unread byte. */
+uint64_t rs__in_tell(const rs__in *in);
+
+/* Triangles collected by rs_mesh_load. */
+typedef struct rs__mesh_sink {
+    uint32_t *tri;             /* 3*count */
+    size_t count, cap;
+} rs__mesh_sink;
+int rs__sink_tri(rs__mesh_sink *s, uint32_t a, uint32_t b, uint32_t c);
+
+typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out_count);
+
+struct rs_reader {
+    rs__in in;
+    char name[256];            /* path for messages, "<stdin>" for "-" */
+    const char *format;
+    int has_normals;
+    uint64_t count_hint;
+    uint64_t delivered;        /* points returned so far */
+    rs__read_fn read;          /* format module: fills xyz (and nrm if not NULL and has_normals) */
+    void (*free_state)(void *state);
+    void *state;
+    rs__mesh_sink *mesh;       /* not NULL while rs_mesh_load collects faces */
+    int status;                /* sticky: once <0 every read returns it */
+    char error[512];
+    char **warnings;
+    size_t warning_count;
+};
+
+/* Set r's message to "name: " + fmt and return status. */
+int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+/* Record a warning "name: " + fmt (at most 100 are kept; the rest are counted). */
+void rs__reader_warn(rs_reader *r, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* Format modules: called with r->in positioned at the start of the (decoded) data. Parse the header,
+ * set r->format, has_normals, count_hint, read, state. 0 or <0 with r's message set. */
+int rs__ply_open(rs_reader *r);
+int rs__las_open(rs_reader *r);
+int rs__xyz_open(rs_reader *r);
+int rs__obj_open(rs_reader *r);
+
+/* Parse a finite decimal number at *s (optional sign, digits, '.', exponent; no "nan", "inf" or hex).
+ * Advances *s past it. 0, or -1 (*s untouched) if there is no valid finite number there. Correctly
+ * rounded (fast exact path for up to 19 digits and |exponent| <= 22, strtod otherwise). */
+int rs__parse_double(const char **s, double *out);
+
+#endif /* RS_IO_H */

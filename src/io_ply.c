@@ -1,0 +1,607 @@
+/* io_ply.c - PLY reader: header parse (ascii, binary little/big endian, both type-name styles, any
+ * element order, unknown keywords warned and skipped) and row decoders: a bulk decoder for fixed-size
+ * vertex rows, a generic one for rows with list properties, and element passes that skip other
+ * elements or, for rs_mesh_load, fan-triangulate `face` lists and unroll `tristrips` (-1 restarts).
+ * Every element after the vertex element is also read through, so a file truncated anywhere fails. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "io.h"
+
+enum { T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_F32, T_F64, T_COUNT };
+enum { F_ASCII, F_LE, F_BE };
+enum { K_OTHER, K_FACE, K_STRIP };
+enum { ROLE_NONE = -1, ROLE_INDEX = 6 };
+
+#define MAX_ELEMS 64
+#define MAX_PROPS 256
+#define MAX_LIST 100000000u
+#define SCRATCH_ROWS 4096
+
+static const size_t type_size[T_COUNT] = {1, 1, 2, 2, 4, 4, 4, 8};
+
+typedef struct ply_prop {
+    int type, count_type;      /* count_type < 0: scalar */
+    int role;                  /* 0..5: x y z nx ny nz, ROLE_INDEX, ROLE_NONE */
+    size_t offset;             /* byte offset in a fixed-size binary row */
+} ply_prop;
+
+typedef struct ply_elem {
+    char name[64];
+    uint64_t count;
+    int kind;
+    ply_prop *props;
+    size_t prop_count;
+    size_t row_size;           /* 0 if the element has list properties */
+} ply_elem;
+
+typedef struct ply {
+    int fmt, swap;
+    ply_elem elems[MAX_ELEMS];
+    size_t elem_count, vertex, cur;
+    uint64_t row;              /* rows done in elems[cur] */
+    uint64_t line;             /* ascii: number of the last line read */
+    uint64_t vertex_count;
+    int role_prop[6];          /* property index of each role in the vertex element, -1 if absent */
+    double scratch[3 * SCRATCH_ROWS]; /* normals of a batch of binary rows, before conversion */
+} ply;
+
+/* Polygon / strip unrolling state for one list of indices. */
+typedef struct tri_feed {
+    int64_t a, b;              /* fan: first and previous; strip: the two previous */
+    uint64_t k;                /* indices seen in the current polygon or strip */
+} tri_feed;
+
+static int host_le(void)
+{
+    const uint16_t one = 1;
+    unsigned char c;
+    memcpy(&c, &one, 1);
+    return c == 1;
+}
+
+/* ---- header ----------------------------------------------------------------------------------- */
+
+static int type_from_name(const char *s)
+{
+    static const char *const names[T_COUNT][2] = {
+        {"char", "int8"},   {"uchar", "uint8"},  {"short", "int16"},  {"ushort", "uint16"},
+        {"int", "int32"},   {"uint", "uint32"},  {"float", "float32"}, {"double", "float64"}};
+    for (int t = 0; t < T_COUNT; t++)
+        if (strcmp(s, names[t][0]) == 0 || strcmp(s, names[t][1]) == 0) return t;
+    return -1;
+}
+
+static int role_from_name(const char *s)
+{
+    static const char *const names[6][2] = {{"x", "x"}, {"y", "y"}, {"z", "z"},
+                                            {"nx", "normal_x"}, {"ny", "normal_y"},
+                                            {"nz", "normal_z"}};
+    for (int i = 0; i < 6; i++)
+        if (strcmp(s, names[i][0]) == 0 || strcmp(s, names[i][1]) == 0) return i;
+    return ROLE_NONE;
+}
+
+/* Split line into at most max whitespace-separated words (in place). Returns the word count. */
+static int split_words(char *line, char **w, int max)
+{
+    int n = 0;
+    char *s = line;
+    for (;;) {
+        while (*s == ' ' || *s == '\t') s++;
+        if (!*s || n == max) return n;
+        w[n++] = s;
+        while (*s && *s != ' ' && *s != '\t') s++;
+        if (*s) *s++ = '\0';
+    }
+}
+
+/* Parse a decimal unsigned count; -1 if it is not one or exceeds 2^48. */
+static int parse_count(const char *s, uint64_t *out)
+{
+    uint64_t v = 0;
+    if (!*s) return -1;
+    for (; *s; s++) {
+        if (*s < '0' || *s > '9' || v > ((uint64_t)1 << 48)) return -1;
+        v = v * 10 + (uint64_t)(*s - '0');
+    }
+    if (v > ((uint64_t)1 << 48)) return -1;
+    *out = v;
+    return 0;
+}
+
+static int header_element(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
+{
+    if (n != 3) return rs__reader_fail(r, RS_EFORMAT, "header line %llu: expected 'element NAME COUNT'",
+                                       (unsigned long long)ln);
+    if (p->elem_count == MAX_ELEMS)
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: more than %d elements",
+                               (unsigned long long)ln, MAX_ELEMS);
+    ply_elem *e = &p->elems[p->elem_count];
+    if (parse_count(w[2], &e->count) < 0)
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: bad element count '%s'",
+                               (unsigned long long)ln, w[2]);
+    snprintf(e->name, sizeof e->name, "%s", w[1]);
+    e->kind = strcmp(e->name, "face") == 0 ? K_FACE : strcmp(e->name, "tristrips") == 0 ? K_STRIP : K_OTHER;
+    e->props = calloc(MAX_PROPS, sizeof *e->props);
+    if (!e->props) return rs__reader_fail(r, RS_ENOMEM, "out of memory");
+    p->elem_count++;
+    return 0;
+}
+
+static int header_property(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
+{
+    unsigned long long l = (unsigned long long)ln;
+    if (p->elem_count == 0)
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: property before any element", l);
+    ply_elem *e = &p->elems[p->elem_count - 1];
+    if (e->prop_count == MAX_PROPS)
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: more than %d properties", l, MAX_PROPS);
+    ply_prop *q = &e->props[e->prop_count];
+    int list = n >= 2 && strcmp(w[1], "list") == 0;
+    if (n != (list ? 5 : 3))
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: expected 'property %sTYPE NAME'", l,
+                               list ? "list TYPE " : "");
+    const char *tname = list ? w[3] : w[1], *cname = list ? w[2] : NULL, *name = list ? w[4] : w[2];
+    q->type = type_from_name(tname);
+    q->count_type = list ? type_from_name(cname) : -1;
+    if (q->type < 0 || (list && q->count_type < 0))
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: unknown property type '%s'", l,
+                               q->type < 0 ? tname : cname);
+    if (list && q->count_type >= T_F32)
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: list count type '%s' is not an integer",
+                               l, cname);
+    int index = strcmp(name, "vertex_indices") == 0 || strcmp(name, "vertex_index") == 0;
+    q->role = list ? (index && e->kind != K_OTHER ? ROLE_INDEX : ROLE_NONE) : role_from_name(name);
+    e->prop_count++;
+    return 0;
+}
+
+/* The body format line. */
+static int header_format(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
+{
+    if (n == 3 && strcmp(w[1], "ascii") == 0) p->fmt = F_ASCII;
+    else if (n == 3 && strcmp(w[1], "binary_little_endian") == 0) p->fmt = F_LE;
+    else if (n == 3 && strcmp(w[1], "binary_big_endian") == 0) p->fmt = F_BE;
+    else return rs__reader_fail(r, RS_EFORMAT, "header line %llu: bad format line", (unsigned long long)ln);
+    return 0;
+}
+
+/* One header line after "ply". 1 at end_header, 0 to go on, <0 on error. */
+static int header_line(rs_reader *r, ply *p, char *line, uint64_t ln, int *have_format)
+{
+    char *w[8];
+    int n = split_words(line, w, 8);
+    if (n == 0) return 0;
+    if (strcmp(w[0], "comment") == 0 || strcmp(w[0], "obj_info") == 0) return 0;
+    if (strcmp(w[0], "end_header") == 0) return 1;
+    if (strcmp(w[0], "format") == 0) {
+        *have_format = 1;
+        return header_format(r, p, w, n, ln);
+    }
+    if (strcmp(w[0], "element") == 0) return header_element(r, p, w, n, ln);
+    if (strcmp(w[0], "property") == 0) return header_property(r, p, w, n, ln);
+    rs__reader_warn(r, "header line %llu: unknown keyword '%.64s' skipped", (unsigned long long)ln, w[0]);
+    return 0;
+}
+
+/* Row sizes, the vertex element and its x y z (nx ny nz) properties. */
+static int header_finish(rs_reader *r, ply *p)
+{
+    p->vertex = p->elem_count;
+    for (size_t i = 0; i < p->elem_count; i++) {
+        ply_elem *e = &p->elems[i];
+        size_t off = 0;
+        for (size_t j = 0; j < e->prop_count; j++) {
+            e->props[j].offset = off;
+            if (e->props[j].count_type >= 0) off = SIZE_MAX;
+            if (off != SIZE_MAX) off += type_size[e->props[j].type];
+        }
+        e->row_size = off == SIZE_MAX ? 0 : off;
+        if (strcmp(e->name, "vertex") == 0 && p->vertex == p->elem_count) p->vertex = i;
+    }
+    if (p->vertex == p->elem_count) return rs__reader_fail(r, RS_EFORMAT, "header: no vertex element");
+    const ply_elem *v = &p->elems[p->vertex];
+    for (int k = 0; k < 6; k++) p->role_prop[k] = -1;
+    for (size_t j = 0; j < v->prop_count; j++)
+        if (v->props[j].role >= 0 && v->props[j].role < 6 && v->props[j].count_type < 0)
+            p->role_prop[v->props[j].role] = (int)j;
+    if (p->role_prop[0] < 0 || p->role_prop[1] < 0 || p->role_prop[2] < 0)
+        return rs__reader_fail(r, RS_EFORMAT, "header: element vertex has no x y z properties");
+    r->has_normals = p->role_prop[3] >= 0 && p->role_prop[4] >= 0 && p->role_prop[5] >= 0;
+    p->vertex_count = v->count;
+    r->count_hint = v->count;
+    return 0;
+}
+
+static void ply_free(void *state)
+{
+    ply *p = state;
+    if (!p) return;
+    for (size_t i = 0; i < p->elem_count; i++) free(p->elems[i].props);
+    free(p);
+}
+
+static int read_header(rs_reader *r, ply *p)
+{
+    int have_format = 0;
+    for (uint64_t ln = 1;; ln++) {
+        char *line;
+        size_t len;
+        int rc = rs__in_line(&r->in, &line, &len);
+        if (rc < 0) return rs__reader_fail(r, rc, "header line %llu: %s", (unsigned long long)ln, r->in.why);
+        if (rc == 0 || (r->in.unterminated && r->in.eof))
+            return rs__reader_fail(r, RS_ETRUNCATED, "header: no end_header (file truncated?)");
+        if (rs__in_tell(&r->in) > RS__HEADER_CAP)
+            return rs__reader_fail(r, RS_EFORMAT, "header longer than 1 MiB");
+        if (ln == 1) continue; /* "ply", checked by detection */
+        rc = header_line(r, p, line, ln, &have_format);
+        p->line = ln;
+        if (rc < 0) return rc;
+        if (rc == 1) break;
+    }
+    if (!have_format) return rs__reader_fail(r, RS_EFORMAT, "header: no format line");
+    return 0;
+}
+
+/* ---- values ----------------------------------------------------------------------------------- */
+
+/* Decode one binary value of type t at s (byte-swapped if swap). */
+static double get_bin(const unsigned char *s, int t, int swap)
+{
+    unsigned char b[8];
+    size_t n = type_size[t];
+    if (swap)
+        for (size_t i = 0; i < n; i++) b[i] = s[n - 1 - i];
+    else
+        memcpy(b, s, n);
+    switch (t) {
+    case T_I8: { int8_t v; memcpy(&v, b, 1); return v; }
+    case T_U8: return b[0];
+    case T_I16: { int16_t v; memcpy(&v, b, 2); return v; }
+    case T_U16: { uint16_t v; memcpy(&v, b, 2); return v; }
+    case T_I32: { int32_t v; memcpy(&v, b, 4); return v; }
+    case T_U32: { uint32_t v; memcpy(&v, b, 4); return v; }
+    case T_F32: { float v; memcpy(&v, b, 4); return v; }
+    default: { double v; memcpy(&v, b, 8); return v; }
+    }
+}
+
+/* Where a row is being decoded, for messages. */
+static void place(const ply *p, char *buf, size_t n)
+{
+    const ply_elem *e = &p->elems[p->cur];
+    if (p->fmt == F_ASCII)
+        snprintf(buf, n, "%s %llu (line %llu)", e->name, (unsigned long long)p->row,
+                 (unsigned long long)p->line);
+    else
+        snprintf(buf, n, "%s %llu", e->name, (unsigned long long)p->row);
+}
+
+static int row_fail(rs_reader *r, const ply *p, int status, const char *what)
+{
+    char where[128];
+    place(p, where, sizeof where);
+    return rs__reader_fail(r, status, "%s: %s", where, what);
+}
+
+/* Next binary value of type t from the stream. */
+static int bin_value(rs_reader *r, ply *p, int t, double *v)
+{
+    int rc = rs__in_need(&r->in, type_size[t]);
+    if (rc < 0) return row_fail(r, p, rc, r->in.why);
+    if (rc == 0) return row_fail(r, p, RS_ETRUNCATED, "row truncated");
+    *v = get_bin(r->in.buf + r->in.pos, t, p->swap);
+    r->in.pos += type_size[t];
+    return 0;
+}
+
+/* Next ascii value from the current line at *s. */
+static int ascii_value(rs_reader *r, ply *p, const char **s, double *v)
+{
+    const char *q = *s;
+    while (*q == ' ' || *q == '\t') q++;
+    if (!*q) return row_fail(r, p, RS_EFORMAT, "too few values");
+    const char *start = q;
+    if (rs__parse_double(&q, v) < 0 || (*q && *q != ' ' && *q != '\t')) {
+        char what[96];
+        size_t n = strcspn(start, " \t");
+        snprintf(what, sizeof what, "bad number '%.*s'", (int)RS_MIN(n, 40), start);
+        return row_fail(r, p, RS_EFORMAT, what);
+    }
+    *s = q;
+    return 0;
+}
+
+static int next_value(rs_reader *r, ply *p, const char **s, int t, double *v)
+{
+    return p->fmt == F_ASCII ? ascii_value(r, p, s, v) : bin_value(r, p, t, v);
+}
+
+/* Read the next body line (ascii) into *s. */
+static int ascii_row(rs_reader *r, ply *p, const char **s)
+{
+    char *line;
+    size_t len;
+    p->line++;
+    int rc = rs__in_line(&r->in, &line, &len);
+    if (rc < 0) return row_fail(r, p, rc, r->in.why);
+    if (rc == 0) return row_fail(r, p, RS_ETRUNCATED, "row truncated (end of file)");
+    if (r->in.unterminated) return row_fail(r, p, RS_ETRUNCATED, "row truncated (no end of line)");
+    *s = line;
+    return 0;
+}
+
+static int ascii_row_end(rs_reader *r, ply *p, const char *s)
+{
+    while (*s == ' ' || *s == '\t') s++;
+    return *s ? row_fail(r, p, RS_EFORMAT, "more values than the header declares") : 0;
+}
+
+/* ---- faces and strips ------------------------------------------------------------------------- */
+
+/* Feed index v of the current list (kind K_FACE or K_STRIP) into the mesh sink. */
+static int feed_index(rs_reader *r, ply *p, int kind, tri_feed *f, double v)
+{
+    if (kind == K_STRIP && v == -1.0) {
+        f->k = 0;
+        return 0;
+    }
+    if (!(v >= 0 && v < (double)p->vertex_count) || v != floor(v)) {
+        char what[96];
+        snprintf(what, sizeof what, "vertex index %.17g out of range", v);
+        return row_fail(r, p, RS_EFORMAT, what);
+    }
+    int64_t i = (int64_t)v;
+    uint64_t k = f->k++;
+    if (k == 0) f->a = i;
+    if (k == 1) f->b = i;
+    if (k < 2) return 0;
+    int rc = 0;
+    if (kind == K_FACE) {
+        rc = rs__sink_tri(r->mesh, (uint32_t)f->a, (uint32_t)f->b, (uint32_t)i);
+        f->b = i;
+    } else {
+        if (k % 2 == 0) rc = rs__sink_tri(r->mesh, (uint32_t)f->a, (uint32_t)f->b, (uint32_t)i);
+        else rc = rs__sink_tri(r->mesh, (uint32_t)f->b, (uint32_t)f->a, (uint32_t)i);
+        f->a = f->b;
+        f->b = i;
+    }
+    return rc < 0 ? rs__reader_fail(r, rc, "out of memory") : 0;
+}
+
+/* One list property: count, then items (fed to the mesh sink if collect, else skipped). */
+static int list_prop(rs_reader *r, ply *p, const ply_prop *q, int kind, int collect, const char **s)
+{
+    double c;
+    RS_TRY(next_value(r, p, s, q->count_type, &c));
+    if (!(c >= 0 && c <= MAX_LIST) || c != floor(c)) return row_fail(r, p, RS_EFORMAT, "bad list count");
+    uint64_t n = (uint64_t)c;
+    if (!collect && p->fmt != F_ASCII) {
+        int rc = rs__in_skip(&r->in, n * type_size[q->type]);
+        if (rc < 0) return row_fail(r, p, rc, r->in.why);
+        return rc == 0 ? row_fail(r, p, RS_ETRUNCATED, "row truncated") : 0;
+    }
+    tri_feed f = {0, 0, 0};
+    for (uint64_t i = 0; i < n; i++) {
+        double v;
+        RS_TRY(next_value(r, p, s, q->type, &v));
+        if (collect) RS_TRY(feed_index(r, p, kind, &f, v));
+    }
+    return 0;
+}
+
+/* Decode one row of elems[cur] generically; vertex roles land in vals[0..5]. */
+static int row_generic(rs_reader *r, ply *p, double vals[6])
+{
+    const ply_elem *e = &p->elems[p->cur];
+    const char *s = NULL;
+    if (p->fmt == F_ASCII) RS_TRY(ascii_row(r, p, &s));
+    for (size_t j = 0; j < e->prop_count; j++) {
+        const ply_prop *q = &e->props[j];
+        if (q->count_type >= 0) {
+            RS_TRY(list_prop(r, p, q, e->kind, r->mesh && q->role == ROLE_INDEX, &s));
+            continue;
+        }
+        double v;
+        RS_TRY(next_value(r, p, &s, q->type, &v));
+        if (q->role >= 0 && q->role < 6) vals[q->role] = v;
+    }
+    return p->fmt == F_ASCII ? ascii_row_end(r, p, s) : 0;
+}
+
+/* Read through every row of elems[cur] (not the vertex element). */
+static int elem_pass(rs_reader *r, ply *p)
+{
+    const ply_elem *e = &p->elems[p->cur];
+    int collect = r->mesh && e->kind != K_OTHER;
+    if (p->fmt != F_ASCII && e->row_size && !collect) {
+        int rc = rs__in_skip(&r->in, e->count * e->row_size);
+        if (rc < 0) return row_fail(r, p, rc, r->in.why);
+        if (rc == 0) return rs__reader_fail(r, RS_ETRUNCATED, "element %s: truncated", e->name);
+        p->row = e->count;
+        return 0;
+    }
+    double vals[6];
+    for (; p->row < e->count; p->row++) RS_TRY(row_generic(r, p, vals));
+    return 0;
+}
+
+/* ---- vertices --------------------------------------------------------------------------------- */
+
+static int check_finite(rs_reader *r, ply *p, const double *v, int n)
+{
+    for (int k = 0; k < n; k++)
+        if (!isfinite(v[k])) return row_fail(r, p, RS_EFORMAT, "non-finite coordinate or normal");
+    return 0;
+}
+
+/* Store vals into point i of the caller's arrays. */
+static void put_point(const rs_reader *r, const double vals[6], double *xyz, float *nrm, size_t i)
+{
+    xyz[3 * i] = vals[0];
+    xyz[3 * i + 1] = vals[1];
+    xyz[3 * i + 2] = vals[2];
+    if (nrm && r->has_normals)
+        for (int k = 0; k < 3; k++) nrm[3 * i + k] = (float)vals[3 + k];
+}
+
+static uint32_t bswap32(uint32_t v)
+{
+    return (v >> 24) | ((v >> 8) & 0xff00u) | ((v << 8) & 0xff0000u) | (v << 24);
+}
+
+/* One property column of rows fixed-size rows (row_size apart, starting at src) into dst[3*i]. The type
+ * switch is hoisted out of the loop: this is the hot loop of binary PLY reading. */
+static void column(double *dst, const unsigned char *src, size_t rows, size_t row_size, int type, int swap)
+{
+    if (type == T_F32) {
+        for (size_t i = 0; i < rows; i++, src += row_size) {
+            uint32_t u;
+            float f;
+            memcpy(&u, src, 4);
+            if (swap) u = bswap32(u);
+            memcpy(&f, &u, 4);
+            dst[3 * i] = f;
+        }
+    } else if (type == T_F64) {
+        for (size_t i = 0; i < rows; i++, src += row_size) {
+            uint64_t u;
+            memcpy(&u, src, 8);
+            if (swap) u = (uint64_t)bswap32((uint32_t)u) << 32 | bswap32((uint32_t)(u >> 32));
+            memcpy(&dst[3 * i], &u, 8);
+        }
+    } else {
+        for (size_t i = 0; i < rows; i++, src += row_size) dst[3 * i] = get_bin(src, type, swap);
+    }
+}
+
+/* Index of the first non-finite value among n, or n. */
+static size_t first_nonfinite(const double *v, size_t n)
+{
+    size_t bad = 0;
+    for (size_t i = 0; i < n; i++) bad |= !isfinite(v[i]);
+    if (!bad) return n;
+    for (size_t i = 0;; i++)
+        if (!isfinite(v[i])) return i;
+}
+
+/* Decode rows whole rows at src into xyz / nrm (from point 0 of each); nscratch holds 3*rows. */
+static int decode_rows(rs_reader *r, ply *p, const unsigned char *src, size_t rows, double *xyz, float *nrm)
+{
+    const ply_elem *e = &p->elems[p->vertex];
+    for (int k = 0; k < 3; k++) {
+        const ply_prop *q = &e->props[p->role_prop[k]];
+        column(xyz + k, src + q->offset, rows, e->row_size, q->type, p->swap);
+    }
+    size_t bad = first_nonfinite(xyz, 3 * rows);
+    if (r->has_normals) {
+        for (int k = 0; k < 3; k++) {
+            const ply_prop *q = &e->props[p->role_prop[3 + k]];
+            column(p->scratch + k, src + q->offset, rows, e->row_size, q->type, p->swap);
+        }
+        bad = RS_MIN(bad, first_nonfinite(p->scratch, 3 * rows));
+        if (nrm)
+            for (size_t i = 0; i < 3 * rows; i++) nrm[i] = (float)p->scratch[i];
+    }
+    if (bad < 3 * rows) {
+        p->row += bad / 3;
+        return row_fail(r, p, RS_EFORMAT, "non-finite coordinate or normal");
+    }
+    return 0;
+}
+
+/* Bulk decoder for fixed-size binary vertex rows: as many whole rows as the buffer holds. */
+static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, size_t cap, size_t *out)
+{
+    const ply_elem *e = &p->elems[p->vertex];
+    size_t rs = e->row_size, n = 0;
+    while (n < cap && p->row < e->count) {
+        int rc = rs__in_need(&r->in, rs);
+        if (rc < 0) return row_fail(r, p, rc, r->in.why);
+        if (rc == 0) return row_fail(r, p, RS_ETRUNCATED, "row truncated");
+        size_t rows = RS_MIN((r->in.len - r->in.pos) / rs, RS_MIN(cap - n, (size_t)SCRATCH_ROWS));
+        if ((uint64_t)rows > e->count - p->row) rows = (size_t)(e->count - p->row);
+        RS_TRY(decode_rows(r, p, r->in.buf + r->in.pos, rows, xyz + 3 * n, nrm ? nrm + 3 * n : NULL));
+        r->in.pos += rows * rs;
+        p->row += rows;
+        n += rows;
+    }
+    *out = n;
+    return 0;
+}
+
+static int vertices_generic(rs_reader *r, ply *p, double *xyz, float *nrm, size_t cap, size_t *out)
+{
+    const ply_elem *e = &p->elems[p->vertex];
+    size_t n = 0;
+    for (; n < cap && p->row < e->count; n++, p->row++) {
+        double vals[6] = {0, 0, 0, 0, 0, 0};
+        RS_TRY(row_generic(r, p, vals));
+        RS_TRY(check_finite(r, p, vals, r->has_normals ? 6 : 3));
+        put_point(r, vals, xyz, nrm, n);
+    }
+    *out = n;
+    return 0;
+}
+
+/* Read through the elements from cur up to (not including) stop. */
+static int pass_until(rs_reader *r, ply *p, size_t stop)
+{
+    while (p->cur < stop && p->cur < p->elem_count) {
+        RS_TRY(elem_pass(r, p));
+        p->cur++;
+        p->row = 0;
+    }
+    return 0;
+}
+
+/* 1 if anything but whitespace is left in the buffered input (ascii trailer check). */
+static int trailing_text(const rs__in *in)
+{
+    for (size_t i = in->pos; i < in->len; i++)
+        if (in->buf[i] != ' ' && in->buf[i] != '\t' && in->buf[i] != '\r' && in->buf[i] != '\n') return 1;
+    return 0;
+}
+
+static int ply_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
+{
+    ply *p = r->state;
+    RS_TRY(pass_until(r, p, p->vertex));
+    if (p->cur == p->vertex) {
+        const ply_elem *e = &p->elems[p->vertex];
+        size_t n = 0;
+        if (p->fmt != F_ASCII && e->row_size) RS_TRY(vertices_fixed(r, p, xyz, nrm, cap, &n));
+        else RS_TRY(vertices_generic(r, p, xyz, nrm, cap, &n));
+        if (n > 0) {
+            *out = n;
+            return 0;
+        }
+        p->cur++;
+        p->row = 0;
+    }
+    RS_TRY(pass_until(r, p, p->elem_count));
+    if (p->cur == p->elem_count) {
+        p->cur++; /* once: note data after the last element */
+        int rc = rs__in_need(&r->in, 1);
+        if (rc > 0 && (p->fmt != F_ASCII || trailing_text(&r->in)))
+            rs__reader_warn(r, "data after the last element ignored");
+    }
+    *out = 0;
+    return 0;
+}
+
+int rs__ply_open(rs_reader *r)
+{
+    ply *p = calloc(1, sizeof *p);
+    if (!p) return rs__reader_fail(r, RS_ENOMEM, "out of memory");
+    r->state = p;
+    r->free_state = ply_free;
+    r->read = ply_read;
+    RS_TRY(read_header(r, p));
+    RS_TRY(header_finish(r, p));
+    p->swap = p->fmt != F_ASCII && (p->fmt == F_LE) != host_le();
+    r->format = p->fmt == F_ASCII ? "ply-ascii" : p->fmt == F_LE ? "ply-le" : "ply-be";
+    return 0;
+}

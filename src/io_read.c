@@ -1,0 +1,464 @@
+/* io_read.c - the rs_reader object: buffered input from a file or stdin, transparent streaming zstd
+ * decompression (ZSTD_decompressStream), format detection from content (PLY "ply", LAS "LASF", OBJ
+ * keywords, else XYZ text), dispatch to the format modules, and the shared number parser.
+ * Nothing here seeks, so every format reads from a pipe. */
+#include <errno.h>
+#include <fcntl.h>
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <zstd.h>
+
+#include "io.h"
+
+#define ZBUF_CAP ((size_t)1 << 18)
+#define MAX_WARNINGS 100
+
+/* ---- raw and zstd input ----------------------------------------------------------------------- */
+
+/* read() that retries on EINTR. */
+static ssize_t read_fd(int fd, void *dst, size_t n)
+{
+    ssize_t k;
+    do k = read(fd, dst, n);
+    while (k < 0 && errno == EINTR);
+    return k;
+}
+
+/* Append raw bytes to buf. Returns bytes added, 0 at end, <0 on error. */
+static int fill_raw(rs__in *in)
+{
+    if (in->raw_eof) return 0;
+    ssize_t k = read_fd(in->fd, in->buf + in->len, RS__IN_CAP - in->len);
+    if (k < 0) {
+        in->why = strerror(errno);
+        return RS_EIO;
+    }
+    if (k == 0) in->raw_eof = 1;
+    in->len += (size_t)k;
+    return (int)(k > 0);
+}
+
+/* Decode more zstd output into buf. Returns 1 if bytes were added, 0 at a clean end, <0 on error. */
+static int fill_zstd(rs__in *in)
+{
+    ZSTD_outBuffer out = {in->buf, RS__IN_CAP, in->len};
+    for (;;) {
+        if (in->zpos == in->zlen && !in->raw_eof) {
+            ssize_t k = read_fd(in->fd, in->zbuf, ZBUF_CAP);
+            if (k < 0) {
+                in->why = strerror(errno);
+                return RS_EIO;
+            }
+            in->zpos = 0;
+            in->zlen = (size_t)k;
+            if (k == 0) in->raw_eof = 1;
+        }
+        if (in->zpos == in->zlen && in->raw_eof) {
+            if (in->zret == 0 || in->zret == (size_t)-1) return out.pos > in->len;
+            in->why = "zstd frame truncated";
+            return RS_ETRUNCATED;
+        }
+        ZSTD_inBuffer zin = {in->zbuf, in->zlen, in->zpos};
+        size_t ret = ZSTD_decompressStream((ZSTD_DStream *)in->zds, &out, &zin);
+        in->zpos = zin.pos;
+        if (ZSTD_isError(ret)) {
+            in->why = ZSTD_getErrorName(ret);
+            return RS_EFORMAT;
+        }
+        in->zret = ret;
+        if (out.pos > in->len) {
+            in->len = out.pos;
+            return 1;
+        }
+    }
+}
+
+int rs__in_fill(rs__in *in)
+{
+    if (in->eof) return 0;
+    if (in->pos > 0) {
+        memmove(in->buf, in->buf + in->pos, in->len - in->pos);
+        in->offset += in->pos;
+        in->len -= in->pos;
+        in->pos = 0;
+    }
+    if (in->len == RS__IN_CAP) return 0;
+    size_t before = in->len;
+    int rc = in->zds ? fill_zstd(in) : fill_raw(in);
+    if (rc < 0) return rc;
+    if (rc == 0) in->eof = 1;
+    return (int)(in->len - before > 0);
+}
+
+int rs__in_need(rs__in *in, size_t n)
+{
+    while (in->len - in->pos < n) {
+        int rc = rs__in_fill(in);
+        if (rc <= 0) return rc;
+    }
+    return 1;
+}
+
+int rs__in_skip(rs__in *in, uint64_t n)
+{
+    while (n > 0) {
+        size_t avail = in->len - in->pos;
+        if (avail == 0) {
+            int rc = rs__in_fill(in);
+            if (rc <= 0) return rc;
+            continue;
+        }
+        size_t k = n < avail ? (size_t)n : avail;
+        in->pos += k;
+        n -= k;
+    }
+    return 1;
+}
+
+int rs__in_line(rs__in *in, char **line, size_t *len)
+{
+    size_t scanned = 0;
+    for (;;) {
+        char *s = (char *)in->buf + in->pos;
+        size_t avail = in->len - in->pos;
+        char *nl = memchr(s + scanned, '\n', avail - scanned);
+        if (nl || (in->eof && avail > 0)) {
+            size_t n = nl ? (size_t)(nl - s) : avail;
+            in->unterminated = nl == NULL;
+            in->pos += nl ? n + 1 : n;
+            s[n] = '\0'; /* buf has one spare byte past RS__IN_CAP for this */
+            if (n > 0 && s[n - 1] == '\r') s[--n] = '\0';
+            *line = s;
+            *len = n;
+            return 1;
+        }
+        if (in->eof) return 0;
+        scanned = avail;
+        int rc = rs__in_fill(in);
+        if (rc < 0) return rc;
+        if (rc == 0 && in->len - in->pos == RS__IN_CAP) {
+            in->why = "line longer than 1 MiB";
+            return RS_EFORMAT;
+        }
+    }
+}
+
+uint64_t rs__in_tell(const rs__in *in)
+{
+    return in->offset + in->pos;
+}
+
+/* Open the descriptor and buffers; if the data start with a zstd frame, switch to decoding. */
+static int in_open(rs__in *in, const char *path)
+{
+    in->fd = -1;
+    in->buf = malloc(RS__IN_CAP + 1);
+    if (!in->buf) return RS_ENOMEM;
+    if (strcmp(path, "-") == 0) {
+        in->fd = 0;
+    } else {
+        do in->fd = open(path, O_RDONLY);
+        while (in->fd < 0 && errno == EINTR);
+        if (in->fd < 0) {
+            in->why = strerror(errno);
+            return RS_EIO;
+        }
+        in->own_fd = 1;
+    }
+    while (in->len < 4 && !in->raw_eof) RS_TRY(fill_raw(in));
+    static const unsigned char zmagic[4] = {0x28, 0xB5, 0x2F, 0xFD};
+    if (in->len < 4 || memcmp(in->buf, zmagic, 4) != 0) {
+        in->eof = in->raw_eof && in->len == 0;
+        return 0;
+    }
+    in->zbuf = malloc(ZBUF_CAP);
+    in->zds = ZSTD_createDStream();
+    if (!in->zbuf || !in->zds) return RS_ENOMEM;
+    ZSTD_initDStream((ZSTD_DStream *)in->zds);
+    memcpy(in->zbuf, in->buf, in->len);
+    in->zlen = in->len;
+    in->len = 0;
+    in->zret = 1;
+    return 0;
+}
+
+static void in_close(rs__in *in)
+{
+    if (in->own_fd && in->fd >= 0) close(in->fd);
+    if (in->zds) ZSTD_freeDStream((ZSTD_DStream *)in->zds);
+    free(in->zbuf);
+    free(in->buf);
+}
+
+/* ---- detection and the public reader ---------------------------------------------------------- */
+
+/* 1 if the first line that is neither blank nor a '#' comment starts with an OBJ keyword. */
+static int looks_like_obj(const unsigned char *s, size_t n)
+{
+    static const char *const kw[] = {"v", "vn", "vt", "vp", "f", "o", "g", "s", "l", "p", "mtllib",
+                                      "usemtl"};
+    size_t i = 0;
+    while (i < n) {
+        while (i < n && (s[i] == ' ' || s[i] == '\t' || s[i] == '\r' || s[i] == '\n')) i++;
+        if (i < n && s[i] == '#') {
+            while (i < n && s[i] != '\n') i++;
+            continue;
+        }
+        size_t j = i;
+        while (j < n && s[j] >= 'a' && s[j] <= 'z') j++;
+        if (j == i || j == n || (s[j] != ' ' && s[j] != '\t')) return 0;
+        for (size_t k = 0; k < sizeof kw / sizeof kw[0]; k++)
+            if (strlen(kw[k]) == j - i && memcmp(kw[k], s + i, j - i) == 0) return 1;
+        return 0;
+    }
+    return 0;
+}
+
+/* Pick the format module from the first decoded bytes. */
+static int detect(rs_reader *r)
+{
+    rs__in *in = &r->in;
+    int rc = rs__in_need(in, 65536);
+    if (rc < 0) return rs__reader_fail(r, rc, "%s", in->why);
+    const unsigned char *s = in->buf + in->pos;
+    size_t n = in->len - in->pos;
+    if (n >= 3 && memcmp(s, "ply", 3) == 0 && (n == 3 || s[3] == '\n' || s[3] == '\r'))
+        return rs__ply_open(r);
+    if (n >= 4 && memcmp(s, "LASF", 4) == 0) return rs__las_open(r);
+    if (looks_like_obj(s, n)) return rs__obj_open(r);
+    return rs__xyz_open(r);
+}
+
+int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)
+{
+    int k = snprintf(r->error, sizeof r->error, "%s: ", r->name);
+    if (k < 0 || (size_t)k >= sizeof r->error) k = 0;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(r->error + k, sizeof r->error - (size_t)k, fmt, ap);
+    va_end(ap);
+    r->status = status;
+    return status;
+}
+
+void rs__reader_warn(rs_reader *r, const char *fmt, ...)
+{
+    if (r->warning_count >= MAX_WARNINGS) {
+        r->warning_count++;
+        return;
+    }
+    char *w = malloc(512);
+    if (!w) return;
+    int k = snprintf(w, 512, "%s: ", r->name);
+    if (k < 0 || k >= 512) k = 0;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(w + k, 512 - (size_t)k, fmt, ap);
+    va_end(ap);
+    r->warnings[r->warning_count++] = w;
+}
+
+/* Copy err into the caller's buffer. */
+static void put_err(char *err, size_t err_size, const char *msg)
+{
+    if (err && err_size) snprintf(err, err_size, "%s", msg);
+}
+
+int rs_reader_open(rs_reader **out, const char *path, char *err, size_t err_size)
+{
+    if (!out || !path) {
+        put_err(err, err_size, "rs_reader_open: NULL argument");
+        return RS_EPARAM;
+    }
+    rs_reader *r = calloc(1, sizeof *r);
+    char **warnings = calloc(MAX_WARNINGS, sizeof *warnings);
+    if (!r || !warnings) {
+        free(r);
+        free(warnings);
+        put_err(err, err_size, "out of memory");
+        return RS_ENOMEM;
+    }
+    r->warnings = warnings;
+    snprintf(r->name, sizeof r->name, "%s", strcmp(path, "-") == 0 ? "<stdin>" : path);
+    int rc = in_open(&r->in, path);
+    if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
+    else rc = detect(r);
+    if (rc < 0) {
+        put_err(err, err_size, r->error);
+        rs_reader_close(r);
+        return rc;
+    }
+    *out = r;
+    return 0;
+}
+
+int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count)
+{
+    if (!r || !xyz || !out_count) return RS_EPARAM;
+    if (r->status < 0) return r->status;
+    size_t n = 0;
+    int rc = cap ? r->read(r, xyz, normals, cap, &n) : 0;
+    if (rc < 0) {
+        if (r->status == 0) rs__reader_fail(r, rc, "%s", rs_strerror(rc));
+        return rc;
+    }
+    if (normals && !r->has_normals) memset(normals, 0, 3 * n * sizeof *normals);
+    r->delivered += n;
+    *out_count = n;
+    return 0;
+}
+
+int rs_reader_has_normals(const rs_reader *r)
+{
+    return r ? r->has_normals : 0;
+}
+
+uint64_t rs_reader_count_hint(const rs_reader *r)
+{
+    return r ? r->count_hint : 0;
+}
+
+const char *rs_reader_format(const rs_reader *r)
+{
+    return r && r->format ? r->format : "";
+}
+
+const char *rs_reader_error(const rs_reader *r)
+{
+    return r ? r->error : "";
+}
+
+size_t rs_reader_warning_count(const rs_reader *r)
+{
+    return r ? r->warning_count : 0;
+}
+
+const char *rs_reader_warning(const rs_reader *r, size_t i)
+{
+    if (!r || i >= r->warning_count || i >= MAX_WARNINGS) return "";
+    return r->warnings[i];
+}
+
+void rs_reader_close(rs_reader *r)
+{
+    if (!r) return;
+    if (r->free_state) r->free_state(r->state);
+    for (size_t i = 0; i < r->warning_count && i < MAX_WARNINGS; i++) free(r->warnings[i]);
+    free(r->warnings);
+    in_close(&r->in);
+    free(r);
+}
+
+/* ---- shared helpers --------------------------------------------------------------------------- */
+
+int rs__sink_tri(rs__mesh_sink *s, uint32_t a, uint32_t b, uint32_t c)
+{
+    if (s->count == s->cap) {
+        size_t cap3 = s->cap * 3;
+        RS_TRY(rs__grow((void **)&s->tri, &cap3, 3 * (s->count + 1), sizeof *s->tri));
+        s->cap = cap3 / 3;
+    }
+    uint32_t *t = s->tri + 3 * s->count++;
+    t[0] = a;
+    t[1] = b;
+    t[2] = c;
+    return 0;
+}
+
+static const double pow10_exact[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                       1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+                                       1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+/* m * 10^e10 correctly rounded through extended precision, for the up-to-19-digit mantissas of
+ * round-trip ("%.17g") output that the exact double path cannot take. One rounding to >= 64 bits,
+ * then one to 53: the result is correct unless the first rounding landed exactly on a midpoint of two
+ * doubles, which is detected (returns 0: use strtod). */
+static int wide_fast(uint64_t m, int e10, double *out)
+{
+#if LDBL_MANT_DIG >= 64
+    static const long double p10[28] = {
+        1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,  1e10L, 1e11L, 1e12L, 1e13L,
+        1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L, 1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};
+    long double y = e10 >= 0 ? (long double)m * p10[e10] : (long double)m / p10[-e10];
+    double d = (double)y;
+    long double rest = y - (long double)d;
+    if (rest != 0) {
+        double nb = nextafter(d, rest > 0 ? HUGE_VAL : -HUGE_VAL);
+        if (2 * fabsl(rest) == fabsl((long double)nb - (long double)d)) return 0;
+    }
+    *out = d;
+    return 1;
+#else
+    (void)m;
+    (void)e10;
+    (void)out;
+    return 0;
+#endif
+}
+
+/* Digits of an optional exponent at *p ("e-12"); *ok = 0 if 'e' is not followed by digits. */
+static int parse_exponent(const char **p, int *ok)
+{
+    const char *q = *p;
+    int e = 0, neg = 0;
+    *ok = 1;
+    if (*q != 'e' && *q != 'E') return 0;
+    q++;
+    if (*q == '+' || *q == '-') neg = *q++ == '-';
+    if (*q < '0' || *q > '9') {
+        *ok = 0;
+        return 0;
+    }
+    while (*q >= '0' && *q <= '9') {
+        if (e < 100000) e = e * 10 + (*q - '0');
+        q++;
+    }
+    *p = q;
+    return neg ? -e : e;
+}
+
+int rs__parse_double(const char **s, double *out)
+{
+    const char *p = *s;
+    int neg = 0, sig = 0, digits = 0, e10 = 0, ok;
+    uint64_t m = 0;
+    if (*p == '+' || *p == '-') neg = *p++ == '-';
+    for (; *p >= '0' && *p <= '9'; p++, digits++) {
+        if (m || *p != '0') sig++;
+        if (sig <= 19) m = m * 10 + (uint64_t)(*p - '0');
+        else e10++;
+    }
+    if (*p == '.') {
+        for (p++; *p >= '0' && *p <= '9'; p++, digits++) {
+            if (m || *p != '0') sig++;
+            if (sig <= 19) {
+                m = m * 10 + (uint64_t)(*p - '0');
+                e10--;
+            }
+        }
+    }
+    if (digits == 0) return -1;
+    e10 += parse_exponent(&p, &ok);
+    if (!ok) return -1;
+    double v;
+    if (m == 0) {
+        v = 0.0;
+    } else if (sig <= 19 && m <= ((uint64_t)1 << 53) && e10 >= -22 && e10 <= 22) {
+        v = e10 >= 0 ? (double)m * pow10_exact[e10] : (double)m / pow10_exact[-e10];
+    } else if (sig <= 19 && e10 >= -27 && e10 <= 27 && wide_fast(m, e10, &v)) {
+        /* v set */
+    } else {
+        v = strtod(*s, NULL);
+        if (!isfinite(v)) return -1;
+        *out = v;
+        *s = p;
+        return 0;
+    }
+    *out = neg ? -v : v;
+    *s = p;
+    return 0;
+}

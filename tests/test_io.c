@@ -1,0 +1,916 @@
+/* test_io.c - the I/O layer: writer -> reader round trips (PLY ascii / LE / BE, XYZ; points and splats),
+ * truncation sweeps, lying headers, bad types and numbers, element order, list properties, XYZ and OBJ
+ * variants, LAS, zstd input, stdin/stdout through pipes, temporary-file hygiene, and the shared data. */
+#include <dirent.h>
+#include <stdint.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <zstd.h>
+
+#include "io.h"
+#include "resplat.h"
+#include "test.h"
+
+static char tmp_root[256];
+
+/* A fresh file name inside this run's temporary directory. */
+static const char *tmp_path(const char *name)
+{
+    static char path[8][512];
+    static int slot;
+    if (!tmp_root[0]) {
+        snprintf(tmp_root, sizeof tmp_root, "/tmp/rs_test_io.XXXXXX");
+        if (!mkdtemp(tmp_root)) abort();
+    }
+    char *p = path[slot++ % 8];
+    snprintf(p, 512, "%s/%s", tmp_root, name);
+    return p;
+}
+
+/* A new empty directory under the run's temporary directory, and a file name inside it. */
+static const char *fresh_file(const char *dir, const char *name, char *out, int size)
+{
+    mkdir(tmp_path(dir), 0700);
+    snprintf(out, (size_t)size, "%.255s/%.64s/%.64s", tmp_root, dir, name);
+    return out;
+}
+
+static void write_bytes(const char *path, const void *data, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f) abort();
+    if (n) fwrite(data, 1, n, f);
+    fclose(f);
+}
+
+/* Whole file into a malloc'd buffer (NUL-terminated); *n = length. */
+static char *read_bytes(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *b = malloc((size_t)len + 1);
+    *n = fread(b, 1, (size_t)len, f);
+    b[*n] = '\0';
+    fclose(f);
+    return b;
+}
+
+/* Number of entries in dir other than . and .. */
+static int dir_entries(const char *dir)
+{
+    DIR *d = opendir(dir);
+    int n = 0;
+    struct dirent *e;
+    if (!d) return -1;
+    while ((e = readdir(d)))
+        if (strcmp(e->d_name, ".") && strcmp(e->d_name, "..")) n++;
+    closedir(d);
+    return n;
+}
+
+/* n random points with full-precision doubles and unit-ish float normals. */
+static void make_points(double *xyz, float *nrm, size_t n, unsigned long long seed)
+{
+    for (size_t i = 0; i < 3 * n; i++) {
+        xyz[i] = (rs_test_rand(&seed) - 0.5) * 1e6;
+        nrm[i] = (float)(rs_test_rand(&seed) * 2 - 1);
+    }
+}
+
+/* Load path and return its point count, or the negative status; *xyz / *nrm malloc'd on success. */
+static long load(const char *path, double **xyz, float **nrm)
+{
+    size_t n = 0;
+    char err[512];
+    int rc = rs_cloud_load(path, xyz, nrm, &n, err, sizeof err);
+    return rc < 0 ? rc : (long)n;
+}
+
+/* Load and return only the status/count, freeing the arrays. */
+static long load_count(const char *path)
+{
+    double *xyz = NULL;
+    float *nrm = NULL;
+    long n = load(path, &xyz, &nrm);
+    if (n >= 0) {
+        free(xyz);
+        free(nrm);
+    }
+    return n;
+}
+
+static void load_err(const char *path, int *rc, char *err, size_t size)
+{
+    double *xyz = NULL;
+    float *nrm = NULL;
+    size_t n;
+    *rc = rs_cloud_load(path, &xyz, &nrm, &n, err, size);
+    if (*rc == 0) {
+        free(xyz);
+        free(nrm);
+    }
+}
+
+/* ---- round trips ------------------------------------------------------------------------------ */
+
+static void points_round_trip(rs_format fmt, uint64_t hint, int with_normals)
+{
+    enum { N = 3000 };
+    static double xyz[3 * N], *back;
+    static float nrm[3 * N], *nback;
+    make_points(xyz, nrm, N, 42 + fmt);
+    char path[600], dir[600];
+    snprintf(dir, sizeof dir, "rt%d", (int)fmt);
+    fresh_file(dir, "rt.ply", path, (int)sizeof path);
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, path, fmt, RS_CONTENT_POINTS, hint ? N : 0, NULL, err, sizeof err), 0);
+    rs_writer_set_normals(w, with_normals);
+    ASSERT_EQ(rs_writer_points(w, xyz, nrm, 1000), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz + 3000, nrm + 3000, N - 1000), 0);
+    ASSERT_EQ(rs_writer_close(w), 0);
+    back = NULL;
+    nback = NULL;
+    ASSERT_EQ(load(path, &back, &nback), N);
+    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0);
+    if (with_normals) ASSERT_TRUE(nback && memcmp(nback, nrm, sizeof nrm) == 0);
+    else ASSERT_TRUE(nback == NULL);
+    free(back);
+    free(nback);
+    ASSERT_EQ(dir_entries(tmp_path(dir)), 1); /* no temporary left beside it */
+    unlink(path);
+}
+
+static void test_points_ascii(void) { points_round_trip(RS_FMT_PLY_ASCII, 0, 1); points_round_trip(RS_FMT_PLY_ASCII, 1, 0); }
+static void test_points_le(void) { points_round_trip(RS_FMT_PLY_BIN, 0, 1); points_round_trip(RS_FMT_PLY_BIN, 1, 0); }
+static void test_points_be(void) { points_round_trip(RS_FMT_PLY_BE, 0, 1); points_round_trip(RS_FMT_PLY_BE, 1, 1); }
+static void test_points_xyz(void) { points_round_trip(RS_FMT_XYZ, 0, 1); points_round_trip(RS_FMT_XYZ, 1, 0); }
+
+static void make_splats(rs_splat *s, size_t n)
+{
+    unsigned long long seed = 7;
+    for (size_t i = 0; i < n; i++) {
+        memset(&s[i], 0, sizeof s[i]);
+        for (int k = 0; k < 3; k++) {
+            s[i].center[k] = rs_test_gauss(&seed) * 1e5;
+            s[i].normal[k] = (float)rs_test_gauss(&seed);
+            s[i].major[k] = (float)rs_test_gauss(&seed);
+        }
+        s[i].radius = s[i].axis_major = (float)rs_test_rand(&seed);
+        s[i].axis_minor = s[i].radius / 2;
+        s[i].k1 = 1.5f;
+        s[i].k2 = -0.25f;
+        s[i].point_count = (uint32_t)i * 1000003u;
+    }
+}
+
+static void splats_round_trip(rs_format fmt)
+{
+    enum { N = 500 };
+    static rs_splat s[N];
+    make_splats(s, N);
+    const char *path = tmp_path("splats.ply");
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, path, fmt, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_splats(w, s, N), 0);
+    ASSERT_EQ(rs_writer_close(w), 0);
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), N);
+    int same = nrm != NULL;
+    for (size_t i = 0; same && i < N; i++)
+        for (int k = 0; k < 3; k++)
+            same &= xyz[3 * i + k] == s[i].center[k] && nrm[3 * i + k] == s[i].normal[k];
+    free(xyz);
+    free(nrm);
+    ASSERT_TRUE(same);
+    size_t len;
+    char *text = read_bytes(path, &len);
+    ASSERT_TRUE(text != NULL);
+    if (fmt != RS_FMT_XYZ) {
+        ASSERT_TRUE(strstr(text, "property double x\n") && strstr(text, "property float radius\n"));
+        ASSERT_TRUE(strstr(text, "property float scalar_k2\n") && strstr(text, "property uint scalar_count\n"));
+        ASSERT_TRUE(strstr(text, "element vertex 500\n") != NULL);
+    }
+    if (fmt == RS_FMT_PLY_ASCII) ASSERT_TRUE(strstr(text, " 499001497\n") != NULL); /* last count */
+    if (fmt == RS_FMT_PLY_BIN) ASSERT_EQ(len - (size_t)(strstr(text, "end_header\n") + 11 - text), 72 * N);
+    free(text);
+    unlink(path);
+}
+
+static void test_splats_ascii(void) { splats_round_trip(RS_FMT_PLY_ASCII); }
+static void test_splats_le(void) { splats_round_trip(RS_FMT_PLY_BIN); }
+static void test_splats_be(void) { splats_round_trip(RS_FMT_PLY_BE); }
+static void test_splats_xyz(void) { splats_round_trip(RS_FMT_XYZ); }
+
+/* A count_hint that the writes do not match is an error and leaves nothing behind; so does abort. */
+static void test_writer_hint_and_abort(void)
+{
+    char path[600];
+    const char *dir = tmp_path("hint");
+    fresh_file("hint", "hint.ply", path, (int)sizeof path);
+    double xyz[6] = {1, 2, 3, 4, 5, 6};
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
+    ASSERT_TRUE(rs_writer_close(w) < 0);
+    ASSERT_EQ(dir_entries(dir), 0);
+    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
+    ASSERT_EQ(dir_entries(dir), 1); /* the temporary */
+    ASSERT_TRUE(access(path, F_OK) != 0);
+    rs_writer_abort(w);
+    ASSERT_EQ(dir_entries(dir), 0);
+    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
+    ASSERT_TRUE(rs_writer_points(w, xyz, NULL, 2) < 0); /* wrong content */
+    rs_writer_abort(w);
+    ASSERT_TRUE(rs_writer_open(&w, "/nonexistent-dir/x.ply", RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL, err,
+                               sizeof err) < 0);
+    ASSERT_TRUE(strstr(err, "/nonexistent-dir/x.ply: ") == err);
+}
+
+/* An empty cloud is a valid PLY with zero vertices. */
+static void test_writer_empty(void)
+{
+    const char *path = tmp_path("empty.ply");
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_close(w), 0);
+    ASSERT_EQ(load_count(path), 0);
+    unlink(path);
+}
+
+/* ---- malformed PLY ---------------------------------------------------------------------------- */
+
+static const char ascii_ply[] =
+    "ply\nformat ascii 1.0\ncomment c\nelement vertex 3\nproperty float x\nproperty float y\n"
+    "property float z\nproperty uchar red\nelement face 1\nproperty list uchar int vertex_indices\n"
+    "end_header\n0.5 1.25 -2 7\n1e-3 2.5e+2 3 255\n-4 5.125 6.5 0\n3 0 1 2\n";
+
+/* Binary LE: 3 vertices (float x y z), one face. */
+static size_t binary_ply(unsigned char *buf)
+{
+    const char *h = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+                    "property float y\nproperty float z\nelement face 1\n"
+                    "property list uchar int vertex_indices\nend_header\n";
+    size_t n = strlen(h);
+    memcpy(buf, h, n);
+    const float v[9] = {0.5f, 1.25f, -2, 1e-3f, 250, 3, -4, 5.125f, 6.5f};
+    memcpy(buf + n, v, sizeof v);
+    n += sizeof v;
+    buf[n++] = 3;
+    const int32_t f[3] = {0, 1, 2};
+    memcpy(buf + n, f, sizeof f);
+    return n + sizeof f;
+}
+
+/* Every proper prefix must fail with RS_ETRUNCATED or RS_EFORMAT; the whole file must succeed. */
+static void truncation_sweep(const unsigned char *data, size_t len)
+{
+    const char *path = tmp_path("trunc.ply");
+    for (size_t k = 0; k < len; k++) {
+        write_bytes(path, data, k);
+        long rc = load_count(path);
+        if (!(rc == RS_ETRUNCATED || rc == RS_EFORMAT)) fprintf(stderr, "prefix %zu: %ld\n", k, rc);
+        ASSERT_TRUE(rc == RS_ETRUNCATED || rc == RS_EFORMAT);
+    }
+    write_bytes(path, data, len);
+    ASSERT_EQ(load_count(path), 3);
+    unlink(path);
+}
+
+static void test_truncation_ascii(void)
+{
+    truncation_sweep((const unsigned char *)ascii_ply, strlen(ascii_ply));
+}
+
+static void test_truncation_binary(void)
+{
+    unsigned char buf[512];
+    truncation_sweep(buf, binary_ply(buf));
+}
+
+/* A truncated binary vertex row is reported with the file and the vertex. */
+static void test_truncated_message(void)
+{
+    unsigned char buf[512];
+    size_t n = binary_ply(buf);
+    const char *path = tmp_path("short.ply");
+    write_bytes(path, buf, n - 13 - 12 + 5); /* cut inside vertex 2 */
+    int rc;
+    char err[512], want[600];
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    snprintf(want, sizeof want, "%s: vertex 2: row truncated", path);
+    ASSERT_TRUE(strcmp(err, want) == 0);
+    unlink(path);
+}
+
+/* Write text to a file and return its load status / count. */
+static long load_text(const char *text, char *err, size_t size)
+{
+    const char *path = tmp_path("case.ply");
+    write_bytes(path, text, strlen(text));
+    int rc;
+    double *xyz;
+    float *nrm;
+    size_t n;
+    rc = rs_cloud_load(path, &xyz, &nrm, &n, err, size);
+    if (rc < 0) return rc;
+    free(xyz);
+    free(nrm);
+    return (long)n;
+}
+
+static void test_lying_header(void)
+{
+    char err[512];
+    /* more vertices declared than present */
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                        "property float z\nend_header\n1 2 3\n4 5 6\n", err, sizeof err), RS_ETRUNCATED);
+    ASSERT_TRUE(strstr(err, "vertex 2") != NULL);
+    /* a huge count must not allocate or loop */
+    ASSERT_EQ(load_text("ply\nformat binary_little_endian 1.0\nelement vertex 281474976710656\n"
+                        "property float x\nproperty float y\nproperty float z\nend_header\n0123456789ab",
+                        err, sizeof err), RS_ETRUNCATED);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 99999999999999999999999\nproperty float x\n"
+                        "end_header\n", err, sizeof err), RS_EFORMAT);
+    /* fewer values in a row than properties, and more */
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float z\nend_header\n1 2\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float z\nend_header\n1 2 3 4\n", err, sizeof err), RS_EFORMAT);
+    /* a list longer than the row */
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                        "1 2 3\n4 0 0 0\n", err, sizeof err), RS_EFORMAT);
+    /* no x y z, no vertex element, no format line */
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n", err,
+                        sizeof err), RS_EFORMAT);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement face 0\nend_header\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_EQ(load_text("ply\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+                        "end_header\n", err, sizeof err), RS_EFORMAT);
+}
+
+static void test_unknown_type(void)
+{
+    char err[512];
+    ASSERT_EQ(load_text("ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float16 x\n"
+                        "end_header\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, ": header line 4: unknown property type 'float16'") != NULL);
+    ASSERT_TRUE(strchr(err, '\n') == NULL);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty list float int x\nend_header\n",
+                        err, sizeof err), RS_EFORMAT);
+}
+
+static void test_nan_inf(void)
+{
+    static const char *const bad[] = {"nan 0 0", "0 inf 0", "0 0 -inf", "1e999 0 0", "0x10 0 0", "1.5e 0 0", "- 0 0"};
+    char err[512], text[512];
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        snprintf(text, sizeof text, "ply\nformat ascii 1.0\nelement vertex 1\nproperty double x\n"
+                 "property double y\nproperty double z\nend_header\n%s\n", bad[i]);
+        ASSERT_EQ(load_text(text, err, sizeof err), RS_EFORMAT);
+    }
+    ASSERT_TRUE(strstr(err, "vertex 0 (line 8): bad number '-'") != NULL);
+    unsigned char buf[512];
+    size_t n = binary_ply(buf);
+    const float nan = NAN;
+    memcpy(buf + n - 13 - 8, &nan, 4); /* y of vertex 2 */
+    const char *path = tmp_path("nan.ply");
+    write_bytes(path, buf, n);
+    int rc;
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "vertex 2: non-finite") != NULL);
+    unlink(path);
+}
+
+static void test_unknown_keyword_warns(void)
+{
+    const char *path = tmp_path("kw.ply");
+    const char *text = "ply\nformat ascii 1.0\nobj_info x\nfrobnicate 3\nelement vertex 1\n"
+                       "property int8 x\nproperty int16 y\nproperty uint32 z\nend_header\n-1 -300 4000000000\n";
+    write_bytes(path, text, strlen(text));
+    rs_reader *r;
+    char err[512];
+    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_EQ(rs_reader_warning_count(r), 1);
+    ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "header line 4: unknown keyword 'frobnicate'") != NULL);
+    double xyz[3];
+    size_t n;
+    ASSERT_EQ(rs_reader_read(r, xyz, NULL, 1, &n), 0);
+    ASSERT_EQ(n, 1);
+    ASSERT_TRUE(xyz[0] == -1 && xyz[1] == -300 && xyz[2] == 4e9);
+    ASSERT_EQ(rs_reader_read(r, xyz, NULL, 1, &n), 0);
+    ASSERT_EQ(n, 0);
+    rs_reader_close(r);
+    unlink(path);
+}
+
+/* A face element before the vertex element, a list property inside the vertex element. */
+static void test_element_order_and_lists(void)
+{
+    const char *text = "ply\nformat ascii 1.0\nelement face 2\nproperty list uchar uint vertex_indices\n"
+                       "element vertex 4\nproperty list ushort float extra\nproperty double x\n"
+                       "property double y\nproperty double z\nproperty float nx\nproperty float ny\n"
+                       "property float nz\nelement range_grid 2\nproperty list uchar int vertex_indices\n"
+                       "end_header\n4 0 1 2 3\n3 3 2 1\n0 1 2 3 0 0 1\n2 9 9 4 5 6 0 1 0\n1 7 7 8 9 1 0 0\n"
+                       "3 1 2 3 10 11 12 0 0 -1\n1 3\n0\n";
+    const char *path = tmp_path("order.ply");
+    write_bytes(path, text, strlen(text));
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), 4);
+    const double wx[12] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
+    const float wn[12] = {0, 0, 1, 0, 1, 0, 1, 0, 0, 0, 0, -1};
+    ASSERT_TRUE(memcmp(xyz, wx, sizeof wx) == 0 && nrm && memcmp(nrm, wn, sizeof wn) == 0);
+    free(xyz);
+    free(nrm);
+    rs_mesh m;
+    char err[512];
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(m.vertex_count, 4);
+    ASSERT_EQ(m.tri_count, 3); /* quad fanned into 2, plus 1 */
+    const uint32_t wt[9] = {0, 1, 2, 0, 2, 3, 3, 2, 1};
+    ASSERT_TRUE(memcmp(m.tri, wt, sizeof wt) == 0);
+    rs_mesh_free(&m);
+    unlink(path);
+}
+
+/* Binary big-endian with a list in the vertex element, face index out of range for rs_mesh_load. */
+static void test_binary_lists_and_range(void)
+{
+    unsigned char buf[512];
+    const char *h = "ply\nformat binary_big_endian 1.0\nelement vertex 2\nproperty uint8 k\n"
+                    "property list uint8 int16 junk\nproperty float64 x\nproperty float64 y\nproperty float64 z\n"
+                    "element face 1\nproperty list uint8 int32 vertex_index\nend_header\n";
+    size_t n = strlen(h);
+    memcpy(buf, h, n);
+    const double v[6] = {1.5, -2.25, 1e300, 3, 4, 5};
+    for (int i = 0; i < 2; i++) {
+        buf[n++] = 9;
+        buf[n++] = (unsigned char)i;           /* i int16 items */
+        for (int j = 0; j < 2 * i; j++) buf[n++] = 0xAB;
+        for (int k = 0; k < 3; k++) {
+            uint64_t u;
+            memcpy(&u, &v[3 * i + k], 8);
+            for (int b = 7; b >= 0; b--) buf[n++] = (unsigned char)(u >> (8 * b));
+        }
+    }
+    buf[n++] = 3;
+    const unsigned char idx[12] = {0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2}; /* 0 1 2: 2 is out of range */
+    memcpy(buf + n, idx, 12);
+    n += 12;
+    const char *path = tmp_path("be.ply");
+    write_bytes(path, buf, n);
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), 2);
+    ASSERT_TRUE(memcmp(xyz, v, sizeof v) == 0);
+    free(xyz);
+    rs_mesh m;
+    char err[512];
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "face 0: vertex index 2 out of range") != NULL);
+    unlink(path);
+}
+
+/* Tristrips: -1 restarts, alternating orientation. */
+static void test_tristrips(void)
+{
+    const char *text = "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+                       "property float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+                       "0 0 0\n1 0 0\n0 1 0\n1 1 0\n2 2 0\n9 0 1 2 3 4 -1 4 3 2\n";
+    const char *path = tmp_path("strip.ply");
+    write_bytes(path, text, strlen(text));
+    rs_mesh m;
+    char err[512];
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(m.tri_count, 4);
+    const uint32_t wt[12] = {0, 1, 2, 2, 1, 3, 2, 3, 4, 4, 3, 2};
+    ASSERT_TRUE(memcmp(m.tri, wt, sizeof wt) == 0);
+    rs_mesh_free(&m);
+    unlink(path);
+}
+
+/* ---- text formats ----------------------------------------------------------------------------- */
+
+static void test_xyz_variants(void)
+{
+    char err[512];
+    const char *path = tmp_path("c.xyz");
+    const char *t1 = "x,y,z\n# comment\n\n1,2,3,99\n 4\t5\t6\t7\n7 ; 8 ; 9\r\n-1e2 .5 5.\n";
+    write_bytes(path, t1, strlen(t1));
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), 4);
+    const double w1[12] = {1, 2, 3, 4, 5, 6, 7, 8, 9, -100, 0.5, 5};
+    ASSERT_TRUE(memcmp(xyz, w1, sizeof w1) == 0 && nrm == NULL);
+    free(xyz);
+    const char *t2 = "1 2 3 0 0 1\n4 5 6 0 1 0 extra\n";
+    write_bytes(path, t2, strlen(t2));
+    ASSERT_EQ(load(path, &xyz, &nrm), 2);
+    ASSERT_TRUE(nrm && nrm[2] == 1 && nrm[4] == 1 && xyz[5] == 6);
+    free(xyz);
+    free(nrm);
+    write_bytes(path, "1 2 3 0 0 1\n4 5 6\n", 18);
+    int rc;
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, ": line 2: expected 6 numbers") != NULL);
+    write_bytes(path, "1 2\n", 4);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, ": line 1: expected 3 or 6 numbers") != NULL);
+    write_bytes(path, "1 2 3\n1 2 zz\n", 13);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_TRUE(rc == RS_EFORMAT && strstr(err, "line 2: bad number 'zz'") != NULL);
+    write_bytes(path, "", 0);
+    ASSERT_EQ(load_count(path), RS_EFORMAT);
+    write_bytes(path, "1 2 3", 5); /* no final newline: fine for XYZ */
+    ASSERT_EQ(load_count(path), 1);
+}
+
+static void test_obj(void)
+{
+    const char *text = "# obj\nmtllib a.mtl\no thing\nv 0 0 0 1 0 0\nv 1 0 0\nvn 0 0 1\nvt 0 0\n"
+                       "v 1 1 0\nv 0 1 0\ng grp\nf 1/1/1 2/2/1 3/3/1 4/4/1\nf -4//1 -2//1 -1//1\n";
+    const char *path = tmp_path("m.obj");
+    write_bytes(path, text, strlen(text));
+    double *xyz;
+    float *nrm;
+    rs_reader *r;
+    char err[512];
+    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_TRUE(strcmp(rs_reader_format(r), "obj") == 0);
+    rs_reader_close(r);
+    ASSERT_EQ(load(path, &xyz, &nrm), 4);
+    ASSERT_TRUE(xyz[3] == 1 && xyz[7] == 1 && xyz[10] == 1 && nrm == NULL);
+    free(xyz);
+    rs_mesh m;
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(m.tri_count, 3);
+    const uint32_t wt[9] = {0, 1, 2, 0, 2, 3, 0, 2, 3};
+    ASSERT_TRUE(memcmp(m.tri, wt, sizeof wt) == 0);
+    rs_mesh_free(&m);
+    write_bytes(path, "v 0 0 0\nf 1 2 3\n", 16);
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    write_bytes(path, "v 0 0 0\nf 1 -2 1\n", 17);
+    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "line 2: vertex index -2 out of range") != NULL);
+}
+
+/* ---- LAS -------------------------------------------------------------------------------------- */
+
+static void put32(unsigned char *p, uint32_t v) { for (int i = 0; i < 4; i++) p[i] = (unsigned char)(v >> (8 * i)); }
+static void putd(unsigned char *p, double d) { uint64_t u; memcpy(&u, &d, 8); for (int i = 0; i < 8; i++) p[i] = (unsigned char)(u >> (8 * i)); }
+
+/* A LAS 1.4 file, point format 6 (30-byte records, padded to 32), 64-bit count, 10 junk VLR bytes. */
+static size_t make_las(unsigned char *b)
+{
+    size_t hs = 375, at = hs + 10, rl = 32;
+    memset(b, 0, at + 3 * rl);
+    memcpy(b, "LASF", 4);
+    b[24] = 1;
+    b[25] = 4;
+    b[94] = (unsigned char)hs;
+    b[95] = (unsigned char)(hs >> 8);
+    put32(b + 96, (uint32_t)at);
+    b[104] = 6;
+    b[105] = (unsigned char)rl;
+    for (int k = 0; k < 3; k++) {
+        putd(b + 131 + 8 * k, 0.001 * (k + 1));
+        putd(b + 155 + 8 * k, 1000.0 * k);
+    }
+    b[247] = 3; /* 64-bit count; the legacy field stays 0 */
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++) put32(b + at + rl * i + 4 * k, (uint32_t)(int32_t)(i * 100 - k * 7 - 1));
+    return at + 3 * rl;
+}
+
+static void test_las(void)
+{
+    unsigned char b[600];
+    size_t n = make_las(b);
+    const char *path = tmp_path("t.las");
+    write_bytes(path, b, n);
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), 3);
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++)
+            ASSERT_TRUE(xyz[3 * i + k] == (double)(i * 100 - k * 7 - 1) * (0.001 * (k + 1)) + 1000.0 * k);
+    free(xyz);
+    for (size_t k = 0; k < n; k++) {
+        write_bytes(path, b, k);
+        long rc = load_count(path);
+        ASSERT_TRUE(rc == RS_ETRUNCATED || rc == RS_EFORMAT);
+    }
+    b[104] = 0x83; /* LAZ */
+    write_bytes(path, b, n);
+    ASSERT_EQ(load_count(path), RS_EUNSUPPORTED);
+    b[104] = 6;
+    b[105] = 20; /* record shorter than format 6 */
+    write_bytes(path, b, n);
+    ASSERT_EQ(load_count(path), RS_EFORMAT);
+    unlink(path);
+}
+
+/* ---- zstd and pipes --------------------------------------------------------------------------- */
+
+static void test_zstd(void)
+{
+    size_t len = strlen(ascii_ply);
+    size_t cap = ZSTD_compressBound(len);
+    unsigned char *z = malloc(cap);
+    ZSTD_CCtx *cc = ZSTD_createCCtx();
+    ZSTD_CCtx_setParameter(cc, ZSTD_c_checksumFlag, 1); /* so that corruption is always detected */
+    size_t zn = ZSTD_compress2(cc, z, cap, ascii_ply, len);
+    ZSTD_freeCCtx(cc);
+    ASSERT_TRUE(!ZSTD_isError(zn));
+    const char *path = tmp_path("c.ply.zst");
+    write_bytes(path, z, zn);
+    double *xyz;
+    float *nrm;
+    ASSERT_EQ(load(path, &xyz, &nrm), 3);
+    ASSERT_TRUE(xyz[0] == 0.5 && xyz[4] == 250 && xyz[8] == 6.5);
+    free(xyz);
+    write_bytes(path, z, zn - 3);
+    long rc = load_count(path);
+    ASSERT_TRUE(rc == RS_ETRUNCATED || rc == RS_EFORMAT);
+    z[zn / 2] ^= 0x55;
+    write_bytes(path, z, zn);
+    ASSERT_TRUE(load_count(path) < 0);
+    free(z);
+    unlink(path);
+}
+
+/* A child writes points to its stdout (unknown count: spooled); we read them from our stdin. */
+static void test_pipe(void)
+{
+    enum { N = 50000 };
+    static double xyz[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 99);
+    const char *spool = tmp_path("spool");
+    mkdir(spool, 0700);
+    int fds[2];
+    ASSERT_EQ(pipe(fds), 0);
+    fflush(stdout);
+    pid_t pid = fork();
+    ASSERT_TRUE(pid >= 0);
+    if (pid == 0) {
+        dup2(fds[1], 1);
+        close(fds[0]);
+        close(fds[1]);
+        rs_writer *w;
+        char err[512];
+        int rc = rs_writer_open(&w, "-", RS_FMT_PLY_BE, RS_CONTENT_POINTS, 0, spool, err, sizeof err);
+        if (rc == 0) rc = rs_writer_points(w, xyz, nrm, N);
+        if (rc == 0) rc = rs_writer_close(w);
+        _exit(rc == 0 ? 0 : 1);
+    }
+    close(fds[1]);
+    int saved = dup(0);
+    dup2(fds[0], 0);
+    close(fds[0]);
+    double *back;
+    float *nback;
+    long n = load("-", &back, &nback);
+    dup2(saved, 0);
+    close(saved);
+    int status;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    ASSERT_EQ(n, N);
+    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0 && memcmp(nback, nrm, sizeof nrm) == 0);
+    free(back);
+    free(nback);
+    ASSERT_EQ(dir_entries(spool), 0);
+    rmdir(spool);
+}
+
+/* ---- number parser and batching -------------------------------------------------------------- */
+
+/* rs__parse_double agrees bit for bit with strtod, including halfway cases and 17-19 digit mantissas. */
+static void test_number_parser(void)
+{
+    static const char *const cases[] = {
+        "0", "-0", "1", "1.", ".5", "+3.25", "9007199254740993", "9007199254740992.5", "9007199254740995",
+        "0.1", "0.30000000000000004", "1e22", "1e23", "4.9e-324", "2.2250738585072014e-308", "1.7976931348623157e308",
+        "123456789012345678901234567890", "0.000000000000000000000000000001", "-637177.97999999998",
+        "18446744073709551615", "18446744073709551616", "1.00000000000000011102230246251565404236316680908203125",
+        "1.000000000000000111022302462515654042363166809082031249"};
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        const char *p = cases[i];
+        double v, w = strtod(cases[i], NULL);
+        ASSERT_EQ(rs__parse_double(&p, &v), 0);
+        ASSERT_TRUE(*p == '\0' && memcmp(&v, &w, sizeof v) == 0);
+    }
+    unsigned long long seed = 5;
+    char buf[64];
+    for (int i = 0; i < 200000; i++) {
+        double x = (rs_test_rand(&seed) - 0.5) * pow(10, (int)(rs_test_rand(&seed) * 40) - 20);
+        snprintf(buf, sizeof buf, "%.*g", 1 + i % 19, x);
+        const char *p = buf;
+        double v, w = strtod(buf, NULL);
+        ASSERT_EQ(rs__parse_double(&p, &v), 0);
+        ASSERT_TRUE(memcmp(&v, &w, sizeof v) == 0);
+    }
+    static const char *const bad[] = {"", "-", ".", "e5", "nan", "inf", "1e", "1e+", "+.e1", "x1"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        const char *p = bad[i];
+        double v;
+        ASSERT_EQ(rs__parse_double(&p, &v), -1);
+        ASSERT_TRUE(p == bad[i]);
+    }
+}
+
+/* Small batches give the same points as one big read; count_hint and format are reported. */
+static void test_batches(void)
+{
+    enum { N = 3001 };
+    static double xyz[3 * N], got[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 3);
+    const char *path = tmp_path("batch.ply");
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BE, RS_CONTENT_POINTS, N, NULL, err, sizeof err), 0);
+    rs_writer_set_normals(w, 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, N), 0);
+    ASSERT_EQ(rs_writer_close(w), 0);
+    rs_reader *r;
+    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_TRUE(strcmp(rs_reader_format(r), "ply-be") == 0);
+    ASSERT_EQ(rs_reader_count_hint(r), N);
+    ASSERT_EQ(rs_reader_has_normals(r), 0);
+    size_t total = 0, n;
+    float nb[3 * 7];
+    do {
+        ASSERT_EQ(rs_reader_read(r, got + 3 * total, nb, 7, &n), 0);
+        ASSERT_TRUE(n <= 7 && total + n <= N);
+        for (size_t i = 0; i < 3 * n; i++) ASSERT_TRUE(nb[i] == 0); /* zeros when the input has none */
+        total += n;
+    } while (n > 0);
+    rs_reader_close(r);
+    ASSERT_EQ(total, N);
+    ASSERT_TRUE(memcmp(got, xyz, sizeof xyz) == 0);
+    unlink(path);
+}
+
+/* Data after the last element is ignored with a warning; a missing file names the file. */
+static void test_trailing_and_missing(void)
+{
+    const char *path = tmp_path("trail.ply");
+    const char *text = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n1 2 3\n4 5 6\n";
+    write_bytes(path, text, strlen(text));
+    rs_reader *r;
+    char err[512];
+    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    double xyz[6];
+    size_t n;
+    ASSERT_EQ(rs_reader_read(r, xyz, NULL, 2, &n), 0);
+    ASSERT_EQ(n, 1);
+    ASSERT_EQ(rs_reader_read(r, xyz, NULL, 2, &n), 0);
+    ASSERT_EQ(n, 0);
+    ASSERT_EQ(rs_reader_warning_count(r), 1);
+    ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "data after the last element") != NULL);
+    rs_reader_close(r);
+    unlink(path);
+    const char *gone = tmp_path("does-not-exist.ply");
+    ASSERT_EQ(rs_reader_open(&r, gone, err, sizeof err), RS_EIO);
+    ASSERT_TRUE(strncmp(err, gone, strlen(gone)) == 0 && strchr(err, '\n') == NULL);
+}
+
+/* Errors on stdin name "<stdin>"; input arriving through a pipe is read without seeking. */
+static void test_stdin_message(void)
+{
+    const char *text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n1 2 3\n";
+    int fds[2];
+    ASSERT_EQ(pipe(fds), 0);
+    ASSERT_EQ(write(fds[1], text, strlen(text)), (long)strlen(text));
+    close(fds[1]);
+    int saved = dup(0);
+    dup2(fds[0], 0);
+    close(fds[0]);
+    int rc;
+    char err[512];
+    load_err("-", &rc, err, sizeof err);
+    dup2(saved, 0);
+    close(saved);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    ASSERT_TRUE(strcmp(err, "<stdin>: vertex 1 (line 9): row truncated (end of file)") == 0);
+}
+
+/* ---- shared data ------------------------------------------------------------------------------ */
+
+/* Count of points in rel and its first point; skipped (returns 0) if the file is absent. */
+static int check_data(const char *rel, long count, double x, double y, double z, double tol)
+{
+    const char *path = rs_test_data(rel);
+    if (!path) return 0;
+    double *xyz;
+    float *nrm;
+    long n = load(path, &xyz, &nrm);
+    if (n != count) {
+        fprintf(stderr, "%s: %ld points, want %ld\n", rel, n, count);
+        if (n > 0) free(xyz);
+        return 1;
+    }
+    int bad = fabs(xyz[0] - x) > tol || fabs(xyz[1] - y) > tol || fabs(xyz[2] - z) > tol;
+    if (bad) fprintf(stderr, "%s: first point %.9g %.9g %.9g\n", rel, xyz[0], xyz[1], xyz[2]);
+    free(xyz);
+    free(nrm);
+    return bad;
+}
+
+static void test_shared_clouds(void)
+{
+    ASSERT_EQ(check_data("bunny/reconstruction/bun_zipper.ply", 35947, -0.0378297, 0.12794, 0.00447467, 1e-9), 0);
+    ASSERT_EQ(check_data("horse/horse.ply", 48485, -0.002022, -0.0401785, -0.000863, 1e-7), 0);
+    ASSERT_EQ(check_data("igea/igea.ply", 134345, 0.008178, -0.049651, 0.014658, 1e-7), 0);
+    ASSERT_EQ(check_data("bunny/scans/bun000.ply.zst", 40256, -0.06325, 0.0359793, 0.0420873, 1e-9), 0);
+    ASSERT_EQ(check_data("armadillo/armadillo.obj", 43243, -0.354446, 0.351858, 0.219842, 1e-12), 0);
+    ASSERT_EQ(check_data("lidar/autzen_trim.las", 110000, 637177.98, 849393.95, 411.19, 1e-6), 0);
+}
+
+/* Triangle count of a shared mesh, or -1 if absent. */
+static long mesh_tris(const char *rel, size_t *verts)
+{
+    const char *path = rs_test_data(rel);
+    if (!path) return -1;
+    rs_mesh m;
+    char err[512];
+    int rc = rs_mesh_load(path, &m, err, sizeof err);
+    if (rc < 0) return rc;
+    long n = (long)m.tri_count;
+    *verts = m.vertex_count;
+    rs_mesh_free(&m);
+    return n;
+}
+
+static void test_shared_meshes(void)
+{
+    static const struct { const char *rel; long verts, tris; } t[] = {
+        {"bunny/reconstruction/bun_zipper.ply", 35947, 69451}, {"horse/horse.ply", 48485, 96966},
+        {"igea/igea.ply", 134345, 268686}, {"armadillo/armadillo.obj", 43243, 86482}};
+    for (size_t i = 0; i < sizeof t / sizeof t[0]; i++) {
+        size_t verts = 0;
+        long n = mesh_tris(t[i].rel, &verts);
+        if (n == -1) continue;
+        ASSERT_EQ(n, t[i].tris);
+        ASSERT_EQ(verts, t[i].verts);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    RUN_TEST(test_points_ascii);
+    RUN_TEST(test_points_le);
+    RUN_TEST(test_points_be);
+    RUN_TEST(test_points_xyz);
+    RUN_TEST(test_splats_ascii);
+    RUN_TEST(test_splats_le);
+    RUN_TEST(test_splats_be);
+    RUN_TEST(test_splats_xyz);
+    RUN_TEST(test_writer_hint_and_abort);
+    RUN_TEST(test_writer_empty);
+    RUN_TEST(test_truncation_ascii);
+    RUN_TEST(test_truncation_binary);
+    RUN_TEST(test_truncated_message);
+    RUN_TEST(test_lying_header);
+    RUN_TEST(test_unknown_type);
+    RUN_TEST(test_nan_inf);
+    RUN_TEST(test_unknown_keyword_warns);
+    RUN_TEST(test_element_order_and_lists);
+    RUN_TEST(test_binary_lists_and_range);
+    RUN_TEST(test_tristrips);
+    RUN_TEST(test_xyz_variants);
+    RUN_TEST(test_obj);
+    RUN_TEST(test_las);
+    RUN_TEST(test_zstd);
+    RUN_TEST(test_pipe);
+    RUN_TEST(test_number_parser);
+    RUN_TEST(test_batches);
+    RUN_TEST(test_trailing_and_missing);
+    RUN_TEST(test_stdin_message);
+    RUN_TEST(test_shared_clouds);
+    RUN_TEST(test_shared_meshes);
+    if (tmp_root[0]) {
+        char cmd[400];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
+        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
+    }
+    return rs_test_finish(argv[0]);
+}

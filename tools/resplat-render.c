@@ -1,0 +1,568 @@
+/* resplat-render.c - draws points or elliptical splats into a PNG (libpng), for the paper's figures.
+ *
+ * Orthographic view from an azimuth/elevation around an up axis; each splat is ray-cast as an ellipse
+ * in its tangent plane (axes scalar_major_* / axis_major / axis_minor of resplat's splat PLY), each
+ * point as a disc (oriented if it has a normal), z-buffered, Lambert-shaded, supersampled. Colours:
+ * plain, by cluster size (scalar_count, Fig. 2) or by per-point error from resplat-eval (Fig. 6). */
+#include <errno.h>
+#include <math.h>
+#include <png.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "resplat.h"
+
+#define PI 3.14159265358979323846
+#define CHUNK 262144
+#define MAX_PROPS 64
+#define MAX_SIDE 8192
+
+typedef struct scene {
+    size_t n;
+    double *xyz;             /* 3n */
+    float *nrm;              /* 3n or NULL */
+    float *major;            /* 3n or NULL: splats only */
+    float *axes;             /* 2n (major, minor semi-axes) or NULL */
+    float *count;            /* n or NULL: points per splat */
+    float *value;            /* n or NULL: per-point error to colour by */
+} scene;
+
+typedef enum colour_mode { COLOUR_PLAIN, COLOUR_COUNT, COLOUR_ERROR } colour_mode;
+
+typedef struct opts {
+    const char *in, *out, *error_path;
+    double az, el, radius, error_max;
+    int width, height, ss, up;   /* up: 1 = y, 2 = z */
+    colour_mode colour;
+} opts;
+
+typedef struct view {
+    double c[3], right[3], up[3], eye[3], light[3];
+    double scale;            /* pixels per model unit */
+    int w, h;
+} view;
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: resplat-render [options] IN -o OUT.png\n"
+            "  IN              splat PLY from resplat (ellipses), or any point cloud (discs)\n"
+            "  --view AZ,EL    azimuth and elevation of the camera in degrees (30,20)\n"
+            "  --up y|z        the model's up axis (y)\n"
+            "  --size WxH      image size in pixels (800x800)\n"
+            "  --color MODE    plain | count (cluster size, splats) | error (needs --error) (plain)\n"
+            "  --error FILE    per-point values (resplat-eval --per-point), one a line, IN's order\n"
+            "  --error-max V   value mapped to red (default: 99th percentile of the values)\n"
+            "  --radius R      disc radius of plain points, model units (default from the spacing)\n"
+            "  --ss N          supersampling per axis, 1-4 (2)\n"
+            "  -h              this help\n");
+}
+
+/* ---- splat PLY reader (vertex element first; ascii, binary LE/BE) ------------------------------ */
+typedef struct ply_prop {
+    char name[64];
+    int size, is_float, is_signed;
+} ply_prop;
+
+/* Size and kind of a PLY scalar type name; 0 if unknown. */
+static int type_info(const char *t, int *is_float, int *is_signed)
+{
+    static const char *names[] = {"char", "int8", "uchar", "uint8", "short", "int16", "ushort", "uint16",
+                                  "int", "int32", "uint", "uint32", "float", "float32", "double", "float64"};
+    static const int sizes[] = {1, 1, 1, 1, 2, 2, 2, 2, 4, 4, 4, 4, 4, 4, 8, 8};
+    for (int i = 0; i < 16; i++) {
+        if (strcmp(t, names[i]) == 0) {
+            *is_float = i >= 12;
+            *is_signed = i < 12 && (i / 2) % 2 == 0;
+            return sizes[i];
+        }
+    }
+    return 0;
+}
+
+/* One binary value of property p at b, in the file's byte order. */
+static double decode(const unsigned char *b, const ply_prop *p, int big_endian)
+{
+    unsigned char t[8];
+    for (int i = 0; i < p->size; i++) t[i] = big_endian ? b[p->size - 1 - i] : b[i];
+    if (p->is_float && p->size == 4) {
+        float f;
+        memcpy(&f, t, 4);
+        return f;
+    }
+    if (p->is_float) {
+        double d;
+        memcpy(&d, t, 8);
+        return d;
+    }
+    uint64_t u = 0;
+    for (int i = p->size - 1; i >= 0; i--) u = (u << 8) | t[i];
+    if (p->is_signed && (u >> (8 * p->size - 1))) return (double)(int64_t)(u | (~0ULL << (8 * p->size - 1)));
+    return (double)u;
+}
+
+typedef struct ply_header {
+    int fmt;                 /* 0 ascii, 1 LE, 2 BE */
+    size_t count;
+    int nprop;
+    ply_prop props[MAX_PROPS];
+} ply_header;
+
+/* Parse the header; 1 if it is a PLY whose first element is a vertex of scalar properties that
+ * include the splat axes, 0 otherwise (the caller then falls back to the generic reader). */
+static int ply_header_read(FILE *f, ply_header *h)
+{
+    char line[512], a[64], b[64], c[64];
+    int in_vertex = 0, elements = 0, splat = 0;
+    memset(h, 0, sizeof *h);
+    if (!fgets(line, sizeof line, f) || strncmp(line, "ply", 3) != 0) return 0;
+    while (fgets(line, sizeof line, f)) {
+        int k = sscanf(line, "%63s %63s %63s", a, b, c);
+        if (k >= 1 && !strcmp(a, "end_header")) return splat && h->count > 0;
+        if (k >= 2 && !strcmp(a, "format")) h->fmt = !strcmp(b, "ascii") ? 0 : !strcmp(b, "binary_little_endian") ? 1 : 2;
+        if (k == 3 && !strcmp(a, "element")) {
+            in_vertex = elements++ == 0 && !strcmp(b, "vertex");
+            if (in_vertex) h->count = (size_t)strtoull(c, NULL, 10);
+        }
+        if (k == 3 && !strcmp(a, "property") && in_vertex) {
+            ply_prop *p = &h->props[h->nprop];
+            if (h->nprop == MAX_PROPS || !(p->size = type_info(b, &p->is_float, &p->is_signed))) return 0;
+            snprintf(p->name, sizeof p->name, "%s", c);
+            splat |= !strcmp(c, "scalar_axis_major");
+            h->nprop++;
+        } else if (k >= 2 && !strcmp(a, "property") && in_vertex) {
+            return 0;   /* a list property in the vertex element */
+        }
+    }
+    return 0;
+}
+
+/* Store property value v of vertex i into the scene field its name selects. */
+static void assign(scene *s, const char *name, size_t i, double v)
+{
+    static const char *names[] = {"x", "y", "z", "nx", "ny", "nz", "scalar_major_x", "scalar_major_y",
+                                  "scalar_major_z", "scalar_axis_major", "scalar_axis_minor", "scalar_count"};
+    for (int k = 0; k < 12; k++) {
+        if (strcmp(name, names[k]) != 0) continue;
+        if (k < 3) s->xyz[3 * i + k] = v;
+        else if (k < 6) s->nrm[3 * i + k - 3] = (float)v;
+        else if (k < 9) s->major[3 * i + k - 6] = (float)v;
+        else if (k < 11) s->axes[2 * i + k - 9] = (float)v;
+        else s->count[i] = (float)v;
+        return;
+    }
+}
+
+/* Read the vertex rows of a splat PLY into s. 0 or -1. */
+static int ply_body_read(FILE *f, const ply_header *h, scene *s)
+{
+    int rec = 0;
+    for (int p = 0; p < h->nprop; p++) rec += h->props[p].size;
+    unsigned char row[MAX_PROPS * 8];
+    char line[4096];
+    for (size_t i = 0; i < h->count; i++) {
+        if (h->fmt == 0) {
+            char *q = line, *end;
+            if (!fgets(line, sizeof line, f)) return -1;
+            for (int p = 0; p < h->nprop; p++, q = end) {
+                double v = strtod(q, &end);
+                if (end == q) return -1;
+                assign(s, h->props[p].name, i, v);
+            }
+            continue;
+        }
+        if (fread(row, 1, (size_t)rec, f) != (size_t)rec) return -1;
+        for (int p = 0, off = 0; p < h->nprop; off += h->props[p].size, p++)
+            assign(s, h->props[p].name, i, decode(row + off, &h->props[p], h->fmt == 2));
+    }
+    return 0;
+}
+
+/* Load a splat PLY; 1 = loaded, 0 = not a splat PLY, -1 = error (message printed). */
+static int load_splats(const char *path, scene *s)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return 0;
+    ply_header h;
+    int ok = ply_header_read(f, &h);
+    if (ok && h.count > (size_t)1 << 31) ok = 0;
+    if (ok) {
+        s->n = h.count;
+        s->xyz = calloc(3 * h.count, sizeof *s->xyz);
+        s->nrm = calloc(3 * h.count, sizeof *s->nrm);
+        s->major = calloc(3 * h.count, sizeof *s->major);
+        s->axes = calloc(2 * h.count, sizeof *s->axes);
+        s->count = calloc(h.count, sizeof *s->count);
+        if (!s->xyz || !s->nrm || !s->major || !s->axes || !s->count || ply_body_read(f, &h, s) < 0) {
+            fprintf(stderr, "resplat-render: %s: cannot read the splats\n", path);
+            ok = -1;
+        }
+    }
+    fclose(f);
+    return ok;
+}
+
+/* Load any point cloud through rs_reader. 0 or -1. */
+static int load_points(const char *path, scene *s)
+{
+    char err[512] = "";
+    rs_reader *r = NULL;
+    if (rs_reader_open(&r, path, err, sizeof err) < 0) {
+        fprintf(stderr, "resplat-render: %s\n", err[0] ? err : path);
+        return -1;
+    }
+    size_t cap = 0, got = 0;
+    int rc = 0;
+    do {
+        if (cap - s->n < CHUNK) {
+            cap = cap ? 2 * cap : CHUNK;
+            double *x = realloc(s->xyz, 3 * cap * sizeof *x);
+            if (x) s->xyz = x;
+            float *m = realloc(s->nrm, 3 * cap * sizeof *m);
+            if (m) s->nrm = m;
+            if (!x || !m) rc = RS_ENOMEM;
+        }
+        if (rc == 0 && (rc = rs_reader_read(r, s->xyz + 3 * s->n, s->nrm + 3 * s->n, CHUNK, &got)) == 0) s->n += got;
+    } while (rc == 0 && got > 0);
+    if (rc < 0) fprintf(stderr, "resplat-render: %s: %s\n", path, rc == RS_ENOMEM ? "out of memory" : rs_reader_error(r));
+    if (!rs_reader_has_normals(r)) {
+        free(s->nrm);
+        s->nrm = NULL;
+    }
+    rs_reader_close(r);
+    return rc < 0 ? -1 : 0;
+}
+
+/* Per-point values, one a line, exactly s->n of them. 0 or -1. */
+static int load_values(const char *path, scene *s)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        fprintf(stderr, "resplat-render: %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    s->value = malloc((s->n ? s->n : 1) * sizeof *s->value);
+    size_t i = 0;
+    double v;
+    while (s->value && i < s->n && fscanf(f, "%lf", &v) == 1) s->value[i++] = (float)v;
+    int extra = fscanf(f, "%lf", &v) == 1;
+    fclose(f);
+    if (!s->value || i != s->n || extra) {
+        fprintf(stderr, "resplat-render: %s: expected %zu values, one per point of the input\n", path, s->n);
+        return -1;
+    }
+    return 0;
+}
+
+/* ---- camera, colours ---------------------------------------------------------------------------- */
+static double dot3(const double a[3], const double b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static void cross3(const double a[3], const double b[3], double out[3])
+{
+    out[0] = a[1] * b[2] - a[2] * b[1];
+    out[1] = a[2] * b[0] - a[0] * b[2];
+    out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void normalize3(double v[3])
+{
+    double l = sqrt(dot3(v, v));
+    if (l > 0) v[0] /= l, v[1] /= l, v[2] /= l;
+}
+
+/* Camera frame from azimuth/elevation around the up axis, scaled to fit the scene with a margin. */
+static view make_view(const scene *s, const opts *o)
+{
+    view v;
+    memset(&v, 0, sizeof v);
+    double U[3] = {0, o->up == 1, o->up == 2}, F0[3] = {0, o->up == 2 ? -1 : 0, o->up == 1}, R0[3];
+    cross3(U, F0, R0);
+    double az = o->az * PI / 180, el = o->el * PI / 180;
+    for (int c = 0; c < 3; c++) v.eye[c] = cos(el) * (sin(az) * R0[c] + cos(az) * F0[c]) + sin(el) * U[c];
+    cross3(U, v.eye, v.right);
+    if (dot3(v.right, v.right) < 1e-12) v.right[0] = 1;   /* looking straight down the up axis */
+    normalize3(v.right);
+    cross3(v.eye, v.right, v.up);
+    for (int c = 0; c < 3; c++) v.light[c] = v.eye[c] + 0.4 * v.up[c] - 0.3 * v.right[c];
+    normalize3(v.light);
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = 0; i < s->n; i++)
+        for (int c = 0; c < 3; c++) lo[c] = fmin(lo[c], s->xyz[3 * i + c]), hi[c] = fmax(hi[c], s->xyz[3 * i + c]);
+    for (int c = 0; c < 3; c++) v.c[c] = 0.5 * (lo[c] + hi[c]);
+    double ext_x = 0, ext_y = 0;
+    for (size_t i = 0; i < s->n; i++) {
+        double d[3] = {s->xyz[3 * i] - v.c[0], s->xyz[3 * i + 1] - v.c[1], s->xyz[3 * i + 2] - v.c[2]};
+        ext_x = fmax(ext_x, fabs(dot3(d, v.right)));
+        ext_y = fmax(ext_y, fabs(dot3(d, v.up)));
+    }
+    v.w = o->width * o->ss;
+    v.h = o->height * o->ss;
+    v.scale = 0.92 * fmin(v.w / (2 * fmax(ext_x, 1e-30)), v.h / (2 * fmax(ext_y, 1e-30)));
+    return v;
+}
+
+/* Colour ramp through the stops of a palette at t in [0, 1]. */
+static void ramp(const unsigned char (*stops)[3], int nstops, double t, double out[3])
+{
+    t = fmin(fmax(t, 0), 1) * (nstops - 1);
+    int k = (int)t < nstops - 1 ? (int)t : nstops - 2;
+    double f = t - k;
+    for (int c = 0; c < 3; c++) out[c] = ((1 - f) * stops[k][c] + f * stops[k + 1][c]) / 255.0;
+}
+
+/* Base colour of element i (before shading). */
+static void base_colour(const scene *s, const opts *o, size_t i, double cmin, double cmax, double out[3])
+{
+    /* Fig. 2: pink = small clusters ... blue = large; Fig. 6: blue = small error ... red = large. */
+    static const unsigned char size_stops[][3] = {{255, 105, 180}, {255, 170, 60}, {120, 200, 80}, {60, 180, 220}, {40, 60, 200}};
+    static const unsigned char err_stops[][3] = {{30, 60, 200}, {40, 190, 230}, {90, 200, 90}, {250, 220, 50}, {220, 40, 30}};
+    if (o->colour == COLOUR_COUNT && s->count) {
+        double t = cmax > cmin ? (log(fmax(s->count[i], 1)) - cmin) / (cmax - cmin) : 0;
+        ramp(size_stops, 5, t, out);
+    } else if (o->colour == COLOUR_ERROR && s->value) {
+        ramp(err_stops, 5, o->error_max > 0 ? s->value[i] / o->error_max : 0, out);
+    } else {
+        out[0] = 0.85, out[1] = 0.82, out[2] = 0.76;
+    }
+}
+
+/* ---- rasterisation ------------------------------------------------------------------------------ */
+typedef struct canvas {
+    float *rgb, *depth;      /* w*h*3, w*h */
+    int w, h;
+} canvas;
+
+/* Ray-cast one ellipse (centre p, unit normal n, unit axes u, v, semi-axes a >= b) into cv, shaded by
+ * shade if it is >= 0, else by Lambert's law on n. */
+static void draw_ellipse(canvas *cv, const view *vw, const double p[3], const double n[3], const double u[3],
+                         const double vv[3], double a, double b, const double col[3], double shade)
+{
+    double d[3] = {p[0] - vw->c[0], p[1] - vw->c[1], p[2] - vw->c[2]};
+    double sx = dot3(d, vw->right) * vw->scale + vw->w / 2.0, sy = vw->h / 2.0 - dot3(d, vw->up) * vw->scale;
+    double ne = dot3(n, vw->eye), rpx = a * vw->scale + 0.5;
+    if (fabs(ne) < 1e-3) return;   /* edge-on: covers no pixel area */
+    if (shade < 0) shade = 0.25 + 0.75 * fabs(dot3(n, vw->light));
+    int x0 = (int)floor(sx - rpx), x1 = (int)ceil(sx + rpx), y0 = (int)floor(sy - rpx), y1 = (int)ceil(sy + rpx);
+    for (int y = y0 < 0 ? 0 : y0; y <= y1 && y < cv->h; y++) {
+        for (int x = x0 < 0 ? 0 : x0; x <= x1 && x < cv->w; x++) {
+            double X = (x + 0.5 - vw->w / 2.0) / vw->scale, Y = (vw->h / 2.0 - y - 0.5) / vw->scale, q[3];
+            for (int c = 0; c < 3; c++) q[c] = X * vw->right[c] + Y * vw->up[c] - d[c];   /* ray base - p */
+            double t = -dot3(n, q) / ne, r[3] = {q[0] + t * vw->eye[0], q[1] + t * vw->eye[1], q[2] + t * vw->eye[2]};
+            double du = dot3(r, u) / a, dv = dot3(r, vv) / b;
+            size_t k = (size_t)y * (size_t)cv->w + (size_t)x;
+            float depth = (float)(t + dot3(d, vw->eye));
+            if (du * du + dv * dv > 1 || depth <= cv->depth[k]) continue;
+            cv->depth[k] = depth;
+            for (int c = 0; c < 3; c++) cv->rgb[3 * k + c] = (float)(shade * col[c]);
+        }
+    }
+}
+
+/* Frame of element i: normal, axes and semi-axes (a disc of radius r for a plain point). */
+static void element_frame(const scene *s, const view *vw, size_t i, double r, double n[3], double u[3], double v[3],
+                          double *a, double *b)
+{
+    for (int c = 0; c < 3; c++) n[c] = s->nrm ? s->nrm[3 * i + c] : vw->eye[c];
+    if (dot3(n, n) < 1e-12) memcpy(n, vw->eye, sizeof vw->eye);
+    normalize3(n);
+    *a = *b = r;
+    if (s->major) {
+        for (int c = 0; c < 3; c++) u[c] = s->major[3 * i + c];
+        *a = fmax(s->axes[2 * i], 1e-12);
+        *b = fmax(s->axes[2 * i + 1], 1e-12);
+    } else {
+        double t[3] = {fabs(n[0]) < 0.9, fabs(n[0]) >= 0.9, 0};
+        cross3(n, t, u);
+    }
+    normalize3(u);
+    cross3(n, u, v);
+    if (*b > *a) *b = *a;
+}
+
+/* Draw every element; returns the canvas (rgb white where empty). */
+static int render(const scene *s, const opts *o, const view *vw, canvas *cv)
+{
+    cv->w = vw->w, cv->h = vw->h;
+    size_t px = (size_t)cv->w * (size_t)cv->h;
+    cv->rgb = malloc(3 * px * sizeof *cv->rgb);
+    cv->depth = malloc(px * sizeof *cv->depth);
+    if (!cv->rgb || !cv->depth) return -1;
+    for (size_t k = 0; k < 3 * px; k++) cv->rgb[k] = 1.0f;
+    for (size_t k = 0; k < px; k++) cv->depth[k] = -INFINITY;
+    double cmin = INFINITY, cmax = -INFINITY;
+    for (size_t i = 0; s->count && i < s->n; i++) {
+        cmin = fmin(cmin, log(fmax(s->count[i], 1)));
+        cmax = fmax(cmax, log(fmax(s->count[i], 1)));
+    }
+    double r = o->radius > 0 ? o->radius : 0;
+    if (r <= 0) r = 1.8 * (vw->w / vw->scale) / (2 * sqrt((double)s->n) + 1);   /* ~ spacing of n points on the view */
+    r = fmax(r, 0.7 / vw->scale);
+    /* Points without normals face the camera: shade them by depth instead (near = bright). */
+    double dmin = INFINITY, dmax = -INFINITY;
+    for (size_t i = 0; !s->nrm && i < s->n; i++) {
+        double d[3] = {s->xyz[3 * i] - vw->c[0], s->xyz[3 * i + 1] - vw->c[1], s->xyz[3 * i + 2] - vw->c[2]};
+        dmin = fmin(dmin, dot3(d, vw->eye));
+        dmax = fmax(dmax, dot3(d, vw->eye));
+    }
+    for (size_t i = 0; i < s->n; i++) {
+        double n[3], u[3], v[3], a, b, col[3], shade = -1;
+        element_frame(s, vw, i, r, n, u, v, &a, &b);
+        base_colour(s, o, i, cmin, cmax, col);
+        if (!s->nrm) {
+            const double *p = s->xyz + 3 * i;
+            double d[3] = {p[0] - vw->c[0], p[1] - vw->c[1], p[2] - vw->c[2]};
+            shade = 0.35 + 0.65 * (dmax > dmin ? (dot3(d, vw->eye) - dmin) / (dmax - dmin) : 1);
+        }
+        draw_ellipse(cv, vw, s->xyz + 3 * i, n, u, v, a, b, col, shade);
+    }
+    return 0;
+}
+
+/* Box-filter the supersampled canvas into 8-bit rows and write the PNG. 0 or -1. */
+static int write_png(const char *path, const canvas *cv, int ss)
+{
+    int w = cv->w / ss, h = cv->h / ss;
+    FILE *f = fopen(path, "wb");
+    if (!f) {
+        fprintf(stderr, "resplat-render: %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, NULL, NULL, NULL);
+    png_infop info = png ? png_create_info_struct(png) : NULL;
+    unsigned char *row = malloc(3 * (size_t)w);
+    if (!png || !info || !row || setjmp(png_jmpbuf(png))) {
+        png_destroy_write_struct(&png, &info);
+        free(row);
+        fclose(f);
+        fprintf(stderr, "resplat-render: %s: PNG encoding failed\n", path);
+        return -1;
+    }
+    png_init_io(png, f);
+    png_set_IHDR(png, info, (png_uint_32)w, (png_uint_32)h, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+    png_write_info(png, info);
+    for (int y = 0; y < h; y++) {
+        for (int x = 0; x < w; x++)
+            for (int c = 0; c < 3; c++) {
+                double acc = 0;
+                for (int j = 0; j < ss; j++)
+                    for (int i = 0; i < ss; i++) acc += cv->rgb[3 * ((size_t)(y * ss + j) * (size_t)cv->w + (size_t)(x * ss + i)) + c];
+                row[3 * x + c] = (unsigned char)lround(fmin(fmax(acc / (ss * ss), 0), 1) * 255);
+            }
+        png_write_row(png, row);
+    }
+    png_write_end(png, NULL);
+    png_destroy_write_struct(&png, &info);
+    free(row);
+    return fclose(f) == 0 ? 0 : -1;
+}
+
+/* ---- command line -------------------------------------------------------------------------------- */
+static void bad_value(const char *flag)
+{
+    fprintf(stderr, "resplat-render: bad value for %s (try -h)\n", flag);
+    exit(1);
+}
+
+/* Parse argv into o; exits on bad usage or -h. */
+static void parse_args(int argc, char **argv, opts *o)
+{
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (a[0] != '-' || a[1] == '\0') {
+            if (o->in) bad_value("IN (one input only)");
+            o->in = a;
+            continue;
+        }
+        if (!strcmp(a, "-h") || !strcmp(a, "--help")) usage(stdout), exit(0);
+        if (!v) bad_value(a);
+        i++;
+        if (!strcmp(a, "-o")) o->out = v;
+        else if (!strcmp(a, "--view")) {
+            if (sscanf(v, "%lf,%lf", &o->az, &o->el) != 2 || fabs(o->el) > 90) bad_value(a);
+        } else if (!strcmp(a, "--up")) {
+            if (strcmp(v, "y") && strcmp(v, "z")) bad_value(a);
+            o->up = v[0] == 'y' ? 1 : 2;
+        } else if (!strcmp(a, "--size")) {
+            if (sscanf(v, "%dx%d", &o->width, &o->height) != 2 || o->width < 8 || o->height < 8 ||
+                o->width > MAX_SIDE || o->height > MAX_SIDE)
+                bad_value(a);
+        } else if (!strcmp(a, "--color") || !strcmp(a, "--colour")) {
+            if (!strcmp(v, "plain")) o->colour = COLOUR_PLAIN;
+            else if (!strcmp(v, "count")) o->colour = COLOUR_COUNT;
+            else if (!strcmp(v, "error")) o->colour = COLOUR_ERROR;
+            else bad_value(a);
+        } else if (!strcmp(a, "--error")) o->error_path = v;
+        else if (!strcmp(a, "--error-max")) {
+            if ((o->error_max = atof(v)) <= 0) bad_value(a);
+        } else if (!strcmp(a, "--radius")) {
+            if ((o->radius = atof(v)) <= 0) bad_value(a);
+        } else if (!strcmp(a, "--ss")) {
+            if ((o->ss = atoi(v)) < 1 || o->ss > 4) bad_value(a);
+        } else bad_value(a);
+    }
+    if (!o->in || !o->out || (o->colour == COLOUR_ERROR && !o->error_path)) {
+        usage(stderr);
+        exit(1);
+    }
+}
+
+static int cmp_float(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return x < y ? -1 : x > y;
+}
+
+/* 99th percentile of the values (the default red end of the error ramp). */
+static double percentile99(const scene *s)
+{
+    float *t = malloc((s->n ? s->n : 1) * sizeof *t);
+    if (!t) return 0;
+    memcpy(t, s->value, s->n * sizeof *t);
+    qsort(t, s->n, sizeof *t, cmp_float);
+    double v = s->n ? t[(size_t)(0.99 * (double)(s->n - 1))] : 0;
+    free(t);
+    return v;
+}
+
+int main(int argc, char **argv)
+{
+    opts o = {NULL, NULL, NULL, 30, 20, 0, 0, 800, 800, 2, 1, COLOUR_PLAIN};
+    parse_args(argc, argv, &o);
+    scene s;
+    memset(&s, 0, sizeof s);
+    int rc = load_splats(o.in, &s);
+    if (rc == 0) rc = load_points(o.in, &s);
+    if (rc >= 0 && s.n == 0) {
+        fprintf(stderr, "resplat-render: %s: no points\n", o.in);
+        rc = -1;
+    }
+    if (rc >= 0 && o.colour == COLOUR_COUNT && !s.count) {
+        fprintf(stderr, "resplat-render: %s: --color count needs a splat PLY (scalar_count)\n", o.in);
+        rc = -1;
+    }
+    if (rc >= 0 && o.error_path) rc = load_values(o.error_path, &s);
+    if (rc >= 0 && o.colour == COLOUR_ERROR && o.error_max <= 0) o.error_max = percentile99(&s);
+    canvas cv = {NULL, NULL, 0, 0};
+    if (rc >= 0) {
+        view vw = make_view(&s, &o);
+        rc = render(&s, &o, &vw, &cv);
+        if (rc < 0) fprintf(stderr, "resplat-render: out of memory\n");
+    }
+    if (rc >= 0) rc = write_png(o.out, &cv, o.ss);
+    if (rc >= 0 && o.colour == COLOUR_ERROR) fprintf(stderr, "resplat-render: error ramp 0 (blue) .. %.4g (red)\n", o.error_max);
+    free(cv.rgb);
+    free(cv.depth);
+    free(s.xyz);
+    free(s.nrm);
+    free(s.major);
+    free(s.axes);
+    free(s.count);
+    free(s.value);
+    return rc < 0;
+}

@@ -210,7 +210,10 @@ static int parse_args(cli *c, int argc, char **argv)
         const char *eq = strchr(a, '=');
         char name[64];
         const char *val;
-        if (eq && a[1] == '-' && (size_t)(eq - a) < sizeof name) {
+        if (a[1] == 'j' && a[2]) {   /* -j2 */
+            snprintf(name, sizeof name, "-j");
+            val = a + 2;
+        } else if (eq && a[1] == '-' && (size_t)(eq - a) < sizeof name) {
             memcpy(name, a, (size_t)(eq - a));
             name[eq - a] = 0;
             val = eq + 1;

@@ -86,6 +86,20 @@ const uint32_t *rs__kd_order(const rs__kdtree *kd);
 size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2);
 /* All points with |p - q| <= r into out (reset first), sorted by (squared distance, index). */
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
+/* All-points kNN, leaf by leaf (rs__kd_leaf_count() leaves): for every point i of leaves [begin, end),
+ * row i of out_idx (n*k) gets the same k indices rs__kd_knn gives for q = point i, and out_kth_d2[i]
+ * (n) the squared distance of the k-th. If out_pos is not NULL, row t - rs__kd_leaf_first(kd, begin)
+ * of it gets the same neighbours as tree positions, for the point at tree position t (its coordinates
+ * are rs__kd_points(kd)[3t..]). 1 <= k <= min(n, RS__KNN_MAX). Thread-safe for disjoint leaf ranges.
+ * One tree walk per leaf serves all its points. */
+#define RS__KNN_MAX 256
+size_t rs__kd_leaf_count(const rs__kdtree *kd);
+/* Tree position of the first point of a leaf (n for leaf == rs__kd_leaf_count()). */
+size_t rs__kd_leaf_first(const rs__kdtree *kd, size_t leaf);
+/* The 3n coordinates in tree order (point rs__kd_order(kd)[t] at t). Owned by the tree. */
+const double *rs__kd_points(const rs__kdtree *kd);
+void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end, uint32_t *out_idx,
+                       double *out_kth_d2, uint32_t *out_pos);
 
 /* ---- normals (normals.c) ----------------------------------------------------------------------- */
 /* Stages below that take (order, begin, end) process the points order[t] for t in [begin, end), or

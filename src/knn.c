@@ -1,9 +1,14 @@
 /* knn.c - exact k-nearest-neighbour and radius queries on a kd-tree.
  *
  * The tree splits at the median of the widest dimension down to leaves of LEAF_SIZE points and keeps
- * a copy of the coordinates in leaf order, so a leaf scan reads contiguous memory. Results are sorted
- * by (squared distance, index), which makes every query exact and deterministic, ties included. */
+ * a copy of the coordinates in leaf order, so a leaf scan reads contiguous memory; the build permutes
+ * that copy along with the indices, so the median selection reads contiguous memory too. Results are
+ * sorted by (squared distance, index), which makes every query exact and deterministic, ties included.
+ * The all-points kNN (rs__kd_knn_leaves) walks the tree once per leaf for all the leaf's points, pruning
+ * with tight node boxes. */
+#include <assert.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -25,15 +30,18 @@ struct rs__kdtree {
     double *pts;           /* 3n coordinates in tree order */
     kd_node *nodes;
     size_t node_count, node_cap;
+    double *box;           /* 6 per node: tight bounds of its points, lo[3] then hi[3] */
+    uint32_t *leaves;      /* leaf node indices in tree order */
+    size_t leaf_count;
 };
 
-/* Widest dimension of the points perm[b, e). */
-static int widest_dim(const double *xyz, const uint32_t *perm, size_t b, size_t e)
+/* Widest dimension of the points pts[b, e) (tree order). */
+static int widest_dim(const double *pts, size_t b, size_t e)
 {
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (size_t i = b; i < e; i++)
         for (int d = 0; d < 3; d++) {
-            double v = xyz[3 * (size_t)perm[i] + d];
+            double v = pts[3 * i + d];
             if (v < lo[d]) lo[d] = v;
             if (v > hi[d]) hi[d] = v;
         }
@@ -43,31 +51,36 @@ static int widest_dim(const double *xyz, const uint32_t *perm, size_t b, size_t 
     return best;
 }
 
-/* Quickselect with a three-way partition (robust to many equal coordinates): reorder perm[b, e) so
- * perm[m] holds the median by coordinate dim, with no larger value before it and no smaller after. */
-static void select_median(const double *xyz, uint32_t *perm, size_t b, size_t e, size_t m, int dim)
+/* Exchange entries i and j of perm and of the tree-order coordinates pts. */
+static void swap_entry(uint32_t *perm, double *pts, size_t i, size_t j)
 {
-#define KEY(i) xyz[3 * (size_t)perm[i] + dim]
-    while (e - b > 1) {
-        double x0 = KEY(b), x1 = KEY(b + (e - b) / 2), x2 = KEY(e - 1);
+    uint32_t t = perm[i];
+    perm[i] = perm[j], perm[j] = t;
+    for (int d = 0; d < 3; d++) {
+        double v = pts[3 * i + d];
+        pts[3 * i + d] = pts[3 * j + d], pts[3 * j + d] = v;
+    }
+}
+
+/* Wirth's selection (Hoare partitions that stop on keys equal to the pivot, so many equal coordinates
+ * still split evenly): reorder perm[b, e) and pts with it so entry m holds the median by coordinate
+ * dim, with no larger value before it and no smaller after. Keys are read from pts, which always holds
+ * the coordinates of perm, so every pass reads contiguous memory. */
+static void select_median(uint32_t *perm, double *pts, size_t b, size_t e, size_t m, int dim)
+{
+#define KEY(i) pts[3 * (size_t)(i) + (size_t)dim]
+    ptrdiff_t l = (ptrdiff_t)b, r = (ptrdiff_t)e - 1, k = (ptrdiff_t)m;   /* signed: j may pass l */
+    while (l < r) {
+        double x0 = KEY(l), x1 = KEY(k), x2 = KEY(r);
         double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
-        size_t lt = b, i = b, gt = e;
-        while (i < gt) {
-            double v = KEY(i);
-            uint32_t t = perm[i];
-            if (v < pivot) {
-                perm[i++] = perm[lt];
-                perm[lt++] = t;
-            } else if (v > pivot) {
-                perm[i] = perm[--gt];
-                perm[gt] = t;
-            } else {
-                i++;
-            }
-        }
-        if (m < lt) e = lt;
-        else if (m >= gt) b = gt;
-        else return;
+        ptrdiff_t i = l, j = r;
+        do {
+            while (KEY(i) < pivot) i++;
+            while (pivot < KEY(j)) j--;
+            if (i <= j) swap_entry(perm, pts, (size_t)i++, (size_t)j--);
+        } while (i <= j);
+        if (j < k) l = i;
+        if (k < i) r = j;
     }
 #undef KEY
 }
@@ -84,7 +97,7 @@ static size_t add_node(rs__kdtree *kd)
 /* Build the subtree of node ni over perm[b, e) whose points lie in the box [lo, hi]. The split
  * dimension is the box's widest, so no pass over the points is needed to choose it; the box is
  * re-measured from the points only near the root, where it matters most. Depth <= log2(n). */
-static int build_node(rs__kdtree *kd, const double *xyz, size_t ni, size_t b, size_t e, const double lo[3],
+static int build_node(rs__kdtree *kd, size_t ni, size_t b, size_t e, const double lo[3],
                       const double hi[3], int depth)
 {
     kd->nodes[ni].begin = (uint32_t)b;
@@ -92,24 +105,59 @@ static int build_node(rs__kdtree *kd, const double *xyz, size_t ni, size_t b, si
     if (e - b <= LEAF_SIZE) return 0;
     int dim = 0;
     if (depth < 3) {
-        dim = widest_dim(xyz, kd->perm, b, e);
+        dim = widest_dim(kd->pts, b, e);
     } else {
         for (int d = 1; d < 3; d++)
             if (hi[d] - lo[d] > hi[dim] - lo[dim]) dim = d;
     }
     size_t m = b + (e - b) / 2;
-    select_median(xyz, kd->perm, b, e, m, dim);
+    select_median(kd->perm, kd->pts, b, e, m, dim);
     size_t l = add_node(kd);
     size_t r = add_node(kd);
     if (r == SIZE_MAX || l == SIZE_MAX) return RS_ENOMEM;
     kd->nodes[ni].child = (uint32_t)l;
     kd->nodes[ni].dim = (uint8_t)dim;
-    double split = xyz[3 * (size_t)kd->perm[m] + dim];
+    double split = kd->pts[3 * m + (size_t)dim];
     kd->nodes[ni].split = split;
     double lhi[3] = {hi[0], hi[1], hi[2]}, rlo[3] = {lo[0], lo[1], lo[2]};
     lhi[dim] = split, rlo[dim] = split;
-    RS_TRY(build_node(kd, xyz, l, b, m, lo, lhi, depth + 1));
-    return build_node(kd, xyz, r, m, e, rlo, hi, depth + 1);
+    RS_TRY(build_node(kd, l, b, m, lo, lhi, depth + 1));
+    return build_node(kd, r, m, e, rlo, hi, depth + 1);
+}
+
+/* Append the leaves under node ni to kd->leaves, left to right. */
+static void collect_leaves(rs__kdtree *kd, size_t ni)
+{
+    const kd_node *nd = &kd->nodes[ni];
+    if (!nd->child) {
+        kd->leaves[kd->leaf_count++] = (uint32_t)ni;
+        return;
+    }
+    collect_leaves(kd, nd->child);
+    collect_leaves(kd, nd->child + 1);
+}
+
+/* Tight boxes of every node (children have larger indices than their parent, so a reverse pass sees
+ * them first) and the list of leaves in tree order. */
+static int finish_boxes(rs__kdtree *kd)
+{
+    kd->box = rs__malloc_array(kd->node_count, 6 * sizeof(double));
+    kd->leaves = rs__malloc_array(kd->node_count, sizeof(uint32_t));
+    if (!kd->box || !kd->leaves) return RS_ENOMEM;
+    for (size_t ni = kd->node_count; ni-- > 0;) {
+        const kd_node *nd = &kd->nodes[ni];
+        double *bx = &kd->box[6 * ni];
+        const double *l = &kd->box[6 * (size_t)nd->child], *r = l + 6;
+        for (int d = 0; d < 3; d++) {
+            bx[d] = nd->child ? RS_MIN(l[d], r[d]) : INFINITY;
+            bx[3 + d] = nd->child ? RS_MAX(l[3 + d], r[3 + d]) : -INFINITY;
+        }
+        for (uint32_t j = nd->child ? nd->end : nd->begin; j < nd->end; j++)
+            for (int d = 0; d < 3; d++)
+                bx[d] = RS_MIN(bx[d], kd->pts[3 * j + d]), bx[3 + d] = RS_MAX(bx[3 + d], kd->pts[3 * j + d]);
+    }
+    collect_leaves(kd, 0);
+    return 0;
 }
 
 int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n)
@@ -122,11 +170,11 @@ int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n)
     kd->pts = rs__malloc_array(n, 3 * sizeof(double));
     if (!kd->perm || !kd->pts || add_node(kd) == SIZE_MAX) goto fail;
     for (size_t i = 0; i < n; i++) kd->perm[i] = (uint32_t)i;
+    if (n) memcpy(kd->pts, xyz, n * 3 * sizeof(double));
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (size_t i = 0; i < n; i++)
         for (int d = 0; d < 3; d++) lo[d] = RS_MIN(lo[d], xyz[3 * i + d]), hi[d] = RS_MAX(hi[d], xyz[3 * i + d]);
-    if (build_node(kd, xyz, 0, 0, n, lo, hi, 0) < 0) goto fail;
-    for (size_t i = 0; i < n; i++) memcpy(&kd->pts[3 * i], &xyz[3 * (size_t)kd->perm[i]], 3 * sizeof(double));
+    if (build_node(kd, 0, 0, n, lo, hi, 0) < 0 || finish_boxes(kd) < 0) goto fail;
     *out = kd;
     return 0;
 fail:
@@ -142,6 +190,8 @@ void rs__kd_free(rs__kdtree *kd)
     free(kd->perm);
     free(kd->pts);
     free(kd->nodes);
+    free(kd->box);
+    free(kd->leaves);
     free(kd);
 }
 
@@ -227,6 +277,153 @@ size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *o
     double off[3] = {0, 0, 0};
     knn_node(&s, 0, 0.0, off);
     return s.count;
+}
+
+size_t rs__kd_leaf_count(const rs__kdtree *kd) { return kd->leaf_count; }
+
+size_t rs__kd_leaf_first(const rs__kdtree *kd, size_t leaf)
+{
+    return leaf < kd->leaf_count ? kd->nodes[kd->leaves[leaf]].begin : kd->n;
+}
+
+const double *rs__kd_points(const rs__kdtree *kd) { return kd->pts; }
+
+/* All-points kNN state for one query leaf: the leaf's points are the queries, each with a list sorted
+ * by (squared distance, index) that holds tree positions (the index of position t is perm[t], needed
+ * only to break ties); bound is the largest k-th distance of the queries (INFINITY while one is short). */
+typedef struct batch_state {
+    const rs__kdtree *kd;
+    size_t m, k;
+    double q[3 * LEAF_SIZE];           /* the queries: the leaf's slice of kd->pts */
+    double worst[LEAF_SIZE];           /* per query: its k-th distance, INFINITY while short */
+    size_t count[LEAF_SIZE];
+    uint32_t pos[LEAF_SIZE][RS__KNN_MAX];
+    double d2[LEAF_SIZE][RS__KNN_MAX];
+    double box[6];                     /* the query leaf's tight box */
+    double bound;
+} batch_state;
+
+/* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. */
+static inline double box_gap2(const double *a, const double *b)
+{
+    double g2 = 0;
+    for (int d = 0; d < 3; d++) {
+        double g = RS_MAX(a[d] - b[3 + d], b[d] - a[3 + d]);
+        if (g > 0) g2 += g * g;
+    }
+    return g2;
+}
+
+/* Squared distance from the point q to the box b. */
+static inline double point_gap2(const double *q, const double *b)
+{
+    double g2 = 0;
+    for (int d = 0; d < 3; d++) {
+        double g = RS_MAX(b[d] - q[d], q[d] - b[3 + d]);
+        if (g > 0) g2 += g * g;
+    }
+    return g2;
+}
+
+/* Insert the point at tree position t, at squared distance d <= the k-th distance, into query qi's
+ * list if it ranks among the k best. */
+static void batch_insert(batch_state *s, size_t qi, double d, uint32_t t)
+{
+    const uint32_t *perm = s->kd->perm;
+    double *restrict d2 = s->d2[qi];
+    uint32_t *restrict pos = s->pos[qi], i = perm[t];
+    size_t at = s->count[qi];
+    if (at < s->k) {
+        s->count[qi]++;
+    } else {
+        if (d == d2[at - 1] && i > perm[pos[at - 1]]) return;
+        at--;
+    }
+    /* Strictly farther entries first, then equal distances with larger indices (rare). */
+    while (at > 0 && d2[at - 1] > d) {
+        d2[at] = d2[at - 1], pos[at] = pos[at - 1];
+        at--;
+    }
+    while (at > 0 && d2[at - 1] == d && perm[pos[at - 1]] > i) {
+        d2[at] = d2[at - 1], pos[at] = pos[at - 1];
+        at--;
+    }
+    d2[at] = d, pos[at] = t;
+    if (s->count[qi] == s->k) s->worst[qi] = d2[s->k - 1];
+}
+
+/* Offer the points of leaf ni to the queries whose k-th distance reaches its box. Distances are
+ * computed exactly as knn_leaf does (point minus query), so the lists equal those of rs__kd_knn. */
+static void batch_leaf(batch_state *s, size_t ni)
+{
+    const kd_node *nd = &s->kd->nodes[ni];
+    const double *p = &s->kd->pts[3 * (size_t)nd->begin], *b = &s->kd->box[6 * ni];
+    size_t m = nd->end - nd->begin;
+    double bound = 0;
+    for (size_t qi = 0; qi < s->m; qi++) {
+        const double *q = &s->q[3 * qi];
+        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
+        if (point_gap2(q, b) <= s->worst[qi]) {
+            for (size_t j = 0; j < m; j++) {
+                double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
+                d[j] = dx * dx + dy * dy + dz * dz;
+            }
+            for (size_t j = 0; j < m; j++)
+                if (d[j] <= s->worst[qi]) batch_insert(s, qi, d[j], nd->begin + (uint32_t)j);
+        }
+        bound = RS_MAX(bound, s->worst[qi]);
+    }
+    s->bound = bound;
+}
+
+/* Visit the nodes whose box is within bound of the query box, nearer child first. A node at exactly
+ * bound is visited, so equal distances with smaller indices are never missed. */
+static void batch_node(batch_state *s, size_t ni)
+{
+    const rs__kdtree *kd = s->kd;
+    const kd_node *nd = &kd->nodes[ni];
+    if (!nd->child) {
+        batch_leaf(s, ni);
+        return;
+    }
+    size_t a = nd->child, b = nd->child + 1;
+    double ga = box_gap2(&kd->box[6 * a], s->box), gb = box_gap2(&kd->box[6 * b], s->box);
+    if (gb < ga) {
+        size_t t = a;
+        double tg = ga;
+        a = b, b = t, ga = gb, gb = tg;
+    }
+    if (ga <= s->bound) batch_node(s, a);
+    if (gb <= s->bound) batch_node(s, b);
+}
+
+/* The kNN lists of the points of leaf li, in s. */
+static void batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li)
+{
+    const kd_node *nd = &kd->nodes[kd->leaves[li]];
+    s->kd = kd, s->k = k, s->m = nd->end - nd->begin, s->bound = INFINITY;
+    memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
+    memcpy(s->q, &kd->pts[3 * (size_t)nd->begin], s->m * 3 * sizeof(double));
+    for (size_t qi = 0; qi < s->m; qi++) s->worst[qi] = INFINITY, s->count[qi] = 0;
+    batch_node(s, 0);
+}
+
+void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end, uint32_t *out_idx,
+                       double *out_kth_d2, uint32_t *out_pos)
+{
+    assert(k >= 1 && k <= kd->n && k <= RS__KNN_MAX);
+    batch_state st, *s = &st;   /* about 37 KB of stack for the largest k */
+    size_t first = rs__kd_leaf_first(kd, begin);
+    for (size_t li = begin; li < end; li++) {
+        batch_run(s, kd, k, li);
+        uint32_t t0 = kd->nodes[kd->leaves[li]].begin;
+        for (size_t qi = 0; qi < s->m; qi++) {
+            size_t i = kd->perm[t0 + qi];
+            for (size_t a = 0; a < k; a++) out_idx[i * k + a] = kd->perm[s->pos[qi][a]];
+            if (out_pos) memcpy(&out_pos[(t0 + qi - first) * k], s->pos[qi], k * sizeof *out_pos);
+            out_kth_d2[i] = s->d2[qi][k - 1];
+        }
+    }
 }
 
 typedef struct radius_state {

@@ -7,24 +7,39 @@
 
 #include "internal.h"
 
+/* Covariance (row-major 9) of the points idx[0..m), 1 <= m <= RS__KNN_MAX, about their centroid,
+ * relative to the first point (a local origin keeps large coordinates exact). The offsets are gathered
+ * once and the six distinct sums kept in registers; each sum adds the same terms in the same order as
+ * the plain triple loop, so the matrix is bit-identical to it. */
+static void covariance(double cov[9], const double *xyz, const uint32_t *idx, size_t m)
+{
+    double q[3 * RS__KNN_MAX], c[3] = {0, 0, 0};
+    const double *o = &xyz[3 * (size_t)idx[0]];
+    for (size_t j = 0; j < m; j++) {
+        const double *x = &xyz[3 * (size_t)idx[j]];
+        for (int d = 0; d < 3; d++) q[3 * j + d] = x[d] - o[d], c[d] += q[3 * j + d];
+    }
+    for (int d = 0; d < 3; d++) c[d] /= (double)m;
+    double s00 = 0, s01 = 0, s02 = 0, s11 = 0, s12 = 0, s22 = 0;
+    for (size_t j = 0; j < m; j++) {
+        double p0 = q[3 * j] - c[0], p1 = q[3 * j + 1] - c[1], p2 = q[3 * j + 2] - c[2];
+        s00 += p0 * p0, s01 += p0 * p1, s02 += p0 * p2;
+        s11 += p1 * p1, s12 += p1 * p2, s22 += p2 * p2;
+    }
+    cov[0] = s00, cov[1] = s01, cov[2] = s02;
+    cov[3] = s01, cov[4] = s11, cov[5] = s12;
+    cov[6] = s02, cov[7] = s12, cov[8] = s22;
+}
+
 /* Unit normal of the covariance of the points idx[0..m). */
 static void pca_normal(float out[3], const double *xyz, const uint32_t *idx, size_t m)
 {
-    double c[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
-    const double *o = &xyz[3 * (size_t)idx[0]];   /* local origin keeps large coordinates exact */
-    for (size_t j = 0; j < m; j++)
-        for (int d = 0; d < 3; d++) c[d] += xyz[3 * (size_t)idx[j] + d] - o[d];
-    for (int d = 0; d < 3; d++) c[d] /= (double)m;
-    for (size_t j = 0; j < m; j++) {
-        double p[3];
-        for (int d = 0; d < 3; d++) p[d] = xyz[3 * (size_t)idx[j] + d] - o[d] - c[d];
-        for (int r = 0; r < 3; r++)
-            for (int s = 0; s < 3; s++) cov[r * 3 + s] += p[r] * p[s];
-    }
+    double cov[9], w[3], v[9];
     if (m < 3) {
         out[0] = 0, out[1] = 0, out[2] = 1;
         return;
     }
+    covariance(cov, xyz, idx, m);
     double e[3];
     if (rs__eig3_min(cov, e) == 0) {
         for (int d = 0; d < 3; d++) out[d] = (float)e[d];
@@ -62,7 +77,7 @@ static void queue_push(bucket_queue *q, float cost, uint32_t to, uint32_t from)
 {
     int b = (int)(sqrtf(cost > 0 ? cost : 0) * BUCKETS);
     if (b >= BUCKETS) b = BUCKETS - 1;
-    if (rs__grow((void **)&q->b[b], &q->cap[b], q->n[b] + 1, sizeof(edge)) < 0) {
+    if (q->n[b] == q->cap[b] && rs__grow((void **)&q->b[b], &q->cap[b], q->n[b] + 1, sizeof(edge)) < 0) {
         q->status = RS_ENOMEM;
         return;
     }
@@ -79,22 +94,23 @@ static edge queue_pop(bucket_queue *q)
     return q->b[b][--q->n[b]];
 }
 
-static int cmp_x_desc(const void *a, const void *b, const double *xyz)
-{
-    double xa = xyz[3 * (size_t)*(const uint32_t *)a], xb = xyz[3 * (size_t)*(const uint32_t *)b];
-    if (xa != xb) return xa > xb ? -1 : 1;
-    return *(const uint32_t *)a < *(const uint32_t *)b ? -1 : 1;
-}
+/* Seed key: decreasing x, ties by increasing index. */
+typedef struct seed_key {
+    double x;
+    uint32_t i;
+} seed_key;
 
-/* Points sorted by decreasing x (ties by index): merge sort, as qsort has no context argument. */
-static void sort_by_x(uint32_t *a, uint32_t *tmp, size_t n, const double *xyz)
+static int seed_before(seed_key a, seed_key b) { return a.x > b.x || (a.x == b.x && a.i < b.i); }
+
+/* Sort keys into seed order: merge sort (stable, no context argument needed). */
+static void sort_seeds(seed_key *a, seed_key *tmp, size_t n)
 {
     if (n < 2) return;
     size_t h = n / 2;
-    sort_by_x(a, tmp, h, xyz);
-    sort_by_x(a + h, tmp, n - h, xyz);
+    sort_seeds(a, tmp, h);
+    sort_seeds(a + h, tmp, n - h);
     size_t i = 0, j = h, o = 0;
-    while (i < h && j < n) tmp[o++] = cmp_x_desc(&a[j], &a[i], xyz) < 0 ? a[j++] : a[i++];
+    while (i < h && j < n) tmp[o++] = seed_before(a[j], a[i]) ? a[j++] : a[i++];
     while (i < h) tmp[o++] = a[i++];
     while (j < n) tmp[o++] = a[j++];
     memcpy(a, tmp, n * sizeof *a);
@@ -120,36 +136,57 @@ static void push_neighbours(bucket_queue *q, const float *nrm, const uint32_t *n
     }
 }
 
+/* Orient the component reached from seed (unvisited): its normal to +x, then the bucketed
+ * propagation. Returns the number of points visited. */
+static size_t orient_from(bucket_queue *q, float *nrm, const uint32_t *nbr, size_t k, uint8_t *seen,
+                          uint32_t seed)
+{
+    /* The point of largest x of a component has an outward normal with a positive x part. */
+    float *ns = &nrm[3 * (size_t)seed];
+    if (ns[0] < 0) ns[0] = -ns[0], ns[1] = -ns[1], ns[2] = -ns[2];
+    seen[seed] = 1;
+    size_t visited = 1;
+    push_neighbours(q, nrm, nbr, k, seen, seed);
+    while (q->total && q->status == 0) {
+        edge e = queue_pop(q);
+        if (seen[e.to]) continue;
+        seen[e.to] = 1;
+        visited++;
+        align_to(&nrm[3 * (size_t)e.to], &nrm[3 * (size_t)e.from]);
+        push_neighbours(q, nrm, nbr, k, seen, e.to);
+    }
+    return visited;
+}
+
+/* Seeds are taken in decreasing x (ties by index), skipping visited points. The first is the point of
+ * largest x; the order of the others matters only among the points it leaves unvisited, so only
+ * those are sorted (usually few: a full sort of all points cost as much as the propagation). */
 int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n)
 {
-    uint32_t *order = rs__malloc_array(n, sizeof *order), *tmp = rs__malloc_array(n, sizeof *tmp);
     uint8_t *seen = rs__calloc_array(n, 1);
+    seed_key *rest = NULL, *tmp = NULL;
     bucket_queue q;
     memset(&q, 0, sizeof q);
     int rc = RS_ENOMEM;
-    if (!order || !tmp || !seen) goto done;
-    for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
-    sort_by_x(order, tmp, n, xyz);
-    for (size_t s = 0; s < n && q.status == 0; s++) {
-        uint32_t seed = order[s];
-        if (seen[seed]) continue;
-        /* The point of largest x of a component has an outward normal with a positive x part. */
-        float *ns = &nrm[3 * (size_t)seed];
-        if (ns[0] < 0) ns[0] = -ns[0], ns[1] = -ns[1], ns[2] = -ns[2];
-        seen[seed] = 1;
-        push_neighbours(&q, nrm, nbr, k, seen, seed);
-        while (q.total && q.status == 0) {
-            edge e = queue_pop(&q);
-            if (seen[e.to]) continue;
-            seen[e.to] = 1;
-            align_to(&nrm[3 * (size_t)e.to], &nrm[3 * (size_t)e.from]);
-            push_neighbours(&q, nrm, nbr, k, seen, e.to);
-        }
+    if (!seen) goto done;
+    size_t first = 0, visited = 0, m = 0;
+    for (size_t i = 1; i < n; i++)
+        if (xyz[3 * i] > xyz[3 * first]) first = i;
+    if (n) visited = orient_from(&q, nrm, nbr, k, seen, (uint32_t)first);
+    if (visited < n && q.status == 0) {
+        rest = rs__malloc_array(n - visited, sizeof *rest);
+        tmp = rs__malloc_array(n - visited, sizeof *tmp);
+        if (!rest || !tmp) goto done;
+        for (size_t i = 0; i < n; i++)
+            if (!seen[i]) rest[m++] = (seed_key){xyz[3 * i], (uint32_t)i};
+        sort_seeds(rest, tmp, m);
     }
+    for (size_t s = 0; s < m && q.status == 0; s++)
+        if (!seen[rest[s].i]) orient_from(&q, nrm, nbr, k, seen, rest[s].i);
     rc = q.status;
 done:
     for (int b = 0; b < BUCKETS; b++) free(q.b[b]);
-    free(order);
+    free(rest);
     free(tmp);
     free(seen);
     return rc;

@@ -1,7 +1,7 @@
 /* pipeline.c - one tile through every stage: kNN, normals, adaptive neighbourhoods (differential
  * estimation), mean-shift (iteration), hierarchical splitting and splat fitting (clustering). The
- * per-point stages run in parallel over point ranges; every result is written per point, so the output
- * does not depend on the thread count. */
+ * per-point stages run in parallel over point ranges (kNN and PCA normals together, over kd-tree leaf
+ * ranges); every result is written per point, so the output does not depend on the thread count. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -9,6 +9,7 @@
 #include "internal.h"
 
 #define GRAIN 2048
+#define LEAF_GRAIN 256   /* kd leaves (about 8 points each) per chunk of the kNN stage */
 
 typedef struct stage_job {
     rs__analysis *a;
@@ -18,26 +19,46 @@ typedef struct stage_job {
     const uint32_t *order;      /* all points in tree order */
     uint32_t *core_order;       /* core points in tree order */
     uint64_t *chunk_iters;      /* mean-shift iterations per chunk (no shared counter) */
+    double *kth_d2;             /* n: squared distance to the k-th neighbour, during the kNN stage */
 } stage_job;
 
-/* kNN rows for points [b, e); h of halo points = their kNN radius. */
+/* kNN rows and k-th squared distances for the points of kd leaves [b, e); where the input has no
+ * normals, their PCA normals too, right away and from the tree-order coordinates: the neighbours of
+ * neighbouring points are then in cache, where input-order coordinates are scattered. */
 static void knn_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
-    double d2[256];
-    for (size_t t = b; t < e; t++) {
-        size_t i = j->order[t];
-        size_t got = rs__kd_knn(a->kd, &j->tile->points.xyz[3 * i], a->k, &a->nbr[i * a->k], d2);
-        for (size_t g = got; g < a->k; g++) a->nbr[i * a->k + g] = a->nbr[i * a->k + got - 1];
-        a->h[i] = (float)sqrt(d2[got - 1]);
+    if (j->tile->points.normals) {
+        rs__kd_knn_leaves(a->kd, a->k, b, e, a->nbr, j->kth_d2, NULL);
+        return;
     }
+    size_t first = rs__kd_leaf_first(a->kd, b), m = rs__kd_leaf_first(a->kd, e) - first;
+    uint32_t *pos = rs__malloc_array(m, a->k * sizeof *pos);
+    float *nrm = rs__malloc_array(m, 3 * sizeof *nrm);
+    rs__kd_knn_leaves(a->kd, a->k, b, e, a->nbr, j->kth_d2, pos && nrm ? pos : NULL);
+    if (pos && nrm) {
+        rs__normals_pca(nrm, rs__kd_points(a->kd), pos, a->k, NULL, 0, m);
+        for (size_t t = 0; t < m; t++) memcpy(&a->nrm[3 * (size_t)j->order[first + t]], &nrm[3 * t], 3 * sizeof *nrm);
+    } else {   /* no scratch: the same normals from the input-order rows */
+        rs__normals_pca(a->nrm, j->tile->points.xyz, a->nbr, a->k, j->order, first, first + m);
+    }
+    free(nrm);
+    free(pos);
 }
 
-static void pca_range(void *user, size_t b, size_t e)
+/* kNN of every point, leaf by leaf, and PCA normals if the input has none; h = the kNN radius (kept
+ * for halo points, nbhd_range replaces it for core points). k <= n here, so every row is full. */
+static int tile_knn(stage_job *j, unsigned threads)
 {
-    stage_job *j = user;
-    rs__normals_pca(j->a->nrm, j->tile->points.xyz, j->a->nbr, j->a->k, j->order, b, e);
+    rs__analysis *a = j->a;
+    j->kth_d2 = rs__malloc_array(a->n, sizeof *j->kth_d2);
+    if (!j->kth_d2) return RS_ENOMEM;
+    int rc = rs__parallel_for(threads, rs__kd_leaf_count(a->kd), LEAF_GRAIN, knn_range, j);
+    for (size_t i = 0; rc == 0 && i < a->n; i++) a->h[i] = (float)sqrt(j->kth_d2[i]);
+    free(j->kth_d2);
+    j->kth_d2 = NULL;
+    return rc;
 }
 
 static void nbhd_range(void *user, size_t b, size_t e)
@@ -111,8 +132,8 @@ static int core_order(stage_job *j, size_t n, size_t core)
     return 0;
 }
 
-/* Normals: the input's where given (renormalised), else PCA + orientation. */
-static int tile_normals(stage_job *j, unsigned threads)
+/* Normals: the input's where given (renormalised), else orientation of the PCA normals of tile_knn. */
+static int tile_normals(stage_job *j)
 {
     rs__analysis *a = j->a;
     const rs_points *pts = &j->tile->points;
@@ -124,7 +145,6 @@ static int tile_normals(stage_job *j, unsigned threads)
         }
         return 0;
     }
-    RS_TRY(rs__parallel_for(threads, a->n, GRAIN, pca_range, j));
     return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n);
 }
 
@@ -135,12 +155,12 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL};
+    stage_job j = {a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k);
     if (rc == 0 && n) rc = rs__kd_build(&a->kd, tile->points.xyz, n);
     if (rc == 0 && n) rc = core_order(&j, n, core);
-    if (rc == 0 && n) rc = rs__parallel_for(p->threads, n, GRAIN, knn_range, &j);
-    if (rc == 0 && n) rc = tile_normals(&j, p->threads);
+    if (rc == 0 && n) rc = tile_knn(&j, p->threads);
+    if (rc == 0 && n) rc = tile_normals(&j);
     if (rc == 0 && core) rc = rs__parallel_for(p->threads, core, GRAIN, nbhd_range, &j);
     double t1 = rs__now();
     if (rc == 0 && core) {

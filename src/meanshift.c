@@ -9,11 +9,28 @@
 
 #define MAX_K 255
 
+/* Samples of one window in structure-of-arrays form, so the weight loop vectorises. */
 typedef struct window {
-    float off[MAX_K][3];   /* sample positions relative to the start point */
-    float nrm[MAX_K][3];
+    float ox[MAX_K], oy[MAX_K], oz[MAX_K];   /* positions relative to the start point */
+    float nx[MAX_K], ny[MAX_K], nz[MAX_K];
+    float w[MAX_K];
     size_t m;
 } window;
+
+/* exp(-x) for x >= 0 to about 2e-7 relative: 2^-n times a degree-7 polynomial of 2^-f. Branch-free
+ * (the caller's loop vectorises) and the same on every machine, unlike libm's expf across versions. */
+static inline float exp_neg(float x)
+{
+    float y = x * 1.44269504f;
+    y = y < 126.0f ? y : 126.0f;
+    int n = (int)y;
+    float f = (y - (float)n) * -0.693147181f;   /* exp(f), f in (-ln 2, 0] */
+    float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666667f + f * (0.0416666667f +
+              f * (0.00833333333f + f * (0.00138888889f + f * 0.000198412698f))))));
+    union { float f; int32_t i; } scale;
+    scale.i = (127 - n) << 23;
+    return p * scale.f;
+}
 
 /* Gather the samples of point i, positions relative to p_i so float keeps full precision. */
 static void gather(window *w, const double *xyz, const float *nrm, const uint32_t *row, size_t m,
@@ -22,31 +39,39 @@ static void gather(window *w, const double *xyz, const float *nrm, const uint32_
     const double *pi = &xyz[3 * i];
     for (size_t a = 0; a < m; a++) {
         size_t j = row[a];
-        for (int d = 0; d < 3; d++) {
-            w->off[a][d] = (float)(xyz[3 * j + d] - pi[d]);
-            w->nrm[a][d] = nrm[3 * j + d];
-        }
+        w->ox[a] = (float)(xyz[3 * j] - pi[0]);
+        w->oy[a] = (float)(xyz[3 * j + 1] - pi[1]);
+        w->oz[a] = (float)(xyz[3 * j + 2] - pi[2]);
+        w->nx[a] = nrm[3 * j], w->ny[a] = nrm[3 * j + 1], w->nz[a] = nrm[3 * j + 2];
     }
     w->m = m;
 }
 
-/* One mean-shift step from (p, q); writes the new estimate. Returns 0 if all weights vanished. */
-static int shift_step(float np[3], float nq[3], const window *w, const float p[3], const float q[3],
-                      float inv_pos, float inv_nrm, int signed_normals)
+/* With unsigned normals, flip the samples whose normal opposes q (done once per window: the sign
+ * relative to the start normal is the sign relative to every later estimate in the cone). */
+static void align_window(window *w, const float q[3])
 {
+    for (size_t a = 0; a < w->m; a++)
+        if (w->nx[a] * q[0] + w->ny[a] * q[1] + w->nz[a] * q[2] < 0)
+            w->nx[a] = -w->nx[a], w->ny[a] = -w->ny[a], w->nz[a] = -w->nz[a];
+}
+
+/* One mean-shift step from (p, q); writes the new estimate. Returns 0 if all weights vanished. */
+static int shift_step(float np[3], float nq[3], window *w, const float p[3], const float q[3],
+                      float inv_pos, float inv_nrm)
+{
+    size_t m = w->m;
+    for (size_t a = 0; a < m; a++) {
+        float dx = w->ox[a] - p[0], dy = w->oy[a] - p[1], dz = w->oz[a] - p[2];
+        float ex = w->nx[a] - q[0], ey = w->ny[a] - q[1], ez = w->nz[a] - q[2];
+        w->w[a] = exp_neg((dx * dx + dy * dy + dz * dz) * inv_pos + (ex * ex + ey * ey + ez * ez) * inv_nrm);
+    }
     float sw = 0, sp[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
-    for (size_t a = 0; a < w->m; a++) {
-        const float *o = w->off[a], *n = w->nrm[a];
-        float s = 1.0f;
-        if (!signed_normals && n[0] * q[0] + n[1] * q[1] + n[2] * q[2] < 0) s = -1.0f;
-        float dx = o[0] - p[0], dy = o[1] - p[1], dz = o[2] - p[2];
-        float ex = s * n[0] - q[0], ey = s * n[1] - q[1], ez = s * n[2] - q[2];
-        float wt = expf(-(dx * dx + dy * dy + dz * dz) * inv_pos - (ex * ex + ey * ey + ez * ez) * inv_nrm);
+    for (size_t a = 0; a < m; a++) {
+        float wt = w->w[a];
         sw += wt;
-        for (int d = 0; d < 3; d++) {
-            sp[d] += wt * o[d];
-            sq[d] += wt * s * n[d];
-        }
+        sp[0] += wt * w->ox[a], sp[1] += wt * w->oy[a], sp[2] += wt * w->oz[a];
+        sq[0] += wt * w->nx[a], sq[1] += wt * w->ny[a], sq[2] += wt * w->nz[a];
     }
     if (!(sw > 0)) return 0;
     float len = sqrtf(sq[0] * sq[0] + sq[1] * sq[1] + sq[2] * sq[2]);
@@ -58,7 +83,7 @@ static int shift_step(float np[3], float nq[3], const window *w, const float p[3
 }
 
 /* Iterate point i to its mode; returns the iterations used. */
-static unsigned shift_point(double *out_pos, float *out_nrm, const window *w, const double *pi,
+static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const double *pi,
                             const float *ni, double h, const rs__ms_params *mp)
 {
     float p[3] = {0, 0, 0}, q[3] = {ni[0], ni[1], ni[2]};
@@ -66,9 +91,10 @@ static unsigned shift_point(double *out_pos, float *out_nrm, const window *w, co
     float inv_nrm = (float)(1.0 / (mp->h_normal * mp->h_normal * mp->sigma_normal));
     float tol_p = (float)(mp->tolerance * h), tol_q = (float)mp->tolerance;
     unsigned it = 0;
+    if (!mp->signed_normals) align_window(w, q);
     while (it < mp->max_iter) {
         float np[3], nq[3];
-        if (!shift_step(np, nq, w, p, q, inv_pos, inv_nrm, mp->signed_normals)) break;
+        if (!shift_step(np, nq, w, p, q, inv_pos, inv_nrm)) break;
         it++;
         float dp = 0, dq = 0;
         for (int d = 0; d < 3; d++) {

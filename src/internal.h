@@ -63,6 +63,11 @@ int rs__eig3_min(const double a[9], double vec[3]);
  * tiny ridge. Returns 0, or -1 if a is not positive definite (x untouched). n <= 10. */
 int rs__solve_spd(double *a, double *b, double *x, int n);
 
+/* ---- spatial order (order.c) ------------------------------------------------------------------- */
+/* perm[0..e-b) = the indices b..e-1 of xyz sorted along a Morton curve over their bounding box (ties
+ * keep index order). Deterministic. 0 or RS_ENOMEM. */
+int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e);
+
 /* ---- k-nearest neighbours (knn.c) -------------------------------------------------------------- */
 typedef struct rs__kdtree rs__kdtree;
 

@@ -1,5 +1,6 @@
-/* resample.c - rs_resample: a tile's analysis (pipeline.c), the hierarchical splitting of its core
- * modes, and one splat per cluster, fitted in parallel over clusters. */
+/* resample.c - rs_resample: the tile copied in spatial order (order.c), its analysis (pipeline.c),
+ * the hierarchical splitting of its core modes, and one splat per cluster, fitted in parallel over
+ * clusters; labels are mapped back to the caller's point order. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -42,7 +43,8 @@ static int fit_all(rs_splat *splats, const rs__analysis *a, const rs_tile *tile,
     return rc;
 }
 
-int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
+/* Resample a tile whose points are already in a coherent order. */
+static int resample_ordered(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
 {
     rs__analysis a;
     rs_result r;
@@ -78,6 +80,58 @@ fail:
     rs__analysis_free(&a);
     rs_result_free(&r);
     return rs__ctx_fail(ctx, rc, "clustering %zu points: %s", core, rs_strerror(rc));
+}
+
+/* Copy of tile with its core and its halo each in Morton order; perm[t] = tile index of copy index t. */
+static int sorted_copy(const rs_tile *tile, rs_tile *out, double **xyz, float **nrm, uint32_t **perm)
+{
+    size_t n = tile->points.count, core = tile->core_count;
+    const float *sn = tile->points.normals;
+    *xyz = rs__malloc_array(n, 3 * sizeof **xyz);
+    *nrm = sn ? rs__malloc_array(n, 3 * sizeof **nrm) : NULL;
+    *perm = rs__malloc_array(n, sizeof **perm);
+    if (!*xyz || (sn && !*nrm) || !*perm) return RS_ENOMEM;
+    RS_TRY(rs__spatial_order(*perm, tile->points.xyz, 0, core));
+    RS_TRY(rs__spatial_order(*perm + core, tile->points.xyz, core, n));
+    for (size_t t = 0; t < n; t++) {
+        memcpy(&(*xyz)[3 * t], &tile->points.xyz[3 * (size_t)(*perm)[t]], 3 * sizeof **xyz);
+        if (sn) memcpy(&(*nrm)[3 * t], &sn[3 * (size_t)(*perm)[t]], 3 * sizeof **nrm);
+    }
+    out->points.xyz = *xyz;
+    out->points.normals = *nrm;
+    out->points.count = n;
+    out->core_count = core;
+    return 0;
+}
+
+int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
+{
+    double *xyz = NULL;
+    float *nrm = NULL;
+    uint32_t *perm = NULL, *labels = NULL;
+    rs_tile sorted;
+    rs_result r;
+    if (tile->core_count > tile->points.count || tile->points.count >= UINT32_MAX)
+        return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
+    int rc = sorted_copy(tile, &sorted, &xyz, &nrm, &perm);
+    if (rc == 0) rc = resample_ordered(ctx, &sorted, &r);
+    else rs__ctx_fail(ctx, rc, "tile of %zu points: %s", tile->points.count, rs_strerror(rc));
+    if (rc == 0) {
+        labels = rs__malloc_array(tile->core_count, sizeof *labels);
+        if (labels) {
+            for (size_t t = 0; t < tile->core_count; t++) labels[perm[t]] = r.labels[t];
+            free(r.labels);
+            r.labels = labels;
+            *out = r;
+        } else {
+            rs_result_free(&r);
+            rc = rs__ctx_fail(ctx, RS_ENOMEM, "tile of %zu points: %s", tile->points.count, rs_strerror(RS_ENOMEM));
+        }
+    }
+    free(xyz);
+    free(nrm);
+    free(perm);
+    return rc;
 }
 
 void rs_result_free(rs_result *r)

@@ -12,6 +12,9 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include "resplat.h"
 
@@ -300,11 +303,17 @@ int main(int argc, char **argv)
         snprintf(n, sizeof n, "%u", c.params.threads);
         setenv("UV_THREADPOOL_SIZE", n, 1);
     }
+#if defined(__GLIBC__)
+    /* Tile arrays are allocated and freed on several threads: with glibc's sliding mmap threshold the
+     * freed ones stay in per-thread arenas and the resident size creeps far past --memory. */
+    mallopt(M_MMAP_THRESHOLD, 1 << 20);
+#endif
     rs_ctx *ctx;
     if (rs_ctx_create(&ctx, &c.params) < 0) return fail(&c, "out of memory");
-    if (c.stream.memory_bytes < rs_estimate_memory(ctx)) {
+    uint64_t min_memory = rs_estimate_memory(ctx);
+    if (c.stream.memory_bytes < min_memory) {
         rs_ctx_free(ctx);
-        return fail(&c, "--memory: at least %llu bytes are needed", (unsigned long long)rs_estimate_memory(ctx));
+        return fail(&c, "--memory: at least %llu bytes are needed", (unsigned long long)min_memory);
     }
     int show_progress = c.progress == 1 || (c.progress == -1 && c.verbosity >= 2 && isatty(STDERR_FILENO));
     if (c.verbosity < 1) show_progress = 0;

@@ -1,0 +1,72 @@
+#!/bin/sh
+# bench_stream.sh - the out-of-core engine on generated clouds piped in:
+#   resplat-gen scene -n N | resplat - -o out.ply --memory 256M -j2
+# wall seconds, seconds per million points, partition share and peak RSS (/usr/bin/time -v, resplat
+# alone) per size, then the issue's targets checked, as markdown in bench/out/bench_stream.md.
+# Environment: BIN (programs), BENCH_STREAM_SIZES (point counts), BENCH_STREAM_SHAPE (scene).
+BIN=${BIN:-bin}
+SIZES=${BENCH_STREAM_SIZES:-1000000 5000000 10000000 50000000}
+SHAPE=${BENCH_STREAM_SHAPE:-scene}
+OUT=bench/out/bench_stream.md
+T=$(mktemp -d "${TMPDIR:-/tmp}/bench-stream.XXXXXX") || exit 1
+trap 'rm -rf "$T"' EXIT
+mkdir -p bench/out || exit 1
+
+# seconds FILE: wall seconds from /usr/bin/time -v output ("Elapsed ...: [h:]m:ss.ss").
+seconds() {
+    awk -F': ' '/Elapsed \(wall clock\)/ { n = split($2, p, ":"); s = 0;
+        for (i = 1; i <= n; i++) s = s * 60 + p[i]; print s }' "$1"
+}
+
+: >"$T/rows"
+for n in $SIZES; do
+    echo "bench_stream: $SHAPE -n $n" >&2
+    "$BIN/resplat-gen" "$SHAPE" -n "$n" --seed 1 |
+        /usr/bin/time -v -o "$T/time" "$BIN/resplat" - -o "$T/out.ply" --memory 256M -j2 -v -v --tmp "$T" 2>"$T/err"
+    if ! grep -q "points in" "$T/err"; then
+        echo "bench_stream: -n $n failed: $(tail -n 1 "$T/err")" >&2
+        echo "$n failed" >>"$T/rows"
+        continue
+    fi
+    wall=$(seconds "$T/time")
+    rss=$(awk -F': ' '/Maximum resident set size/ { print $2 }' "$T/time")
+    part=$(awk '/partition/ { for (i = 1; i <= NF; i++) if ($i == "partition") print $(i + 1) }' "$T/err")
+    tiles=$(awk '/tiles, partition/ { print $2 }' "$T/err")
+    splats=$(awk '/points in,/ { for (i = 1; i <= NF; i++) if ($(i + 1) == "splats") print $i }' "$T/err")
+    echo "$n $wall $rss $part $tiles $splats" >>"$T/rows"
+    rm -f "$T/out.ply"
+done
+
+{
+    echo "## Streaming engine (bench_stream.sh)"
+    echo
+    echo "\`resplat-gen $SHAPE -n N --seed 1 | resplat - -o out.ply --memory 256M -j2\` on $(date -u '+%Y-%m-%d');"
+    echo "the generator runs at the same time on the same 2 cores. Peak RSS is resplat's alone."
+    echo
+    echo "| points | tiles | splats | wall s | s per M points | points/s | partition s | partition share | peak RSS MiB |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    awk '$2 == "failed" { printf "| %d | failed | | | | | | | |\n", $1; next }
+        { printf "| %d | %d | %d | %.1f | %.2f | %.0f | %.1f | %.1f%% | %.0f |\n",
+          $1, $5, $6, $2, $2 / ($1 / 1e6), $1 / $2, $4, 100 * $4 / $2, $3 / 1024 }' "$T/rows"
+    echo
+    echo "Targets:"
+    echo
+    awk '$2 != "failed" { n[$1] = 1; w[$1] = $2; r[$1] = $3 / 1024; p[$1] = $4 }
+        function check(ok, what) { printf "- %s: %s\n", ok ? "met" : "NOT met", what }
+        END {
+            if (50000000 in n) check(r[50000000] <= 300, sprintf("peak RSS at 50M points <= 300 MiB (%.0f MiB)", r[50000000]))
+            if ((5000000 in n) && (50000000 in n)) {
+                d = r[50000000] / r[5000000] - 1; if (d < 0) d = -d
+                check(d < 0.2, sprintf("peak RSS at 5M and 50M within 20%% (%.0f and %.0f MiB)", r[5000000], r[50000000]))
+            }
+            lo = 1e30; hi = 0; k = 0
+            split("1000000 10000000 50000000", s, " ")
+            for (i = 1; i <= 3; i++) if (s[i] in n) { v = w[s[i]] / (s[i] / 1e6); lo = v < lo ? v : lo; hi = v > hi ? v : hi; k++ }
+            if (k >= 2) check(hi <= 1.2 * lo, sprintf("seconds per million points at 1M, 10M, 50M within 20%% (%.2f .. %.2f)", lo, hi))
+            best = 0; worst = 0
+            for (x in n) { rate = x / w[x]; if (rate > best) best = rate; sh = p[x] / w[x]; if (sh > worst) worst = sh }
+            check(best >= 500000, sprintf("at least 500,000 points/s end to end with -j2 (best %.0f)", best))
+            check(worst <= 0.2, sprintf("partition pass at most 20%% of the total (worst %.1f%%)", 100 * worst))
+        }' "$T/rows"
+} >"$OUT"
+cat "$OUT"

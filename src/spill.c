@@ -1,0 +1,180 @@
+/* spill.c - zstd-compressed chunks of points in an unlinked temporary file, through libuv's file API.
+ *
+ * A chunk is the byte-shuffled structure of arrays of its points (x[], y[], z[] as doubles, then
+ * nx[], ny[], nz[] as floats): byte plane b of every value together, so the sign, exponent and high
+ * mantissa bytes, nearly constant inside a tile, compress well even at zstd's fastest levels. Writers
+ * reserve their offset with an atomic add, so any number of threads append to one file at once. */
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <fcntl.h>
+#include <uv.h>
+#include <zstd.h>
+
+#include "stream.h"
+
+struct rs__spill {
+    uv_loop_t *loop;
+    uv_file fd;
+    int level, with_normals;
+    atomic_uint_fast64_t end;  /* bytes reserved so far */
+};
+
+/* Raw (unshuffled, unpacked) bytes of count points. */
+static size_t raw_bytes(size_t count, int with_normals)
+{
+    return count * (3 * sizeof(double) + (with_normals ? 3 * sizeof(float) : 0));
+}
+
+uint64_t rs__coder_bytes(int with_normals)
+{
+    size_t raw = raw_bytes(RS__CHUNK_MAX, with_normals);
+    /* two raw-sized buffers and the zstd contexts of a fast level (about 1.5 MiB together) */
+    return (uint64_t)raw + ZSTD_compressBound(raw) + ((uint64_t)3 << 19);
+}
+
+void rs__coder_free(rs__coder *c)
+{
+    if (!c) return;
+    ZSTD_freeCCtx(c->cctx);
+    ZSTD_freeDCtx(c->dctx);
+    free(c->raw);
+    free(c->packed);
+    memset(c, 0, sizeof *c);
+}
+
+/* Make the coder's buffers hold raw bytes of shuffled data and their compressed form. */
+static int coder_reserve(rs__coder *c, size_t raw)
+{
+    size_t bound = ZSTD_compressBound(raw);
+    if (raw > c->raw_cap) {
+        unsigned char *p = realloc(c->raw, raw);
+        if (!p) return RS_ENOMEM;
+        c->raw = p, c->raw_cap = raw;
+    }
+    if (bound > c->packed_cap) {
+        unsigned char *p = realloc(c->packed, bound);
+        if (!p) return RS_ENOMEM;
+        c->packed = p, c->packed_cap = bound;
+    }
+    return 0;
+}
+
+/* Byte planes of n values of size sz (from src, stride stride bytes) appended at dst. */
+static unsigned char *shuffle(unsigned char *dst, const unsigned char *src, size_t n, size_t sz,
+                              size_t stride)
+{
+    for (size_t b = 0; b < sz; b++) {
+        const unsigned char *s = src + b;
+        for (size_t i = 0; i < n; i++, s += stride) *dst++ = *s;
+    }
+    return dst;
+}
+
+/* Inverse of shuffle: n values of size sz written to dst with stride stride bytes. */
+static const unsigned char *unshuffle(unsigned char *dst, const unsigned char *src, size_t n, size_t sz,
+                                      size_t stride)
+{
+    for (size_t b = 0; b < sz; b++) {
+        unsigned char *d = dst + b;
+        for (size_t i = 0; i < n; i++, d += stride) *d = *src++;
+    }
+    return src;
+}
+
+int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *name, int level,
+                   int with_normals, char *err, size_t err_size)
+{
+    char path[4096];
+    uv_fs_t req;
+    if ((size_t)snprintf(path, sizeof path, "%s/%s", dir, name) >= sizeof path) {
+        snprintf(err, err_size, "%s: temporary path too long", dir);
+        return RS_EPARAM;
+    }
+    rs__spill *s = calloc(1, sizeof *s);
+    if (!s) return RS_ENOMEM;
+    int fd = uv_fs_open(loop, &req, path, O_RDWR | O_CREAT | O_EXCL, 0600, NULL);
+    uv_fs_req_cleanup(&req);
+    if (fd < 0) {
+        snprintf(err, err_size, "%s: cannot create: %s", path, uv_strerror(fd));
+        free(s);
+        return RS_EIO;
+    }
+    uv_fs_unlink(loop, &req, path, NULL);   /* the open descriptor keeps the data */
+    uv_fs_req_cleanup(&req);
+    s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0;
+    atomic_init(&s->end, 0);
+    *out = s;
+    return 0;
+}
+
+void rs__spill_close(rs__spill *s)
+{
+    if (!s) return;
+    uv_fs_t req;
+    uv_fs_close(s->loop, &req, s->fd, NULL);
+    uv_fs_req_cleanup(&req);
+    free(s);
+}
+
+int rs__spill_has_normals(const rs__spill *s) { return s->with_normals; }
+
+uint64_t rs__spill_size(const rs__spill *s) { return atomic_load(&((rs__spill *)s)->end); }
+
+/* pwrite/pread of exactly len bytes at off through libuv (synchronous calls). */
+static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint64_t off)
+{
+    while (len) {
+        uv_fs_t req;
+        uv_buf_t buf = uv_buf_init((char *)p, (unsigned)RS_MIN(len, (size_t)1 << 30));
+        int r = writing ? uv_fs_write(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL)
+                        : uv_fs_read(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL);
+        uv_fs_req_cleanup(&req);
+        if (r <= 0) return RS_EIO;
+        p += r, len -= (size_t)r, off += (uint64_t)r;
+    }
+    return 0;
+}
+
+int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, size_t count,
+                    rs__chunk *out)
+{
+    if (count == 0 || count > RS__CHUNK_MAX) return RS_EPARAM;
+    size_t raw = raw_bytes(count, s->with_normals);
+    RS_TRY(coder_reserve(c, raw));
+    if (!c->cctx && !(c->cctx = ZSTD_createCCtx())) return RS_ENOMEM;
+    unsigned char *d = c->raw;
+    for (int a = 0; a < 3; a++)
+        d = shuffle(d, (const unsigned char *)(xyz + a), count, sizeof(double), 3 * sizeof(double));
+    for (int a = 0; s->with_normals && a < 3; a++)
+        d = shuffle(d, (const unsigned char *)(nrm + a), count, sizeof(float), 3 * sizeof(float));
+    size_t z = ZSTD_compressCCtx(c->cctx, c->packed, c->packed_cap, c->raw, raw, s->level);
+    if (ZSTD_isError(z)) return RS_ENOMEM;
+    uint64_t off = atomic_fetch_add(&s->end, (uint_fast64_t)z);
+    RS_TRY(file_io(s, 1, c->packed, z, off));
+    out->offset = off, out->bytes = (uint32_t)z, out->count = (uint32_t)count;
+    return 0;
+}
+
+int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm)
+{
+    size_t count = ch->count, raw = raw_bytes(count, s->with_normals);
+    if (count == 0 || count > RS__CHUNK_MAX || ch->bytes > ZSTD_compressBound(raw)) return RS_EFORMAT;
+    RS_TRY(coder_reserve(c, raw));
+    if (!c->dctx && !(c->dctx = ZSTD_createDCtx())) return RS_ENOMEM;
+    RS_TRY(file_io(s, 0, c->packed, ch->bytes, ch->offset));
+    size_t got = ZSTD_decompressDCtx(c->dctx, c->raw, raw, c->packed, ch->bytes);
+    if (ZSTD_isError(got) || got != raw) return RS_EFORMAT;
+    const unsigned char *p = c->raw;
+    for (int a = 0; a < 3; a++)
+        p = unshuffle((unsigned char *)(xyz + a), p, count, sizeof(double), 3 * sizeof(double));
+    if (!nrm) return 0;
+    if (!s->with_normals) {
+        memset(nrm, 0, 3 * count * sizeof *nrm);
+        return 0;
+    }
+    for (int a = 0; a < 3; a++)
+        p = unshuffle((unsigned char *)(nrm + a), p, count, sizeof(float), 3 * sizeof(float));
+    return 0;
+}

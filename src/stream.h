@@ -1,0 +1,153 @@
+/* stream.h - internal interfaces of the out-of-core engine: zstd spill files (spill.c), the adaptive
+ * tile grid, point sample and halo geometry (grid.c), and the diagnostics of a streaming run (stream.c).
+ * Only stream.c chains them; spill.c is the only file with <zstd.h>, stream.c the only one with <uv.h>. */
+#ifndef RS_STREAM_H
+#define RS_STREAM_H
+
+#include "internal.h"
+
+/* ---- spill files (spill.c) --------------------------------------------------------------------- */
+#define RS__CHUNK_MAX 65536u   /* most points in one spill chunk */
+
+typedef struct rs__spill rs__spill;
+
+/* One compressed chunk of points in a spill file. */
+typedef struct rs__chunk {
+    uint64_t offset;       /* byte offset in the file */
+    uint32_t bytes;        /* compressed size */
+    uint32_t count;        /* points */
+} rs__chunk;
+
+/* Per-thread compression state and buffers; zero-initialise, free with rs__coder_free. */
+typedef struct rs__coder {
+    void *cctx, *dctx;     /* ZSTD_CCtx *, ZSTD_DCtx * (created on first use) */
+    unsigned char *raw, *packed;
+    size_t raw_cap, packed_cap;
+} rs__coder;
+void rs__coder_free(rs__coder *c);
+/* Bytes a coder holds after coding chunks of up to RS__CHUNK_MAX points (for the budget). */
+uint64_t rs__coder_bytes(int with_normals);
+
+/* Create the spill file dir/name and unlink it at once, so nothing is left on disk whatever happens to
+ * the process; the data lives until rs__spill_close. level is the zstd level (negative = fast modes).
+ * loop is handed to libuv's synchronous file calls. Message in err on failure. */
+int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *name, int level,
+                   int with_normals, char *err, size_t err_size);
+/* Close (frees the disk space); accepts NULL. */
+void rs__spill_close(rs__spill *s);
+/* 1 if the chunks carry normals. */
+int rs__spill_has_normals(const rs__spill *s);
+/* Bytes written so far. */
+uint64_t rs__spill_size(const rs__spill *s);
+/* Compress count (1..RS__CHUNK_MAX) points and append them at a reserved offset; *out describes the
+ * chunk. nrm is ignored (may be NULL) if the spill has no normals. Thread-safe with one coder each. */
+int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, size_t count,
+                    rs__chunk *out);
+/* Read chunk ch back into xyz (3 * ch->count) and nrm (3 * ch->count, or NULL to skip them; zeros if
+ * the spill has none). Thread-safe with one coder each. */
+int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm);
+
+/* ---- geometry, sample and tile grid (grid.c) --------------------------------------------------- */
+typedef struct rs__box {
+    double lo[3], hi[3];
+} rs__box;
+
+/* Euclidean distance from p to the box (0 inside). */
+double rs__box_dist(const rs__box *b, const double p[3]);
+/* Distance between two boxes (0 if they touch or overlap). */
+double rs__box_gap(const rs__box *a, const rs__box *b);
+/* Grow b to hold the n points xyz. */
+void rs__box_add(rs__box *b, const double *xyz, size_t n);
+/* An empty box (lo = +inf, hi = -inf). */
+rs__box rs__box_empty(void);
+
+/* A deterministic sample of a stream of points: point i is kept if the low `level` bits of a hash of
+ * i are zero; level rises (halving the sample) whenever it would exceed cap points. */
+typedef struct rs__sample {
+    double *xyz;           /* 3 * count */
+    uint32_t *hash;
+    size_t count, cap;
+    unsigned level;
+    uint64_t seen;         /* points offered */
+} rs__sample;
+int rs__sample_init(rs__sample *s, size_t cap);
+void rs__sample_free(rs__sample *s);
+/* Offer the next n points of the stream. */
+void rs__sample_add(rs__sample *s, const double *xyz, size_t n);
+
+/* A kd-partition of the bounding box into tiles (leaves), built from a sample. */
+typedef struct rs__gnode {
+    rs__box box;
+    double split;          /* left: p[axis] < split */
+    int32_t child;         /* left child (right = child + 1), or -1 for a leaf */
+    int32_t tile;          /* leaf: tile index, in depth-first (left first) order */
+    uint8_t axis;
+} rs__gnode;
+
+typedef struct rs__grid {
+    rs__gnode *nodes;
+    size_t node_count, node_cap;
+    uint32_t *tile_node;   /* tile -> node index */
+    size_t tile_count, tile_cap;
+    rs__box bbox;
+} rs__grid;
+
+/* Split bbox at the sample mean along the axis of largest sample spread of each node until a node's estimated count
+ * (sample points * scale) is at most tile_points, or its sample points cannot be separated. The sample
+ * is reordered. 0 or RS_ENOMEM. */
+int rs__grid_build(rs__grid *g, const rs__box *bbox, double *sample_xyz, size_t n, double scale,
+                   double tile_points);
+void rs__grid_free(rs__grid *g);
+/* Tile holding p (points outside the bbox go to the nearest leaf along the descent). */
+uint32_t rs__grid_locate(const rs__grid *g, const double p[3]);
+/* Tiles other than `self` whose box lies within dist of box b, ascending, into *out (malloc'd,
+ * *out_count entries; caller frees). 0 or RS_ENOMEM. */
+int rs__grid_near(const rs__grid *g, const rs__box *b, double dist, uint32_t self, uint32_t **out,
+                  size_t *out_count);
+/* Box of a tile. */
+const rs__box *rs__grid_box(const rs__grid *g, uint32_t tile);
+
+/* A coarse grid over a box holding the largest kNN radius seen in each cell (0 = none): the local
+ * point spacing around a tile. Points outside the box use the cell they clamp to. */
+typedef struct rs__rmap {
+    rs__box box;
+    double cell;
+    int dim[3];
+    size_t cells;
+    float *r;
+} rs__rmap;
+/* At most max_cells cells along the longest side of box. 0 or RS_ENOMEM. */
+int rs__rmap_init(rs__rmap *m, const rs__box *box, int max_cells);
+void rs__rmap_free(rs__rmap *m);
+void rs__rmap_add(rs__rmap *m, const double p[3], float r);
+/* Radius of the cell of p (0 if none was added there, or m is empty). */
+double rs__rmap_get(const rs__rmap *m, const double p[3]);
+/* Largest radius of the map. */
+double rs__rmap_max(const rs__rmap *m);
+
+/* Halo width for a kNN radius r: covers the kNN of core points (r), the normals of their neighbours
+ * (2 r) and the splat fit radius of a cluster of max_cluster points (derivation in stream.c). */
+double rs__halo_width(double r, const rs_params *p);
+
+/* ---- diagnostics of a run (stream.c), for tests ------------------------------------------------ */
+typedef struct rs__stream_diag {
+    uint64_t tiles;            /* tiles of the grid */
+    uint64_t max_tile_points;  /* most core points in a tile */
+    uint64_t max_tile_total;   /* most core + halo points in a tile */
+    uint64_t halo_points;      /* halo points summed over tiles */
+    uint64_t border_clusters;  /* clusters that touched a neighbouring tile */
+    uint64_t merged_clusters;  /* splats fitted across a tile border */
+    uint64_t reach_violations; /* clusters whose fit ball left the halo */
+    uint64_t halo_narrowed;    /* halos read again narrower to stay within the budget */
+    uint64_t tile_points;      /* target core points per tile */
+    double halo_width_max;     /* largest halo width used */
+    uint64_t spill_bytes;      /* compressed bytes of the tile spill */
+    rs__box bbox;              /* of the input */
+    rs__box *boxes;            /* tiles' boxes (malloc'd, the caller frees) */
+} rs__stream_diag;
+
+/* rs_stream_run with diagnostics (diag may be NULL). */
+int rs__stream_run_diag(rs_ctx *ctx, const char *in_path, const char *out_path,
+                        const rs_stream_opts *opts, rs_stream_stats *stats, rs__stream_diag *diag);
+
+#endif /* RS_STREAM_H */

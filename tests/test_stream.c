@@ -1,0 +1,649 @@
+/* test_stream.c - the out-of-core engine: spill round trips, the tile grid, and whole streaming runs
+ * (seams, determinism across -j and input paths, cancellation, budgets, bad input). */
+#include <dirent.h>
+#include <unistd.h>
+
+#include "shapes.h"
+#include "stream.h"
+#include "test.h"
+
+/* ---- helpers ----------------------------------------------------------------------------------- */
+static char tmp_root[256];
+
+/* A fresh directory for the test's files (removed by rm_tree at the end). */
+static const char *test_dir(void)
+{
+    if (!tmp_root[0]) {
+        const char *base = getenv("TMPDIR");
+        snprintf(tmp_root, sizeof tmp_root, "%s/rs-test-stream-XXXXXX", base && *base ? base : "/tmp");
+        if (!mkdtemp(tmp_root)) tmp_root[0] = 0;
+    }
+    return tmp_root;
+}
+
+static void rm_tree(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (!d) return;
+    struct dirent *e;
+    char p[512];
+    while ((e = readdir(d)))
+        if (strcmp(e->d_name, ".") && strcmp(e->d_name, "..")) {
+            snprintf(p, sizeof p, "%s/%s", dir, e->d_name);
+            rm_tree(p);
+            unlink(p);
+        }
+    closedir(d);
+    rmdir(dir);
+}
+
+/* Entries in dir (0 if empty or missing). */
+static int dir_entries(const char *dir)
+{
+    DIR *d = opendir(dir);
+    if (!d) return 0;
+    int n = 0;
+    struct dirent *e;
+    while ((e = readdir(d))) n += strcmp(e->d_name, ".") && strcmp(e->d_name, "..");
+    closedir(d);
+    return n;
+}
+
+static const char *path_in(const char *name)
+{
+    static char p[8][512];
+    static int k;
+    k = (k + 1) % 8;
+    snprintf(p[k], sizeof p[k], "%s/%s", test_dir(), name);
+    return p[k];
+}
+
+/* Write n points (normals may be NULL) as binary PLY. */
+static int write_points(const char *path, const double *xyz, const float *nrm, size_t n)
+{
+    rs_writer *w = NULL;
+    char err[256];
+    if (rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, n, NULL, err, sizeof err) < 0) return -1;
+    rs_writer_set_normals(w, nrm != NULL);
+    if (rs_writer_points(w, xyz, nrm, n) < 0) {
+        rs_writer_abort(w);
+        return -1;
+    }
+    return rs_writer_close(w);
+}
+
+/* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
+ * curvatures, count). Returns the count or -1; *out malloc'd. */
+static long read_splats(const char *path, rs_splat **out)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return -1;
+    char line[256];
+    long n = -1;
+    while (fgets(line, sizeof line, f)) {
+        sscanf(line, "element vertex %ld", &n);
+        if (strcmp(line, "end_header\n") == 0) break;
+    }
+    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
+    for (long i = 0; s && i < n; i++) {
+        unsigned char r[72];
+        float v[11];
+        if (fread(r, 1, sizeof r, f) != sizeof r) {
+            free(s);
+            s = NULL;
+            break;
+        }
+        memcpy(s[i].center, r, 24);
+        memcpy(v, r + 24, 44);
+        memcpy(s[i].normal, v, 12);
+        s[i].radius = v[3];
+        memcpy(s[i].major, v + 4, 12);
+        s[i].axis_major = v[7], s[i].axis_minor = v[8], s[i].k1 = v[9], s[i].k2 = v[10];
+        memcpy(&s[i].point_count, r + 68, 4);
+    }
+    fclose(f);
+    if (!s) return -1;
+    *out = s;
+    return n;
+}
+
+static uint64_t count_sum(const rs_splat *s, long n)
+{
+    uint64_t t = 0;
+    for (long i = 0; i < n; i++) t += s[i].point_count;
+    return t;
+}
+
+/* Whole-file equality. */
+static int same_file(const char *a, const char *b)
+{
+    FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
+    int same = fa && fb;
+    while (same) {
+        int ca = fgetc(fa), cb = fgetc(fb);
+        if (ca != cb) same = 0;
+        if (ca == EOF || cb == EOF) break;
+    }
+    if (fa) fclose(fa);
+    if (fb) fclose(fb);
+    return same;
+}
+
+static rs_ctx *make_ctx(unsigned threads)
+{
+    rs_params p = rs_params_default();
+    p.threads = threads;
+    rs_ctx *ctx = NULL;
+    return rs_ctx_create(&ctx, &p) == 0 ? ctx : NULL;
+}
+
+/* Run in -> out with tile_points (0 = budget) and threads; diag may be NULL. */
+static int run_stream(const char *in, const char *out, double tile_points, unsigned threads,
+                      rs_stream_stats *st, rs__stream_diag *dg)
+{
+    rs_ctx *ctx = make_ctx(threads);
+    if (!ctx) return -100;
+    rs_stream_opts o = rs_stream_opts_default();
+    o.tile_points = tile_points;
+    o.tmp_dir = test_dir();
+    int rc = rs__stream_run_diag(ctx, in, out, &o, st, dg);
+    if (rc < 0 && getenv("RS_TEST_VERBOSE")) fprintf(stderr, "stream run: %s\n", rs_ctx_last_error(ctx));
+    rs_ctx_free(ctx);
+    return rc;
+}
+
+/* A wavy square sheet of n points: curvature everywhere, so splat sizes vary. */
+static const char *wavy_cloud(size_t n, unsigned long long seed)
+{
+    static char made[512];
+    const char *p = path_in("wavy.ply");
+    if (strcmp(made, p) == 0) return p;
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, seed);
+    int rc = write_points(p, xyz, NULL, n);
+    free(xyz);
+    if (rc == 0) snprintf(made, sizeof made, "%s", p);
+    return rc == 0 ? p : NULL;
+}
+
+/* Distance from p to the nearest face of b that is shared with another tile. */
+static double face_dist(const rs__box *b, const rs__box *bbox, const double p[3])
+{
+    double d = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (b->lo[a] > bbox->lo[a]) d = fmin(d, p[a] - b->lo[a]);
+        if (b->hi[a] < bbox->hi[a]) d = fmin(d, b->hi[a] - p[a]);
+    }
+    return d;
+}
+
+/* Distance from p to the nearest tile border (tile found by search: the boxes partition the bbox). */
+static double border_dist(const rs__stream_diag *dg, const double p[3])
+{
+    double best = INFINITY;
+    for (uint64_t t = 0; t < dg->tiles; t++) {
+        const rs__box *b = &dg->boxes[t];
+        int in = 1;
+        for (int a = 0; a < 3; a++) in = in && p[a] >= b->lo[a] - 1e-12 && p[a] <= b->hi[a] + 1e-12;
+        if (in) best = fmin(best, face_dist(b, &dg->bbox, p));
+    }
+    return best;
+}
+
+/* Splats per input point within delta of a tile border, over the same away from borders. */
+static double band_density(const rs__stream_diag *dg, const double *xyz, size_t n, const rs_splat *s,
+                           long ns, double delta)
+{
+    double pb = 0, pi = 0, sb = 0, si = 0;
+    for (size_t i = 0; i < n; i++) *(border_dist(dg, &xyz[3 * i]) < delta ? &pb : &pi) += 1;
+    for (long i = 0; i < ns; i++) *(border_dist(dg, s[i].center) < delta ? &sb : &si) += 1;
+    return pb > 0 && pi > 0 && si > 0 ? (sb / pb) / (si / pi) : -1;
+}
+
+/* Mean geometric error of the splats against the points, over the bounding-box diagonal. */
+static double mean_error(const double *xyz, size_t n, const rs_splat *s, long ns)
+{
+    double *c = malloc((size_t)ns * 3 * sizeof *c);
+    float *nr = malloc((size_t)ns * 3 * sizeof *nr);
+    for (long i = 0; i < ns; i++)
+        for (int d = 0; d < 3; d++) c[3 * i + d] = s[i].center[d], nr[3 * i + d] = s[i].normal[d];
+    rs_points sp = {c, nr, (size_t)ns};
+    rs_eval_opts eo = rs_eval_opts_default();
+    eo.threads = 2;
+    rs_eval *e = NULL;
+    double out = -1;
+    double *dist = malloc(n * sizeof *dist);
+    if (rs_eval_create(&e, &sp, &eo, NULL, 0) == 0 && rs_eval_distances(e, xyz, n, dist) == 0) {
+        rs_eval_stats st;
+        memset(&st, 0, sizeof st);
+        rs_eval_stats_add(&st, xyz, dist, n);
+        out = rs_eval_stats_summary(&st).delta_avg_norm;
+    }
+    rs_eval_free(e);
+    free(dist);
+    free(c);
+    free(nr);
+    return out;
+}
+
+/* ---- spill files ------------------------------------------------------------------------------ */
+/* Chunks written with and without normals, at a fast and a normal level, read back bit for bit. */
+static void test_spill_round_trip(void)
+{
+    for (int wn = 0; wn < 2; wn++) {
+        rs__spill *sp = NULL;
+        char err[256];
+        ASSERT_EQ(rs__spill_open(&sp, NULL, test_dir(), "t.zst", wn ? -3 : 1, wn, err, sizeof err), 0);
+        size_t n = 5000;
+        double *xyz = malloc(n * 3 * sizeof *xyz), *back = malloc(n * 3 * sizeof *back);
+        float *nrm = malloc(n * 3 * sizeof *nrm), *nback = malloc(n * 3 * sizeof *nback);
+        unsigned long long seed = 5;
+        for (size_t i = 0; i < 3 * n; i++) xyz[i] = 100 + rs_test_gauss(&seed), nrm[i] = (float)rs_test_rand(&seed);
+        rs__coder c = {0};
+        rs__chunk ch[3];
+        ASSERT_EQ(rs__spill_write(sp, &c, xyz, nrm, n, &ch[0]), 0);
+        ASSERT_EQ(rs__spill_write(sp, &c, xyz + 3, nrm + 3, 1, &ch[1]), 0);
+        ASSERT_EQ(rs__spill_write(sp, &c, xyz, nrm, 0, &ch[2]), RS_EPARAM);
+        ASSERT_EQ(ch[1].offset, ch[0].bytes);
+        ASSERT_EQ(rs__spill_size(sp), ch[0].bytes + ch[1].bytes);
+        ASSERT_EQ(rs__spill_read(sp, &c, &ch[0], back, nback), 0);
+        ASSERT_TRUE(memcmp(back, xyz, n * 3 * sizeof *xyz) == 0);
+        if (wn) ASSERT_TRUE(memcmp(nback, nrm, n * 3 * sizeof *nrm) == 0);
+        for (size_t i = 0; !wn && i < 3 * n; i++) ASSERT_TRUE(nback[i] == 0);
+        ASSERT_EQ(rs__spill_read(sp, &c, &ch[1], back, NULL), 0);
+        ASSERT_TRUE(memcmp(back, xyz + 3, 3 * sizeof *xyz) == 0);
+        rs__chunk bad = ch[0];
+        bad.offset += 1;   /* not the start of a frame */
+        ASSERT_TRUE(rs__spill_read(sp, &c, &bad, back, nback) < 0);
+        bad = ch[0];
+        bad.count = 4999;  /* frame size does not match */
+        ASSERT_TRUE(rs__spill_read(sp, &c, &bad, back, nback) < 0);
+        rs__coder_free(&c);
+        rs__spill_close(sp);
+        free(xyz), free(back), free(nrm), free(nback);
+        ASSERT_EQ(dir_entries(test_dir()), 0);   /* unlinked at creation */
+    }
+}
+
+/* Shuffled coordinates of a tile compress: the byte planes of nearby doubles are nearly constant. */
+static void test_spill_compresses(void)
+{
+    rs__spill *sp = NULL;
+    ASSERT_EQ(rs__spill_open(&sp, NULL, test_dir(), "c.zst", 1, 0, NULL, 0), 0);
+    size_t n = 20000;
+    double *xyz = malloc(n * 3 * sizeof *xyz);
+    unsigned long long seed = 9;
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = 1000.0 + rs_test_rand(&seed);
+    rs__coder c = {0};
+    rs__chunk ch;
+    ASSERT_EQ(rs__spill_write(sp, &c, xyz, NULL, n, &ch), 0);
+    ASSERT_TRUE(ch.bytes < n * 24 * 9 / 10);
+    rs__coder_free(&c);
+    rs__spill_close(sp);
+    free(xyz);
+}
+
+static void test_spill_bad_dir(void)
+{
+    rs__spill *sp = NULL;
+    char err[256] = "";
+    ASSERT_EQ(rs__spill_open(&sp, NULL, "/nonexistent/dir", "x", 1, 0, err, sizeof err), RS_EIO);
+    ASSERT_TRUE(strstr(err, "/nonexistent/dir") != NULL);
+}
+
+/* ---- sample and grid ------------------------------------------------------------------------- */
+static void test_sample_deterministic(void)
+{
+    rs__sample a, b;
+    ASSERT_EQ(rs__sample_init(&a, 1000), 0);
+    ASSERT_EQ(rs__sample_init(&b, 1000), 0);
+    size_t n = 100000;
+    double *xyz = malloc(n * 3 * sizeof *xyz);
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = (double)i;
+    rs__sample_add(&a, xyz, n);
+    for (size_t i = 0; i < n; i += 777) rs__sample_add(&b, xyz + 3 * i, RS_MIN((size_t)777, n - i));
+    ASSERT_EQ(a.count, b.count);
+    ASSERT_TRUE(memcmp(a.xyz, b.xyz, a.count * 3 * sizeof(double)) == 0);
+    ASSERT_TRUE(a.count <= 1000 && a.count >= 250);   /* level chosen so the sample fills 1/4..1 */
+    ASSERT_EQ(a.seen, n);
+    rs__sample_free(&a);
+    rs__sample_add(&b, xyz, 0);
+    rs__sample_free(&b);
+    ASSERT_EQ(rs__sample_init(&a, 1000), 0);
+    rs__sample_add(&a, xyz, 999);
+    ASSERT_EQ(a.count, 999);   /* below the cap: every point */
+    rs__sample_free(&a);
+    free(xyz);
+}
+
+/* A dense statue beside a sparse room: every tile holds about tile_points or fewer, boxes partition
+ * the bounding box, locate agrees with the boxes, near is symmetric. */
+static void test_grid_adaptive(void)
+{
+    size_t n = 60000, dense = 40000;
+    double *xyz = malloc(n * 3 * sizeof *xyz);
+    unsigned long long seed = 3;
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++)
+            xyz[3 * i + d] = i < dense ? 5.0 + 0.01 * rs_test_rand(&seed) : 10.0 * rs_test_rand(&seed);
+    rs__box bb = rs__box_empty();
+    rs__box_add(&bb, xyz, n);
+    double *copy = malloc(n * 3 * sizeof *copy);
+    memcpy(copy, xyz, n * 3 * sizeof *copy);
+    rs__grid g;
+    ASSERT_EQ(rs__grid_build(&g, &bb, copy, n, 1.0, 2000), 0);
+    ASSERT_TRUE(g.tile_count >= 30);
+    size_t *cnt = calloc(g.tile_count, sizeof *cnt);
+    for (size_t i = 0; i < n; i++) {
+        uint32_t t = rs__grid_locate(&g, &xyz[3 * i]);
+        ASSERT_TRUE(t < g.tile_count);
+        ASSERT_TRUE(rs__box_dist(rs__grid_box(&g, t), &xyz[3 * i]) == 0);
+        cnt[t]++;
+    }
+    double vol = 0;
+    for (size_t t = 0; t < g.tile_count; t++) {
+        ASSERT_TRUE(cnt[t] <= 2000);
+        const rs__box *b = rs__grid_box(&g, (uint32_t)t);
+        vol += (b->hi[0] - b->lo[0]) * (b->hi[1] - b->lo[1]) * (b->hi[2] - b->lo[2]);
+        uint32_t *nb = NULL;
+        size_t nn = 0;
+        ASSERT_EQ(rs__grid_near(&g, b, 0.1, (uint32_t)t, &nb, &nn), 0);
+        for (size_t k = 0; k < nn; k++) {
+            ASSERT_TRUE(nb[k] != t && (k == 0 || nb[k] > nb[k - 1]));
+            ASSERT_TRUE(rs__box_gap(b, rs__grid_box(&g, nb[k])) <= 0.1);
+        }
+        free(nb);
+    }
+    double bvol = (bb.hi[0] - bb.lo[0]) * (bb.hi[1] - bb.lo[1]) * (bb.hi[2] - bb.lo[2]);
+    ASSERT_NEAR(vol, bvol, 1e-9 * bvol);
+    free(cnt);
+    rs__grid_free(&g);
+    free(copy);
+    free(xyz);
+}
+
+/* Identical points cannot be separated: one tile, no endless splitting. */
+static void test_grid_degenerate(void)
+{
+    double xyz[3 * 100];
+    for (int i = 0; i < 300; i++) xyz[i] = 1.0;
+    rs__box bb = rs__box_empty();
+    rs__box_add(&bb, xyz, 100);
+    rs__grid g;
+    ASSERT_EQ(rs__grid_build(&g, &bb, xyz, 100, 1.0, 10), 0);
+    ASSERT_EQ(g.tile_count, 1);
+    rs__grid_free(&g);
+}
+
+static void test_box_geometry(void)
+{
+    rs__box a = {{0, 0, 0}, {1, 1, 1}}, b = {{2, 0, 0}, {3, 1, 1}}, c = {{1, 1, 1}, {2, 2, 2}};
+    double p[3] = {1.5, 2, 0.5}, q[3] = {0.5, 0.5, 0.5};
+    ASSERT_NEAR(rs__box_gap(&a, &b), 1.0, 1e-15);
+    ASSERT_NEAR(rs__box_gap(&a, &c), 0.0, 1e-15);
+    ASSERT_NEAR(rs__box_dist(&a, p), sqrt(0.25 + 1.0), 1e-15);
+    ASSERT_NEAR(rs__box_dist(&a, q), 0.0, 0);
+    rs_params pr = rs_params_default();
+    ASSERT_TRUE(rs__halo_width(1.0, &pr) >= 2.0);   /* covers the normals of the kNN neighbours */
+    ASSERT_NEAR(rs__halo_width(1.0, &pr), 1.25 * (1 + 2 * sqrt(30.0 / 16.0)), 1e-12);
+}
+
+/* ---- whole runs ------------------------------------------------------------------------------ */
+/* Every input point ends in exactly one splat, with one tile and with many; the fits stay in the halo. */
+static void test_counts_sum(void)
+{
+    const char *in = wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    double tps[2] = {200000, 800};
+    for (int k = 0; k < 2; k++) {
+        rs_stream_stats st;
+        rs__stream_diag dg;
+        ASSERT_EQ(run_stream(in, path_in("sum.ply"), tps[k], 1, &st, &dg), 0);
+        rs_splat *s = NULL;
+        long n = read_splats(path_in("sum.ply"), &s);
+        ASSERT_EQ(n, (long)st.splats_out);
+        ASSERT_EQ(count_sum(s, n), 100000);
+        ASSERT_EQ(st.points_in, 100000);
+        ASSERT_EQ(dg.reach_violations, 0);
+        ASSERT_TRUE(dg.max_tile_points <= tps[k]);
+        if (k == 1) ASSERT_TRUE(st.tiles >= 64 && dg.border_clusters > 0 && dg.merged_clusters > 0);
+        free(s);
+        free(dg.boxes);
+    }
+}
+
+/* Seams are invisible: one tile against 64 tiles. */
+static void test_seams(void)
+{
+    size_t n = 100000;
+    const char *in = wavy_cloud(n, 7);
+    ASSERT_TRUE(in != NULL);
+    rs_stream_stats s1, s2;
+    rs__stream_diag d1, d2;
+    ASSERT_EQ(run_stream(in, path_in("one.ply"), 200000, 2, &s1, &d1), 0);
+    ASSERT_EQ(run_stream(in, path_in("many.ply"), 3000, 2, &s2, &d2), 0);
+    ASSERT_EQ(s1.tiles, 1);
+    ASSERT_TRUE(s2.tiles >= 64);
+    rs_splat *a = NULL, *b = NULL;
+    long na = read_splats(path_in("one.ply"), &a), nb = read_splats(path_in("many.ply"), &b);
+    ASSERT_TRUE(na > 1000 && nb > 1000);
+    ASSERT_TRUE(fabs((double)nb - (double)na) <= 0.02 * (double)na);
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 7);
+    double e1 = mean_error(xyz, n, a, na), e2 = mean_error(xyz, n, b, nb);
+    ASSERT_TRUE(e1 > 0 && e2 > 0);
+    ASSERT_TRUE(fabs(e2 - e1) <= 0.05 * e1);
+    /* Band of one splat diameter on each side of every tile border, against the rest. */
+    double rsum = 0;
+    for (long i = 0; i < na; i++) rsum += a[i].radius;
+    double ratio = band_density(&d2, xyz, n, b, nb, 2 * rsum / (double)na);
+    ASSERT_TRUE(ratio > 0.9 && ratio < 1.1);
+    free(xyz), free(a), free(b), free(d1.boxes), free(d2.boxes);
+}
+
+/* -j1 and -j2 (tiles finishing in any order) give the same bytes; so does a second run. */
+static void test_threads_identical(void)
+{
+    const char *in = wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    ASSERT_EQ(run_stream(in, path_in("j1.ply"), 1500, 1, NULL, NULL), 0);
+    ASSERT_EQ(run_stream(in, path_in("j2.ply"), 1500, 2, NULL, NULL), 0);
+    ASSERT_EQ(run_stream(in, path_in("j3.ply"), 1500, 3, NULL, NULL), 0);
+    ASSERT_TRUE(same_file(path_in("j1.ply"), path_in("j2.ply")));
+    ASSERT_TRUE(same_file(path_in("j1.ply"), path_in("j3.ply")));
+}
+
+/* Input normals are carried through the spill and used. */
+static void test_with_normals(void)
+{
+    size_t n = 30000;
+    double *xyz = shape_alloc(n);
+    float *nrm = malloc(n * 3 * sizeof *nrm);
+    double c[3] = {0, 0, 0};
+    shape_sphere(xyz, n, 1.0, c, 11);
+    for (size_t i = 0; i < 3 * n; i++) nrm[i] = (float)xyz[i];
+    ASSERT_EQ(write_points(path_in("nsphere.ply"), xyz, nrm, n), 0);
+    rs_stream_stats st;
+    ASSERT_EQ(run_stream(path_in("nsphere.ply"), path_in("nout.ply"), 1000, 2, &st, NULL), 0);
+    rs_splat *s = NULL;
+    long ns = read_splats(path_in("nout.ply"), &s);
+    ASSERT_EQ(count_sum(s, ns), n);
+    for (long i = 0; i < ns; i++) {   /* outward like the given normals, in every tile */
+        const double *p = s[i].center;
+        ASSERT_TRUE(p[0] * s[i].normal[0] + p[1] * s[i].normal[1] + p[2] * s[i].normal[2] > 0.5);
+    }
+    free(s), free(xyz), free(nrm);
+}
+
+/* Without input normals every tile orients its own; the engine turns whole tiles over so that all
+ * splats of a closed surface face the same way, as in one tile. */
+static void test_orientation_consistent(void)
+{
+    size_t n = 40000;
+    double *xyz = shape_alloc(n);
+    double c[3] = {1, 2, 3};
+    shape_sphere(xyz, n, 1.0, c, 21);
+    ASSERT_EQ(write_points(path_in("sphere.ply"), xyz, NULL, n), 0);
+    rs_stream_stats st;
+    ASSERT_EQ(run_stream(path_in("sphere.ply"), path_in("sout.ply"), 700, 2, &st, NULL), 0);
+    ASSERT_TRUE(st.tiles >= 32);
+    rs_splat *s = NULL;
+    long ns = read_splats(path_in("sout.ply"), &s), out = 0;
+    for (long i = 0; i < ns; i++) {
+        double d = 0;
+        for (int a = 0; a < 3; a++) d += (s[i].center[a] - c[a]) * s[i].normal[a];
+        out += d > 0;
+    }
+    ASSERT_TRUE(out == 0 || out == ns);
+    free(s), free(xyz);
+}
+
+typedef struct cancel_state {
+    volatile int flag;
+    uint64_t calls;
+} cancel_state;
+
+static void cancel_after_tile(void *user, uint64_t points, uint64_t done, uint64_t total)
+{
+    cancel_state *c = user;
+    c->calls++;
+    (void)points;
+    if (total && done >= 2) c->flag = 1;
+}
+
+/* Cancelled in the middle: RS_EINTERRUPTED, no output, no temporary file left. */
+static void test_cancel(void)
+{
+    const char *in = wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    int before = dir_entries(test_dir());
+    rs_ctx *ctx = make_ctx(1);
+    cancel_state cs = {0, 0};
+    rs_stream_opts o = rs_stream_opts_default();
+    o.tile_points = 1500;
+    o.tmp_dir = test_dir();
+    o.cancel = &cs.flag;
+    o.progress = cancel_after_tile;
+    o.progress_user = &cs;
+    const char *out = path_in("cancelled.ply");
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EINTERRUPTED);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "interrupt") != NULL);
+    ASSERT_TRUE(cs.calls > 0);
+    ASSERT_TRUE(access(out, F_OK) != 0);
+    ASSERT_EQ(dir_entries(test_dir()), before);
+    rs_ctx_free(ctx);
+}
+
+/* Budgets: too small, tiles too big for it; bad options; bad input leaves nothing behind. */
+static void test_bad_options(void)
+{
+    const char *in = wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    rs_ctx *ctx = make_ctx(2);
+    rs_stream_opts o = rs_stream_opts_default();
+    o.tmp_dir = test_dir();
+    int before = dir_entries(test_dir());
+    const char *out = path_in("bad.ply");
+    o.memory_bytes = rs_estimate_memory(ctx) - 1;
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EBUDGET);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "budget") != NULL);
+    o.memory_bytes = rs_estimate_memory(ctx);
+    o.tile_points = 1e9;
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EBUDGET);
+    o = rs_stream_opts_default();
+    o.tmp_dir = test_dir();
+    o.zstd_level = 99;
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EPARAM);
+    o.zstd_level = 1;
+    o.tile_points = 10;
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EPARAM);
+    o.tile_points = 0;
+    ASSERT_TRUE(rs_stream_run(ctx, path_in("missing.ply"), out, &o, NULL) < 0);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "missing.ply") != NULL);
+    o.tmp_dir = "/nonexistent/dir";
+    ASSERT_EQ(rs_stream_run(ctx, in, out, &o, NULL), RS_EIO);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "/nonexistent/dir") != NULL);
+    ASSERT_EQ(rs_stream_run(ctx, in, NULL, &o, NULL), RS_EPARAM);
+    ASSERT_TRUE(access(out, F_OK) != 0);
+    ASSERT_EQ(dir_entries(test_dir()), before);
+    ASSERT_EQ(rs_estimate_memory(ctx), rs_estimate_memory(NULL));   /* the tiling ignores -j */
+    rs_ctx_free(ctx);
+}
+
+/* An empty or a truncated cloud: an error naming the file, and no output. */
+static void test_empty_and_truncated(void)
+{
+    FILE *f = fopen(path_in("empty.xyz"), "w");
+    ASSERT_TRUE(f != NULL);
+    fputs("# nothing\n", f);
+    fclose(f);
+    ASSERT_TRUE(run_stream(path_in("empty.xyz"), path_in("empty.ply"), 0, 1, NULL, NULL) < 0);
+    ASSERT_TRUE(access(path_in("empty.ply"), F_OK) != 0);
+    const char *in = wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    FILE *src = fopen(in, "rb"), *dst = fopen(path_in("trunc.ply"), "wb");
+    char buf[4096];
+    size_t got, total = 0;
+    while ((got = fread(buf, 1, sizeof buf, src)) > 0 && total < 1000000) fwrite(buf, 1, got, dst), total += got;
+    fclose(src);
+    fclose(dst);
+    unlink(path_in("trunc_out.ply"));
+    ASSERT_TRUE(run_stream(path_in("trunc.ply"), path_in("trunc_out.ply"), 0, 1, NULL, NULL) < 0);
+    ASSERT_TRUE(access(path_in("trunc_out.ply"), F_OK) != 0);
+}
+
+/* ---- experiment -------------------------------------------------------------------------------- */
+static void test_seam_report(void)
+{
+    const char *in = getenv("RS_IN") ? getenv("RS_IN") : wavy_cloud(100000, 7);
+    ASSERT_TRUE(in != NULL);
+    double tp = getenv("RS_TP") ? atof(getenv("RS_TP")) : 1400;
+    rs_stream_stats s1, s2;
+    rs__stream_diag d1, d2;
+    ASSERT_EQ(run_stream(in, path_in("one.ply"), 200000, 1, &s1, &d1), 0);
+    ASSERT_EQ(run_stream(in, path_in("many.ply"), tp, 1, &s2, &d2), 0);
+    double *xyz = NULL;
+    float *nn = NULL;
+    size_t np = 0;
+    ASSERT_EQ(rs_cloud_load(in, &xyz, &nn, &np, NULL, 0), 0);
+    rs_splat *a = NULL, *b = NULL;
+    long na = read_splats(path_in("one.ply"), &a), nb = read_splats(path_in("many.ply"), &b);
+    double rsum = 0;
+    for (long i = 0; i < na; i++) rsum += a[i].radius;
+    for (double f = 1; f <= 4; f++) {
+        double delta = f * rsum / na;
+        fprintf(stderr, "delta %g: density one %.3f many %.3f\n", delta, band_density(&d2, xyz, np, a, na, delta),
+                band_density(&d2, xyz, np, b, nb, delta));
+    }
+    fprintf(stderr, "err one %.4g many %.4g\n", mean_error(xyz, np, a, na), mean_error(xyz, np, b, nb));
+    free(nn);
+    free(a), free(b), free(xyz), free(d2.boxes), free(d1.boxes);
+    fprintf(stderr, "one: %llu splats, %llu tiles; many: %llu splats %llu tiles, border %llu merged %llu "
+            "halo %llu reach %llu w %g maxtile %llu\n",
+            (unsigned long long)s1.splats_out, (unsigned long long)d1.tiles, (unsigned long long)s2.splats_out,
+            (unsigned long long)d2.tiles, (unsigned long long)d2.border_clusters,
+            (unsigned long long)d2.merged_clusters, (unsigned long long)d2.halo_points,
+            (unsigned long long)d2.reach_violations, d2.halo_width_max, (unsigned long long)d2.max_tile_points);
+}
+
+int main(int argc, char **argv)
+{
+    RUN_TEST(test_spill_round_trip);
+    RUN_TEST(test_spill_compresses);
+    RUN_TEST(test_spill_bad_dir);
+    RUN_TEST(test_sample_deterministic);
+    RUN_TEST(test_grid_adaptive);
+    RUN_TEST(test_grid_degenerate);
+    RUN_TEST(test_box_geometry);
+    RUN_TEST(test_counts_sum);
+    RUN_TEST(test_seams);
+    RUN_TEST(test_threads_identical);
+    RUN_TEST(test_with_normals);
+    RUN_TEST(test_orientation_consistent);
+    RUN_TEST(test_cancel);
+    RUN_TEST(test_bad_options);
+    RUN_TEST(test_empty_and_truncated);
+    if (getenv("RS_STREAM_REPORT")) test_seam_report();
+    rm_tree(test_dir());
+    return rs_test_finish(argv[0]);
+}

@@ -43,7 +43,11 @@ int rs__ctx_fail(rs_ctx *ctx, int status, const char *fmt, ...)
 struct rs_ctx {
     rs_params params;
     char error[512];
+    volatile const int *cancel;   /* borrowed: the run stops with RS_EINTERRUPTED once *cancel != 0 */
 };
+
+/* 1 if ctx's run was asked to stop. */
+static inline int rs__cancelled(const rs_ctx *ctx) { return ctx && ctx->cancel && *ctx->cancel; }
 
 /* ---- parallel for on libuv's thread pool (pool.c: the only compute-side file with <uv.h>) ------ */
 typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);

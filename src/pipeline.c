@@ -12,6 +12,7 @@
 #define LEAF_GRAIN 256   /* kd leaves (about 8 points each) per chunk of the kNN stage */
 
 typedef struct stage_job {
+    const rs_ctx *ctx;          /* for the cancel flag, polled once per chunk */
     rs__analysis *a;
     const rs_tile *tile;
     const rs_params *p;
@@ -29,6 +30,7 @@ static void knn_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
+    if (rs__cancelled(j->ctx)) return;
     if (j->tile->points.normals) {
         rs__kd_knn_leaves(a->kd, a->k, b, e, a->nbr, j->kth_d2, NULL);
         return;
@@ -65,6 +67,7 @@ static void nbhd_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
+    if (rs__cancelled(j->ctx)) return;
     double cos_cone = cos(j->p->cone_deg * 3.14159265358979323846 / 180.0);
     rs__nbhd_cut(a->nbr, a->nbr_count, a->h, j->tile->points.xyz, a->nrm, j->mp.signed_normals, a->k,
                  cos_cone, j->core_order, b, e);
@@ -74,6 +77,7 @@ static void meanshift_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
+    if (rs__cancelled(j->ctx)) return;
     uint64_t it = rs__meanshift(a->mode_pos, a->mode_nrm, j->tile->points.xyz, a->nrm, a->nbr,
                                 a->nbr_count, a->h, a->k, &j->mp, j->core_order, b, e);
     j->chunk_iters[b / GRAIN] += it;
@@ -155,11 +159,12 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL};
+    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k);
     if (rc == 0 && n) rc = rs__kd_build(&a->kd, tile->points.xyz, n);
     if (rc == 0 && n) rc = core_order(&j, n, core);
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
+    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0 && n) rc = tile_normals(&j);
     if (rc == 0 && core) rc = rs__parallel_for(p->threads, core, GRAIN, nbhd_range, &j);
     double t1 = rs__now();
@@ -170,6 +175,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
         free(j.chunk_iters);
     }
     free(j.core_order);
+    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     double t2 = rs__now();
     if (times) times->differential += t1 - t0, times->iteration += t2 - t1;
     if (rc < 0) {

@@ -7,6 +7,7 @@
 #include "internal.h"
 
 typedef struct fit_job {
+    const rs_ctx *ctx;
     const rs__analysis *a;
     const rs_tile *tile;
     const rs_params *p;
@@ -22,7 +23,7 @@ static void fit_range(void *user, size_t b, size_t e)
 {
     fit_job *j = user;
     rs__hits hits = {0};
-    int rc = 0;
+    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
     for (size_t c = b; c < e && rc == 0; c++)
         rc = rs__splat_fit(&j->splats[c], j->a->kd, j->tile->points.xyz, j->a->nrm, j->a->h,
                            j->order + j->starts[c], j->starts[c + 1] - j->starts[c], j->p, &hits);
@@ -31,12 +32,12 @@ static void fit_range(void *user, size_t b, size_t e)
 }
 
 /* Splats for every cluster of the permuted core indices order with offsets starts. */
-static int fit_all(rs_splat *splats, const rs__analysis *a, const rs_tile *tile, const rs_params *p,
-                   const uint32_t *order, const uint32_t *starts, size_t count)
+static int fit_all(const rs_ctx *ctx, rs_splat *splats, const rs__analysis *a, const rs_tile *tile,
+                   const rs_params *p, const uint32_t *order, const uint32_t *starts, size_t count)
 {
     int *status = rs__calloc_array(count / FIT_GRAIN + 1, sizeof *status);
     if (!status) return RS_ENOMEM;
-    fit_job j = {a, tile, p, order, starts, splats, status, FIT_GRAIN};
+    fit_job j = {ctx, a, tile, p, order, starts, splats, status, FIT_GRAIN};
     int rc = rs__parallel_for(p->threads, count, FIT_GRAIN, fit_range, &j);
     for (size_t c = 0; rc == 0 && c <= count / FIT_GRAIN; c++) rc = status[c];
     free(status);
@@ -63,7 +64,7 @@ static int resample_ordered(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
     rc = RS_ENOMEM;
     r.splats = rs__malloc_array(count, sizeof *r.splats);
     if (!r.splats) goto fail;
-    rc = fit_all(r.splats, &a, tile, &ctx->params, order, starts, count);
+    rc = fit_all(ctx, r.splats, &a, tile, &ctx->params, order, starts, count);
     if (rc < 0) goto fail;
     for (size_t c = 0; c < count; c++)
         for (uint32_t m = starts[c]; m < starts[c + 1]; m++) r.labels[order[m]] = (uint32_t)c;

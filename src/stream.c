@@ -860,6 +860,31 @@ static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
     return rc;
 }
 
+/* Reorder b's core [0, core) and halo [core, n) each along a Morton curve (order.c): the stages'
+ * neighbour reads then hit the cache whatever order the input came in. */
+static int sort_tile(pbuf *b, size_t core, int with_normals)
+{
+    size_t n = b->n;
+    uint32_t *perm = rs__malloc_array(n, sizeof *perm);
+    double *xyz = rs__malloc_array(b->cap, 3 * sizeof *xyz);
+    float *nrm = with_normals ? rs__malloc_array(b->cap, 3 * sizeof *nrm) : NULL;
+    int rc = perm && xyz && (nrm || !with_normals) ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = rs__spatial_order(perm, b->xyz, 0, core);
+    if (rc == 0) rc = rs__spatial_order(perm + core, b->xyz, core, n);
+    for (size_t t = 0; rc == 0 && t < n; t++) {
+        memcpy(&xyz[3 * t], &b->xyz[3 * (size_t)perm[t]], 3 * sizeof *xyz);
+        if (nrm) memcpy(&nrm[3 * t], &b->nrm[3 * (size_t)perm[t]], 3 * sizeof *nrm);
+    }
+    if (rc == 0) {
+        free(b->xyz), b->xyz = xyz, xyz = NULL;
+        if (nrm) free(b->nrm), b->nrm = nrm, nrm = NULL;
+    }
+    free(perm);
+    free(xyz);
+    free(nrm);
+    return rc;
+}
+
 /* Load, analyse and cluster tile j->tile into its result slot. */
 static int process_tile(tjob *j, tres *r)
 {
@@ -872,6 +897,7 @@ static int process_tile(tjob *j, tres *r)
     r->core = R->streams[2 * j->tile].points + R->streams[2 * j->tile + 1].points;
     r->halo = b.n - r->core;
     r->halo_width = w;
+    if (rc == 0 && r->core) rc = sort_tile(&b, r->core, R->with_normals);
     if (rc == 0 && r->core) {
         rs_tile tile = {{b.xyz, R->with_normals ? b.nrm : NULL, b.n}, r->core};
         rc = rs__analyze(&j->wctx, &tile, &a, &r->times);
@@ -1383,12 +1409,16 @@ static int run_tiles(run *R)
     R->res = rs__calloc_array(tiles, sizeof *R->res);
     R->jobs = rs__calloc_array(R->threads, sizeof *R->jobs);
     if (!R->res || !R->jobs) return run_fail(R, RS_ENOMEM, "out of memory");
-    R->tile_threads = RS_MAX(1u, R->ctx->params.threads / (unsigned)RS_MIN((size_t)R->threads, tiles));
+    /* Every tile may use every thread: when fewer tiles than slots remain (the last ones, or a small
+     * input), the running tile still keeps all cores busy; the oversubscription otherwise is at most
+     * TILE_SLOTS threads a core. */
+    R->tile_threads = RS_MAX(1u, R->ctx->params.threads);
     for (unsigned i = 0; i < R->threads; i++) {
         tjob *j = &R->jobs[i];
         j->R = R;
         j->wctx = *R->ctx;
         j->wctx.params.threads = R->tile_threads;
+        j->wctx.cancel = R->o.cancel;
         j->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
         j->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
         if (!j->tmp_xyz || !j->tmp_nrm) return run_fail(R, RS_ENOMEM, "out of memory");

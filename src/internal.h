@@ -163,6 +163,10 @@ int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_co
 /* One splat for the cluster members[0..m) (indices into the tile's xyz/nrm/h): centroid, PCA frame,
  * weighted least-squares quadric over the tile points within the fit radius, principal curvatures and
  * directions, elliptical axes covering the members. scratch is reused between calls. */
+/* Centroid c of the members and the radius rho = max(extent, mean bandwidth) within which
+ * rs__splat_fit gathers its fit set (at least its MIN_FIT nearest). m > 0. */
+void rs__splat_ball(double c[3], double *rho, const double *xyz, const float *h, const uint32_t *mem,
+                    size_t m);
 int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
                   const float *h, const uint32_t *members, size_t m, const rs_params *p,
                   rs__hits *scratch);

@@ -5,6 +5,7 @@
  * quadric's fundamental forms at the origin, the centre projected onto the quadric (the raw centroid
  * lies inside convex bumps by about r^2 / 2R), and an ellipse aligned with the principal directions,
  * axis ratio sqrt(|k_max| / |k_min|) (equal height error along both axes), scaled to cover the members. */
+#include <assert.h>
 #include <math.h>
 #include <string.h>
 
@@ -32,6 +33,7 @@ static void normalize3(double *a)
 static void member_stats(double c[3], double *hbar, double *ext, const double *xyz, const float *h,
                          const uint32_t *mem, size_t m)
 {
+    assert(m > 0);
     const double *o = &xyz[3 * (size_t)mem[0]];
     double s[3] = {0, 0, 0}, hs = 0, e2 = 0;
     for (size_t a = 0; a < m; a++) {
@@ -214,6 +216,14 @@ static void finish_splat(rs_splat *s, const frame *f, const double *q, const dou
     cover_axes(s, xyz, mem, m, dmaj, dmin, ratio, 0.5 * hbar);
 }
 
+void rs__splat_ball(double c[3], double *rho, const double *xyz, const float *h, const uint32_t *mem,
+                    size_t m)
+{
+    double hbar, ext;
+    member_stats(c, &hbar, &ext, xyz, h, mem, m);
+    *rho = RS_MAX(ext, hbar);
+}
+
 int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
                   const float *h, const uint32_t *members, size_t m, const rs_params *p,
                   rs__hits *scratch)
@@ -222,7 +232,7 @@ int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const 
     double hbar, ext, q[6];
     if (m == 0) return RS_EPARAM;
     member_stats(f.c, &hbar, &ext, xyz, h, members, m);
-    f.rho = RS_MAX(ext, hbar);
+    f.rho = RS_MAX(ext, hbar);   /* = rs__splat_ball */
     if (!(f.rho > 0)) f.rho = 1e-30;
     RS_TRY(gather_fit(&f, scratch, kd));
     double flatness = pca_frame(&f, scratch, xyz, nrm, members, m);

@@ -617,26 +617,6 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
     return rc;
 }
 
-/* Centroid, fit radius rho = max(extent, mean h) of a member set, as the splat fit computes them. */
-static void member_ball(double c[3], double *rho, const double *xyz, const float *h, const uint32_t *mem,
-                        size_t m)
-{
-    double s[3] = {0, 0, 0}, hs = 0, e2 = 0;
-    const double *o = &xyz[3 * (size_t)mem[0]];
-    for (size_t a = 0; a < m; a++) {
-        for (int d = 0; d < 3; d++) s[d] += xyz[3 * (size_t)mem[a] + d] - o[d];
-        hs += h[mem[a]];
-    }
-    for (int d = 0; d < 3; d++) c[d] = o[d] + s[d] / (double)m;
-    for (size_t a = 0; a < m; a++) {
-        const double *p = &xyz[3 * (size_t)mem[a]];
-        double d2 = 0;
-        for (int d = 0; d < 3; d++) d2 += (p[d] - c[d]) * (p[d] - c[d]);
-        e2 = RS_MAX(e2, d2);
-    }
-    *rho = RS_MAX(sqrt(e2), hs / (double)m);
-}
-
 /* Smallest distance from p to the box of a tile in adj (INFINITY if none). */
 static double adj_dist(const run *R, const uint32_t *adj, size_t na, const double p[3])
 {
@@ -744,7 +724,7 @@ static int fit_clusters(tjob *j, tres *r, tile_fit *f, rs__hits *hits)
                              &R->ctx->params, hits));
         if (r->adj_count == 0) continue;
         double ctr[3], rho, rk = 0;
-        member_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
+        rs__splat_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
         for (size_t a = 0; a < m; a++) rk += f->rk[mem[a]] / (double)m;
         if (rho - inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) r->reach_violations++;
         for (size_t a = 0; a < m && !f->border[c]; a++)
@@ -975,7 +955,7 @@ static int fit_merged(run *R, support *s, const uint32_t *tile, const uint32_t *
         RS_TRY(support_add(s, &R->res[tile[a]], bidx[a]));
     }
     double c[3], rho;
-    member_ball(c, &rho, s->p.xyz, s->h, s->iota, m);
+    rs__splat_ball(c, &rho, s->p.xyz, s->h, s->iota, m);
     for (uint32_t a = 1; a < m; a++) {   /* tiles may disagree on the sign of the normals */
         float *n = &s->p.nrm[3 * a], *n0 = s->p.nrm;
         if (n[0] * n0[0] + n[1] * n0[1] + n[2] * n0[2] < 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];

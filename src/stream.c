@@ -32,12 +32,12 @@ static uint64_t fixed_bytes(void)
     return ((uint64_t)16 << 20) + TILE_SLOTS * (rs__coder_bytes(1) + (uint64_t)RS__CHUNK_MAX * 36);
 }
 
-/* Memory of the partition pass at its smallest: the compress jobs' coders and buffers, the sample,
- * the read batch, 4 MiB of fill buffers. */
+/* Memory of the partition pass at its smallest: the compress jobs' coders and buffers, the sample
+ * (with its kNN rows of at most 8 neighbours), the read batch, 4 MiB of fill buffers. */
 static uint64_t partition_bytes(void)
 {
     return (uint64_t)FLUSH_SLOTS * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
-           SAMPLE_CAP * 28 + READ_BATCH * 36 + ((uint64_t)4 << 20);
+           SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * 36 + ((uint64_t)4 << 20);
 }
 
 rs_stream_opts rs_stream_opts_default(void)
@@ -397,17 +397,20 @@ static int sample_radii(run *R)
     double scale = (double)R->points / (double)n;
     size_t m = scale > 1.5 ? RS_MIN((size_t)p->k, (size_t)8) : p->k;
     double f = scale > 1.5 ? sqrt((double)p->k / ((double)m * scale)) : 1.0;
+    m = RS_MIN(m, n);
     rs__kdtree *kd = NULL;
-    uint32_t idx[256];
-    double d2[256];
     float *r = rs__malloc_array(n, sizeof *r);
-    int rc = r ? rs__kd_build(&kd, R->sample.xyz, n) : RS_ENOMEM;
+    uint32_t *idx = rs__malloc_array(n, m * sizeof *idx);   /* the leaf-batched kNN's rows */
+    double *d2 = rs__malloc_array(n, sizeof *d2);
+    int rc = r && idx && d2 ? rs__kd_build(&kd, R->sample.xyz, n) : RS_ENOMEM;
+    if (rc == 0) rs__kd_knn_leaves(kd, m, 0, rs__kd_leaf_count(kd), idx, d2, NULL);
     for (size_t i = 0; rc == 0 && i < n; i++) {
         const double *q = &R->sample.xyz[3 * i];
-        size_t got = rs__kd_knn(kd, q, m, idx, d2);
-        r[i] = got ? (float)(f * sqrt(d2[got - 1])) : 0.0f;
+        r[i] = (float)(f * sqrt(d2[i]));
         rs__rmap_add(&R->smaps[rs__grid_locate(&R->grid, q)], q, r[i]);
     }
+    free(idx);
+    free(d2);
     if (rc == 0) {
         qsort(r, n, sizeof *r, cmp_float);
         R->shell_width = 2.0 * rs__halo_width(r[(size_t)(0.99 * (double)(n - 1))], p);

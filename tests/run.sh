@@ -10,5 +10,5 @@ for s in tests/cli/*.sh; do
     [ -f "$s" ] || continue
     if out=$(sh "$s" 2>&1); then pass=$((pass + 1)); echo "$s: ok"; else fail=$((fail + 1)); echo "FAILED: $s"; echo "$out" | tail -n 30; fi
 done
-echo "test programs and scripts: $pass passed, $fail failed"
+echo "tests: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]

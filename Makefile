@@ -67,7 +67,7 @@ test: $(TOOLS) $(TESTS) check-header
 	$(Q)BUILD=$(BUILD) BIN=$(BIN) sh tests/run.sh $(TESTS)
 
 asan:
-	$(Q)$(MAKE) --no-print-directory config=asan test
+	$(Q)$(MAKE) --no-print-directory config=asan BUILD=build/asan BIN=build/asan/bin test
 
 bench: $(TOOLS)
 	$(Q)BIN=$(BIN) sh bench/run.sh

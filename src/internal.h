@@ -6,6 +6,7 @@
 #ifndef RS_INTERNAL_H
 #define RS_INTERNAL_H
 
+#include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -33,6 +34,8 @@ int rs__grow(void **p, size_t *cap, size_t need, size_t elem);
 /* ---- misc (util.c) ----------------------------------------------------------------------------- */
 /* Monotonic wall clock, seconds. */
 double rs__now(void);
+/* buf = "place: " followed by the formatted message, truncated to size. */
+void rs__vmessage(char *buf, size_t size, const char *place, const char *fmt, va_list ap);
 /* snprintf into ctx's error buffer; returns status unchanged so callers can `return rs__ctx_fail(...)`. */
 int rs__ctx_fail(rs_ctx *ctx, int status, const char *fmt, ...)
 #if defined(__GNUC__)

@@ -235,11 +235,9 @@ static int detect(rs_reader *r)
 
 int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)
 {
-    int k = snprintf(r->error, sizeof r->error, "%s: ", r->name);
-    if (k < 0 || (size_t)k >= sizeof r->error) k = 0;
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(r->error + k, sizeof r->error - (size_t)k, fmt, ap);
+    rs__vmessage(r->error, sizeof r->error, r->name, fmt, ap);
     va_end(ap);
     r->status = status;
     return status;

@@ -43,11 +43,9 @@ static int wfail(rs_writer *w, int status, const char *fmt, ...)
 /* Set w's message to "path: " + fmt and make status sticky. */
 static int wfail(rs_writer *w, int status, const char *fmt, ...)
 {
-    int k = snprintf(w->error, sizeof w->error, "%s: ", w->path ? w->path : "<stdout>");
-    if (k < 0 || (size_t)k >= sizeof w->error) k = 0;
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(w->error + k, sizeof w->error - (size_t)k, fmt, ap);
+    rs__vmessage(w->error, sizeof w->error, w->path ? w->path : "<stdout>", fmt, ap);
     va_end(ap);
     w->status = status;
     return status;

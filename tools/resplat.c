@@ -313,7 +313,7 @@ int main(int argc, char **argv)
     uint64_t min_memory = rs_estimate_memory(ctx);
     if (c.stream.memory_bytes < min_memory) {
         rs_ctx_free(ctx);
-        return fail(&c, "--memory: at least %llu bytes are needed", (unsigned long long)min_memory);
+        return fail(&c, "--memory: at least %lluM is needed", (unsigned long long)((min_memory + (1 << 20) - 1) >> 20));
     }
     int show_progress = c.progress == 1 || (c.progress == -1 && c.verbosity >= 2 && isatty(STDERR_FILENO));
     if (c.verbosity < 1) show_progress = 0;

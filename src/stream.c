@@ -378,6 +378,7 @@ static double inner_face_dist(const rs__box *b, const rs__box *bbox, const doubl
  * width only sets the cost (a tile whose halo is wider reads its neighbours' interiors too); the maps
  * bound the halo a tile takes from a denser neighbour. */
 #define SAMPLE_CELLS 8
+#define RADII_CAP ((size_t)1 << 16)
 
 static int cmp_float(const void *a, const void *b)
 {
@@ -394,6 +395,18 @@ static int sample_radii(run *R)
     for (size_t t = 0; t < tiles; t++) RS_TRY(rs__rmap_init(&R->smaps[t], rs__grid_box(&R->grid, (uint32_t)t), SAMPLE_CELLS));
     R->shell_width = 0;
     if (n < 2) return 0;
+    /* The radii need far fewer points than the tiling: at most RADII_CAP of the sample, evenly spread
+     * over it (every stride-th), which keeps this fixed cost of every run small. */
+    size_t stride = (n + RADII_CAP - 1) / RADII_CAP;
+    const double *sxyz = R->sample.xyz;
+    double *sub = NULL;
+    if (stride > 1) {
+        size_t ns = (n + stride - 1) / stride;
+        sub = rs__malloc_array(ns, 3 * sizeof *sub);
+        if (!sub) return RS_ENOMEM;
+        for (size_t i = 0; i < ns; i++) memcpy(&sub[3 * i], &sxyz[3 * i * stride], 3 * sizeof *sub);
+        sxyz = sub, n = ns;
+    }
     double scale = (double)R->points / (double)n;
     size_t m = scale > 1.5 ? RS_MIN((size_t)p->k, (size_t)8) : p->k;
     double f = scale > 1.5 ? sqrt((double)p->k / ((double)m * scale)) : 1.0;
@@ -402,10 +415,10 @@ static int sample_radii(run *R)
     float *r = rs__malloc_array(n, sizeof *r);
     uint32_t *idx = rs__malloc_array(n, m * sizeof *idx);   /* the leaf-batched kNN's rows */
     double *d2 = rs__malloc_array(n, sizeof *d2);
-    int rc = r && idx && d2 ? rs__kd_build(&kd, R->sample.xyz, n) : RS_ENOMEM;
+    int rc = r && idx && d2 ? rs__kd_build(&kd, sxyz, n) : RS_ENOMEM;
     if (rc == 0) rs__kd_knn_leaves(kd, m, 0, rs__kd_leaf_count(kd), idx, d2, NULL);
     for (size_t i = 0; rc == 0 && i < n; i++) {
-        const double *q = &R->sample.xyz[3 * i];
+        const double *q = &sxyz[3 * i];
         r[i] = (float)(f * sqrt(d2[i]));
         rs__rmap_add(&R->smaps[rs__grid_locate(&R->grid, q)], q, r[i]);
     }
@@ -417,6 +430,7 @@ static int sample_radii(run *R)
     }
     rs__kd_free(kd);
     free(r);
+    free(sub);
     return rc;
 }
 

@@ -1324,10 +1324,13 @@ static int commit_tile(run *R, uint32_t t)
     R->next_commit = t + 1;
     if (rc == 0) rc = shrink_band(R, t);
     sweep_bands(R);
+    uint64_t open = 0;
     for (size_t x = R->band_lo; x < R->next_commit; x++) {   /* kd-trees of bands only per commit */
         rs__kd_free(R->res[x].bkd);
         R->res[x].bkd = NULL;
+        open += R->res[x].bn;
     }
+    R->dg.max_band_points = RS_MAX(R->dg.max_band_points, open);
     return rc;
 }
 

@@ -139,6 +139,7 @@ typedef struct rs__stream_diag {
     uint64_t merged_clusters;  /* splats fitted across a tile border */
     uint64_t reach_violations; /* clusters whose fit ball left the halo */
     uint64_t halo_narrowed;    /* halos read again narrower to stay within the budget */
+    uint64_t max_band_points;  /* most border-band points held at once (the open front) */
     uint64_t tile_points;      /* target core points per tile */
     double halo_width_max;     /* largest halo width used */
     uint64_t spill_bytes;      /* compressed bytes of the tile spill */

@@ -167,6 +167,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0 && n) rc = tile_normals(&j);
     if (rc == 0 && core) rc = rs__parallel_for(p->threads, core, GRAIN, nbhd_range, &j);
+    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows incomplete */
     double t1 = rs__now();
     if (rc == 0 && core) {
         j.chunk_iters = rs__calloc_array(core / GRAIN + 1, sizeof *j.chunk_iters);

@@ -107,7 +107,7 @@ static int input_prepare(bl_input *b, const rs_points *in, int need_graph)
         return 0;
     }
     rs__normals_pca(b->nrm, b->xyz, b->nbr, BL_K, NULL, 0, b->n);
-    return rs__normals_orient(b->nrm, b->xyz, b->nbr, BL_K, b->n);
+    return rs__normals_orient(b->nrm, b->xyz, b->nbr, BL_K, b->n, NULL);
 }
 
 /* Centroid and mean normal of each of the m clusters of labels into out (labels handed over). */

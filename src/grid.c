@@ -178,6 +178,7 @@ static size_t partition_points(double *pts, size_t n, int axis, double split)
 typedef struct build_job {
     rs__grid *g;
     double *tmp, scale, tile_points;
+    const double *first;   /* the point whose tile is numbered 0, or NULL */
 } build_job;
 
 /* Split value at the mean of the points along axis (the plane of the core's own top-down splitting,
@@ -211,8 +212,13 @@ static void axes_by_spread(const double *pts, size_t n, int order[3])
             }
 }
 
-/* Split node ni holding sample points pts[0..n) until it fits a tile; leaves numbered depth-first. */
-static int build_node(build_job *j, int ni, double *pts, size_t n, int depth)
+/* Split node ni holding sample points pts[0..n) until it fits a tile; leaves numbered depth-first.
+ * Where the node holds j->first (on_path) the child holding it goes first, so its tile is tile 0;
+ * elsewhere bit a of sense picks the high side of an axis-a split first. The child numbered second
+ * starts on the side of the split plane, so the first tile of every subtree touches the tiles
+ * numbered before it (the commit's orientation vote needs a committed neighbour). With no first
+ * point that is plain left-first order. */
+static int build_node(build_job *j, int ni, double *pts, size_t n, int depth, int on_path, unsigned sense)
 {
     rs__grid *g = j->g;
     double split = 0;
@@ -234,18 +240,24 @@ static int build_node(build_job *j, int ni, double *pts, size_t n, int depth)
     int l = new_node(g, &lb), r = new_node(g, &rb);
     if (l < 0 || r < 0) return RS_ENOMEM;
     g->nodes[ni].child = l, g->nodes[ni].split = split, g->nodes[ni].axis = (uint8_t)axis;
-    RS_TRY(build_node(j, l, pts, left, depth + 1));
-    return build_node(j, r, pts + 3 * left, n - left, depth + 1);
+    unsigned bit = 1u << axis;
+    int high_first = on_path ? !(j->first[axis] < split) : (sense & bit) != 0;
+    if (high_first) {   /* then the low side, from the plane: its high end first */
+        RS_TRY(build_node(j, r, pts + 3 * left, n - left, depth + 1, on_path, sense));
+        return build_node(j, l, pts, left, depth + 1, 0, sense | bit);
+    }
+    RS_TRY(build_node(j, l, pts, left, depth + 1, on_path, sense));
+    return build_node(j, r, pts + 3 * left, n - left, depth + 1, 0, sense & ~bit);
 }
 
 int rs__grid_build(rs__grid *g, const rs__box *bbox, double *sample_xyz, size_t n, double scale,
-                   double tile_points)
+                   double tile_points, const double first[3])
 {
     memset(g, 0, sizeof *g);
     g->bbox = *bbox;
-    build_job j = {g, rs__malloc_array(n, sizeof(double)), scale, tile_points};
+    build_job j = {g, rs__malloc_array(n, sizeof(double)), scale, tile_points, first};
     int rc = j.tmp && new_node(g, bbox) == 0 ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = build_node(&j, 0, sample_xyz, n, 0);
+    if (rc == 0) rc = build_node(&j, 0, sample_xyz, n, 0, first != NULL, 0);
     free(j.tmp);
     if (rc < 0) rs__grid_free(g);
     return rc;

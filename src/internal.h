@@ -102,7 +102,8 @@ int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *o
  * row i of out_idx (n*k) gets the same k indices rs__kd_knn gives for q = point i, and out_kth_d2[i]
  * (n) the squared distance of the k-th. If out_pos is not NULL, row t - rs__kd_leaf_first(kd, begin)
  * of it gets the same neighbours as tree positions, for the point at tree position t (its coordinates
- * are rs__kd_points(kd)[3t..]). 1 <= k <= min(n, RS__KNN_MAX). Thread-safe for disjoint leaf ranges.
+ * are rs__kd_points(kd)[3t..]). out_idx may be NULL (only the k-th distances wanted).
+ * 1 <= k <= min(n, RS__KNN_MAX). Thread-safe for disjoint leaf ranges.
  * One tree walk per leaf serves all its points. */
 #define RS__KNN_MAX 256
 size_t rs__kd_leaf_count(const rs__kdtree *kd);
@@ -123,8 +124,10 @@ void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, siz
                      const uint32_t *order, size_t begin, size_t end);
 /* Make the sign of nrm consistent along the kNN graph: breadth-first from the extreme point (largest x)
  * of each connected component, whose normal is turned to +x; each visited neighbour is flipped to agree
- * with the point it was reached from. Deterministic. */
-int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n);
+ * with the point it was reached from. Only points with active[i] != 0 take part (active NULL: all);
+ * rows of inactive points are never read. Deterministic. */
+int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n,
+                       const uint8_t *active);
 
 /* ---- adaptive neighbourhood (nbhd.c) ----------------------------------------------------------- */
 /* For points order[begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
@@ -178,10 +181,13 @@ int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const 
 typedef struct rs__analysis {
     size_t n, core, k;
     rs__kdtree *kd;
-    float *nrm;          /* 3n: input normals or oriented PCA normals */
-    uint32_t *nbr;       /* n*k: kNN; the adaptive neighbourhood first (core points) */
+    float *nrm;          /* 3n: input normals or oriented PCA normals (zero where inactive) */
+    uint32_t *nbr;       /* n*k: kNN; the adaptive neighbourhood first (core points); inactive
+                          * points: the point's own index */
     uint8_t *nbr_count;  /* core: adaptive neighbourhood sizes */
-    float *h;            /* n: adaptive bandwidth (core), kNN radius (halo) */
+    float *h;            /* n: adaptive bandwidth (core), kNN radius (active halo), 0 (inactive) */
+    uint8_t *active;     /* n: 1 if the point has a kNN row and a normal: core points and the halo
+                          * points of some core point's row (with the rest of their kd leaves) */
     double *mode_pos;    /* 3*core */
     float *mode_nrm;     /* 3*core */
     uint64_t iterations; /* mean-shift iterations summed */

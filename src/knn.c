@@ -419,7 +419,7 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
         uint32_t t0 = kd->nodes[kd->leaves[li]].begin;
         for (size_t qi = 0; qi < s->m; qi++) {
             size_t i = kd->perm[t0 + qi];
-            for (size_t a = 0; a < k; a++) out_idx[i * k + a] = kd->perm[s->pos[qi][a]];
+            for (size_t a = 0; out_idx && a < k; a++) out_idx[i * k + a] = kd->perm[s->pos[qi][a]];
             if (out_pos) memcpy(&out_pos[(t0 + qi - first) * k], s->pos[qi], k * sizeof *out_pos);
             out_kth_d2[i] = s->d2[qi][k - 1];
         }

@@ -160,8 +160,10 @@ static size_t orient_from(bucket_queue *q, float *nrm, const uint32_t *nbr, size
 
 /* Seeds are taken in decreasing x (ties by index), skipping visited points. The first is the point of
  * largest x; the order of the others matters only among the points it leaves unvisited, so only
- * those are sorted (usually few: a full sort of all points cost as much as the propagation). */
-int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n)
+ * those are sorted (usually few: a full sort of all points cost as much as the propagation). Points
+ * with active[i] == 0 are marked visited from the start: never seeds, never reached. */
+int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n,
+                       const uint8_t *active)
 {
     uint8_t *seen = rs__calloc_array(n, 1);
     seed_key *rest = NULL, *tmp = NULL;
@@ -169,13 +171,15 @@ int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_
     memset(&q, 0, sizeof q);
     int rc = RS_ENOMEM;
     if (!seen) goto done;
-    size_t first = 0, visited = 0, m = 0;
-    for (size_t i = 1; i < n; i++)
-        if (xyz[3 * i] > xyz[3 * first]) first = i;
-    if (n) visited = orient_from(&q, nrm, nbr, k, seen, (uint32_t)first);
-    if (visited < n && q.status == 0) {
-        rest = rs__malloc_array(n - visited, sizeof *rest);
-        tmp = rs__malloc_array(n - visited, sizeof *tmp);
+    size_t first = n, visited = 0, m = 0, live = n;
+    if (active)
+        for (size_t i = 0; i < n; i++) seen[i] = !active[i], live -= seen[i];
+    for (size_t i = 0; i < n; i++)
+        if (!seen[i] && (first == n || xyz[3 * i] > xyz[3 * first])) first = i;
+    if (first < n) visited = orient_from(&q, nrm, nbr, k, seen, (uint32_t)first);
+    if (visited < live && q.status == 0) {
+        rest = rs__malloc_array(live - visited, sizeof *rest);
+        tmp = rs__malloc_array(live - visited, sizeof *tmp);
         if (!rest || !tmp) goto done;
         for (size_t i = 0; i < n; i++)
             if (!seen[i]) rest[m++] = (seed_key){xyz[3 * i], (uint32_t)i};

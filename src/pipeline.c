@@ -21,16 +21,15 @@ typedef struct stage_job {
     uint32_t *core_order;       /* core points in tree order */
     uint64_t *chunk_iters;      /* mean-shift iterations per chunk (no shared counter) */
     double *kth_d2;             /* n: squared distance to the k-th neighbour, during the kNN stage */
+    uint32_t *leaves;           /* kd leaves whose points get kNN rows, during the kNN stage */
 } stage_job;
 
 /* kNN rows and k-th squared distances for the points of kd leaves [b, e); where the input has no
  * normals, their PCA normals too, right away and from the tree-order coordinates: the neighbours of
  * neighbouring points are then in cache, where input-order coordinates are scattered. */
-static void knn_range(void *user, size_t b, size_t e)
+static void knn_leaves(stage_job *j, size_t b, size_t e)
 {
-    stage_job *j = user;
     rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
     if (j->tile->points.normals) {
         rs__kd_knn_leaves(a->kd, a->k, b, e, a->nbr, j->kth_d2, NULL);
         return;
@@ -49,17 +48,76 @@ static void knn_range(void *user, size_t b, size_t e)
     free(pos);
 }
 
-/* kNN of every point, leaf by leaf, and PCA normals if the input has none; h = the kNN radius (kept
- * for halo points, nbhd_range replaces it for core points). k <= n here, so every row is full. */
+/* knn_leaves for the entries [b, e) of the ascending leaf list, one call per run of consecutive
+ * leaves. */
+static void knn_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    if (rs__cancelled(j->ctx)) return;
+    while (b < e) {
+        size_t r = b + 1;
+        while (r < e && j->leaves[r] == j->leaves[r - 1] + 1) r++;
+        knn_leaves(j, j->leaves[b], j->leaves[b] + 1 + (j->leaves[r - 1] - j->leaves[b]));
+        b = r;
+    }
+}
+
+/* Leaves not yet listed (done[leaf] == 0) holding a point with want[i] set, appended to j->leaves
+ * (ascending) and marked done; their points become active. */
+static void list_leaves(stage_job *j, const uint8_t *want, uint8_t *done, size_t *count)
+{
+    rs__analysis *a = j->a;
+    size_t start = *count, leaves = rs__kd_leaf_count(a->kd);
+    for (size_t l = 0; l < leaves; l++) {
+        size_t b = rs__kd_leaf_first(a->kd, l), e = rs__kd_leaf_first(a->kd, l + 1);
+        for (size_t t = b; !done[l] && t < e; t++)
+            if (want[j->order[t]]) j->leaves[(*count)++] = (uint32_t)l, done[l] = 1;
+    }
+    for (size_t c = start; c < *count; c++)
+        for (size_t t = rs__kd_leaf_first(a->kd, j->leaves[c]); t < rs__kd_leaf_first(a->kd, j->leaves[c] + 1); t++)
+            a->active[j->order[t]] = 1;
+}
+
+/* kNN (and PCA normals) of the points that need them: the leaves holding core points first, then
+ * those holding a halo point of some core point's kNN row. Halo points farther out are only fit
+ * support (positions): inactive, with h = 0, a zero normal and a row of their own index. A point's
+ * row does not depend on which leaves are listed, so neither does the result. h = the kNN radius
+ * (kept for halo points, nbhd_range replaces it for core points). k <= n here, so rows are full. */
 static int tile_knn(stage_job *j, unsigned threads)
 {
     rs__analysis *a = j->a;
+    size_t leaves = rs__kd_leaf_count(a->kd), count = 0, listed = 0;
     j->kth_d2 = rs__malloc_array(a->n, sizeof *j->kth_d2);
-    if (!j->kth_d2) return RS_ENOMEM;
-    int rc = rs__parallel_for(threads, rs__kd_leaf_count(a->kd), LEAF_GRAIN, knn_range, j);
-    for (size_t i = 0; rc == 0 && i < a->n; i++) a->h[i] = (float)sqrt(j->kth_d2[i]);
+    j->leaves = rs__malloc_array(leaves, sizeof *j->leaves);
+    uint8_t *want = rs__calloc_array(a->n, 1), *done = rs__calloc_array(leaves, 1);
+    int rc = j->kth_d2 && j->leaves && want && done ? 0 : RS_ENOMEM;
+    for (size_t i = 0; rc == 0 && i < a->core; i++) want[i] = 1;
+    if (rc == 0) list_leaves(j, want, done, &count);
+    if (rc == 0) rc = rs__parallel_for(threads, count, LEAF_GRAIN, knn_range, j);
+    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows unset */
+    for (size_t i = 0; rc == 0 && i < a->core; i++)
+        for (size_t e = 0; e < a->k; e++) want[a->nbr[i * a->k + e]] = 1;
+    listed = count;
+    if (rc == 0) list_leaves(j, want, done, &count);
+    if (rc == 0 && count > listed) {
+        j->leaves += listed;
+        rc = rs__parallel_for(threads, count - listed, LEAF_GRAIN, knn_range, j);
+        j->leaves -= listed;
+    }
+    for (size_t i = 0; rc == 0 && i < a->n; i++) {
+        if (a->active[i]) {
+            a->h[i] = (float)sqrt(j->kth_d2[i]);
+            continue;
+        }
+        a->h[i] = 0.0f;
+        for (size_t e = 0; e < a->k; e++) a->nbr[i * a->k + e] = (uint32_t)i;
+        if (!j->tile->points.normals) a->nrm[3 * i] = a->nrm[3 * i + 1] = a->nrm[3 * i + 2] = 0.0f;
+    }
     free(j->kth_d2);
-    j->kth_d2 = NULL;
+    free(j->leaves);
+    free(want);
+    free(done);
+    j->kth_d2 = NULL, j->leaves = NULL;
     return rc;
 }
 
@@ -92,9 +150,11 @@ static int analysis_alloc(rs__analysis *a, size_t n, size_t core, size_t k)
     a->nbr = rs__malloc_array(n, k * sizeof(uint32_t));
     a->nbr_count = rs__malloc_array(core, 1);
     a->h = rs__malloc_array(n, sizeof(float));
+    a->active = rs__calloc_array(n, 1);
     a->mode_pos = rs__malloc_array(core, 3 * sizeof(double));
     a->mode_nrm = rs__malloc_array(core, 3 * sizeof(float));
-    if (!a->nrm || !a->nbr || !a->nbr_count || !a->h || !a->mode_pos || !a->mode_nrm) return RS_ENOMEM;
+    if (!a->nrm || !a->nbr || !a->nbr_count || !a->h || !a->active || !a->mode_pos || !a->mode_nrm)
+        return RS_ENOMEM;
     return 0;
 }
 
@@ -106,6 +166,7 @@ void rs__analysis_free(rs__analysis *a)
     free(a->nbr);
     free(a->nbr_count);
     free(a->h);
+    free(a->active);
     free(a->mode_pos);
     free(a->mode_nrm);
     memset(a, 0, sizeof *a);
@@ -149,7 +210,7 @@ static int tile_normals(stage_job *j)
         }
         return 0;
     }
-    return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n);
+    return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n, a->active);
 }
 
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_times *times)
@@ -159,7 +220,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL};
+    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k);
     if (rc == 0 && n) rc = rs__kd_build(&a->kd, tile->points.xyz, n);
     if (rc == 0 && n) rc = core_order(&j, n, core);

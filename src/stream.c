@@ -149,6 +149,7 @@ struct run {
     int with_normals;
     unsigned threads, tile_threads;
     double tile_points, shell_width, last_progress;
+    double seed[3];            /* the first point of largest x: its tile is tile 0, which orients all */
     uint64_t points;
     rs__box bbox;
     rs__sample sample;
@@ -347,6 +348,8 @@ static int spool_input(run *R, const char *in_path)
         for (size_t i = 0; rc == 0 && i < n; i++)
             rc = stream_push(R, R->spool, &R->spool_stream, &xyz[3 * i], &nrm[3 * i]);
         rs__box_add(&R->bbox, xyz, n);
+        for (size_t i = 0; i < n; i++)
+            if (R->points + i == 0 || xyz[3 * i] > R->seed[0]) memcpy(R->seed, &xyz[3 * i], sizeof R->seed);
         rs__sample_add(&R->sample, xyz, n);
         R->points += n;
         progress(R, 0);
@@ -434,12 +437,24 @@ static int sample_radii(run *R)
     return rc;
 }
 
+/* How far inside tile t a neighbour's halo may reach for the point q: read_stream takes q only within
+ * the halo width of twice its sample radius (with a hair of margin for the rounding of box
+ * distances), or, where the sample has no radius, within the tile's own halo width, which is beyond
+ * the shell width only when the interiors are read too. Points closer to an inner face than this
+ * form the shell, so a dense tile's shell is as thin as its own spacing asks. */
+static double shell_reach(const run *R, uint32_t t, const double q[3])
+{
+    double rn = rs__rmap_get(&R->smaps[t], q);
+    if (!(rn > 0)) return R->shell_width;
+    return RS_MIN(R->shell_width, (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params));
+}
+
 /* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
 static int bin_points(run *R)
 {
     char err[512] = "";
     double scale = R->sample.count ? (double)R->points / (double)R->sample.count : 1.0;
-    RS_TRY(rs__grid_build(&R->grid, &R->bbox, R->sample.xyz, R->sample.count, scale, R->tile_points) < 0
+    RS_TRY(rs__grid_build(&R->grid, &R->bbox, R->sample.xyz, R->sample.count, scale, R->tile_points, R->seed) < 0
                ? run_fail(R, RS_ENOMEM, "out of memory")
                : 0);
     RS_TRY(sample_radii(R) < 0 ? run_fail(R, RS_ENOMEM, "out of memory") : 0);
@@ -462,7 +477,7 @@ static int bin_points(run *R)
         if (rc < 0) run_fail(R, rc, "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < ch->count; i++) {
             uint32_t t = rs__grid_locate(&R->grid, &xyz[3 * i]);
-            int shell = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]) <= R->shell_width;
+            int shell = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]) <= shell_reach(R, t, &xyz[3 * i]);
             rc = stream_push(R, R->tiles_spill, &R->streams[2 * t + (size_t)shell], &xyz[3 * i], &nrm[3 * i]);
         }
         if (rc == 0 && cancelled(R)) rc = R->status;
@@ -514,10 +529,16 @@ static void pbuf_free(pbuf *b)
     memset(b, 0, sizeof *b);
 }
 
-/* Local kNN radii around a tile: the largest kNN radius of the probe points (one core point in 16,
- * at least 4096) in each cell of a coarse grid over the tile's box. A point near the tile takes the
- * radius of the cell it projects to; empty cells take the 99th percentile of all probes. */
+/* Local kNN radii around a tile: the largest kNN radius of the probe points in each cell of a coarse
+ * grid over the tile's box. Halo points lie outside the box, so only the cells along the inner faces
+ * (those another tile lies behind) are ever read: the support is the core points within two cells of
+ * an inner face, the probes the points of every stride-th leaf of its kd-tree (leaf-batched kNN).
+ * A radius over a subset of the core is never smaller, so the halo is never narrower for it. A point
+ * near the tile takes the radius of the cell it projects to; empty cells take the 99th percentile of
+ * all probes. */
 #define PROBE_CELLS 24
+#define PROBE_STRIDE 8             /* one kd leaf in PROBE_STRIDE is probed ... */
+#define PROBE_MIN 4096             /* ... while that leaves at least about this many probes */
 
 typedef struct probes {
     rs__rmap map;
@@ -527,20 +548,51 @@ typedef struct probes {
     size_t cap;                /* most core + halo points */
 } probes;
 
-static int probes_build(probes *pr, const rs__box *box, const pbuf *core, const rs_params *p)
+/* The core points of b within two cells of an inner face of box into *sel (3 * *ns coordinates,
+ * malloc'd), those within one cell first (*nc of them). */
+static int probe_support(double **sel, size_t *ns, size_t *nc, const rs__box *box, const rs__box *bbox,
+                         const pbuf *b, double cell)
+{
+    size_t n = 0, c = 0;
+    for (size_t i = 0; i < b->n; i++) {
+        double d = inner_face_dist(box, bbox, &b->xyz[3 * i]);
+        n += d <= 2 * cell, c += d <= cell;
+    }
+    *sel = rs__malloc_array(n, 3 * sizeof(double));
+    if (!*sel) return RS_ENOMEM;
+    size_t near = 0, far = c;
+    for (size_t i = 0; i < b->n; i++) {
+        double d = inner_face_dist(box, bbox, &b->xyz[3 * i]);
+        if (d <= 2 * cell) memcpy(&(*sel)[3 * (d <= cell ? near++ : far++)], &b->xyz[3 * i], 3 * sizeof(double));
+    }
+    *ns = n, *nc = c;
+    return 0;
+}
+
+static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const pbuf *core,
+                        const rs_params *p)
 {
     rs__kdtree *kd = NULL;
-    size_t k = p->k, n = RS_MIN(core->n, RS_MAX((size_t)4096, core->n / 16));
-    uint32_t *idx = rs__malloc_array(k, sizeof *idx);
-    double *d2 = rs__malloc_array(k, sizeof *d2);
-    float *all = rs__malloc_array(n, sizeof *all);
-    int rc = idx && d2 && all ? rs__rmap_init(&pr->map, box, PROBE_CELLS) : RS_ENOMEM;
-    if (rc == 0) rc = rs__kd_build(&kd, core->xyz, core->n);
-    for (size_t j = 0; rc == 0 && j < n; j++) {
-        const double *q = &core->xyz[3 * (size_t)((double)j * (double)core->n / (double)n)];
-        size_t got = rs__kd_knn(kd, q, k, idx, d2);
-        all[j] = got ? (float)sqrt(d2[got - 1]) : 0.0f;
-        rs__rmap_add(&pr->map, q, all[j]);
+    double *sel = NULL, *d2 = NULL;
+    float *all = NULL;
+    size_t ns = 0, nc = 0, n = 0;
+    int rc = rs__rmap_init(&pr->map, box, PROBE_CELLS);
+    if (rc == 0) rc = probe_support(&sel, &ns, &nc, box, bbox, core, pr->map.cell);
+    if (rc == 0 && ns) {
+        d2 = rs__malloc_array(ns, sizeof *d2);
+        all = rs__malloc_array(ns, sizeof *all);
+        rc = d2 && all ? rs__kd_build(&kd, sel, ns) : RS_ENOMEM;
+    }
+    size_t leaves = kd ? rs__kd_leaf_count(kd) : 0, k = RS_MIN((size_t)p->k, ns);
+    size_t stride = RS_MAX((size_t)1, RS_MIN((size_t)PROBE_STRIDE, ns / PROBE_MIN));
+    const uint32_t *perm = kd ? rs__kd_order(kd) : NULL;
+    for (size_t l = 0; rc == 0 && l < leaves; l += stride) {
+        rs__kd_knn_leaves(kd, k, l, l + 1, NULL, d2, NULL);
+        for (size_t t = rs__kd_leaf_first(kd, l); t < rs__kd_leaf_first(kd, l + 1); t++) {
+            const double *q = &sel[3 * (size_t)perm[t]];
+            all[n] = (float)sqrt(d2[perm[t]]);
+            rs__rmap_add(&pr->map, q, all[n++]);
+        }
     }
     if (rc == 0 && n) {
         qsort(all, n, sizeof *all, cmp_float);
@@ -548,7 +600,7 @@ static int probes_build(probes *pr, const rs__box *box, const pbuf *core, const 
         pr->wmax = rs__halo_width(RS_MAX(pr->r99, rs__rmap_max(&pr->map)), p);
     }
     rs__kd_free(kd);
-    free(idx);
+    free(sel);
     free(d2);
     free(all);
     return rc;
@@ -611,7 +663,7 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
     probes pr;
     memset(&pr, 0, sizeof pr);
     const rs__box *box = rs__grid_box(&R->grid, t);
-    int rc = probes_build(&pr, box, b, &R->ctx->params);
+    int rc = probes_build(&pr, box, &R->bbox, b, &R->ctx->params);
     *w = pr.wmax;
     if (rc == 0) rc = rs__grid_near(&R->grid, box, *w, t, adj, adj_count);
     /* The tile's memory was planned for tile_points * HALO_FACTOR points: where a denser neighbour
@@ -634,12 +686,14 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
     return rc;
 }
 
-/* Smallest distance from p to the box of a tile in adj (INFINITY if none). */
-static double adj_dist(const run *R, const uint32_t *adj, size_t na, const double p[3])
+/* 1 if the box of a tile in adj lies within lim of p, a point of tile t. Another tile's box is
+ * never nearer than the nearest inner face of t's own box, which settles most points at once. */
+static int adj_within(const run *R, uint32_t t, const uint32_t *adj, size_t na, const double p[3], double lim)
 {
-    double d = INFINITY;
-    for (size_t i = 0; i < na; i++) d = RS_MIN(d, rs__box_dist(rs__grid_box(&R->grid, adj[i]), p));
-    return d;
+    if (inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, p) > lim) return 0;
+    for (size_t i = 0; i < na; i++)
+        if (rs__box_dist(rs__grid_box(&R->grid, adj[i]), p) <= lim) return 1;
+    return 0;
 }
 
 /* One block for the arrays of a border cluster of n members touching touch_n tiles. */
@@ -745,7 +799,8 @@ static int fit_clusters(tjob *j, tres *r, tile_fit *f, rs__hits *hits)
         for (size_t a = 0; a < m; a++) rk += f->rk[mem[a]] / (double)m;
         if (rho - inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) r->reach_violations++;
         for (size_t a = 0; a < m && !f->border[c]; a++)
-            f->border[c] = adj_dist(R, r->adj, r->adj_count, &f->b->xyz[3 * (size_t)mem[a]]) <= f->rk[mem[a]];
+            f->border[c] = (uint8_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * (size_t)mem[a]],
+                                               f->rk[mem[a]]);
     }
     return 0;
 }
@@ -757,8 +812,8 @@ static int build_band(tjob *j, tres *r, tile_fit *f)
     run *R = j->R;
     size_t core = r->core;
     for (size_t i = 0; i < core; i++)
-        f->band_of[i] = adj_dist(R, r->adj, r->adj_count, &f->b->xyz[3 * i]) <=
-                        rs__halo_width(f->rk[i], &j->R->ctx->params);
+        f->band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * i],
+                                             rs__halo_width(f->rk[i], &j->R->ctx->params));
     for (size_t c = 0; c < f->count; c++)
         for (uint32_t m = f->starts[c]; f->border[c] && m < f->starts[c + 1]; m++) f->band_of[f->order[m]] = 1;
     size_t bn = 0;

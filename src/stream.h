@@ -80,7 +80,7 @@ typedef struct rs__gnode {
     rs__box box;
     double split;          /* left: p[axis] < split */
     int32_t child;         /* left child (right = child + 1), or -1 for a leaf */
-    int32_t tile;          /* leaf: tile index, in depth-first (left first) order */
+    int32_t tile;          /* leaf: tile index, in depth-first order (rs__grid_build) */
     uint8_t axis;
 } rs__gnode;
 
@@ -94,9 +94,10 @@ typedef struct rs__grid {
 
 /* Split bbox at the sample mean along the axis of largest sample spread of each node until a node's estimated count
  * (sample points * scale) is at most tile_points, or its sample points cannot be separated. The sample
- * is reordered. 0 or RS_ENOMEM. */
+ * is reordered. Tiles are numbered depth-first, left child first except on the path to the point
+ * first (if not NULL), whose tile is tile 0. 0 or RS_ENOMEM. */
 int rs__grid_build(rs__grid *g, const rs__box *bbox, double *sample_xyz, size_t n, double scale,
-                   double tile_points);
+                   double tile_points, const double first[3]);
 void rs__grid_free(rs__grid *g);
 /* Tile holding p (points outside the bbox go to the nearest leaf along the descent). */
 uint32_t rs__grid_locate(const rs__grid *g, const double p[3]);

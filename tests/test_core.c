@@ -336,6 +336,47 @@ static void test_cluster_invariants(void)
     free(xyz);
 }
 
+/* Halo points beyond the core's kNN rows are position-only support: they get no row and no normal,
+ * and dropping them leaves the core's rows, bandwidths and modes exactly as they were. */
+static void test_halo_inactive(void)
+{
+    size_t n = 30000, core = 0, k = 16;
+    double *src = shape_alloc(n), *xyz = shape_alloc(n), *red = shape_alloc(n);
+    shape_wavy(src, n, 1.0, 0.02, 0.08, 17);
+    for (int pass = 0; pass < 2; pass++)   /* core: x < 0.2 first, then the halo, order kept */
+        for (size_t i = 0, o = pass ? core : 0; i < n; i++)
+            if ((src[3 * i] < 0.2) == !pass) memcpy(&xyz[3 * (pass ? o++ : core++)], &src[3 * i], 3 * sizeof *xyz);
+    rs_ctx *ctx = ctx_with(0.1, 0.2, 2);
+    rs_tile t = {{xyz, NULL, n}, core};
+    rs__analysis a, b;
+    ASSERT_EQ(rs__analyze(ctx, &t, &a, NULL), 0);
+    uint32_t *map = malloc(n * sizeof *map);
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++) {
+        map[i] = a.active[i] ? (uint32_t)m : UINT32_MAX;
+        if (a.active[i]) memcpy(&red[3 * m++], &xyz[3 * i], 3 * sizeof *red);
+        if (i < core) ASSERT_TRUE(a.active[i]);
+        for (size_t e = 0; i < core && e < k; e++) ASSERT_TRUE(a.active[a.nbr[i * k + e]]);
+        if (!a.active[i]) ASSERT_TRUE(a.h[i] == 0 && a.nbr[i * k] == i && a.nrm[3 * i + 2] == 0);
+    }
+    ASSERT_TRUE(m > core && m < n - (n - core) / 2);   /* most of the halo is inactive */
+    rs_tile tr = {{red, NULL, m}, core};
+    ASSERT_EQ(rs__analyze(ctx, &tr, &b, NULL), 0);
+    for (size_t i = 0; i < core; i++) {
+        ASSERT_TRUE(a.h[i] == b.h[i] && a.nbr_count[i] == b.nbr_count[i]);
+        for (size_t e = 0; e < k; e++) ASSERT_EQ(map[a.nbr[i * k + e]], b.nbr[i * k + e]);
+        int sign = a.mode_nrm[3 * i] == b.mode_nrm[3 * i] ? 1 : -1;   /* orientation may differ */
+        for (int d = 0; d < 3; d++) {
+            ASSERT_TRUE(a.mode_pos[3 * i + d] == b.mode_pos[3 * i + d]);
+            ASSERT_TRUE(a.mode_nrm[3 * i + d] == sign * b.mode_nrm[3 * i + d]);
+        }
+    }
+    rs__analysis_free(&a);
+    rs__analysis_free(&b);
+    rs_ctx_free(ctx);
+    free(map), free(src), free(xyz), free(red);
+}
+
 static void test_threads_identical(void)
 {
     size_t n = 20000;
@@ -464,6 +505,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_meanshift_plane_still);
     RUN_TEST(test_variation_terms);
     RUN_TEST(test_cluster_invariants);
+    RUN_TEST(test_halo_inactive);
     RUN_TEST(test_threads_identical);
     RUN_TEST(test_curvature_aware_controls);
     RUN_TEST(test_bad_params);

@@ -331,7 +331,7 @@ static void test_grid_adaptive(void)
     double *copy = malloc(n * 3 * sizeof *copy);
     memcpy(copy, xyz, n * 3 * sizeof *copy);
     rs__grid g;
-    ASSERT_EQ(rs__grid_build(&g, &bb, copy, n, 1.0, 2000), 0);
+    ASSERT_EQ(rs__grid_build(&g, &bb, copy, n, 1.0, 2000, NULL), 0);
     ASSERT_TRUE(g.tile_count >= 30);
     size_t *cnt = calloc(g.tile_count, sizeof *cnt);
     for (size_t i = 0; i < n; i++) {
@@ -370,7 +370,7 @@ static void test_grid_degenerate(void)
     rs__box bb = rs__box_empty();
     rs__box_add(&bb, xyz, 100);
     rs__grid g;
-    ASSERT_EQ(rs__grid_build(&g, &bb, xyz, 100, 1.0, 10), 0);
+    ASSERT_EQ(rs__grid_build(&g, &bb, xyz, 100, 1.0, 10, NULL), 0);
     ASSERT_EQ(g.tile_count, 1);
     rs__grid_free(&g);
 }
@@ -476,7 +476,8 @@ static void test_with_normals(void)
 }
 
 /* Without input normals every tile orients its own; the engine turns whole tiles over so that all
- * splats of a closed surface face the same way, as in one tile. */
+ * splats of a closed surface face the same way as the tile holding the point of largest x, whose
+ * normal there points to +x: outwards, as in one tile. */
 static void test_orientation_consistent(void)
 {
     size_t n = 40000;
@@ -494,7 +495,7 @@ static void test_orientation_consistent(void)
         for (int a = 0; a < 3; a++) d += (s[i].center[a] - c[a]) * s[i].normal[a];
         out += d > 0;
     }
-    ASSERT_TRUE(out == 0 || out == ns);
+    ASSERT_TRUE(ns > 0 && out == ns);
     free(s), free(xyz);
 }
 

@@ -783,26 +783,59 @@ static void knn_radii(float *rk, const rs__analysis *a, const double *xyz)
 }
 
 /* Fit every cluster of the tile (rs__splat_fit with the tile's kd-tree and halo) and flag those with
- * a member within its kNN radius of a neighbour's box; count fits whose ball leaves the halo. */
-static int fit_clusters(tjob *j, tres *r, tile_fit *f, rs__hits *hits)
+ * a member within its kNN radius of a neighbour's box; count fits whose ball leaves the halo. The
+ * clusters are independent: chunks of them run on the tile's threads, each with its own scratch and
+ * counts, summed in chunk order. */
+#define FIT_GRAIN 512
+
+typedef struct fit_job {
+    tjob *j;
+    tres *r;
+    tile_fit *f;
+    uint64_t *violations;      /* per chunk */
+    int *status;               /* per chunk */
+} fit_job;
+
+static void fit_range(void *user, size_t b, size_t e)
 {
+    fit_job *fj = user;
+    tjob *j = fj->j;
+    tres *r = fj->r;
+    tile_fit *f = fj->f;
     run *R = j->R;
     const rs__box *box = rs__grid_box(&R->grid, j->tile);
-    for (size_t c = 0; c < f->count; c++) {
+    rs__hits hits = {0};
+    size_t chunk = b / FIT_GRAIN;
+    for (size_t c = b; c < e && fj->status[chunk] == 0; c++) {
         const uint32_t *mem = f->order + f->starts[c];
         size_t m = f->starts[c + 1] - f->starts[c];
-        RS_TRY(rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
-                             &R->ctx->params, hits));
+        fj->status[chunk] = rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
+                                          &R->ctx->params, &hits);
         if (r->adj_count == 0) continue;
         double ctr[3], rho, rk = 0;
         rs__splat_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
         for (size_t a = 0; a < m; a++) rk += f->rk[mem[a]] / (double)m;
-        if (rho - inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) r->reach_violations++;
+        if (rho - inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) fj->violations[chunk]++;
         for (size_t a = 0; a < m && !f->border[c]; a++)
             f->border[c] = (uint8_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * (size_t)mem[a]],
                                                f->rk[mem[a]]);
     }
-    return 0;
+    rs__hits_free(&hits);
+}
+
+static int fit_clusters(tjob *j, tres *r, tile_fit *f)
+{
+    size_t chunks = f->count / FIT_GRAIN + 1;
+    fit_job fj = {j, r, f, rs__calloc_array(chunks, sizeof(uint64_t)), rs__calloc_array(chunks, sizeof(int))};
+    int rc = fj.violations && fj.status ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = rs__parallel_for(j->wctx.params.threads, f->count, FIT_GRAIN, fit_range, &fj);
+    for (size_t c = 0; rc == 0 && c < chunks; c++) {
+        rc = fj.status[c];
+        r->reach_violations += fj.violations[c];
+    }
+    free(fj.violations);
+    free(fj.status);
+    return rc;
 }
 
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
@@ -890,7 +923,6 @@ static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
     for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
     int rc = rs__cluster(order, core, &starts, &count, a->mode_pos, a->mode_nrm, p);
     tile_fit f = {b, a, order, starts, count, NULL, NULL, NULL, NULL};
-    rs__hits hits = {0};
     if (rc == 0) {
         f.splats = rs__malloc_array(count, sizeof *f.splats);
         f.border = rs__calloc_array(count, 1);
@@ -899,10 +931,9 @@ static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
         rc = f.splats && f.border && f.band_of && f.rk ? 0 : RS_ENOMEM;
     }
     if (rc == 0) knn_radii(f.rk, a, b->xyz);
-    if (rc == 0) rc = fit_clusters(j, r, &f, &hits);
+    if (rc == 0) rc = fit_clusters(j, r, &f);
     if (rc == 0 && r->adj_count) rc = build_band(j, r, &f);
     if (rc == 0) rc = split_results(j, r, &f);
-    rs__hits_free(&hits);
     free(f.splats);
     free(f.border);
     free(f.band_of);

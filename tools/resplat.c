@@ -305,8 +305,12 @@ int main(int argc, char **argv)
     }
 #if defined(__GLIBC__)
     /* Tile arrays are allocated and freed on several threads: with glibc's sliding mmap threshold the
-     * freed ones stay in per-thread arenas and the resident size creeps far past --memory. */
+     * freed ones stay in per-thread arenas and the resident size creeps far past --memory. The small
+     * blocks of the border state (clusters and bands held for open borders) fragment every arena they
+     * pass through: with one arena a 20M-point run peaked at 174 MB, with the default (8 per core)
+     * at 211 MB, and the arenas held 100 MB for 31 MB in use. Large blocks are mmap'd either way. */
     mallopt(M_MMAP_THRESHOLD, 1 << 20);
+    mallopt(M_ARENA_MAX, 1);
 #endif
     rs_ctx *ctx;
     if (rs_ctx_create(&ctx, &c.params) < 0) return fail(&c, "out of memory");

@@ -477,7 +477,8 @@ static int bin_points(run *R)
         if (rc < 0) run_fail(R, rc, "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < ch->count; i++) {
             uint32_t t = rs__grid_locate(&R->grid, &xyz[3 * i]);
-            int shell = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]) <= shell_reach(R, t, &xyz[3 * i]);
+            double fd = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]);
+            int shell = fd <= R->shell_width && fd <= shell_reach(R, t, &xyz[3 * i]);
             rc = stream_push(R, R->tiles_spill, &R->streams[2 * t + (size_t)shell], &xyz[3 * i], &nrm[3 * i]);
         }
         if (rc == 0 && cancelled(R)) rc = R->status;
@@ -1361,17 +1362,21 @@ static void flip_splat(rs_splat *s)
  * may disagree in sign. Before its commit, tile t votes with its band against the bands of its
  * committed neighbours (nearest point within twice the kNN radius) and is turned over as a whole if
  * they disagree: the orientation of tile 0 spreads over every connected run of tiles, as the core's
- * own orientation spreads along the kNN graph of one tile. */
+ * own orientation spreads along the kNN graph of one tile. A band of more than VOTE_POINTS points
+ * votes with every stride-th (a dense tile's band ran a second of nearest-point queries on the loop
+ * thread, which holds up the commits). */
+#define VOTE_POINTS 8192
 static void orient_tile(run *R, uint32_t t)
 {
     tres *r = &R->res[t];
     double vote = 0;
+    size_t stride = RS_MAX((size_t)1, r->bn / VOTE_POINTS);
     for (size_t i = 0; i < r->adj_count; i++) {
         const tres *o = &R->res[r->adj[i]];
         const rs__kdtree *bkd = r->adj[i] < t && o->bxyz ? band_kd(R, r->adj[i]) : NULL;
         if (!bkd) continue;
         const rs__box *box = rs__grid_box(&R->grid, r->adj[i]);
-        for (size_t p = 0; p < r->bn; p++) {
+        for (size_t p = 0; p < r->bn; p += stride) {
             const double *x = &r->bxyz[3 * p];
             double lim = 2.0 * r->brk[p], d2;
             uint32_t q;

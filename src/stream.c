@@ -1468,6 +1468,7 @@ static void tile_done(uv_work_t *req, int uv_status)
     r->done = 1;
     j->busy = 0;
     R->jobs_busy--;
+    schedule(R);   /* the next tile first: a commit can take a while, and the job would idle */
     commit_ready(R);
 }
 

@@ -194,7 +194,10 @@ RS_API int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n);
 RS_API int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size_t n);
 /* For content POINTS: whether nx ny nz are written (default 1). Call before the first write. */
 RS_API void rs_writer_set_normals(rs_writer *w, int with_normals);
-/* Finish: write or patch the header, flush, rename into place, free w. */
+/* Finish: write or patch the header, flush, rename into place, free w. On failure the temporary
+ * output is removed and, if err is not NULL, the message ("path: what failed") copied to it. */
+RS_API int rs_writer_finish(rs_writer *w, char *err, size_t err_size);
+/* rs_writer_finish without the message. */
 RS_API int rs_writer_close(rs_writer *w);
 /* Abandon: remove the temporary output, free w; accepts NULL. */
 RS_API void rs_writer_abort(rs_writer *w);

@@ -405,13 +405,16 @@ static int finish(rs_writer *w)
     return 0;
 }
 
-int rs_writer_close(rs_writer *w)
+int rs_writer_finish(rs_writer *w, char *err, size_t err_size)
 {
     if (!w) return RS_EPARAM;
     int rc = finish(w);
+    if (rc < 0 && err && err_size) snprintf(err, err_size, "%s", w->error[0] ? w->error : rs_strerror(rc));
     writer_free(w);
     return rc;
 }
+
+int rs_writer_close(rs_writer *w) { return rs_writer_finish(w, NULL, 0); }
 
 void rs_writer_abort(rs_writer *w)
 {

@@ -1628,11 +1628,8 @@ static int run_passes(run *R, const char *in_path, const char *out_path)
     if (R->points) RS_TRY(run_tiles(R));
     rs_writer *w = R->w;
     R->w = NULL;
-    rc = rs_writer_close(w);
-    if (rc < 0) {
-        snprintf(err, sizeof err, "%s: cannot finish the output", out_path);
-        return run_fail(R, rc, err);
-    }
+    rc = rs_writer_finish(w, err, sizeof err);
+    if (rc < 0) return run_fail(R, rc, err);
     return 0;
 }
 

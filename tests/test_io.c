@@ -219,7 +219,9 @@ static void test_writer_hint_and_abort(void)
     char err[512];
     ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL, err, sizeof err), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
-    ASSERT_TRUE(rs_writer_close(w) < 0);
+    err[0] = 0;
+    ASSERT_TRUE(rs_writer_finish(w, err, sizeof err) < 0);   /* the message survives the free */
+    ASSERT_TRUE(strstr(err, path) && strstr(err, "count_hint"));
     ASSERT_EQ(dir_entries(dir), 0);
     ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL, err, sizeof err), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);

@@ -91,8 +91,8 @@ static int write_points(const char *path, rs_format fmt, const rs_baseline_resul
         rs_writer_abort(w);
         return 1;
     }
-    if (rs_writer_close(w) < 0) {
-        fprintf(stderr, "resplat-baseline: %s: cannot finish output\n", path);
+    if (rs_writer_finish(w, err, sizeof err) < 0) {
+        fprintf(stderr, "resplat-baseline: %s\n", err);
         return 1;
     }
     return 0;

@@ -659,9 +659,8 @@ static int run(gen *g, const opts *o, char *err, size_t err_size)
         if (rs_writer_points(w, xyz, o->normals ? nrm : NULL, n) < 0) goto fail_write;
         done += n;
     }
-    rc = rs_writer_close(w);
+    rc = rs_writer_finish(w, err, err_size);
     w = NULL;
-    if (rc < 0) snprintf(err, err_size, "%s: %s", o->out, rs_strerror(rc));
     goto done;
 fail_write:
     snprintf(err, err_size, "%s", rs_writer_error(w));

@@ -294,6 +294,14 @@ static int near_node(near_job *j, int ni)
     return 0;
 }
 
+static int cmp_u32(const void *a, const void *b)
+{
+    uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* The walk visits leaves in tree order, which is tile order only when no subtree is numbered
+ * right-first (rs__grid_build with a first point): sort. */
 int rs__grid_near(const rs__grid *g, const rs__box *b, double dist, uint32_t self, uint32_t **out,
                   size_t *out_count)
 {
@@ -303,6 +311,7 @@ int rs__grid_near(const rs__grid *g, const rs__box *b, double dist, uint32_t sel
         free(j.out);
         return rc;
     }
+    if (j.count > 1) qsort(j.out, j.count, sizeof *j.out, cmp_u32);
     *out = j.out;
     *out_count = j.count;
     return 0;

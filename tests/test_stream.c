@@ -363,6 +363,44 @@ static void test_grid_adaptive(void)
 }
 
 /* Identical points cannot be separated: one tile, no endless splitting. */
+/* With a first point, its tile is tile 0, and every later tile touches one numbered before it (the
+ * orientation vote needs a committed neighbour); the partition itself is the one without it. */
+static void test_grid_first_tile(void)
+{
+    size_t n = 20000;
+    double *xyz = malloc(n * 3 * sizeof *xyz), *c1 = malloc(n * 3 * sizeof *c1), *c2 = malloc(n * 3 * sizeof *c2);
+    unsigned long long seed = 5;
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = rs_test_rand(&seed);
+    memcpy(c1, xyz, n * 3 * sizeof *c1);
+    memcpy(c2, xyz, n * 3 * sizeof *c2);
+    rs__box bb = rs__box_empty();
+    rs__box_add(&bb, xyz, n);
+    double first[3] = {0.9, 0.8, 0.7};   /* deep in the high corner: every split sends it right */
+    rs__grid g, h;
+    ASSERT_EQ(rs__grid_build(&g, &bb, c1, n, 1.0, 300, first), 0);
+    ASSERT_EQ(rs__grid_build(&h, &bb, c2, n, 1.0, 300, NULL), 0);
+    ASSERT_TRUE(g.tile_count >= 64 && g.tile_count == h.tile_count);
+    ASSERT_EQ(rs__grid_locate(&g, first), 0);
+    ASSERT_TRUE(rs__grid_locate(&h, first) != 0);
+    for (size_t i = 0; i < n; i++)   /* the same boxes, numbered differently */
+        for (int d = 0; d < 3; d++) {
+            ASSERT_TRUE(rs__grid_box(&g, rs__grid_locate(&g, &xyz[3 * i]))->lo[d] ==
+                        rs__grid_box(&h, rs__grid_locate(&h, &xyz[3 * i]))->lo[d]);
+        }
+    for (const rs__grid *x = &g; x; x = x == &g ? &h : NULL)
+        for (uint32_t t = 1; t < x->tile_count; t++) {
+            uint32_t *nb = NULL;
+            size_t nn = 0;
+            ASSERT_EQ(rs__grid_near(x, rs__grid_box(x, t), 0.0, t, &nb, &nn), 0);
+            ASSERT_TRUE(nn > 0 && nb[0] < t);
+            for (size_t k = 1; k < nn; k++) ASSERT_TRUE(nb[k] > nb[k - 1]);   /* ascending, as documented */
+            free(nb);
+        }
+    rs__grid_free(&g);
+    rs__grid_free(&h);
+    free(xyz), free(c1), free(c2);
+}
+
 static void test_grid_degenerate(void)
 {
     double xyz[3 * 100];
@@ -634,6 +672,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_spill_bad_dir);
     RUN_TEST(test_sample_deterministic);
     RUN_TEST(test_grid_adaptive);
+    RUN_TEST(test_grid_first_tile);
     RUN_TEST(test_grid_degenerate);
     RUN_TEST(test_box_geometry);
     RUN_TEST(test_counts_sum);

@@ -181,7 +181,7 @@ int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const 
 typedef struct rs__analysis {
     size_t n, core, k;
     rs__kdtree *kd;
-    float *nrm;          /* 3n: input normals or oriented PCA normals (zero where inactive) */
+    float *nrm;          /* 3n: input normals, or oriented PCA normals (zero where inactive) */
     uint32_t *nbr;       /* n*k: kNN; the adaptive neighbourhood first (core points); inactive
                           * points: the point's own index */
     uint8_t *nbr_count;  /* core: adaptive neighbourhood sizes */

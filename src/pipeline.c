@@ -57,7 +57,7 @@ static void knn_range(void *user, size_t b, size_t e)
     while (b < e) {
         size_t r = b + 1;
         while (r < e && j->leaves[r] == j->leaves[r - 1] + 1) r++;
-        knn_leaves(j, j->leaves[b], j->leaves[b] + 1 + (j->leaves[r - 1] - j->leaves[b]));
+        knn_leaves(j, j->leaves[b], j->leaves[r - 1] + 1);
         b = r;
     }
 }

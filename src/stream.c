@@ -439,14 +439,14 @@ static int sample_radii(run *R)
 
 /* How far inside tile t a neighbour's halo may reach for the point q: read_stream takes q only within
  * the halo width of twice its sample radius (with a hair of margin for the rounding of box
- * distances), or, where the sample has no radius, within the tile's own halo width, which is beyond
- * the shell width only when the interiors are read too. Points closer to an inner face than this
- * form the shell, so a dense tile's shell is as thin as its own spacing asks. */
+ * distances), or, where the sample has no radius, within the reading tile's own halo width, which
+ * is beyond the shell width only when the interiors are read too. Points closer to an inner face
+ * than this and than the shell width form the shell, so a dense tile's shell is as thin as its own
+ * spacing asks. */
 static double shell_reach(const run *R, uint32_t t, const double q[3])
 {
     double rn = rs__rmap_get(&R->smaps[t], q);
-    if (!(rn > 0)) return R->shell_width;
-    return RS_MIN(R->shell_width, (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params));
+    return rn > 0 ? (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params) : R->shell_width;
 }
 
 /* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
@@ -478,7 +478,7 @@ static int bin_points(run *R)
         for (size_t i = 0; rc == 0 && i < ch->count; i++) {
             uint32_t t = rs__grid_locate(&R->grid, &xyz[3 * i]);
             double fd = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]);
-            int shell = fd <= R->shell_width && fd <= shell_reach(R, t, &xyz[3 * i]);
+            int shell = fd <= R->shell_width && fd <= shell_reach(R, t, &xyz[3 * i]);   /* cheap test first */
             rc = stream_push(R, R->tiles_spill, &R->streams[2 * t + (size_t)shell], &xyz[3 * i], &nrm[3 * i]);
         }
         if (rc == 0 && cancelled(R)) rc = R->status;
@@ -539,7 +539,7 @@ static void pbuf_free(pbuf *b)
  * all probes. */
 #define PROBE_CELLS 24
 #define PROBE_STRIDE 8             /* one kd leaf in PROBE_STRIDE is probed ... */
-#define PROBE_MIN 4096             /* ... while that leaves at least about this many probes */
+#define PROBE_MIN 4096             /* ... while that leaves at least about this many probe points */
 
 typedef struct probes {
     rs__rmap map;
@@ -550,23 +550,18 @@ typedef struct probes {
 } probes;
 
 /* The core points of b within two cells of an inner face of box into *sel (3 * *ns coordinates,
- * malloc'd), those within one cell first (*nc of them). */
-static int probe_support(double **sel, size_t *ns, size_t *nc, const rs__box *box, const rs__box *bbox,
-                         const pbuf *b, double cell)
+ * malloc'd, in b's order). */
+static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs__box *bbox, const pbuf *b,
+                         double cell)
 {
-    size_t n = 0, c = 0;
-    for (size_t i = 0; i < b->n; i++) {
-        double d = inner_face_dist(box, bbox, &b->xyz[3 * i]);
-        n += d <= 2 * cell, c += d <= cell;
-    }
+    size_t n = 0;
+    for (size_t i = 0; i < b->n; i++) n += inner_face_dist(box, bbox, &b->xyz[3 * i]) <= 2 * cell;
     *sel = rs__malloc_array(n, 3 * sizeof(double));
     if (!*sel) return RS_ENOMEM;
-    size_t near = 0, far = c;
-    for (size_t i = 0; i < b->n; i++) {
-        double d = inner_face_dist(box, bbox, &b->xyz[3 * i]);
-        if (d <= 2 * cell) memcpy(&(*sel)[3 * (d <= cell ? near++ : far++)], &b->xyz[3 * i], 3 * sizeof(double));
-    }
-    *ns = n, *nc = c;
+    *ns = 0;
+    for (size_t i = 0; i < b->n; i++)
+        if (inner_face_dist(box, bbox, &b->xyz[3 * i]) <= 2 * cell)
+            memcpy(&(*sel)[3 * (*ns)++], &b->xyz[3 * i], 3 * sizeof(double));
     return 0;
 }
 
@@ -576,9 +571,9 @@ static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, con
     rs__kdtree *kd = NULL;
     double *sel = NULL, *d2 = NULL;
     float *all = NULL;
-    size_t ns = 0, nc = 0, n = 0;
+    size_t ns = 0, n = 0;
     int rc = rs__rmap_init(&pr->map, box, PROBE_CELLS);
-    if (rc == 0) rc = probe_support(&sel, &ns, &nc, box, bbox, core, pr->map.cell);
+    if (rc == 0) rc = probe_support(&sel, &ns, box, bbox, core, pr->map.cell);
     if (rc == 0 && ns) {
         d2 = rs__malloc_array(ns, sizeof *d2);
         all = rs__malloc_array(ns, sizeof *all);

@@ -94,8 +94,10 @@ typedef struct rs__grid {
 
 /* Split bbox at the sample mean along the axis of largest sample spread of each node until a node's estimated count
  * (sample points * scale) is at most tile_points, or its sample points cannot be separated. The sample
- * is reordered. Tiles are numbered depth-first, left child first except on the path to the point
- * first (if not NULL), whose tile is tile 0. 0 or RS_ENOMEM. */
+ * is reordered. Tiles are numbered depth-first: on the path to the point first (if not NULL) the
+ * child holding it first, so its tile is tile 0; a child numbered after its sibling starts at their
+ * shared plane, so every tile touches one numbered before it (NULL: plain left-first). 0 or
+ * RS_ENOMEM. */
 int rs__grid_build(rs__grid *g, const rs__box *bbox, double *sample_xyz, size_t n, double scale,
                    double tile_points, const double first[3]);
 void rs__grid_free(rs__grid *g);

@@ -5,7 +5,7 @@
  * that copy along with the indices, so the median selection reads contiguous memory too. Results are
  * sorted by (squared distance, index), which makes every query exact and deterministic, ties included.
  * The all-points kNN (rs__kd_knn_leaves) walks the tree once per leaf for all the leaf's points, pruning
- * with tight node boxes. */
+ * with tight node boxes, from bounds that the previous leaf's finished lists give. */
 #include <assert.h>
 #include <math.h>
 #include <stddef.h>
@@ -290,12 +290,13 @@ const double *rs__kd_points(const rs__kdtree *kd) { return kd->pts; }
 
 /* All-points kNN state for one query leaf: the leaf's points are the queries, each with a list sorted
  * by (squared distance, index) that holds tree positions (the index of position t is perm[t], needed
- * only to break ties); bound is the largest k-th distance of the queries (INFINITY while one is short). */
+ * only to break ties); worst is a query's k-th distance once its list is full and an upper bound of it
+ * before (seed_bounds, or INFINITY); bound is the largest worst of the queries. */
 typedef struct batch_state {
     const rs__kdtree *kd;
     size_t m, k;
     double q[3 * LEAF_SIZE];           /* the queries: the leaf's slice of kd->pts */
-    double worst[LEAF_SIZE];           /* per query: its k-th distance, INFINITY while short */
+    double worst[LEAF_SIZE];           /* per query: its k-th distance, or a bound while short */
     size_t count[LEAF_SIZE];
     uint32_t pos[LEAF_SIZE][RS__KNN_MAX];
     double d2[LEAF_SIZE][RS__KNN_MAX];
@@ -397,15 +398,44 @@ static void batch_node(batch_state *s, size_t ni)
     if (gb <= s->bound) batch_node(s, b);
 }
 
-/* The kNN lists of the points of leaf li, in s. */
-static void batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li)
+/* Upper bounds of the k-th distances of the m queries q from the finished lists in s (the previous
+ * leaf, its neighbour in tree order): the k neighbours of a finished point p lie within
+ * sqrt(kth(p)) + |p - q| of q. The margin covers the rounding of the bound and of the distances. */
+static void seed_bounds(const batch_state *s, const double *q, size_t m, double *out)
+{
+    for (size_t qi = 0; qi < m; qi++) {
+        double best = INFINITY;
+        for (size_t pi = 0; pi < s->m; pi++) {
+            const double *p = &s->q[3 * pi];
+            double dx = p[0] - q[3 * qi], dy = p[1] - q[3 * qi + 1], dz = p[2] - q[3 * qi + 2];
+            double r = sqrt(s->worst[pi]) + sqrt(dx * dx + dy * dy + dz * dz);
+            best = RS_MIN(best, r * r);
+        }
+        out[qi] = best * (1 + 1e-9);
+    }
+}
+
+/* The kNN lists of the points of leaf li, in s; seeded (s holds the finished lists of leaf li - 1)
+ * starts each query's bound from seed_bounds instead of INFINITY. Returns 0 if a list is short, which
+ * only a wrong seed could cause. */
+static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, int seeded)
 {
     const kd_node *nd = &kd->nodes[kd->leaves[li]];
-    s->kd = kd, s->k = k, s->m = nd->end - nd->begin, s->bound = INFINITY;
+    size_t m = nd->end - nd->begin;
+    const double *q = &kd->pts[3 * (size_t)nd->begin];
+    double worst[LEAF_SIZE];
+    if (seeded) seed_bounds(s, q, m, worst);
+    s->kd = kd, s->k = k, s->m = m, s->bound = 0;
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
-    memcpy(s->q, &kd->pts[3 * (size_t)nd->begin], s->m * 3 * sizeof(double));
-    for (size_t qi = 0; qi < s->m; qi++) s->worst[qi] = INFINITY, s->count[qi] = 0;
+    memcpy(s->q, q, m * 3 * sizeof(double));
+    for (size_t qi = 0; qi < m; qi++) {
+        s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;
+        s->bound = RS_MAX(s->bound, s->worst[qi]);
+    }
     batch_node(s, 0);
+    for (size_t qi = 0; qi < m; qi++)
+        if (s->count[qi] < k) return 0;
+    return 1;
 }
 
 void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end, uint32_t *out_idx,
@@ -415,7 +445,7 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
     batch_state st, *s = &st;   /* about 37 KB of stack for the largest k */
     size_t first = rs__kd_leaf_first(kd, begin);
     for (size_t li = begin; li < end; li++) {
-        batch_run(s, kd, k, li);
+        if (!batch_run(s, kd, k, li, li > begin)) batch_run(s, kd, k, li, 0);
         uint32_t t0 = kd->nodes[kd->leaves[li]].begin;
         for (size_t qi = 0; qi < s->m; qi++) {
             size_t i = kd->perm[t0 + qi];

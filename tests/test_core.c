@@ -43,7 +43,9 @@ static void brute_knn(const double *xyz, size_t n, const double *q, size_t k, ui
     }
 }
 
-/* 0 if kd-tree kNN and radius queries equal brute force for every point of the cloud. */
+static int leaf_knn_matches(const rs__kdtree *kd, const double *xyz, size_t n, size_t k);
+
+/* 0 if kd-tree kNN, radius and leaf-batched kNN queries equal brute force for every point. */
 static int knn_matches(const double *xyz, size_t n, size_t k)
 {
     rs__kdtree *kd;
@@ -71,7 +73,28 @@ static int knn_matches(const double *xyz, size_t n, size_t k)
         }
     }
     rs__hits_free(&hits);
+    if (!bad && k <= n) bad = leaf_knn_matches(kd, xyz, n, k);
     rs__kd_free(kd);
+    return bad;
+}
+
+/* 0 if the leaf-batched kNN equals brute force for every point, run over the leaves in two ranges
+ * (each range's first leaf starts unbounded, the others from the previous leaf's lists). */
+static int leaf_knn_matches(const rs__kdtree *kd, const double *xyz, size_t n, size_t k)
+{
+    uint32_t *nbr = malloc(n * k * sizeof *nbr), ib[64];
+    double *kth = malloc(n * sizeof *kth), db[64];
+    size_t leaves = rs__kd_leaf_count(kd), cut = leaves / 3;
+    int bad = !nbr || !kth;
+    if (!bad) {
+        rs__kd_knn_leaves(kd, k, 0, cut, nbr, kth, NULL);
+        rs__kd_knn_leaves(kd, k, cut, leaves, nbr, kth, NULL);
+    }
+    for (size_t i = 0; i < n && !bad; i++) {
+        brute_knn(xyz, n, &xyz[3 * i], k, ib, db);
+        bad = kth[i] != db[k - 1] || memcmp(&nbr[i * k], ib, k * sizeof *ib) != 0;
+    }
+    free(nbr), free(kth);
     return bad;
 }
 

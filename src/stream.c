@@ -15,6 +15,7 @@
 #define SAMPLE_CAP ((size_t)1 << 18)
 #define READ_BATCH ((size_t)1 << 16)
 #define FLUSH_SLOTS 4              /* compress jobs in flight in the partition pass */
+#define BIN_SLOTS 2                /* spool chunks read back and located at once */
 #define HALO_FACTOR 1.2            /* planned core + halo points per core point */
 #define TILE_SLOTS 2u              /* tiles in memory at once; more threads work inside the tiles */
 #define PROGRESS_SECONDS 0.1
@@ -32,11 +33,11 @@ static uint64_t fixed_bytes(void)
     return ((uint64_t)16 << 20) + TILE_SLOTS * (rs__coder_bytes(1) + (uint64_t)RS__CHUNK_MAX * 36);
 }
 
-/* Memory of the partition pass at its smallest: the compress jobs' coders and buffers, the sample
+/* Memory of the partition pass at its smallest: the compress and read-back jobs' coders and buffers, the sample
  * (with its kNN rows of at most 8 neighbours), the read batch, 4 MiB of fill buffers. */
 static uint64_t partition_bytes(void)
 {
-    return (uint64_t)FLUSH_SLOTS * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
+    return (uint64_t)(FLUSH_SLOTS + BIN_SLOTS) * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
            SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * 36 + ((uint64_t)4 << 20);
 }
 
@@ -449,7 +450,55 @@ static double shell_reach(const run *R, uint32_t t, const double q[3])
     return rn > 0 ? (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params) : R->shell_width;
 }
 
-/* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
+/* A spool chunk being read back and located on the thread pool: its points and, per point, the
+ * stream it goes to (2 * tile + shell). */
+typedef struct bslot {
+    uv_work_t req;
+    run *R;
+    size_t chunk;              /* index in the spool stream */
+    rs__coder coder;
+    double *xyz;
+    float *nrm;
+    uint32_t *dest;
+    int status, busy;
+} bslot;
+
+static void locate_work(uv_work_t *req)
+{
+    bslot *b = req->data;
+    run *R = b->R;
+    const rs__chunk *ch = &R->spool_stream.chunks[b->chunk];
+    b->status = rs__spill_read(R->spool, &b->coder, ch, b->xyz, R->with_normals ? b->nrm : NULL);
+    for (size_t i = 0; b->status == 0 && i < ch->count; i++) {
+        const double *q = &b->xyz[3 * i];
+        uint32_t t = rs__grid_locate(&R->grid, q);
+        double fd = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, q);
+        int shell = fd <= R->shell_width && fd <= shell_reach(R, t, q);   /* cheap test first */
+        b->dest[i] = 2 * t + (uint32_t)shell;
+    }
+}
+
+static void locate_done(uv_work_t *req, int uv_status)
+{
+    bslot *b = req->data;
+    b->busy = 0;
+    if (uv_status < 0 && b->status == 0) b->status = RS_EIO;
+}
+
+/* Queue the read-back of spool chunk c on slot b. */
+static int locate_queue(run *R, bslot *b, size_t c)
+{
+    b->R = R, b->chunk = c, b->status = 0, b->busy = 1, b->req.data = b;
+    if (uv_queue_work(&R->loop, &b->req, locate_work, locate_done) < 0) {
+        b->busy = 0;
+        return run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
+    }
+    return 0;
+}
+
+/* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. The
+ * pool reads back and locates the chunks, BIN_SLOTS at a time; the loop thread appends them to the
+ * streams in spool order, so the streams are the same whatever the timing. */
 static int bin_points(run *R)
 {
     char err[512] = "";
@@ -459,7 +508,7 @@ static int bin_points(run *R)
                : 0);
     RS_TRY(sample_radii(R) < 0 ? run_fail(R, RS_ENOMEM, "out of memory") : 0);
     rs__sample_free(&R->sample);
-    size_t tiles = R->grid.tile_count, ns = 2 * tiles;
+    size_t tiles = R->grid.tile_count, ns = 2 * tiles, chunks = R->spool_stream.chunk_count;
     R->streams = rs__calloc_array(ns, sizeof *R->streams);
     if (!R->streams) return run_fail(R, RS_ENOMEM, "out of memory");
     size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / 36);
@@ -467,22 +516,26 @@ static int bin_points(run *R)
     int rc = rs__spill_open(&R->tiles_spill, &R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
                             R->with_normals, err, sizeof err);
     if (rc < 0) return run_fail(R, rc, err);
-    rs__coder coder = {0};
-    double *xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
-    float *nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
-    rc = xyz && nrm ? 0 : run_fail(R, RS_ENOMEM, "out of memory");
-    for (size_t c = 0; rc == 0 && c < R->spool_stream.chunk_count; c++) {
-        const rs__chunk *ch = &R->spool_stream.chunks[c];
-        rc = rs__spill_read(R->spool, &coder, ch, xyz, R->with_normals ? nrm : NULL);
-        if (rc < 0) run_fail(R, rc, "cannot read back the temporary spool");
-        for (size_t i = 0; rc == 0 && i < ch->count; i++) {
-            uint32_t t = rs__grid_locate(&R->grid, &xyz[3 * i]);
-            double fd = inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, &xyz[3 * i]);
-            int shell = fd <= R->shell_width && fd <= shell_reach(R, t, &xyz[3 * i]);   /* cheap test first */
-            rc = stream_push(R, R->tiles_spill, &R->streams[2 * t + (size_t)shell], &xyz[3 * i], &nrm[3 * i]);
-        }
-        if (rc == 0 && cancelled(R)) rc = R->status;
+    bslot bs[BIN_SLOTS];
+    memset(bs, 0, sizeof bs);
+    for (unsigned i = 0; rc == 0 && i < BIN_SLOTS; i++) {
+        bs[i].xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
+        bs[i].nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
+        bs[i].dest = rs__malloc_array(RS__CHUNK_MAX, sizeof(uint32_t));
+        if (!bs[i].xyz || !bs[i].nrm || !bs[i].dest) rc = run_fail(R, RS_ENOMEM, "out of memory");
     }
+    for (size_t c = 0; rc == 0 && c < RS_MIN(chunks, (size_t)BIN_SLOTS); c++) rc = locate_queue(R, &bs[c], c);
+    for (size_t c = 0; rc == 0 && c < chunks; c++) {
+        bslot *b = &bs[c % BIN_SLOTS];
+        while (b->busy) uv_run(&R->loop, UV_RUN_ONCE);
+        if (b->status < 0) rc = run_fail(R, b->status, "cannot read back the temporary spool");
+        for (size_t i = 0; rc == 0 && i < R->spool_stream.chunks[c].count; i++)
+            rc = stream_push(R, R->tiles_spill, &R->streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
+        if (rc == 0 && cancelled(R)) rc = R->status;
+        if (rc == 0 && c + BIN_SLOTS < chunks) rc = locate_queue(R, b, c + BIN_SLOTS);
+    }
+    for (unsigned i = 0; i < BIN_SLOTS; i++)
+        while (bs[i].busy) uv_run(&R->loop, UV_RUN_ONCE);
     for (size_t s = 0; rc == 0 && s < ns; s++) rc = flush_stream(R, R->tiles_spill, &R->streams[s]);
     int wrc = flush_wait(R);
     for (size_t s = 0; s < ns; s++) {
@@ -491,9 +544,10 @@ static int bin_points(run *R)
     }
     free_slot_buffers(R);
     for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->slots[i].coder);
-    rs__coder_free(&coder);
-    free(xyz);
-    free(nrm);
+    for (unsigned i = 0; i < BIN_SLOTS; i++) {
+        rs__coder_free(&bs[i].coder);
+        free(bs[i].xyz), free(bs[i].nrm), free(bs[i].dest);
+    }
     rs__spill_close(R->spool);
     R->spool = NULL;
     return rc < 0 ? rc : wrc;

@@ -27,6 +27,9 @@ typedef struct rs__in {
 
 /* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0. */
 int rs__in_fill(rs__in *in);
+/* Raise the buffer of the pipe fd (if it is one) to 1 MiB where the system allows (Linux): a
+ * pipeline of large clouds then takes far fewer wake-ups. Best effort, silent. */
+void rs__pipe_widen(int fd);
 /* Make at least n (<= RS__IN_CAP) bytes available at buf + pos. 1 if so, 0 if input ends first, <0. */
 int rs__in_need(rs__in *in, size_t n);
 /* Consume n bytes. 1 if done, 0 if input ends first, <0 on error. */

@@ -2,6 +2,7 @@
  * decompression (ZSTD_decompressStream), format detection from content (PLY "ply", LAS "LASF", OBJ
  * keywords, else XYZ text), dispatch to the format modules, and the shared number parser.
  * Nothing here seeks, so every format reads from a pipe. */
+#define _GNU_SOURCE   /* F_SETPIPE_SZ, where the system has it */
 #include <errno.h>
 #include <fcntl.h>
 #include <float.h>
@@ -9,6 +10,7 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <zstd.h>
 
@@ -152,6 +154,16 @@ uint64_t rs__in_tell(const rs__in *in)
     return in->offset + in->pos;
 }
 
+void rs__pipe_widen(int fd)
+{
+#ifdef F_SETPIPE_SZ
+    struct stat st;
+    if (fstat(fd, &st) == 0 && S_ISFIFO(st.st_mode)) (void)fcntl(fd, F_SETPIPE_SZ, 1 << 20);
+#else
+    (void)fd;
+#endif
+}
+
 /* Open the descriptor and buffers; if the data start with a zstd frame, switch to decoding. */
 static int in_open(rs__in *in, const char *path)
 {
@@ -169,6 +181,7 @@ static int in_open(rs__in *in, const char *path)
         }
         in->own_fd = 1;
     }
+    rs__pipe_widen(in->fd);
     while (in->len < 4 && !in->raw_eof) RS_TRY(fill_raw(in));
     static const unsigned char zmagic[4] = {0x28, 0xB5, 0x2F, 0xFD};
     if (in->len < 4 || memcmp(in->buf, zmagic, 4) != 0) {

@@ -293,6 +293,7 @@ static int open_output(rs_writer *w, const char *path)
 {
     if (strcmp(path, "-") == 0) {
         w->fd = 1;
+        rs__pipe_widen(w->fd);
         return 0;
     }
     w->path = malloc(strlen(path) + 1);
@@ -305,6 +306,7 @@ static int open_output(rs_writer *w, const char *path)
         while (w->fd < 0 && errno == EINTR);
         if (w->fd < 0) return wfail(w, RS_EIO, "open: %s", strerror(errno));
         w->own_fd = 1;
+        rs__pipe_widen(w->fd);
         return 0;
     }
     return open_temp(w, exists ? &st : NULL);

@@ -188,7 +188,7 @@ static int in_open(rs__in *in, const char *path)
         in->eof = in->raw_eof && in->len == 0;
         return 0;
     }
-    in->zbuf = malloc(ZBUF_CAP);
+    in->zbuf = malloc(RS_MAX(ZBUF_CAP, in->len));   /* the first read may have been longer */
     in->zds = ZSTD_createDStream();
     if (!in->zbuf || !in->zds) return RS_ENOMEM;
     ZSTD_initDStream((ZSTD_DStream *)in->zds);

@@ -655,6 +655,36 @@ static void test_zstd(void)
     unlink(path);
 }
 
+/* A zstd file whose compressed size is several times the input buffer: the reader's first read,
+ * which sees the magic, must fit its compressed-input buffer too. */
+static void test_zstd_large(void)
+{
+    enum { N = 100000 };
+    static double xyz[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 7);
+    const char *plain = tmp_path("big.ply"), *path = tmp_path("big.ply.zst");
+    rs_writer *w;
+    char err[512];
+    ASSERT_EQ(rs_writer_open(&w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
+    ASSERT_EQ(rs_writer_close(w), 0);
+    size_t len = 0;
+    char *raw = read_bytes(plain, &len);
+    ASSERT_TRUE(raw != NULL);
+    size_t zcap = ZSTD_compressBound(len);
+    unsigned char *z = malloc(zcap);
+    size_t zn = ZSTD_compress(z, zcap, raw, len, 1);
+    ASSERT_TRUE(!ZSTD_isError(zn) && zn > 2 * ((size_t)1 << 20));
+    write_bytes(path, z, zn);
+    double *back;
+    float *nback;
+    ASSERT_EQ(load(path, &back, &nback), N);
+    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0 && memcmp(nback, nrm, sizeof nrm) == 0);
+    free(back), free(nback), free(raw), free(z);
+    unlink(plain), unlink(path);
+}
+
 /* A child writes points to its stdout (unknown count: spooled); we read them from our stdin. */
 static void test_pipe(void)
 {
@@ -902,6 +932,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_obj);
     RUN_TEST(test_las);
     RUN_TEST(test_zstd);
+    RUN_TEST(test_zstd_large);
     RUN_TEST(test_pipe);
     RUN_TEST(test_number_parser);
     RUN_TEST(test_batches);

@@ -178,3 +178,35 @@ int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz,
         p = unshuffle((unsigned char *)(nrm + a), p, count, sizeof(float), 3 * sizeof(float));
     return 0;
 }
+
+int rs__spill_put(rs__spill *s, rs__coder *c, const void *data, size_t size, rs__chunk *out)
+{
+    if (size == 0 || size > UINT32_MAX) return RS_EPARAM;
+    size_t bound = ZSTD_compressBound(size);
+    if (bound > c->packed_cap) {
+        unsigned char *p = realloc(c->packed, bound);
+        if (!p) return RS_ENOMEM;
+        c->packed = p, c->packed_cap = bound;
+    }
+    if (!c->cctx && !(c->cctx = ZSTD_createCCtx())) return RS_ENOMEM;
+    size_t z = ZSTD_compressCCtx(c->cctx, c->packed, c->packed_cap, data, size, s->level);
+    if (ZSTD_isError(z)) return RS_ENOMEM;
+    uint64_t off = atomic_fetch_add(&s->end, (uint_fast64_t)z);
+    RS_TRY(file_io(s, 1, c->packed, z, off));
+    out->offset = off, out->bytes = (uint32_t)z, out->count = (uint32_t)size;
+    return 0;
+}
+
+int rs__spill_get(rs__spill *s, rs__coder *c, const rs__chunk *ch, void *data)
+{
+    if (ch->count == 0 || ch->bytes > ZSTD_compressBound(ch->count)) return RS_EFORMAT;
+    if (ch->bytes > c->packed_cap) {
+        unsigned char *p = realloc(c->packed, ch->bytes);
+        if (!p) return RS_ENOMEM;
+        c->packed = p, c->packed_cap = ch->bytes;
+    }
+    if (!c->dctx && !(c->dctx = ZSTD_createDCtx())) return RS_ENOMEM;
+    RS_TRY(file_io(s, 0, c->packed, ch->bytes, ch->offset));
+    size_t got = ZSTD_decompressDCtx(c->dctx, data, ch->count, c->packed, ch->bytes);
+    return ZSTD_isError(got) || got != ch->count ? RS_EFORMAT : 0;
+}

@@ -115,6 +115,8 @@ typedef struct tres {          /* a tile's result, kept from its job to its comm
     float *bnrm, *bh, *brk;    /* normals, bandwidths, kNN radii */
     size_t bn;
     rs__kdtree *bkd;
+    rs__chunk bpark;           /* the band in the tile file while parked (arrays NULL, bn kept) */
+    int bparked;
     uint32_t *adj;             /* tiles within the band width, ascending */
     size_t adj_count;
     uint32_t refs;             /* members of pending clusters in this band */
@@ -170,6 +172,9 @@ struct run {
     bclus *pending;
     size_t pending_count, pending_cap;
     rs__hits hits;
+    rs__coder bcoder;          /* the loop thread's, for parked bands */
+    unsigned char *park_buf;
+    size_t park_cap;
 };
 
 /* Record the first failure of the run with its message. */
@@ -776,7 +781,7 @@ static void tres_free_band(tres *r)
     free(r->bnrm);
     free(r->bh);
     free(r->brk);
-    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0;
+    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0, r->bparked = 0;
 }
 
 static void tres_free(tres *r)
@@ -1444,15 +1449,100 @@ static void orient_tile(run *R, uint32_t t)
     }
 }
 
+/* ---- parked bands ------------------------------------------------------------------------------
+ * A committed tile's band waits for the commits of its uncommitted neighbours, which in depth-first
+ * order may be far off: the open front is a cut through the cloud and grows with it. Bands that no
+ * commit within PARK_AHEAD needs wait in the tile file instead (zstd, written by the loop thread),
+ * and come back when a commit may read them. Parking moves bytes only, so the output is the same. */
+#define PARK_AHEAD 2               /* bands a commit this near may read stay in memory */
+#define PARK_MIN 64                /* smaller bands are not worth a write */
+#define BAND_POINT_BYTES (3 * sizeof(double) + 5 * sizeof(float))
+
+/* Room for bytes in R's parking buffer. */
+static int park_reserve(run *R, size_t bytes)
+{
+    return rs__grow((void **)&R->park_buf, &R->park_cap, bytes, 1);
+}
+
+/* Write the band of committed tile x to the tile file and free its arrays. */
+static int band_park(run *R, uint32_t x)
+{
+    tres *r = &R->res[x];
+    size_t n = r->bn;
+    RS_TRY(park_reserve(R, n * BAND_POINT_BYTES));
+    unsigned char *m = R->park_buf;
+    memcpy(m, r->bxyz, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
+    memcpy(m, r->bnrm, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
+    memcpy(m, r->bh, n * sizeof(float)), m += n * sizeof(float);
+    memcpy(m, r->brk, n * sizeof(float));
+    RS_TRY(rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, n * BAND_POINT_BYTES, &r->bpark));
+    rs__kd_free(r->bkd);
+    free(r->bxyz), free(r->bnrm), free(r->bh), free(r->brk);
+    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bparked = 1;
+    R->dg.parked_bands++;
+    return 0;
+}
+
+/* Bring the band of tile x back into memory if it is parked. */
+static int band_load(run *R, uint32_t x)
+{
+    tres *r = &R->res[x];
+    if (!r->bparked) return 0;
+    size_t n = r->bn;
+    RS_TRY(park_reserve(R, n * BAND_POINT_BYTES));
+    RS_TRY(rs__spill_get(R->tiles_spill, &R->bcoder, &r->bpark, R->park_buf));
+    r->bxyz = rs__malloc_array(n, 3 * sizeof(double));
+    r->bnrm = rs__malloc_array(n, 3 * sizeof(float));
+    r->bh = rs__malloc_array(n, sizeof(float));
+    r->brk = rs__malloc_array(n, sizeof(float));
+    if (!r->bxyz || !r->bnrm || !r->bh || !r->brk) return RS_ENOMEM;   /* tres_free_band frees */
+    const unsigned char *m = R->park_buf;
+    memcpy(r->bxyz, m, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
+    memcpy(r->bnrm, m, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
+    memcpy(r->bh, m, n * sizeof(float)), m += n * sizeof(float);
+    memcpy(r->brk, m, n * sizeof(float));
+    r->bparked = 0;
+    return 0;
+}
+
+/* Every band commit t may read: its committed neighbours' (orientation vote) and those of the member
+ * tiles of the pending clusters that touch t (re-split, touches, fits). */
+static int load_commit_bands(run *R, uint32_t t)
+{
+    const tres *r = &R->res[t];
+    for (size_t i = 0; i < r->adj_count && r->adj[i] < t; i++) RS_TRY(band_load(R, r->adj[i]));
+    for (size_t c = 0; c < R->pending_count; c++) {
+        const bclus *b = &R->pending[c];
+        if (!has_tile(b->touch, b->touch_n, t)) continue;
+        for (uint32_t a = 0; a < b->n; a++) RS_TRY(band_load(R, b->tile[a]));
+    }
+    return 0;
+}
+
+/* After a commit: park the bands whose nearest uncommitted neighbour is more than PARK_AHEAD commits
+ * away (bands held only by pending clusters included). */
+static int park_far_bands(run *R)
+{
+    for (size_t x = R->band_lo; x < R->next_commit; x++) {
+        const tres *r = &R->res[x];
+        if (!r->bxyz || r->bn < PARK_MIN) continue;
+        size_t need = SIZE_MAX;
+        for (size_t i = 0; i < r->adj_count && need == SIZE_MAX; i++)
+            if (r->adj[i] >= R->next_commit) need = r->adj[i];
+        if (need == SIZE_MAX || need > R->next_commit + PARK_AHEAD) RS_TRY(band_park(R, (uint32_t)x));
+    }
+    return 0;
+}
+
 /* Commit tile t: its final splats, then the border merge with the committed neighbours. */
 static int commit_tile(run *R, uint32_t t)
 {
     tres *r = &R->res[t];
     group g;
     memset(&g, 0, sizeof g);
-    int rc = 0;
-    if (!R->with_normals) orient_tile(R, t);
-    if (r->splat_count && R->w) rc = rs_writer_splats(R->w, r->splats, r->splat_count);
+    int rc = load_commit_bands(R, t);
+    if (rc == 0 && !R->with_normals) orient_tile(R, t);
+    if (rc == 0 && r->splat_count && R->w) rc = rs_writer_splats(R->w, r->splats, r->splat_count);
     R->st.splats_out += r->splat_count;
     free(r->splats);
     r->splats = NULL;
@@ -1464,11 +1554,12 @@ static int commit_tile(run *R, uint32_t t)
     R->next_commit = t + 1;
     if (rc == 0) rc = shrink_band(R, t);
     sweep_bands(R);
+    if (rc == 0) rc = park_far_bands(R);
     uint64_t open = 0;
     for (size_t x = R->band_lo; x < R->next_commit; x++) {   /* kd-trees of bands only per commit */
         rs__kd_free(R->res[x].bkd);
         R->res[x].bkd = NULL;
-        open += R->res[x].bn;
+        open += R->res[x].bxyz ? R->res[x].bn : 0;
     }
     R->dg.max_band_points = RS_MAX(R->dg.max_band_points, open);
     return rc;
@@ -1650,6 +1741,8 @@ static void close_run(run *R)
     for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->slots[i].coder);
     rs__spill_close(R->spool);
     rs__spill_close(R->tiles_spill);
+    rs__coder_free(&R->bcoder);
+    free(R->park_buf);
     for (size_t t = 0; R->smaps && t < R->grid.tile_count; t++) rs__rmap_free(&R->smaps[t]);
     free(R->smaps);
     rs__grid_free(&R->grid);

@@ -46,6 +46,11 @@ int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *
 /* Read chunk ch back into xyz (3 * ch->count) and nrm (3 * ch->count, or NULL to skip them; zeros if
  * the spill has none). Thread-safe with one coder each. */
 int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm);
+/* Compress size (1..UINT32_MAX) bytes of data, unshuffled, and append them like rs__spill_write; the
+ * chunk's count is the size in bytes. Thread-safe with one coder each. */
+int rs__spill_put(rs__spill *s, rs__coder *c, const void *data, size_t size, rs__chunk *out);
+/* Read a chunk of rs__spill_put back into data (ch->count bytes). */
+int rs__spill_get(rs__spill *s, rs__coder *c, const rs__chunk *ch, void *data);
 
 /* ---- geometry, sample and tile grid (grid.c) --------------------------------------------------- */
 typedef struct rs__box {
@@ -142,7 +147,8 @@ typedef struct rs__stream_diag {
     uint64_t merged_clusters;  /* splats fitted across a tile border */
     uint64_t reach_violations; /* clusters whose fit ball left the halo */
     uint64_t halo_narrowed;    /* halos read again narrower to stay within the budget */
-    uint64_t max_band_points;  /* most border-band points held at once (the open front) */
+    uint64_t max_band_points;  /* most border-band points held in memory at once (the open front) */
+    uint64_t parked_bands;     /* bands written to the tile file to wait for far commits */
     uint64_t tile_points;      /* target core points per tile */
     double halo_width_max;     /* largest halo width used */
     uint64_t spill_bytes;      /* compressed bytes of the tile spill */

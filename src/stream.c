@@ -103,6 +103,7 @@ typedef struct bclus {         /* a cluster at an open tile border */
     uint32_t *touch, touch_n;  /* uncommitted tiles it touches, ascending */
     rs_splat tentative;        /* fitted in the tile with its halo; valid if has_tentative */
     int has_tentative;
+    uint64_t seq;              /* order of entry into the pending list */
 } bclus;
 
 typedef struct tres {          /* a tile's result, kept from its job to its commit (band: longer) */
@@ -117,6 +118,8 @@ typedef struct tres {          /* a tile's result, kept from its job to its comm
     rs__kdtree *bkd;
     rs__chunk bpark;           /* the band in the tile file while parked (arrays NULL, bn kept) */
     int bparked;
+    rs__chunk *parcels;        /* parked pending clusters whose first touched tile is this one */
+    size_t parcel_count, parcel_cap;
     uint32_t *adj;             /* tiles within the band width, ascending */
     size_t adj_count;
     uint32_t refs;             /* members of pending clusters in this band */
@@ -172,7 +175,8 @@ struct run {
     bclus *pending;
     size_t pending_count, pending_cap;
     rs__hits hits;
-    rs__coder bcoder;          /* the loop thread's, for parked bands */
+    uint64_t next_seq;         /* of the pending clusters */
+    rs__coder bcoder;          /* the loop thread's, for parked bands and clusters */
     unsigned char *park_buf;
     size_t park_cap;
 };
@@ -791,6 +795,7 @@ static void tres_free(tres *r)
     free(r->border);
     tres_free_band(r);
     free(r->adj);
+    free(r->parcels);
     memset(r, 0, sizeof *r);
 }
 
@@ -1062,6 +1067,7 @@ static int pending_push(run *R, bclus *c)
     if (rs__grow((void **)&R->pending, &R->pending_cap, R->pending_count + 1, sizeof *R->pending) < 0)
         return RS_ENOMEM;
     for (uint32_t a = 0; a < c->n; a++) R->res[c->tile[a]].refs++;
+    c->seq = R->next_seq++;
     R->pending[R->pending_count++] = *c;
     memset(c, 0, sizeof *c);
     return 0;
@@ -1505,10 +1511,13 @@ static int band_load(run *R, uint32_t x)
     return 0;
 }
 
+static int load_parcels(run *R, uint32_t t);
+
 /* Every band commit t may read: its committed neighbours' (orientation vote) and those of the member
  * tiles of the pending clusters that touch t (re-split, touches, fits). */
 static int load_commit_bands(run *R, uint32_t t)
 {
+    RS_TRY(load_parcels(R, t));
     const tres *r = &R->res[t];
     for (size_t i = 0; i < r->adj_count && r->adj[i] < t; i++) RS_TRY(band_load(R, r->adj[i]));
     for (size_t c = 0; c < R->pending_count; c++) {
@@ -1534,6 +1543,119 @@ static int park_far_bands(run *R)
     return 0;
 }
 
+/* Pending clusters wait the same way: those whose first touched tile (the commit that gathers them)
+ * is more than PARK_AHEAD commits away go to the tile file in one parcel per destination tile and
+ * per commit, out of the pending list, and come back at that tile's commit. Their members keep
+ * pinning their bands. The pending list stays in entry order (seq), so the re-split sees the same
+ * order as without parking. */
+typedef struct park_head {     /* a parked cluster in a parcel, followed by its member block */
+    uint32_t n, touch_n;
+    int has_tentative;
+    uint64_t seq;
+    rs_splat tentative;
+} park_head;
+
+/* Bytes of the member block of c (bclus_alloc's layout). */
+static size_t bclus_block_bytes(const bclus *c)
+{
+    return (size_t)c->n * (3 * sizeof(double) + 3 * sizeof(float) + 2 * sizeof(uint32_t)) +
+           (size_t)c->touch_n * sizeof(uint32_t);
+}
+
+/* Write the pending clusters [b, e) of ids (indices into R->pending, all with first touch dest) as
+ * one parcel of tile dest. */
+static int parcel_write(run *R, const uint32_t *ids, size_t b, size_t e, uint32_t dest)
+{
+    size_t bytes = 0;
+    for (size_t i = b; i < e; i++) bytes += sizeof(park_head) + bclus_block_bytes(&R->pending[ids[i]]);
+    RS_TRY(park_reserve(R, bytes));
+    unsigned char *m = R->park_buf;
+    for (size_t i = b; i < e; i++) {
+        const bclus *c = &R->pending[ids[i]];
+        park_head h;
+        memset(&h, 0, sizeof h);
+        h.n = c->n, h.touch_n = c->touch_n, h.has_tentative = c->has_tentative, h.seq = c->seq;
+        h.tentative = c->tentative;
+        memcpy(m, &h, sizeof h), m += sizeof h;
+        memcpy(m, c->mpos, bclus_block_bytes(c)), m += bclus_block_bytes(c);
+    }
+    tres *r = &R->res[dest];
+    RS_TRY(rs__grow((void **)&r->parcels, &r->parcel_cap, r->parcel_count + 1, sizeof *r->parcels));
+    RS_TRY(rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, bytes, &r->parcels[r->parcel_count]));
+    r->parcel_count++;
+    R->dg.parked_clusters += e - b;
+    return 0;
+}
+
+/* After a commit: park the pending clusters that wait for a tile more than PARK_AHEAD commits away,
+ * grouped by that tile (a stable counting pass keeps each parcel in seq order). */
+static int park_far_clusters(run *R)
+{
+    size_t far = 0, limit = R->next_commit + PARK_AHEAD;
+    for (size_t i = 0; i < R->pending_count; i++) far += R->pending[i].touch_n && R->pending[i].touch[0] > limit;
+    if (far < PARK_MIN) return 0;
+    uint32_t *ids = rs__malloc_array(far, sizeof *ids), *dest = rs__malloc_array(far, sizeof *dest);
+    int rc = ids && dest ? 0 : RS_ENOMEM;
+    size_t k = 0;
+    for (size_t i = 0; rc == 0 && i < R->pending_count; i++)
+        if (R->pending[i].touch_n && R->pending[i].touch[0] > limit) ids[k] = (uint32_t)i, dest[k++] = R->pending[i].touch[0];
+    /* ids is in seq order; a stable sort by destination (insertion: parcels are few per commit, the
+     * ids of one destination are already in order) */
+    for (size_t i = 1; rc == 0 && i < far; i++) {
+        uint32_t id = ids[i], d = dest[i];
+        size_t j = i;
+        while (j > 0 && dest[j - 1] > d) ids[j] = ids[j - 1], dest[j] = dest[j - 1], j--;
+        ids[j] = id, dest[j] = d;
+    }
+    for (size_t b = 0, e; rc == 0 && b < far; b = e) {
+        for (e = b + 1; e < far && dest[e] == dest[b]; e++) continue;
+        rc = parcel_write(R, ids, b, e, dest[b]);
+    }
+    if (rc == 0) {   /* out of the list, order kept */
+        for (size_t i = 0; i < far; i++) {
+            bclus_free(&R->pending[ids[i]]);
+            R->pending[ids[i]].n = UINT32_MAX;
+        }
+        size_t keep = 0;
+        for (size_t i = 0; i < R->pending_count; i++)
+            if (R->pending[i].n != UINT32_MAX) R->pending[keep++] = R->pending[i];
+        R->pending_count = keep;
+    }
+    free(ids);
+    free(dest);
+    return rc;
+}
+
+static int cmp_seq(const void *a, const void *b)
+{
+    uint64_t x = ((const bclus *)a)->seq, y = ((const bclus *)b)->seq;
+    return (x > y) - (x < y);
+}
+
+/* Bring back the clusters parked for tile t, into the pending list in seq order. */
+static int load_parcels(run *R, uint32_t t)
+{
+    tres *r = &R->res[t];
+    for (size_t p = 0; p < r->parcel_count; p++) {
+        const rs__chunk *ch = &r->parcels[p];
+        RS_TRY(park_reserve(R, ch->count));
+        RS_TRY(rs__spill_get(R->tiles_spill, &R->bcoder, ch, R->park_buf));
+        for (const unsigned char *m = R->park_buf, *end = m + ch->count; m < end;) {
+            park_head h;
+            memcpy(&h, m, sizeof h), m += sizeof h;
+            RS_TRY(rs__grow((void **)&R->pending, &R->pending_cap, R->pending_count + 1, sizeof *R->pending));
+            bclus *c = &R->pending[R->pending_count];
+            RS_TRY(bclus_alloc(c, h.n, h.touch_n));
+            memcpy(c->mpos, m, bclus_block_bytes(c)), m += bclus_block_bytes(c);
+            c->has_tentative = h.has_tentative, c->seq = h.seq, c->tentative = h.tentative;
+            R->pending_count++;
+        }
+    }
+    if (r->parcel_count) qsort(R->pending, R->pending_count, sizeof *R->pending, cmp_seq);
+    free(r->parcels);
+    r->parcels = NULL, r->parcel_count = r->parcel_cap = 0;
+    return 0;
+}
 /* Commit tile t: its final splats, then the border merge with the committed neighbours. */
 static int commit_tile(run *R, uint32_t t)
 {
@@ -1555,6 +1677,7 @@ static int commit_tile(run *R, uint32_t t)
     if (rc == 0) rc = shrink_band(R, t);
     sweep_bands(R);
     if (rc == 0) rc = park_far_bands(R);
+    if (rc == 0) rc = park_far_clusters(R);
     uint64_t open = 0;
     for (size_t x = R->band_lo; x < R->next_commit; x++) {   /* kd-trees of bands only per commit */
         rs__kd_free(R->res[x].bkd);

@@ -149,6 +149,7 @@ typedef struct rs__stream_diag {
     uint64_t halo_narrowed;    /* halos read again narrower to stay within the budget */
     uint64_t max_band_points;  /* most border-band points held in memory at once (the open front) */
     uint64_t parked_bands;     /* bands written to the tile file to wait for far commits */
+    uint64_t parked_clusters;  /* pending clusters written there likewise */
     uint64_t tile_points;      /* target core points per tile */
     double halo_width_max;     /* largest halo width used */
     uint64_t spill_bytes;      /* compressed bytes of the tile spill */

@@ -445,7 +445,8 @@ static void test_counts_sum(void)
         ASSERT_EQ(dg.reach_violations, 0);
         ASSERT_TRUE(dg.max_tile_points <= tps[k]);
         if (k == 1) ASSERT_TRUE(st.tiles >= 64 && dg.border_clusters > 0 && dg.merged_clusters > 0);
-        if (k == 1) ASSERT_TRUE(dg.parked_bands > 0);   /* bands went to the tile file and came back */
+        /* bands and pending clusters went to the tile file and came back */
+        if (k == 1) ASSERT_TRUE(dg.parked_bands > 0 && dg.parked_clusters > 0);
         free(s);
         free(dg.boxes);
     }

@@ -3,7 +3,9 @@
  * 2. Cut the box into tiles from the sample (grid.c); re-read the spool into per-tile streams.
  * 3. Tiles with their halo through the core, unchanged, on libuv's thread pool. 4. Commit in tile
  *    order: border clusters re-split with the committed neighbours' open ones (the union stays whole
- *    where it meets the splitting criteria); splats written as soon as no open border holds them. */
+ *    where it meets the splitting criteria); splats written as soon as no open border holds them.
+ *    Bands and pending clusters that wait for a commit more than PARK_AHEAD away are parked in the
+ *    tile file, so the open front in memory does not grow with the cloud. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>

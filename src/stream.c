@@ -29,7 +29,7 @@
 static uint64_t tile_point_bytes(const rs_params *p) { return 160 + 4 * (uint64_t)p->k; }
 
 /* Memory of the tile phase besides the tiles: each slot's coder and chunk buffer, the output, the
- * border state (bands and pending clusters of the open borders), allocator slack. */
+ * border state (bands and pending clusters of the next commits, the parking buffer), allocator slack. */
 static uint64_t fixed_bytes(void)
 {
     return ((uint64_t)16 << 20) + TILE_SLOTS * (rs__coder_bytes(1) + (uint64_t)RS__CHUNK_MAX * 36);

@@ -156,9 +156,10 @@ uint64_t rs__in_tell(const rs__in *in)
 
 void rs__pipe_widen(int fd)
 {
-#ifdef F_SETPIPE_SZ
+#if defined F_SETPIPE_SZ && defined F_GETPIPE_SZ
     struct stat st;
-    if (fstat(fd, &st) == 0 && S_ISFIFO(st.st_mode)) (void)fcntl(fd, F_SETPIPE_SZ, 1 << 20);
+    if (fstat(fd, &st) == 0 && S_ISFIFO(st.st_mode) && fcntl(fd, F_GETPIPE_SZ) < (1 << 20))
+        (void)fcntl(fd, F_SETPIPE_SZ, 1 << 20);   /* only ever enlarged */
 #else
     (void)fd;
 #endif

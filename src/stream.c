@@ -118,8 +118,9 @@ typedef struct tres {          /* a tile's result, kept from its job to its comm
     float *bnrm, *bh, *brk;    /* normals, bandwidths, kNN radii */
     size_t bn;
     rs__kdtree *bkd;
-    rs__chunk bpark;           /* the band in the tile file while parked (arrays NULL, bn kept) */
-    int bparked;
+    rs__chunk bpark;           /* the band's copy in the tile file, valid if bstored */
+    int bparked, bstored;      /* parked: arrays NULL, bn kept; stored: bpark holds the band */
+    size_t near_stamp;         /* commit after which a near pending cluster holds members here */
     rs__chunk *parcels;        /* parked pending clusters whose first touched tile is this one */
     size_t parcel_count, parcel_cap;
     uint32_t *adj;             /* tiles within the band width, ascending */
@@ -787,7 +788,8 @@ static void tres_free_band(tres *r)
     free(r->bnrm);
     free(r->bh);
     free(r->brk);
-    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0, r->bparked = 0;
+    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0;
+    r->bparked = r->bstored = 0;
 }
 
 static void tres_free(tres *r)
@@ -1326,20 +1328,23 @@ static int resplit_group(run *R, uint32_t t, group *g)
 static int gather_group(run *R, uint32_t t, group *g)
 {
     tres *r = &R->res[t];
-    size_t keep = 0;
-    for (size_t i = 0; i < R->pending_count; i++) {
+    size_t keep = 0, i = 0;
+    int rc = 0;
+    for (; i < R->pending_count; i++) {
         bclus *c = &R->pending[i];
         if (!has_tile(c->touch, c->touch_n, t)) {
             R->pending[keep++] = *c;
             continue;
         }
+        if ((rc = rs__grow((void **)&g->src, &g->cap, g->count + 1, sizeof *g->src)) < 0) break;
         for (uint32_t a = 0; a < c->n; a++) R->res[c->tile[a]].refs--;
-        RS_TRY(rs__grow((void **)&g->src, &g->cap, g->count + 1, sizeof *g->src));
         g->src[g->count++] = *c;
     }
+    for (; i < R->pending_count; i++) R->pending[keep++] = R->pending[i];   /* after a failure */
     R->pending_count = keep;
-    for (size_t i = 0; i < r->border_count; i++) {
-        bclus *c = &r->border[i];
+    RS_TRY(rc);
+    for (size_t b = 0; b < r->border_count; b++) {
+        bclus *c = &r->border[b];
         if (c->touch_n && c->touch[0] < t) {
             RS_TRY(rs__grow((void **)&g->src, &g->cap, g->count + 1, sizeof *g->src));
             g->src[g->count++] = *c;
@@ -1466,24 +1471,37 @@ static void orient_tile(run *R, uint32_t t)
 #define PARK_MIN 64                /* smaller bands are not worth a write */
 #define BAND_POINT_BYTES (3 * sizeof(double) + 5 * sizeof(float))
 
+/* Fail the run for a parking read or write that returned rc < 0 (the message names the tile file). */
+static int park_fail(run *R, int rc, int writing)
+{
+    return run_fail(R, rc, rc == RS_ENOMEM ? "out of memory"
+                           : writing       ? "cannot write the temporary tile file"
+                                           : "cannot read back the temporary tile file");
+}
+
 /* Room for bytes in R's parking buffer. */
 static int park_reserve(run *R, size_t bytes)
 {
     return rs__grow((void **)&R->park_buf, &R->park_cap, bytes, 1);
 }
 
-/* Write the band of committed tile x to the tile file and free its arrays. */
+/* Write the band of committed tile x to the tile file (once: a band does not change after its
+ * tile's commit) and free its arrays. */
 static int band_park(run *R, uint32_t x)
 {
     tres *r = &R->res[x];
     size_t n = r->bn;
-    RS_TRY(park_reserve(R, n * BAND_POINT_BYTES));
-    unsigned char *m = R->park_buf;
-    memcpy(m, r->bxyz, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
-    memcpy(m, r->bnrm, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
-    memcpy(m, r->bh, n * sizeof(float)), m += n * sizeof(float);
-    memcpy(m, r->brk, n * sizeof(float));
-    RS_TRY(rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, n * BAND_POINT_BYTES, &r->bpark));
+    if (!r->bstored) {
+        RS_TRY(park_reserve(R, n * BAND_POINT_BYTES));
+        unsigned char *m = R->park_buf;
+        memcpy(m, r->bxyz, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
+        memcpy(m, r->bnrm, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
+        memcpy(m, r->bh, n * sizeof(float)), m += n * sizeof(float);
+        memcpy(m, r->brk, n * sizeof(float));
+        int rc = rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, n * BAND_POINT_BYTES, &r->bpark);
+        if (rc < 0) return park_fail(R, rc, 1);
+        r->bstored = 1;
+    }
     rs__kd_free(r->bkd);
     free(r->bxyz), free(r->bnrm), free(r->bh), free(r->brk);
     r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bparked = 1;
@@ -1498,7 +1516,8 @@ static int band_load(run *R, uint32_t x)
     if (!r->bparked) return 0;
     size_t n = r->bn;
     RS_TRY(park_reserve(R, n * BAND_POINT_BYTES));
-    RS_TRY(rs__spill_get(R->tiles_spill, &R->bcoder, &r->bpark, R->park_buf));
+    int rc = rs__spill_get(R->tiles_spill, &R->bcoder, &r->bpark, R->park_buf);
+    if (rc < 0) return park_fail(R, rc, 0);
     r->bxyz = rs__malloc_array(n, 3 * sizeof(double));
     r->bnrm = rs__malloc_array(n, 3 * sizeof(float));
     r->bh = rs__malloc_array(n, sizeof(float));
@@ -1531,16 +1550,22 @@ static int load_commit_bands(run *R, uint32_t t)
 }
 
 /* After a commit: park the bands whose nearest uncommitted neighbour is more than PARK_AHEAD commits
- * away (bands held only by pending clusters included). */
+ * away and that no pending cluster gathered within PARK_AHEAD has members in. */
 static int park_far_bands(run *R)
 {
+    size_t limit = R->next_commit + PARK_AHEAD;
+    for (size_t c = 0; c < R->pending_count; c++) {
+        const bclus *b = &R->pending[c];
+        if (b->touch_n && b->touch[0] <= limit)
+            for (uint32_t a = 0; a < b->n; a++) R->res[b->tile[a]].near_stamp = R->next_commit;
+    }
     for (size_t x = R->band_lo; x < R->next_commit; x++) {
         const tres *r = &R->res[x];
-        if (!r->bxyz || r->bn < PARK_MIN) continue;
+        if (!r->bxyz || r->bn < PARK_MIN || r->near_stamp == R->next_commit) continue;
         size_t need = SIZE_MAX;
         for (size_t i = 0; i < r->adj_count && need == SIZE_MAX; i++)
             if (r->adj[i] >= R->next_commit) need = r->adj[i];
-        if (need == SIZE_MAX || need > R->next_commit + PARK_AHEAD) RS_TRY(band_park(R, (uint32_t)x));
+        if (need == SIZE_MAX || need > limit) RS_TRY(band_park(R, (uint32_t)x));
     }
     return 0;
 }
@@ -1583,35 +1608,46 @@ static int parcel_write(run *R, const uint32_t *ids, size_t b, size_t e, uint32_
     }
     tres *r = &R->res[dest];
     RS_TRY(rs__grow((void **)&r->parcels, &r->parcel_cap, r->parcel_count + 1, sizeof *r->parcels));
-    RS_TRY(rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, bytes, &r->parcels[r->parcel_count]));
+    int rc = rs__spill_put(R->tiles_spill, &R->bcoder, R->park_buf, bytes, &r->parcels[r->parcel_count]);
+    if (rc < 0) return park_fail(R, rc, 1);
     r->parcel_count++;
     R->dg.parked_clusters += e - b;
     return 0;
 }
 
+typedef struct far_id {        /* a pending cluster to park: its index and destination tile */
+    uint32_t dest, id;
+} far_id;
+
+static int cmp_far(const void *a, const void *b)
+{
+    const far_id *x = a, *y = b;
+    if (x->dest != y->dest) return x->dest < y->dest ? -1 : 1;
+    return (x->id > y->id) - (x->id < y->id);
+}
+
+#define PARCEL_MAX ((size_t)1 << 22)   /* bytes of one parcel, at most about (the parking buffer) */
+
 /* After a commit: park the pending clusters that wait for a tile more than PARK_AHEAD commits away,
- * grouped by that tile (a stable counting pass keeps each parcel in seq order). */
+ * grouped by that tile in seq order (pending indices ascend with seq), PARCEL_MAX bytes a parcel. */
 static int park_far_clusters(run *R)
 {
     size_t far = 0, limit = R->next_commit + PARK_AHEAD;
     for (size_t i = 0; i < R->pending_count; i++) far += R->pending[i].touch_n && R->pending[i].touch[0] > limit;
     if (far < PARK_MIN) return 0;
-    uint32_t *ids = rs__malloc_array(far, sizeof *ids), *dest = rs__malloc_array(far, sizeof *dest);
-    int rc = ids && dest ? 0 : RS_ENOMEM;
+    far_id *f = rs__malloc_array(far, sizeof *f);
+    uint32_t *ids = rs__malloc_array(far, sizeof *ids);
+    int rc = f && ids ? 0 : RS_ENOMEM;
     size_t k = 0;
     for (size_t i = 0; rc == 0 && i < R->pending_count; i++)
-        if (R->pending[i].touch_n && R->pending[i].touch[0] > limit) ids[k] = (uint32_t)i, dest[k++] = R->pending[i].touch[0];
-    /* ids is in seq order; a stable sort by destination (insertion: parcels are few per commit, the
-     * ids of one destination are already in order) */
-    for (size_t i = 1; rc == 0 && i < far; i++) {
-        uint32_t id = ids[i], d = dest[i];
-        size_t j = i;
-        while (j > 0 && dest[j - 1] > d) ids[j] = ids[j - 1], dest[j] = dest[j - 1], j--;
-        ids[j] = id, dest[j] = d;
-    }
+        if (R->pending[i].touch_n && R->pending[i].touch[0] > limit) f[k].dest = R->pending[i].touch[0], f[k++].id = (uint32_t)i;
+    if (rc == 0) qsort(f, far, sizeof *f, cmp_far);
+    for (size_t i = 0; rc == 0 && i < far; i++) ids[i] = f[i].id;
     for (size_t b = 0, e; rc == 0 && b < far; b = e) {
-        for (e = b + 1; e < far && dest[e] == dest[b]; e++) continue;
-        rc = parcel_write(R, ids, b, e, dest[b]);
+        size_t bytes = sizeof(park_head) + bclus_block_bytes(&R->pending[ids[b]]);
+        for (e = b + 1; e < far && f[e].dest == f[b].dest && bytes < PARCEL_MAX; e++)
+            bytes += sizeof(park_head) + bclus_block_bytes(&R->pending[ids[e]]);
+        rc = parcel_write(R, ids, b, e, f[b].dest);
     }
     if (rc == 0) {   /* out of the list, order kept */
         for (size_t i = 0; i < far; i++) {
@@ -1623,8 +1659,8 @@ static int park_far_clusters(run *R)
             if (R->pending[i].n != UINT32_MAX) R->pending[keep++] = R->pending[i];
         R->pending_count = keep;
     }
+    free(f);
     free(ids);
-    free(dest);
     return rc;
 }
 
@@ -1641,10 +1677,14 @@ static int load_parcels(run *R, uint32_t t)
     for (size_t p = 0; p < r->parcel_count; p++) {
         const rs__chunk *ch = &r->parcels[p];
         RS_TRY(park_reserve(R, ch->count));
-        RS_TRY(rs__spill_get(R->tiles_spill, &R->bcoder, ch, R->park_buf));
+        int rc = rs__spill_get(R->tiles_spill, &R->bcoder, ch, R->park_buf);
+        if (rc < 0) return park_fail(R, rc, 0);
         for (const unsigned char *m = R->park_buf, *end = m + ch->count; m < end;) {
             park_head h;
+            if ((size_t)(end - m) < sizeof h) return park_fail(R, RS_EFORMAT, 0);
             memcpy(&h, m, sizeof h), m += sizeof h;
+            bclus probe = {.n = h.n, .touch_n = h.touch_n};
+            if (h.n == 0 || (size_t)(end - m) < bclus_block_bytes(&probe)) return park_fail(R, RS_EFORMAT, 0);
             RS_TRY(rs__grow((void **)&R->pending, &R->pending_cap, R->pending_count + 1, sizeof *R->pending));
             bclus *c = &R->pending[R->pending_count];
             RS_TRY(bclus_alloc(c, h.n, h.touch_n));
@@ -1671,6 +1711,7 @@ static int commit_tile(run *R, uint32_t t)
     free(r->splats);
     r->splats = NULL;
     if (rc == 0) rc = gather_group(R, t, &g);
+    for (size_t i = 0; i < r->border_count; i++) bclus_free(&r->border[i]);   /* moved ones are zeroed */
     free(r->border);
     r->border = NULL, r->border_count = 0;
     if (rc == 0 && g.count) rc = resplit_group(R, t, &g);

@@ -30,10 +30,11 @@ for n in $SIZES; do
     fi
     wall=$(seconds "$T/time")
     rss=$(awk -F': ' '/Maximum resident set size/ { print $2 }' "$T/time")
+    cpu=$(awk -F': ' '/User time|System time/ { s += $2 } END { print s }' "$T/time")
     part=$(awk '/partition/ { for (i = 1; i <= NF; i++) if ($i == "partition") print $(i + 1) }' "$T/err")
     tiles=$(awk '/tiles, partition/ { print $2 }' "$T/err")
     splats=$(awk '/points in,/ { for (i = 1; i <= NF; i++) if ($(i + 1) == "splats") print $i }' "$T/err")
-    echo "$n $wall $rss $part $tiles $splats" >>"$T/rows"
+    echo "$n $wall $rss $part $tiles $splats $cpu" >>"$T/rows"
     rm -f "$T/out.ply"
 done
 
@@ -43,11 +44,14 @@ done
     echo "\`resplat-gen $SHAPE -n N --seed 1 | resplat - -o out.ply --memory 256M -j2\` on $(date -u '+%Y-%m-%d');"
     echo "the generator runs at the same time on the same 2 cores. Peak RSS is resplat's alone."
     echo
-    echo "| points | tiles | splats | wall s | s per M points | points/s | partition s | partition share | peak RSS MiB |"
-    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    awk '$2 == "failed" { printf "| %d | failed | | | | | | | |\n", $1; next }
-        { printf "| %d | %d | %d | %.1f | %.2f | %.0f | %.1f | %.1f%% | %.0f |\n",
-          $1, $5, $6, $2, $2 / ($1 / 1e6), $1 / $2, $4, 100 * $4 / $2, $3 / 1024 }' "$T/rows"
+    echo "| points | tiles | splats | wall s | s per M points | points/s | CPU s per M points | partition s | partition share | peak RSS MiB |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    awk '$2 == "failed" { printf "| %d | failed | | | | | | | | |\n", $1; next }
+        { printf "| %d | %d | %d | %.1f | %.2f | %.0f | %.2f | %.1f | %.1f%% | %.0f |\n",
+          $1, $5, $6, $2, $2 / ($1 / 1e6), $1 / $2, $7 / ($1 / 1e6), $4, 100 * $4 / $2, $3 / 1024 }' "$T/rows"
+    echo
+    echo "CPU s per M points: resplat's user + system time (both cores), which shows how fast the"
+    echo "machine was during the run when wall times of different runs are compared."
     echo
     echo "Targets:"
     echo

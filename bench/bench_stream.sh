@@ -3,10 +3,14 @@
 #   resplat-gen scene -n N | resplat - -o out.ply --memory 256M -j2
 # wall seconds, seconds per million points, partition share and peak RSS (/usr/bin/time -v, resplat
 # alone) per size, then the issue's targets checked, as markdown in bench/out/bench_stream.md.
-# Environment: BIN (programs), BENCH_STREAM_SIZES (point counts), BENCH_STREAM_SHAPE (scene).
+# Every size runs BENCH_STREAM_RUNS times (2), in rounds over the sizes so that a slow spell of the
+# machine does not fall on one size; the targets take each size's fastest wall time and its largest
+# peak RSS. Environment: BIN (programs), BENCH_STREAM_SIZES (point counts), BENCH_STREAM_SHAPE (scene),
+# BENCH_STREAM_RUNS.
 BIN=${BIN:-bin}
 SIZES=${BENCH_STREAM_SIZES:-1000000 5000000 10000000 50000000}
 SHAPE=${BENCH_STREAM_SHAPE:-scene}
+RUNS=${BENCH_STREAM_RUNS:-2}
 OUT=bench/out/bench_stream.md
 T=$(mktemp -d "${TMPDIR:-/tmp}/bench-stream.XXXXXX") || exit 1
 trap 'rm -rf "$T"' EXIT
@@ -19,8 +23,10 @@ seconds() {
 }
 
 : >"$T/rows"
+round=1
+while [ "$round" -le "$RUNS" ]; do
 for n in $SIZES; do
-    echo "bench_stream: $SHAPE -n $n" >&2
+    echo "bench_stream: $SHAPE -n $n (run $round of $RUNS)" >&2
     "$BIN/resplat-gen" "$SHAPE" -n "$n" --seed 1 |
         /usr/bin/time -v -o "$T/time" "$BIN/resplat" - -o "$T/out.ply" --memory 256M -j2 -v -v --tmp "$T" 2>"$T/err"
     if ! grep -q "points in" "$T/err"; then
@@ -34,8 +40,10 @@ for n in $SIZES; do
     part=$(awk '/partition/ { for (i = 1; i <= NF; i++) if ($i == "partition") print $(i + 1) }' "$T/err")
     tiles=$(awk '/tiles, partition/ { print $2 }' "$T/err")
     splats=$(awk '/points in,/ { for (i = 1; i <= NF; i++) if ($(i + 1) == "splats") print $i }' "$T/err")
-    echo "$n $wall $rss $part $tiles $splats $cpu" >>"$T/rows"
+    echo "$n $wall $rss $part $tiles $splats $cpu $round" >>"$T/rows"
     rm -f "$T/out.ply"
+done
+round=$((round + 1))
 done
 
 {
@@ -44,18 +52,21 @@ done
     echo "\`resplat-gen $SHAPE -n N --seed 1 | resplat - -o out.ply --memory 256M -j2\` on $(date -u '+%Y-%m-%d');"
     echo "the generator runs at the same time on the same 2 cores. Peak RSS is resplat's alone."
     echo
-    echo "| points | tiles | splats | wall s | s per M points | points/s | CPU s per M points | partition s | partition share | peak RSS MiB |"
-    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    awk '$2 == "failed" { printf "| %d | failed | | | | | | | | |\n", $1; next }
-        { printf "| %d | %d | %d | %.1f | %.2f | %.0f | %.2f | %.1f | %.1f%% | %.0f |\n",
-          $1, $5, $6, $2, $2 / ($1 / 1e6), $1 / $2, $7 / ($1 / 1e6), $4, 100 * $4 / $2, $3 / 1024 }' "$T/rows"
+    echo "| points | run | tiles | splats | wall s | s per M points | points/s | CPU s per M points | partition s | partition share | peak RSS MiB |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    sort -n -k1,1 -k8,8 "$T/rows" | awk '$2 == "failed" { printf "| %d | | failed | | | | | | | | |\n", $1; next }
+        { printf "| %d | %d | %d | %d | %.1f | %.2f | %.0f | %.2f | %.1f | %.1f%% | %.0f |\n",
+          $1, $8, $5, $6, $2, $2 / ($1 / 1e6), $1 / $2, $7 / ($1 / 1e6), $4, 100 * $4 / $2, $3 / 1024 }'
     echo
     echo "CPU s per M points: resplat's user + system time (both cores), which shows how fast the"
     echo "machine was during the run when wall times of different runs are compared."
     echo
-    echo "Targets:"
+    echo "Targets (per size: the fastest run's wall time, the largest peak RSS, the largest partition share):"
     echo
-    awk '$2 != "failed" { n[$1] = 1; w[$1] = $2; r[$1] = $3 / 1024; p[$1] = $4 }
+    awk '$2 != "failed" { if (!($1 in n) || $2 < w[$1]) w[$1] = $2
+                          if ($3 / 1024 > r[$1]) r[$1] = $3 / 1024
+                          if (!($1 in n) || $4 / $2 > sh1[$1]) sh1[$1] = $4 / $2
+                          n[$1] = 1 }
         function check(ok, what) { printf "- %s: %s\n", ok ? "met" : "NOT met", what }
         END {
             if (50000000 in n) check(r[50000000] <= 300, sprintf("peak RSS at 50M points <= 300 MiB (%.0f MiB)", r[50000000]))
@@ -68,7 +79,7 @@ done
             for (i = 1; i <= 3; i++) if (s[i] in n) { v = w[s[i]] / (s[i] / 1e6); lo = v < lo ? v : lo; hi = v > hi ? v : hi; k++ }
             if (k >= 2) check(hi <= 1.2 * lo, sprintf("seconds per million points at 1M, 10M, 50M within 20%% (%.2f .. %.2f)", lo, hi))
             best = 0; worst = 0
-            for (x in n) { rate = x / w[x]; if (rate > best) best = rate; sh = p[x] / w[x]; if (sh > worst) worst = sh }
+            for (x in n) { rate = x / w[x]; if (rate > best) best = rate; if (sh1[x] > worst) worst = sh1[x] }
             check(best >= 500000, sprintf("at least 500,000 points/s end to end with -j2 (best %.0f)", best))
             check(worst <= 0.2, sprintf("partition pass at most 20%% of the total (worst %.1f%%)", 100 * worst))
         }' "$T/rows"

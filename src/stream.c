@@ -402,6 +402,19 @@ static int cmp_float(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+typedef struct radii_job {      /* the sample's kNN, a range of leaves a call */
+    const rs__kdtree *kd;
+    size_t m;
+    uint32_t *idx;
+    double *d2;
+} radii_job;
+
+static void radii_range(void *user, size_t b, size_t e)
+{
+    const radii_job *j = user;
+    rs__kd_knn_leaves(j->kd, j->m, b, e, j->idx, j->d2, NULL);
+}
+
 static int sample_radii(run *R)
 {
     const rs_params *p = &R->ctx->params;
@@ -432,7 +445,8 @@ static int sample_radii(run *R)
     uint32_t *idx = rs__malloc_array(n, m * sizeof *idx);   /* the leaf-batched kNN's rows */
     double *d2 = rs__malloc_array(n, sizeof *d2);
     int rc = r && idx && d2 ? rs__kd_build(&kd, sxyz, n) : RS_ENOMEM;
-    if (rc == 0) rs__kd_knn_leaves(kd, m, 0, rs__kd_leaf_count(kd), idx, d2, NULL);
+    radii_job job = {kd, m, idx, d2};
+    if (rc == 0) rc = rs__parallel_for(R->threads, rs__kd_leaf_count(kd), 64, radii_range, &job);
     for (size_t i = 0; rc == 0 && i < n; i++) {
         const double *q = &sxyz[3 * i];
         r[i] = (float)(f * sqrt(d2[i]));

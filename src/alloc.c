@@ -1,26 +1,54 @@
 /* alloc.c - every array allocation goes through these overflow-checked helpers. */
+#define _DEFAULT_SOURCE /* madvise and MADV_HUGEPAGE, where the system has them */
+#include <stdint.h>
 #include <stdlib.h>
+#include <sys/mman.h>
 
 #include "internal.h"
+
+/* Arrays of at least this many bytes ask for transparent huge pages. A tile's arrays are tens of MB,
+ * allocated and freed once per tile: glibc maps them fresh each time, and faulting them in 4 KiB at a
+ * time cost 15% of a streaming run's CPU time (most of it in the kernel). */
+#define HUGE_MIN ((size_t)2 << 20)
+#define HUGE_PAGE ((uintptr_t)2 << 20)
+
+/* advise_huge: mark the 2 MiB-aligned interior of [p, p+bytes) for huge pages; advice only. */
+static void advise_huge(void *p, size_t bytes)
+{
+#if defined(MADV_HUGEPAGE)
+    if (!p || bytes < HUGE_MIN) return;
+    uintptr_t lo = ((uintptr_t)p + HUGE_PAGE - 1) & ~(HUGE_PAGE - 1);
+    uintptr_t hi = ((uintptr_t)p + bytes) & ~(HUGE_PAGE - 1);
+    if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+#else
+    (void)p, (void)bytes;
+#endif
+}
 
 void *rs__malloc_array(size_t n, size_t elem)
 {
     if (elem && n > SIZE_MAX / elem) return NULL;
     size_t bytes = n * elem;
-    return malloc(bytes ? bytes : 1);
+    void *p = malloc(bytes ? bytes : 1);
+    advise_huge(p, bytes);
+    return p;
 }
 
 void *rs__calloc_array(size_t n, size_t elem)
 {
     if (elem && n > SIZE_MAX / elem) return NULL;
-    return calloc(n ? n : 1, elem ? elem : 1);
+    void *p = calloc(n ? n : 1, elem ? elem : 1);
+    advise_huge(p, n * elem);
+    return p;
 }
 
 void *rs__realloc_array(void *p, size_t n, size_t elem)
 {
     if (elem && n > SIZE_MAX / elem) return NULL;
     size_t bytes = n * elem;
-    return realloc(p, bytes ? bytes : 1);
+    void *q = realloc(p, bytes ? bytes : 1);
+    advise_huge(q, bytes);
+    return q;
 }
 
 int rs__grow(void **p, size_t *cap, size_t need, size_t elem)

@@ -747,6 +747,9 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
     size_t core = b->n;
     pr.cap = RS_MAX((size_t)(R->tile_points * HALO_FACTOR), core + core / 8);
     pr.scale = 1.0;
+    /* The whole cap at once: growing by copies would fault every page twice (untouched pages cost
+     * nothing, the array is mapped). */
+    if (rc == 0) rc = pbuf_reserve(b, pr.cap, R->with_normals);
     for (rc = rc < 0 ? rc : 1; rc == 1;) {
         b->n = core;
         rc = 0;

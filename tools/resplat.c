@@ -4,6 +4,7 @@
  * (partial output and temporary files removed). Display levels: 0 nothing, 1 errors, 2 summary and
  * warnings (default), 3 progress, 4 detail; -q and -v step through them. */
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -308,8 +309,12 @@ int main(int argc, char **argv)
      * freed ones stay in per-thread arenas and the resident size creeps far past --memory. The small
      * blocks of the border state (clusters and bands held for open borders) fragment every arena they
      * pass through: with one arena a 20M-point run peaked at 174 MB, with the default (8 per core)
-     * at 211 MB, and the arenas held 100 MB for 31 MB in use. Large blocks are mmap'd either way. */
-    mallopt(M_MMAP_THRESHOLD, 1 << 20);
+     * at 211 MB, and the arenas held 100 MB for 31 MB in use. Tile arrays up to 32 MB (the largest
+     * threshold glibc takes) come from that one heap, and freed memory stays in it up to the budget:
+     * mapping them fresh for every tile and faulting them in again cost a quarter of a 50M-point run
+     * (135 s against 100 s, 35 s of it in the kernel) for 60 MB less peak RSS. */
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, c.stream.memory_bytes < INT_MAX ? (int)c.stream.memory_bytes : INT_MAX);
     mallopt(M_ARENA_MAX, 1);
 #endif
     rs_ctx *ctx;

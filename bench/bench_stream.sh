@@ -3,14 +3,14 @@
 #   resplat-gen scene -n N | resplat - -o out.ply --memory 256M -j2
 # wall seconds, seconds per million points, partition share and peak RSS (/usr/bin/time -v, resplat
 # alone) per size, then the targets checked, as markdown in bench/out/bench_stream.md.
-# Every size runs BENCH_STREAM_RUNS times (2), in rounds over the sizes so that a slow spell of the
+# Every size runs BENCH_STREAM_RUNS times (3), in rounds over the sizes so that a slow spell of the
 # machine does not fall on one size; the targets take each size's fastest wall time and its largest
 # peak RSS. Environment: BIN (programs), BENCH_STREAM_SIZES (point counts), BENCH_STREAM_SHAPE (scene),
 # BENCH_STREAM_RUNS.
 BIN=${BIN:-bin}
 SIZES=${BENCH_STREAM_SIZES:-1000000 5000000 10000000 50000000}
 SHAPE=${BENCH_STREAM_SHAPE:-scene}
-RUNS=${BENCH_STREAM_RUNS:-2}
+RUNS=${BENCH_STREAM_RUNS:-3}
 OUT=bench/out/bench_stream.md
 T=$(mktemp -d "${TMPDIR:-/tmp}/bench-stream.XXXXXX") || exit 1
 trap 'rm -rf "$T"' EXIT

@@ -395,6 +395,7 @@ static double inner_face_dist(const rs__box *b, const rs__box *bbox, const doubl
  * bound the halo a tile takes from a denser neighbour. */
 #define SAMPLE_CELLS 8
 #define RADII_CAP ((size_t)1 << 16)
+#define RADII_PER_TILE ((size_t)4096)   /* 8 per cell of a map */
 
 static int cmp_float(const void *a, const void *b)
 {
@@ -424,9 +425,11 @@ static int sample_radii(run *R)
     for (size_t t = 0; t < tiles; t++) RS_TRY(rs__rmap_init(&R->smaps[t], rs__grid_box(&R->grid, (uint32_t)t), SAMPLE_CELLS));
     R->shell_width = 0;
     if (n < 2) return 0;
-    /* The radii need far fewer points than the tiling: at most RADII_CAP of the sample, evenly spread
-     * over it (every stride-th), which keeps this fixed cost of every run small. */
-    size_t stride = (n + RADII_CAP - 1) / RADII_CAP;
+    /* The radii need far fewer points than the tiling: at most RADII_CAP of the sample, and at most
+     * RADII_PER_TILE per tile, evenly spread over it (every stride-th), which keeps this fixed cost of
+     * every run small. */
+    size_t cap = RS_MIN(RADII_CAP, RS_MAX((size_t)1, tiles) * RADII_PER_TILE);
+    size_t stride = (n + cap - 1) / cap;
     const double *sxyz = R->sample.xyz;
     double *sub = NULL;
     if (stride > 1) {

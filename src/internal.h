@@ -2,7 +2,7 @@
  *
  * Dependency rules (also in README.md): compute stages (knn, normals, nbhd, meanshift, cluster, splat,
  * linalg) do no I/O, no threading, no printing and do not call each other, except linalg and the kd-tree
- * they are handed. pipeline.c chains them for one tile; stream.c chains tiles; io_*.c read and write. */
+ * they are handed. pipeline.c chains them for one tile; stream*.c chain tiles; io_*.c read and write. */
 #ifndef RS_INTERNAL_H
 #define RS_INTERNAL_H
 

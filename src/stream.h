@@ -1,6 +1,7 @@
 /* stream.h - internal interfaces of the out-of-core engine: zstd spill files (spill.c), the adaptive
  * tile grid, point sample and halo geometry (grid.c), and the diagnostics of a streaming run (stream.c).
- * Only stream.c chains them; spill.c is the only file with <zstd.h>, stream.c the only one with <uv.h>. */
+ * Only the stream*.c files chain them (their shared run state is in stream_run.h); spill.c is the only
+ * file with <zstd.h>, and besides pool.c and spill.c only the stream*.c files use <uv.h>. */
 #ifndef RS_STREAM_H
 #define RS_STREAM_H
 
@@ -134,10 +135,10 @@ double rs__rmap_get(const rs__rmap *m, const double p[3]);
 double rs__rmap_max(const rs__rmap *m);
 
 /* Halo width for a kNN radius r: covers the kNN of core points (r), the normals of their neighbours
- * (2 r) and the splat fit radius of a cluster of max_cluster points (derivation in stream.c). */
+ * (2 r) and the splat fit radius of a cluster of max_cluster points (derivation in grid.c). */
 double rs__halo_width(double r, const rs_params *p);
 
-/* ---- diagnostics of a run (stream.c), for tests ------------------------------------------------ */
+/* ---- diagnostics of a run (stream*.c), for tests ------------------------------------------------ */
 typedef struct rs__stream_diag {
     uint64_t tiles;            /* tiles of the grid */
     uint64_t max_tile_points;  /* most core points in a tile */

@@ -3,11 +3,13 @@
  * A client of include/resplat.h only. Exit status: 0 done, 1 bad usage or runtime error, 2 interrupted
  * (partial output and temporary files removed). Display levels: 0 nothing, 1 errors, 2 summary and
  * warnings (default), 3 progress, 4 detail; -q and -v step through them. */
+#define _DEFAULT_SOURCE   /* sbrk and madvise, for the allocator set-up on glibc */
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
 #include <signal.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -15,6 +17,7 @@
 #include <unistd.h>
 #if defined(__GLIBC__)
 #include <malloc.h>
+#include <sys/mman.h>
 #endif
 
 #include "resplat.h"
@@ -283,6 +286,37 @@ static void install_signals(void)
     sigaction(SIGTERM, &sa, NULL);
 }
 
+#if defined(__GLIBC__)
+/* glibc's allocator set for a run within budget bytes.
+ * - One arena. Tile arrays are allocated and freed on several threads, and the small blocks of the
+ *   border state (clusters and bands held for open borders) fragment every arena they pass through:
+ *   a 20M-point run peaked at 174 MB with one arena, 211 MB with the default (8 per core).
+ * - Tile arrays up to 32 MB (the largest mmap threshold glibc takes) come from that heap, and freed
+ *   memory stays in it up to the budget: mapping them fresh for every tile and faulting them in again
+ *   cost a quarter of a 50M-point run (135 s against 100 s, 35 s of it in the kernel) for 60 MB less
+ *   peak RSS.
+ * - The heap grows by the budget at once (untouched pages cost nothing) and asks for transparent huge
+ *   pages: the first use of every page is one fault in 512 and the kNN walks miss the TLB less (5M
+ *   scene: 11.65 to 10.77 s). */
+static void tune_malloc(uint64_t budget)
+{
+    int cap = budget < INT_MAX ? (int)budget : INT_MAX;
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, cap);
+    mallopt(M_ARENA_MAX, 1);
+#if defined(MADV_HUGEPAGE)
+    mallopt(M_TOP_PAD, cap);
+    char *p = malloc((size_t)1 << 20);   /* extends the heap by the pad */
+    uintptr_t huge = (uintptr_t)2 << 20, top = (uintptr_t)sbrk(0);
+    uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1), hi = top & ~(huge - 1);
+    /* only where p is in the brk heap and the range is the extension just made */
+    if (p && (uintptr_t)p < top && hi > lo && hi - lo <= (uintptr_t)cap + huge)
+        (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
+    free(p);
+#endif
+}
+#endif
+
 int main(int argc, char **argv)
 {
     cli c;
@@ -305,17 +339,7 @@ int main(int argc, char **argv)
         setenv("UV_THREADPOOL_SIZE", n, 1);
     }
 #if defined(__GLIBC__)
-    /* Tile arrays are allocated and freed on several threads: with glibc's sliding mmap threshold the
-     * freed ones stay in per-thread arenas and the resident size creeps far past --memory. The small
-     * blocks of the border state (clusters and bands held for open borders) fragment every arena they
-     * pass through: with one arena a 20M-point run peaked at 174 MB, with the default (8 per core)
-     * at 211 MB, and the arenas held 100 MB for 31 MB in use. Tile arrays up to 32 MB (the largest
-     * threshold glibc takes) come from that one heap, and freed memory stays in it up to the budget:
-     * mapping them fresh for every tile and faulting them in again cost a quarter of a 50M-point run
-     * (135 s against 100 s, 35 s of it in the kernel) for 60 MB less peak RSS. */
-    mallopt(M_MMAP_THRESHOLD, 32 << 20);
-    mallopt(M_TRIM_THRESHOLD, c.stream.memory_bytes < INT_MAX ? (int)c.stream.memory_bytes : INT_MAX);
-    mallopt(M_ARENA_MAX, 1);
+    tune_malloc(c.stream.memory_bytes);
 #endif
     rs_ctx *ctx;
     if (rs_ctx_create(&ctx, &c.params) < 0) return fail(&c, "out of memory");

@@ -45,6 +45,10 @@ $(BUILD)/%.o: %.c
 	$(if $(Q),@echo "  CC   $<")
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
 
+# The mean-shift weight loop (src/meanshift.c) has a data-dependent trip count, which -O2's
+# very-cheap vectoriser cost model never takes; the elementwise float operations stay the same.
+$(BUILD)/src/meanshift.o: CFLAGS += -fvect-cost-model=dynamic
+
 $(LIB): $(LIB_OBJ)
 	$(Q)rm -f $@ && $(AR) rcs $@ $^
 

@@ -4,6 +4,7 @@
  * g1(|p - p_j|^2 / h^2) * g2(|q - q_j|^2 / h_n^2) with Gaussian profiles g(x) = exp(-x / sigma), and
  * (p, q) moves to the weighted mean until a step is below tolerance or the iteration cap is reached. */
 #include <math.h>
+#include <string.h>
 
 #include "internal.h"
 
@@ -22,7 +23,13 @@ typedef struct window {
 static inline float exp_neg(float x)
 {
     float y = x * 1.44269504f;
-    y = y < 126.0f ? y : 126.0f;
+    /* y = min(y, 126) on the bits: for y >= 0 (and NaN, which goes to 126 as before) the order of
+     * the bit patterns is the order of the values, and an integer select keeps the loop free of
+     * branches, which a float compare is not without -ffinite-math-only. */
+    int32_t yb;
+    memcpy(&yb, &y, sizeof yb);
+    yb = yb < 0x42fc0000 ? yb : 0x42fc0000;   /* 126.0f */
+    memcpy(&y, &yb, sizeof y);
     int n = (int)y;
     float f = (y - (float)n) * -0.693147181f;   /* exp(f), f in (-ln 2, 0] */
     float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666667f + f * (0.0416666667f +

@@ -24,9 +24,11 @@ static void position_moments(const double *pos, const uint32_t *idx, size_t n, d
         double d[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
         for (int r = 0; r < 3; r++) {
             s[r] += d[r];
-            for (int c = 0; c < 3; c++) ss[r * 3 + c] += d[r] * d[c];
+            for (int c = r; c < 3; c++) ss[r * 3 + c] += d[r] * d[c];   /* upper triangle */
         }
     }
+    for (int r = 1; r < 3; r++)
+        for (int c = 0; c < r; c++) ss[r * 3 + c] = ss[c * 3 + r];
     for (int r = 0; r < 3; r++) mean[r] = s[r] / (double)n;
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++) cov[r * 3 + c] = ss[r * 3 + c] / (double)n - mean[r] * mean[c];

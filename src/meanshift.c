@@ -23,12 +23,14 @@ typedef struct window {
 static inline float exp_neg(float x)
 {
     float y = x * 1.44269504f;
-    /* y = min(y, 126) on the bits: for y >= 0 (and NaN, which goes to 126 as before) the order of
-     * the bit patterns is the order of the values, and an integer select keeps the loop free of
-     * branches, which a float compare is not without -ffinite-math-only. */
-    int32_t yb;
+    /* y = min(y, 126) on the bits: x is a sum of squares times positive factors, so y >= 0 or NaN.
+     * For y >= 0 the order of the unsigned bit patterns is the order of the values, and every NaN
+     * (either sign) compares above 126 and goes to 126, as a float y < 126 ? y : 126 does. The
+     * integer select keeps the loop free of branches, which a float compare is not without
+     * -ffinite-math-only, so the loop vectorises. */
+    uint32_t yb;
     memcpy(&yb, &y, sizeof yb);
-    yb = yb < 0x42fc0000 ? yb : 0x42fc0000;   /* 126.0f */
+    yb = yb < 0x42fc0000u ? yb : 0x42fc0000u;   /* 126.0f */
     memcpy(&y, &yb, sizeof y);
     int n = (int)y;
     float f = (y - (float)n) * -0.693147181f;   /* exp(f), f in (-ln 2, 0] */

@@ -7,8 +7,9 @@
 #include "internal.h"
 
 /* Arrays of at least this many bytes ask for transparent huge pages. A tile's arrays are tens of MB,
- * allocated and freed once per tile: glibc maps them fresh each time, and faulting them in 4 KiB at a
- * time cost 15% of a streaming run's CPU time (most of it in the kernel). */
+ * allocated and freed once per tile; where the allocator maps them fresh each time (glibc's default
+ * for large blocks, which the CLI changes), faulting them in 4 KiB at a time cost 10-16% of a
+ * streaming run's CPU time, most of it in the kernel. */
 #define HUGE_MIN ((size_t)2 << 20)
 #define HUGE_PAGE ((uintptr_t)2 << 20)
 

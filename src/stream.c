@@ -14,6 +14,12 @@
 
 #include "stream_run.h"
 
+#define MIN_TILE_POINTS 4096       /* smallest tile the budget may ask for */
+#define SAMPLE_CAP ((size_t)1 << 18)
+#define TILE_SLOTS 2u              /* tiles in memory at once; more threads work inside the tiles */
+#define PROGRESS_SECONDS 0.1
+#define CANCEL_POLL_MS 50
+
 /* ---- budget -------------------------------------------------------------------------------------- */
 /* Bytes per point of a tile in a worker, measured (about 200 with k = 16): input copy, kd-tree,
  * normals, kNN rows, bandwidths, modes, the splitting's scratch, the splats, with a margin. */

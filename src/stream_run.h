@@ -8,15 +8,10 @@
 
 #include "stream.h"
 
-#define MIN_TILE_POINTS 4096       /* smallest tile the budget may ask for */
-#define SAMPLE_CAP ((size_t)1 << 18)
 #define READ_BATCH ((size_t)1 << 16)
 #define FLUSH_SLOTS 4              /* compress jobs in flight in the partition pass */
 #define BIN_SLOTS 2                /* spool chunks read back and located at once */
 #define HALO_FACTOR 1.2            /* planned core + halo points per core point */
-#define TILE_SLOTS 2u              /* tiles in memory at once; more threads work inside the tiles */
-#define PROGRESS_SECONDS 0.1
-#define CANCEL_POLL_MS 50
 
 /* ---- run state ---------------------------------------------------------------------------------- */
 typedef struct pstream {       /* one stream of chunks in a spill file */
@@ -143,7 +138,7 @@ typedef struct pbuf {          /* growable points */
 int rs__run_fail(run *R, int status, const char *msg);
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
 int rs__run_cancelled(run *R);
-/* Report progress at most every PROGRESS_SECONDS (always if force). */
+/* Report progress at most every PROGRESS_SECONDS of stream.c (always if force). */
 void rs__run_progress(run *R, int force);
 /* ---- stream_part.c: the partition pass --------------------------------------------------------- */
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */

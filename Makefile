@@ -11,12 +11,25 @@ BUILD  ?= build/$(config)
 BIN    ?= bin
 Q      := $(if $(V),,@)
 PREFIX ?= /usr/local
-PKGS   := libzstd libuv libpng
+PKGS   := libzstd libuv
+PNG    := libpng
 
-CPPFLAGS += -Iinclude -Isrc -D_POSIX_C_SOURCE=200809L $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+# pkg-config runs on first use, once (make deps and make demo run before the packages exist); a missing
+# package stops the build with pkg-config's message naming it.
+pkg_missing = $(error $(shell pkg-config --print-errors --exists $(1) 2>&1 | head -n 1); run 'make deps' as root, or install the Debian packages in tools/deps.sh)
+pkg_ask = $(if $(shell pkg-config --exists $(1) && echo ok),$(shell pkg-config $(2) $(1)),$(call pkg_missing,$(1)))
+pkg_once = $(eval $(1) := $(call pkg_ask,$(2),$(3)))$($(1))
+LIB_CFLAGS = $(call pkg_once,LIB_CFLAGS,$(PKGS),--cflags)
+LIB_LIBS   = $(call pkg_once,LIB_LIBS,$(PKGS),--libs)
+PNG_CFLAGS = $(call pkg_once,PNG_CFLAGS,$(PNG),--cflags)
+PNG_LIBS   = $(call pkg_once,PNG_LIBS,$(PNG),--libs)
+PKG_CFLAGS = $(LIB_CFLAGS)
+PKG_LIBS   = $(LIB_LIBS)
+
+CPPFLAGS += -Iinclude -Isrc -D_POSIX_C_SOURCE=200809L
 CFLAGS   += -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wstrict-prototypes -Wmissing-prototypes \
             -Wvla -Wformat=2 -fvisibility=hidden -MMD -MP
-LDLIBS   += $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lm -lpthread
+LDLIBS   += -lm -lpthread
 
 ifeq ($(config),release)
   CFLAGS += -O2 -g -DNDEBUG
@@ -27,7 +40,7 @@ else ifeq ($(config),asan)
   LDFLAGS += -fsanitize=address,undefined
 endif
 
-LIB_SRC   := $(sort $(wildcard src/*.c))
+LIB_SRC   := $(sort $(wildcard src/*.c src/*/*.c))
 LIB_OBJ   := $(LIB_SRC:%.c=$(BUILD)/%.o)
 LIB       := $(BUILD)/libresplat.a
 TOOL_SRC  := $(sort $(wildcard tools/*.c))
@@ -37,13 +50,20 @@ TESTS     := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 TEST_SUPPORT := $(filter-out $(TEST_SRC),$(sort $(wildcard tests/*.c)))
 TEST_SUPPORT_OBJ := $(TEST_SUPPORT:%.c=$(BUILD)/%.o)
 
-.PHONY: all test asan bench demo deps clean install check-header
+.PHONY: all test asan bench demo deps clean install check-header check-deps
 all: $(TOOLS)
+
+# Keep objects and test programs between builds (they are intermediate files of pattern rules).
+.SECONDARY:
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(dir $@)
 	$(if $(Q),@echo "  CC   $<")
-	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+	$(Q)$(CC) $(CPPFLAGS) $(PKG_CFLAGS) $(CFLAGS) -c $< -o $@
+
+# libpng reaches resplat-render alone.
+$(BUILD)/tools/resplat-render.o: PKG_CFLAGS += $(PNG_CFLAGS)
+$(BIN)/resplat-render: PKG_LIBS += $(PNG_LIBS)
 
 # The mean-shift weight loop (src/meanshift.c) has a data-dependent trip count, which -O2's
 # very-cheap vectoriser cost model never takes; the elementwise float operations stay the same.
@@ -55,10 +75,10 @@ $(LIB): $(LIB_OBJ)
 # $(BIN) (bin/) holds the last build's programs (release unless config= says otherwise).
 $(BIN)/%: $(BUILD)/tools/%.o $(LIB)
 	@mkdir -p $(BIN)
-	$(Q)$(CC) $(LDFLAGS) $^ $(LDLIBS) -o $@
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(TEST_SUPPORT_OBJ) $(LIB)
-	$(Q)$(CC) $(LDFLAGS) $^ $(LDLIBS) -o $@
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
 
 # The public header must compile alone as C99.
 check-header: $(BUILD)/ansi.ok
@@ -67,7 +87,11 @@ $(BUILD)/ansi.ok: include/resplat.h
 	$(Q)printf '#include "resplat.h"\nint main(void){return 0;}\n' > $(BUILD)/ansi.c
 	$(Q)$(CC) -std=c99 -pedantic -Wall -Wextra -Werror -Iinclude $(BUILD)/ansi.c -o $(BUILD)/ansi && touch $@
 
-test: $(TOOLS) $(TESTS) check-header
+# The layering of src/ (src/README.md, "Layers"), checked on the includes of every file.
+check-deps:
+	$(Q)sh tests/check_deps.sh src
+
+test: $(TOOLS) $(TESTS) check-header check-deps
 	$(Q)BUILD=$(BUILD) BIN=$(BIN) sh tests/run.sh $(TESTS)
 
 asan:

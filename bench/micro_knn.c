@@ -8,7 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 static unsigned long long rng = 88172645463325252ull;
 static double urand(void)

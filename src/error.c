@@ -1,4 +1,5 @@
 /* error.c - the status table (RS_ERR_MAP) turned into rs_strerror(), and per-context messages. */
+#include <stdio.h>
 #include <stdarg.h>
 
 #include "internal.h"

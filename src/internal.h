@@ -1,15 +1,12 @@
-/* internal.h - rs__ helpers shared by the library's files, and the contracts of the compute stages.
- *
- * Dependency rules (also in README.md): compute stages (knn, normals, nbhd, meanshift, cluster, splat,
- * linalg) do no I/O, no threading, no printing and do not call each other, except linalg and the kd-tree
- * they are handed. pipeline.c chains them for one tile; stream*.c chain tiles; io_*.c read and write. */
+/* internal.h - rs__ helpers shared by every layer of the library: RS_TRY, checked allocation, the
+ * clock and messages, the context, and the parallel for (implemented in stream/pool.c). The layers
+ * and the rules between them are in src/README.md (checked by make check-deps). */
 #ifndef RS_INTERNAL_H
 #define RS_INTERNAL_H
 
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
-#include <stdio.h>
 
 #include "resplat.h"
 
@@ -52,148 +49,10 @@ struct rs_ctx {
 /* 1 if ctx's run was asked to stop. */
 static inline int rs__cancelled(const rs_ctx *ctx) { return ctx && ctx->cancel && *ctx->cancel; }
 
-/* ---- parallel for on libuv's thread pool (pool.c: the only compute-side file with <uv.h>) ------ */
+/* ---- parallel for on the run's threads (stream/pool.c) ----------------------------------------- */
 typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
 /* Run fn over [0, n) in chunks of at least grain items on up to threads workers and wait. Chunk
  * boundaries depend only on n, threads and grain, so results written per item are deterministic. */
 int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
-
-/* ---- linear algebra (linalg.c) ----------------------------------------------------------------- */
-/* Eigen-decomposition of a symmetric 3x3 matrix a (row-major 9): eigenvalues ascending in w[3],
- * unit eigenvectors as columns... stored as rows v[i*3..] for eigenvalue w[i]. Jacobi, exact to ~1e-15. */
-void rs__eig3(const double a[9], double w[3], double v[9]);
-/* Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix (closed form: trigonometric
- * eigenvalue, then the largest cross product of two rows of A - l I). -1 if it is not defined
- * (a multiple of the identity, or two smallest eigenvalues equal); vec untouched then. */
-int rs__eig3_min(const double a[9], double vec[3]);
-/* Solve the n x n symmetric positive system a x = b (a row-major n*n, destroyed) by Cholesky with a
- * tiny ridge. Returns 0, or -1 if a is not positive definite (x untouched). n <= 10. */
-int rs__solve_spd(double *a, double *b, double *x, int n);
-
-/* ---- spatial order (order.c) ------------------------------------------------------------------- */
-/* perm[0..e-b) = the indices b..e-1 of xyz sorted along a Morton curve over their bounding box (ties
- * keep index order). Deterministic. 0 or RS_ENOMEM. */
-int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e);
-
-/* ---- k-nearest neighbours (knn.c) -------------------------------------------------------------- */
-typedef struct rs__kdtree rs__kdtree;
-
-/* Hits of a radius query, sorted by (squared distance, index). Owned by the caller. */
-typedef struct rs__hits {
-    uint32_t *idx;
-    double *d2;
-    size_t count, cap;
-} rs__hits;
-void rs__hits_free(rs__hits *h);
-
-/* Build a kd-tree over n points xyz (borrowed: must outlive the tree). n < 2^32. */
-int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n);
-void rs__kd_free(rs__kdtree *kd);
-/* The n point indices in tree (spatially coherent) order: per-point loops that follow it read
- * neighbouring data from cache. Owned by the tree. */
-const uint32_t *rs__kd_order(const rs__kdtree *kd);
-/* The k nearest points to q (q itself included if it is a point of the tree), sorted by
- * (squared distance, index): exact, ties broken by the smaller index. Returns the count found,
- * min(k, n). out_idx and out_d2 hold k entries. Thread-safe (the tree is read only). */
-size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2);
-/* All points with |p - q| <= r into out (reset first), sorted by (squared distance, index). */
-int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
-/* All-points kNN, leaf by leaf (rs__kd_leaf_count() leaves): for every point i of leaves [begin, end),
- * row i of out_idx (n*k) gets the same k indices rs__kd_knn gives for q = point i, and out_kth_d2[i]
- * (n) the squared distance of the k-th. If out_pos is not NULL, row t - rs__kd_leaf_first(kd, begin)
- * of it gets the same neighbours as tree positions, for the point at tree position t (its coordinates
- * are rs__kd_points(kd)[3t..]). out_idx may be NULL (only the k-th distances wanted).
- * 1 <= k <= min(n, RS__KNN_MAX). Thread-safe for disjoint leaf ranges.
- * One tree walk per leaf serves all its points. */
-#define RS__KNN_MAX 256
-size_t rs__kd_leaf_count(const rs__kdtree *kd);
-/* Tree position of the first point of a leaf (n for leaf == rs__kd_leaf_count()). */
-size_t rs__kd_leaf_first(const rs__kdtree *kd, size_t leaf);
-/* The 3n coordinates in tree order (point rs__kd_order(kd)[t] at t). Owned by the tree. */
-const double *rs__kd_points(const rs__kdtree *kd);
-void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end, uint32_t *out_idx,
-                       double *out_kth_d2, uint32_t *out_pos);
-
-/* ---- normals (normals.c) ----------------------------------------------------------------------- */
-/* Stages below that take (order, begin, end) process the points order[t] for t in [begin, end), or
- * t itself if order is NULL; pass rs__kd_order() for cache-friendly traversal. */
-
-/* For those points: unit PCA normal (eigenvector of the smallest eigenvalue of the covariance
- * of the point's nbr_k nearest neighbours, row i of nbr holds k indices). Sign arbitrary. */
-void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k,
-                     const uint32_t *order, size_t begin, size_t end);
-/* Make the sign of nrm consistent along the kNN graph: breadth-first from the extreme point (largest x)
- * of each connected component, whose normal is turned to +x; each visited neighbour is flipped to agree
- * with the point it was reached from. Only points with active[i] != 0 take part (active NULL: all);
- * rows of inactive points are never read. Deterministic. */
-int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n,
-                       const uint8_t *active);
-
-/* ---- adaptive neighbourhood (nbhd.c) ----------------------------------------------------------- */
-/* For points order[begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
- * neighbours whose normal lies within the cone (dot >= cos_cone, or |dot| if !signed_normals) of the
- * point's normal; out_count[i] = kept count (the point itself always kept); out_h[i] = largest distance
- * to a kept neighbour (the adaptive bandwidth), or the nearest other point's distance if none kept. */
-void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double *xyz,
-                  const float *nrm, int signed_normals, size_t k, double cos_cone,
-                  const uint32_t *order, size_t begin, size_t end);
-
-/* ---- mean-shift (meanshift.c) ------------------------------------------------------------------ */
-typedef struct rs__ms_params {
-    double sigma_pos, sigma_normal;  /* Gaussian profiles */
-    double h_normal;                 /* normal bandwidth (chord of the cone: 2 sin(cone/2)) */
-    double tolerance;                /* relative to h */
-    unsigned max_iter;
-    int signed_normals;              /* 0: align each sample normal to the current estimate */
-} rs__ms_params;
-/* For points order[begin, end): iterate the joint position/normal mean-shift of point i over its adaptive
- * neighbourhood (first nbr_count[i] entries of row i of nbr) with bandwidth h[i] until a step is below
- * tolerance, or max_iter. Writes out_pos[3i..], out_nrm[3i..] (unit). Returns iterations summed. */
-uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
-                       const uint32_t *nbr, const uint8_t *nbr_count, const float *h, size_t k,
-                       const rs__ms_params *mp, const uint32_t *order, size_t begin, size_t end);
-
-/* ---- hierarchical clustering of the modes (cluster.c) ------------------------------------------ */
-/* Variation of the set idx[0..n) of modes: D_pos, D_nrm in [0, 1] (definitions in README.md).
- * Returns w_pos * D_pos + w_normal * D_nrm. */
-double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, size_t n,
-                     double w_pos, double w_normal, double *out_dpos, double *out_dnrm);
-/* Split the set order[0..n) top-down (binary, by the plane through the centroid normal to the major
- * axis) while a set holds more than max_cluster modes or its variation exceeds threshold. On return
- * order is permuted so each cluster is contiguous and *out_starts (malloc'd, owned by the caller) holds
- * *out_count + 1 offsets. Deterministic. */
-int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
-                const double *pos, const float *nrm, const rs_params *p);
-
-/* ---- splat fitting (splat.c) ------------------------------------------------------------------- */
-/* One splat for the cluster members[0..m) (indices into the tile's xyz/nrm/h): centroid, PCA frame,
- * weighted least-squares quadric over the tile points within the fit radius, principal curvatures and
- * directions, elliptical axes covering the members. scratch is reused between calls. */
-/* Centroid c of the members and the radius rho = max(extent, mean bandwidth) within which
- * rs__splat_fit gathers its fit set (at least its MIN_FIT nearest). m > 0. */
-void rs__splat_ball(double c[3], double *rho, const double *xyz, const float *h, const uint32_t *mem,
-                    size_t m);
-int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
-                  const float *h, const uint32_t *members, size_t m, const rs_params *p,
-                  rs__hits *scratch);
-
-/* ---- one tile through every stage (pipeline.c) ------------------------------------------------- */
-typedef struct rs__analysis {
-    size_t n, core, k;
-    rs__kdtree *kd;
-    float *nrm;          /* 3n: input normals, or oriented PCA normals (zero where inactive) */
-    uint32_t *nbr;       /* n*k: kNN; the adaptive neighbourhood first (core points); inactive
-                          * points: the point's own index */
-    uint8_t *nbr_count;  /* core: adaptive neighbourhood sizes */
-    float *h;            /* n: adaptive bandwidth (core), kNN radius (active halo), 0 (inactive) */
-    uint8_t *active;     /* n: 1 if the point has a kNN row and a normal: core points and the halo
-                          * points of some core point's row (with the rest of their kd leaves) */
-    double *mode_pos;    /* 3*core */
-    float *mode_nrm;     /* 3*core */
-    uint64_t iterations; /* mean-shift iterations summed */
-} rs__analysis;
-/* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points. */
-int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
-void rs__analysis_free(rs__analysis *a);
 
 #endif /* RS_INTERNAL_H */

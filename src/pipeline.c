@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "pipeline.h"
 
 #define GRAIN 2048
 #define LEAF_GRAIN 256   /* kd leaves (about 8 points each) per chunk of the kNN stage */

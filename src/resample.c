@@ -4,7 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "pipeline.h"
 
 typedef struct fit_job {
     const rs_ctx *ctx;

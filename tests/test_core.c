@@ -2,7 +2,7 @@
  * clustering invariants, curvature-aware density and the paper's controls, splat placement. */
 #include <stdint.h>
 
-#include "internal.h"
+#include "pipeline.h"
 #include "shapes.h"
 
 /* ---- helpers ---- */

@@ -8,7 +8,7 @@
 #include <unistd.h>
 #include <zstd.h>
 
-#include "io.h"
+#include "io/io.h"
 #include "resplat.h"
 #include "test.h"
 

@@ -4,7 +4,7 @@
 #include <unistd.h>
 
 #include "shapes.h"
-#include "stream.h"
+#include "stream/stream.h"
 #include "test.h"
 
 /* ---- helpers ----------------------------------------------------------------------------------- */

@@ -4,7 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "stream_run.h"
+#include "stream/stream_run.h"
 
 /* ---- commit: border merge and output, in tile order on the loop thread --------------------------- */
 /* Move c into the pending list (c is zeroed); its members pin their bands. */

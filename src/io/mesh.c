@@ -1,10 +1,11 @@
 /* mesh.c - whole-file loads on top of the streaming reader: rs_cloud_load (points and normals) and
  * rs_mesh_load (vertices plus the triangles of PLY `face` / `tristrips` elements or OBJ `f` lines,
  * which the format modules push into a rs__mesh_sink while the reader runs through the file). */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "io.h"
+#include "io/io.h"
 
 #define BATCH 65536
 #define PRESIZE_CAP ((uint64_t)1 << 20) /* trust a header's count this far before reading */

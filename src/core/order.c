@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 /* Spread the low 21 bits of v so two zero bits separate each. */
 static uint64_t spread3(uint64_t v)

@@ -9,7 +9,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 #define MIN_FIT 10         /* fewer points than this in the fit radius: use the MIN_FIT nearest */
 #define MAX_RATIO 4.0      /* cap of the axis ratio (a cylinder would otherwise give an infinite one) */

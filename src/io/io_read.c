@@ -3,6 +3,7 @@
  * keywords, else XYZ text), dispatch to the format modules, and the shared number parser.
  * Nothing here seeks, so every format reads from a pipe. */
 #define _GNU_SOURCE   /* F_SETPIPE_SZ, where the system has it */
+#include <stdio.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <float.h>
@@ -14,7 +15,7 @@
 #include <unistd.h>
 #include <zstd.h>
 
-#include "io.h"
+#include "io/io.h"
 
 #define ZBUF_CAP ((size_t)1 << 18)
 #define MAX_WARNINGS 100

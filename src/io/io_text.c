@@ -6,7 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "io.h"
+#include "io/io.h"
 
 typedef struct text {
     uint64_t line;             /* number of the last line read */

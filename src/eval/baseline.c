@@ -3,11 +3,12 @@
  * Each method has one size parameter (growth radius, variation bound, cell size) which is searched for
  * until the output count meets the target; every input point lands in exactly one cluster, and each
  * cluster is replaced by its centroid and the normalised mean of its (oriented) normals. */
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 #define BL_K 10              /* kNN graph of region growing and PCA normals */
 #define BL_SEARCHES 48       /* cap on runs of a method while searching its parameter */

@@ -3,7 +3,7 @@
  * distance from p to a neighbour in that neighbourhood. */
 #include <math.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 static double dist(const double *a, const double *b)
 {

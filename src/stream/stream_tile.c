@@ -4,7 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "stream_run.h"
+#include "stream/stream_run.h"
 
 /* ---- one tile on a worker thread ----------------------------------------------------------------- */
 /* Room for need points, growing by a quarter (not doubling: a tile's arrays are the budget). */

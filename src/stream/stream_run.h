@@ -6,7 +6,7 @@
 
 #include <uv.h>
 
-#include "stream.h"
+#include "stream/stream.h"
 
 #define READ_BATCH ((size_t)1 << 16)
 #define FLUSH_SLOTS 4              /* compress jobs in flight in the partition pass */

@@ -8,11 +8,12 @@
  *    tile file, so the open front in memory does not grow with the cloud.
  * This file: the budget, the scheduler, setup and teardown. The passes: stream_part.c (1, 2),
  * stream_tile.c (3), stream_commit.c (4); their shared state: stream_run.h. */
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "stream_run.h"
+#include "stream/stream_run.h"
 
 #define MIN_TILE_POINTS 4096       /* smallest tile the budget may ask for */
 #define SAMPLE_CAP ((size_t)1 << 18)

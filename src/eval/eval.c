@@ -5,11 +5,12 @@
  * mean of their normals, x <- q - ((q - a(x)) . n(x)) n(x), iterated to a fixed point. Each point of S'
  * carries its own bandwidth (distance to its k_bandwidth-th neighbour), so the kernel follows the local
  * spacing of S' and the surface is as smooth on sparse as on dense parts. */
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 #define EVAL_K_MAX 64       /* cap on opts.k: the query scratch lives on the stack */
 #define PCA_K 10            /* neighbours of a PCA normal when S' has no normals */

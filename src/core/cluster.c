@@ -11,7 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 /* Mean and covariance of the mode positions idx[0..n), relative to the first one. */
 static void position_moments(const double *pos, const uint32_t *idx, size_t n, double mean[3],

@@ -3,6 +3,7 @@
  * file beside the target, renamed into place at close. With an unknown count the PLY header carries a
  * padding comment and is rewritten in place (same length) at close; on a pipe the body is spooled to an
  * already-unlinked file in tmp_dir and copied after the header. */
+#include <stdio.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <stdarg.h>
@@ -11,7 +12,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "io.h"
+#include "io/io.h"
 
 #define OUT_CAP ((size_t)1 << 20)
 #define ROW_MAX 1024 /* longest text row */

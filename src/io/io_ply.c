@@ -3,11 +3,12 @@
  * vertex rows, a generic one for rows with list properties, and element passes that skip other
  * elements or, for rs_mesh_load, fan-triangulate `face` lists and unroll `tristrips` (-1 restarts).
  * Every element after the vertex element is also read through, so a file truncated anywhere fails. */
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "io.h"
+#include "io/io.h"
 
 enum { T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_F32, T_F64, T_COUNT };
 enum { F_ASCII, F_LE, F_BE };

@@ -5,7 +5,7 @@
 #ifndef RS_STREAM_H
 #define RS_STREAM_H
 
-#include "internal.h"
+#include "pipeline.h"
 
 /* ---- spill files (spill.c) --------------------------------------------------------------------- */
 #define RS__CHUNK_MAX 65536u   /* most points in one spill chunk */

@@ -5,7 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 /* Covariance (row-major 9) of the points idx[0..m), 1 <= m <= RS__KNN_MAX, about their centroid,
  * relative to the first point (a local origin keeps large coordinates exact). The offsets are gathered

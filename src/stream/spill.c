@@ -12,7 +12,7 @@
 #include <uv.h>
 #include <zstd.h>
 
-#include "stream.h"
+#include "stream/stream.h"
 
 struct rs__spill {
     uv_loop_t *loop;

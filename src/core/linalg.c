@@ -4,7 +4,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "internal.h"
+#include "core/core.h"
 
 /* One Jacobi rotation zeroing a[p][q] of the symmetric matrix a, accumulated into v (columns). */
 static void jacobi_rotate(double a[3][3], double v[3][3], int p, int q)

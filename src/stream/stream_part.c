@@ -1,10 +1,11 @@
 /* stream_part.c - the partition pass of a streaming run: spool the input once, then bin it into
  * the tile streams (zstd chunks written by compress jobs on the thread pool). */
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "stream_run.h"
+#include "stream/stream_run.h"
 
 /* ---- partition pass: buffered streams flushed by compress jobs on the thread pool ---------------- */
 static void flush_work(uv_work_t *req)

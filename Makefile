@@ -65,9 +65,9 @@ $(BUILD)/%.o: %.c
 $(BUILD)/tools/resplat-render.o: PKG_CFLAGS += $(PNG_CFLAGS)
 $(BIN)/resplat-render: PKG_LIBS += $(PNG_LIBS)
 
-# The mean-shift weight loop (src/meanshift.c) has a data-dependent trip count, which -O2's
+# The mean-shift weight loop (src/core/meanshift.c) has a data-dependent trip count, which -O2's
 # very-cheap vectoriser cost model never takes; the elementwise float operations stay the same.
-$(BUILD)/src/meanshift.o: CFLAGS += -fvect-cost-model=dynamic
+$(BUILD)/src/core/meanshift.o: CFLAGS += -fvect-cost-model=dynamic
 
 $(LIB): $(LIB_OBJ)
 	$(Q)rm -f $@ && $(AR) rcs $@ $^

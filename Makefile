@@ -89,7 +89,7 @@ $(BUILD)/ansi.ok: include/resplat.h
 
 # The layering of src/ (src/README.md, "Layers"), checked on the includes of every file.
 check-deps:
-	$(Q)sh tests/check_deps.sh src
+	$(Q)sh tests/check_deps.sh src tools
 
 test: $(TOOLS) $(TESTS) check-header check-deps
 	$(Q)BUILD=$(BUILD) BIN=$(BIN) sh tests/run.sh $(TESTS)

@@ -7,8 +7,10 @@
 #   src/*.c  (shared: params, errors, allocation, the tile pipeline) no io/, stream/ or eval/ headers
 #            other than the pool's prototype in internal.h; no <uv.h>, <zstd.h>
 #   <uv.h> only in stream/, <png.h> nowhere in src/.
-# Usage: check_deps.sh SRC_DIR. Prints one line per broken rule; exits 1 if there is any.
+#   tools/   the public headers only (resplat.h, resplat_tools.h); <png.h> only in resplat-render.c
+# Usage: check_deps.sh [SRC_DIR [TOOLS_DIR]]. Prints one line per broken rule; exits 1 if there is any.
 src=${1:-src}
+tools=${2:-$(dirname "$src")/tools}
 bad=0
 fail() { echo "check-deps: $1: includes $2 ($3)"; bad=1; }
 for f in "$src"/*.[ch] "$src"/*/*.[ch]; do
@@ -31,6 +33,17 @@ for f in "$src"/*.[ch] "$src"/*/*.[ch]; do
         '<uv.h>') [ "$layer" = stream ] || fail "$rel" "$i" "only stream/ uses libuv" ;;
         '<zstd.h>') [ "$rel" = stream/spill.c ] || [ "$rel" = io/io_read.c ] || fail "$rel" "$i" "only stream/spill.c and io/io_read.c use zstd" ;;
         '<png.h>') fail "$rel" "$i" "only tools/resplat-render.c uses libpng" ;;
+        esac
+    done
+done
+for f in "$tools"/*.c; do
+    [ -f "$f" ] || continue
+    rel=tools/${f##*/}
+    for i in $(sed -n 's/^[[:space:]]*#[[:space:]]*include[[:space:]]*\([<"][^>"]*[>"]\).*/\1/p' "$f"); do
+        case "$i" in
+        '"resplat.h"'|'"resplat_tools.h"') ;;
+        '"'*) fail "$rel" "$i" "tools/ use the public headers only" ;;
+        '<png.h>') [ "$rel" = tools/resplat-render.c ] || fail "$rel" "$i" "only tools/resplat-render.c uses libpng" ;;
         esac
     done
 done

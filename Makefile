@@ -80,12 +80,14 @@ $(BIN)/%: $(BUILD)/tools/%.o $(LIB)
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(TEST_SUPPORT_OBJ) $(LIB)
 	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
 
-# The public header must compile alone as C99.
-check-header: $(BUILD)/ansi.ok
+# Each public header (the product's resplat.h, the tools' resplat_tools.h) must compile alone as C99.
+check-header: $(BUILD)/ansi.ok $(BUILD)/ansi_tools.ok
 $(BUILD)/ansi.ok: include/resplat.h
+$(BUILD)/ansi_tools.ok: include/resplat_tools.h include/resplat.h
+$(BUILD)/ansi.ok $(BUILD)/ansi_tools.ok:
 	@mkdir -p $(BUILD)
-	$(Q)printf '#include "resplat.h"\nint main(void){return 0;}\n' > $(BUILD)/ansi.c
-	$(Q)$(CC) -std=c99 -pedantic -Wall -Wextra -Werror -Iinclude $(BUILD)/ansi.c -o $(BUILD)/ansi && touch $@
+	$(Q)printf '#include "%s"\nint main(void){return 0;}\n' $(notdir $<) > $(@:.ok=.c)
+	$(Q)$(CC) -std=c99 -pedantic -Wall -Wextra -Werror -Iinclude $(@:.ok=.c) -o $(@:.ok=) && touch $@
 
 # The layering of src/ (src/README.md, "Layers"), checked on the includes of every file.
 check-deps:

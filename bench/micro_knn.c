@@ -64,9 +64,14 @@ static int checks(void)
 
 static double *load(const char *path, size_t *out_n)
 {
+    rs_ctx *ctx;
     rs_reader *r;
-    char err[256];
-    if (rs_reader_open(&r, path, err, sizeof err) < 0) return fprintf(stderr, "%s\n", err), NULL;
+    if (rs_ctx_create(&ctx) < 0) return NULL;
+    if (rs_reader_open(ctx, &r, path) < 0) {
+        fprintf(stderr, "%s\n", rs_ctx_last_error(ctx));
+        rs_ctx_free(ctx);
+        return NULL;
+    }
     size_t cap = 1 << 16, n = 0, got;
     double *xyz = malloc(3 * cap * sizeof *xyz);
     for (;;) {
@@ -74,7 +79,8 @@ static double *load(const char *path, size_t *out_n)
         if (rs_reader_read(r, xyz + 3 * n, NULL, 65536, &got) < 0 || got == 0) break;
         n += got;
     }
-    rs_reader_close(r);
+    rs_reader_free(r);
+    rs_ctx_free(ctx);
     *out_n = n;
     return xyz;
 }

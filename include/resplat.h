@@ -1,10 +1,21 @@
 /* resplat.h - curvature-aware adaptive re-sampling of point clouds into elliptical splats.
  *
- * The only public header. Method: Miao, Pajarola, Feng, "Curvature-aware adaptive re-sampling for
+ * The product API. Method: Miao, Pajarola, Feng, "Curvature-aware adaptive re-sampling for
  * point-sampled geometry" (adaptive mean-shift in position+normal space, hierarchical splitting of the
- * modes, one splat per cluster). Every fallible function returns 0 or a negative RS_E* status; on error
- * its outputs are untouched and a detail message is available from the handle it was given.
- * Handles are not thread-safe: use one per thread. Nothing here prints, exits or installs handlers. */
+ * modes, one splat per cluster). The tools' own API (meshes, error measures, baselines) is in
+ * resplat_tools.h.
+ *
+ * Errors: every fallible function returns 0 or a negative RS_E* status and is given an rs_ctx, either
+ * as its first parameter or through the handle it made (a reader, writer or evaluator keeps the ctx it
+ * was opened with). On failure its outputs are untouched and the one-line detail message
+ * ("file: place: what") is in rs_ctx_last_error(ctx) until the next failure on that ctx.
+ * Memory: whatever the library creates, it frees with rs_<type>_free, which accepts NULL: handles by
+ * rs_<type>_free(h), result structs by rs_<type>_free(&r), which frees their arrays and zeroes them.
+ * Pointers passed in are borrowed for the call unless a comment says otherwise.
+ * Threads: "Thread-safe" functions may be called from any thread at any time. "One thread per ctx"
+ * functions must not run concurrently with another call on the same ctx or on a handle opened with it;
+ * distinct contexts (and their handles) may be used in parallel.
+ * Nothing here prints, exits or installs handlers. */
 #ifndef RESPLAT_H
 #define RESPLAT_H
 
@@ -43,7 +54,7 @@ enum {
     RS_ERR_LAST_ = -10
 };
 
-/* Static string for a status code ("unknown error" for anything else). */
+/* Static string for a status code ("unknown error" for anything else). Thread-safe. */
 RS_API const char *rs_strerror(int status);
 
 /* ---- parameters -------------------------------------------------------------------------------- */
@@ -62,11 +73,29 @@ typedef struct rs_params {
     unsigned threads;      /* worker threads, libuv thread pool (1) */
 } rs_params;
 
-/* The paper's defaults. */
+/* The paper's defaults. Thread-safe. */
 RS_API rs_params rs_params_default(void);
 
-/* 0 if every field is in range, else RS_EPARAM with a message naming the field in msg. */
-RS_API int rs_params_check(const rs_params *p, char *msg, size_t msg_size);
+/* ---- context ----------------------------------------------------------------------------------- */
+/* Parameters in force and the message of the last failure. The ctx must outlive every reader, writer
+ * and evaluator opened with it. */
+typedef struct rs_ctx rs_ctx;
+
+/* Create a context with rs_params_default(); *out is owned by the caller until rs_ctx_free.
+ * RS_EPARAM if out is NULL, RS_ENOMEM (no message: there is no ctx yet). Thread-safe. */
+RS_API int rs_ctx_create(rs_ctx **out);
+/* Free a context; accepts NULL. Its handles must be freed before. One thread per ctx. */
+RS_API void rs_ctx_free(rs_ctx *ctx);
+/* Check every field of p (borrowed for the call) and copy it into ctx. RS_EPARAM with a message naming
+ * the first field out of range ("k must be in [3, 255], got 2"); ctx's parameters are then unchanged.
+ * One thread per ctx. */
+RS_API int rs_ctx_set_params(rs_ctx *ctx, const rs_params *p);
+/* Parameters in force; owned by ctx, valid until the next rs_ctx_set_params or rs_ctx_free.
+ * One thread per ctx. */
+RS_API const rs_params *rs_ctx_params(const rs_ctx *ctx);
+/* Detail message of the last failure on ctx or on a handle opened with it ("" if none; "" also for a
+ * NULL ctx); owned by ctx, valid until the next call on ctx or its handles. One thread per ctx. */
+RS_API const char *rs_ctx_last_error(const rs_ctx *ctx);
 
 /* ---- data -------------------------------------------------------------------------------------- */
 /* A borrowed view of points: xyz is 3*count doubles, normals 3*count floats or NULL. */
@@ -97,17 +126,6 @@ typedef struct rs_stage_times {
 } rs_stage_times;
 
 /* ---- in-memory resampling (the core; one tile) ------------------------------------------------- */
-typedef struct rs_ctx rs_ctx;
-
-/* Create a context holding a copy of p. RS_EPARAM if p is out of range. */
-RS_API int rs_ctx_create(rs_ctx **out, const rs_params *p);
-/* Free a context; accepts NULL. */
-RS_API void rs_ctx_free(rs_ctx *ctx);
-/* Detail message of the last error on ctx ("" if none); owned by ctx. */
-RS_API const char *rs_ctx_last_error(const rs_ctx *ctx);
-/* Parameters in force (owned by ctx). */
-RS_API const rs_params *rs_ctx_params(const rs_ctx *ctx);
-
 /* A tile: points[0, core_count) are core points, points[core_count, count) halo points. Halo points
  * are neighbours only: they shape normals and the mean-shift of core points but join no cluster. */
 typedef struct rs_tile {
@@ -115,7 +133,7 @@ typedef struct rs_tile {
     size_t core_count;
 } rs_tile;
 
-/* Result of resampling a tile. All arrays owned by the result until rs_result_free. */
+/* Result of resampling a tile. The arrays are owned by the result until rs_result_free(&r). */
 typedef struct rs_result {
     rs_splat *splats;
     size_t splat_count;
@@ -123,10 +141,11 @@ typedef struct rs_result {
     rs_stage_times times;
 } rs_result;
 
-/* Resample one tile with ctx's parameters, using ctx->threads workers.
- * tile is borrowed for the call; out is filled only on success. */
+/* Resample one tile with ctx's parameters, using their `threads` workers. tile is borrowed for the
+ * call; out is filled only on success and then owned by the caller until rs_result_free(out).
+ * One thread per ctx. */
 RS_API int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out);
-/* Free the arrays of a result and zero it; accepts NULL. */
+/* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
 RS_API void rs_result_free(rs_result *r);
 
 /* ---- reading point clouds ---------------------------------------------------------------------- */
@@ -135,39 +154,40 @@ RS_API void rs_result_free(rs_result *r);
  * them is decompressed on the fly. */
 typedef struct rs_reader rs_reader;
 
-/* Open path ("-" = stdin). On failure returns <0 and, if err is not NULL, a one-line message. */
-RS_API int rs_reader_open(rs_reader **out, const char *path, char *err, size_t err_size);
-/* Read up to cap points: xyz gets 3*n doubles, normals (may be NULL) 3*n floats (zero if the input
- * has none). *out_count = n; 0 at end of input. Returns 0 or <0 (message in rs_reader_error). */
+/* Open path ("-" = stdin; path borrowed for the call) and read its header. *out is owned by the
+ * caller until rs_reader_free and keeps ctx (borrowed: it must outlive the reader), which receives
+ * the messages of its failures. One thread per ctx. */
+RS_API int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path);
+/* Read up to cap points into the caller's arrays: xyz gets 3*n doubles, normals (may be NULL) 3*n
+ * floats (zero if the input has none). *out_count = n; 0 at end of input. A failure is sticky: every
+ * later read returns it. One thread per ctx. */
 RS_API int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count);
-/* 1 if the input carries normals. */
+/* 1 if the input carries normals. One thread per ctx. */
 RS_API int rs_reader_has_normals(const rs_reader *r);
-/* Number of points declared by the header, or 0 if unknown (XYZ, OBJ, stdin of unknown length). */
+/* Number of points declared by the header, or 0 if unknown (XYZ, OBJ, stdin of unknown length).
+ * One thread per ctx. */
 RS_API uint64_t rs_reader_count_hint(const rs_reader *r);
-/* Short name of the detected format ("ply-ascii", "ply-le", "ply-be", "las", "obj", "xyz"). */
+/* Short name of the detected format ("ply-ascii", "ply-le", "ply-be", "las", "obj", "xyz"): a static
+ * string. One thread per ctx. */
 RS_API const char *rs_reader_format(const rs_reader *r);
-/* Last error message, "file: place: what" ("" if none); owned by r. */
-RS_API const char *rs_reader_error(const rs_reader *r);
-/* Number of warnings (skipped unknown header keywords ...); messages through rs_reader_warning. */
+/* Number of warnings (skipped unknown header keywords ...), and warning i ("file: place: what"; "" if
+ * i is out of range; only the first 100 are kept), owned by r until rs_reader_free. One thread per ctx. */
 RS_API size_t rs_reader_warning_count(const rs_reader *r);
 RS_API const char *rs_reader_warning(const rs_reader *r, size_t i);
-/* Close; accepts NULL. */
-RS_API void rs_reader_close(rs_reader *r);
+/* Close the input and free r; accepts NULL. One thread per ctx. */
+RS_API void rs_reader_free(rs_reader *r);
 
-/* Load a whole point cloud into memory (arrays owned by the caller, free() them). */
-RS_API int rs_cloud_load(const char *path, double **out_xyz, float **out_normals, size_t *out_count,
-                         char *err, size_t err_size);
-
-/* A triangle mesh (PLY faces or tristrips, OBJ f lines) for sampling and evaluation tools. */
-typedef struct rs_mesh {
-    double *xyz;           /* 3*vertex_count */
-    size_t vertex_count;
-    uint32_t *tri;         /* 3*tri_count vertex indices */
-    size_t tri_count;
-} rs_mesh;
-/* Load a mesh; the caller frees it with rs_mesh_free. */
-RS_API int rs_mesh_load(const char *path, rs_mesh *out, char *err, size_t err_size);
-RS_API void rs_mesh_free(rs_mesh *m);
+/* A whole point cloud in memory: xyz is 3*count doubles, normals 3*count floats or NULL if the input
+ * has none. Owned by the caller until rs_cloud_free(&c). */
+typedef struct rs_cloud {
+    double *xyz;
+    float *normals;
+    size_t count;
+} rs_cloud;
+/* Load the whole of path (as rs_reader_open) into out, filled only on success. One thread per ctx. */
+RS_API int rs_cloud_load(rs_ctx *ctx, const char *path, rs_cloud *out);
+/* Free the arrays of a cloud and zero it; accepts NULL. Thread-safe (on distinct clouds). */
+RS_API void rs_cloud_free(rs_cloud *c);
 
 /* ---- writing ----------------------------------------------------------------------------------- */
 typedef enum rs_format {
@@ -181,104 +201,27 @@ typedef enum rs_content { RS_CONTENT_SPLATS = 0, RS_CONTENT_POINTS } rs_content;
 
 typedef struct rs_writer rs_writer;
 
-/* Open path for writing ("-" = stdout). A file is written under a temporary name beside it and renamed
- * at rs_writer_close; rs_writer_abort removes it. count_hint is the final element count if known (0 =
- * unknown: a seekable file gets its header patched, a pipe gets the body spooled to tmp_dir first).
- * tmp_dir may be NULL ($TMPDIR or /tmp). */
-RS_API int rs_writer_open(rs_writer **out, const char *path, rs_format fmt, rs_content content,
-                          uint64_t count_hint, const char *tmp_dir, char *err, size_t err_size);
-/* Append splats (content SPLATS). */
+/* Open path for writing ("-" = stdout; path and tmp_dir borrowed for the call). A file is written
+ * under a temporary name beside it and renamed into place by rs_writer_finish; rs_writer_free removes
+ * it. count_hint is the final element count if known (0 = unknown: a seekable file gets its header
+ * patched, a pipe gets the body spooled to tmp_dir first); tmp_dir may be NULL ($TMPDIR or /tmp).
+ * *out is owned by the caller until rs_writer_finish or rs_writer_free, and keeps ctx (borrowed: it
+ * must outlive the writer), which receives the messages of its failures. One thread per ctx. */
+RS_API int rs_writer_open(rs_ctx *ctx, rs_writer **out, const char *path, rs_format fmt, rs_content content,
+                          uint64_t count_hint, const char *tmp_dir);
+/* Append n splats (content SPLATS), borrowed for the call. A failure is sticky. One thread per ctx. */
 RS_API int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n);
-/* Append points (content POINTS); normals may be NULL (then no normal properties are written only if
- * the writer was opened for points without normals: see rs_writer_set_normals). */
+/* Append n points (content POINTS), borrowed for the call; normals may be NULL (zeros are written if
+ * the writer writes normals: see rs_writer_set_normals). A failure is sticky. One thread per ctx. */
 RS_API int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size_t n);
-/* For content POINTS: whether nx ny nz are written (default 1). Call before the first write. */
+/* For content POINTS: whether nx ny nz are written (default 1). Call before the first write.
+ * One thread per ctx. */
 RS_API void rs_writer_set_normals(rs_writer *w, int with_normals);
-/* Finish: write or patch the header, flush, rename into place, free w. On failure the temporary
- * output is removed and, if err is not NULL, the message ("path: what failed") copied to it. */
-RS_API int rs_writer_finish(rs_writer *w, char *err, size_t err_size);
-/* rs_writer_finish without the message. */
-RS_API int rs_writer_close(rs_writer *w);
-/* Abandon: remove the temporary output, free w; accepts NULL. */
-RS_API void rs_writer_abort(rs_writer *w);
-/* Last error message ("" if none). */
-RS_API const char *rs_writer_error(const rs_writer *w);
-
-/* ---- quality measurement and baseline simplifiers (eval.c, baseline.c) ------------------------- */
-/* The geometric error of the paper's section 5.3: for a point q of the original S, d(q, S') = |q - P(q)|,
- * P the "almost orthogonal" MLS projection (Alexa & Adamson 2004) onto the surface of the simplified
- * set S': a plane through the Gaussian-weighted mean of q's nearest points of S', normal the weighted
- * mean of their normals (PCA normals if S' has none), iterated until the foot point is stable. */
-typedef struct rs_eval_opts {
-    unsigned k;            /* points of S' weighted in one projection (10) */
-    unsigned k_bandwidth;  /* bandwidth of a point of S' = distance to its k_bandwidth-th neighbour (2) */
-    unsigned max_iter;     /* projection iterations per neighbour gathering (30) */
-    double tolerance;      /* a projection stops when a step is below tolerance * bandwidth (1e-6) */
-    unsigned threads;      /* worker threads (1) */
-} rs_eval_opts;
-
-typedef struct rs_eval rs_eval;
-
-/* Running totals of d over the original, filled chunk by chunk. Zero-initialise before use. */
-typedef struct rs_eval_stats {
-    uint64_t count;        /* original points seen */
-    double sum;            /* sum of d(q, S') */
-    double max;            /* largest d(q, S') = Delta_max */
-    double lo[3], hi[3];   /* bounding box of the original points seen */
-} rs_eval_stats;
-
-/* Delta values, raw (model units) and normalised by the original's bounding-box diagonal. */
-typedef struct rs_eval_summary {
-    uint64_t count;
-    double delta_max, delta_avg;
-    double diagonal;
-    double delta_max_norm, delta_avg_norm;   /* Delta*_max, Delta*_avg */
-} rs_eval_summary;
-
-RS_API rs_eval_opts rs_eval_opts_default(void);
-/* Build the evaluator of S' = simplified (copied: the view is borrowed for the call; normals may be
- * NULL). RS_EPARAM if fewer than 3 points or opts out of range; a message in err if err is not NULL. */
-RS_API int rs_eval_create(rs_eval **out, const rs_points *simplified, const rs_eval_opts *opts,
-                          char *err, size_t err_size);
-/* Free an evaluator; accepts NULL. */
-RS_API void rs_eval_free(rs_eval *e);
-/* out_dist[i] = d(q_i, S') for the n points xyz (3n doubles), using opts.threads workers.
- * Several threads may call this on one e at once (e is read only). 0 or <0. */
-RS_API int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
-/* Fold n points and their distances into s. */
-RS_API void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n);
-/* Delta_max, Delta_avg and their normalised values from s (zeros if s holds no point). */
-RS_API rs_eval_summary rs_eval_stats_summary(const rs_eval_stats *s);
-
-/* Baselines of Pauly, Gross, Kobbelt 2002, "Efficient simplification of point-sampled surfaces",
- * each driven to a target output count: a parameter of the method is searched for until the count is
- * within 1% of the target where the method allows it (the result says what was found). */
-typedef enum rs_baseline_method {
-    RS_BASELINE_INCREMENTAL = 0,   /* uniform incremental clustering: region growing within a radius */
-    RS_BASELINE_HIERARCHICAL,      /* binary splits by cluster size and surface variation */
-    RS_BASELINE_VOXEL              /* centroid of the points of each occupied cell of a grid */
-} rs_baseline_method;
-
-/* Output of a baseline; arrays malloc'd, owned by the result until rs_baseline_result_free. */
-typedef struct rs_baseline_result {
-    double *xyz;           /* 3*count: cluster centroids */
-    float *normals;        /* 3*count: unit mean normals of the clusters */
-    size_t count;
-    uint32_t *labels;      /* per input point: index of its cluster */
-    double parameter;      /* radius (incremental), variation bound (hierarchical), cell size (voxel) */
-    unsigned searches;     /* runs of the method made to meet the target */
-} rs_baseline_result;
-
-/* "incremental", "hierarchical", "voxel" (NULL for anything else). */
-RS_API const char *rs_baseline_name(rs_baseline_method m);
-/* Method of a name, or RS_EPARAM. */
-RS_API int rs_baseline_from_name(const char *name, rs_baseline_method *out);
-/* Simplify in (borrowed for the call; PCA normals are computed if in->normals is NULL) into about
- * target clusters. RS_EPARAM if target is 0 or above in->count; message in err. */
-RS_API int rs_baseline_run(rs_baseline_method m, const rs_points *in, size_t target,
-                           rs_baseline_result *out, char *err, size_t err_size);
-/* Free the arrays of a result and zero it; accepts NULL. */
-RS_API void rs_baseline_result_free(rs_baseline_result *r);
+/* Complete the file: write or patch the header, flush, rename into place; then free w, whether this
+ * succeeds or not (on failure the temporary output is removed). One thread per ctx. */
+RS_API int rs_writer_finish(rs_writer *w);
+/* Abandon: remove the temporary output and free w; accepts NULL. One thread per ctx. */
+RS_API void rs_writer_free(rs_writer *w);
 
 /* ---- streaming (out-of-core) ------------------------------------------------------------------- */
 typedef struct rs_stream_opts {
@@ -301,11 +244,14 @@ typedef struct rs_stream_stats {
     double total_seconds;          /* wall seconds of the whole run */
 } rs_stream_stats;
 
+/* The defaults above. Thread-safe. */
 RS_API rs_stream_opts rs_stream_opts_default(void);
-/* Minimum memory budget for ctx's parameters (bytes). */
+/* Minimum memory budget for ctx's parameters (bytes). One thread per ctx. */
 RS_API uint64_t rs_estimate_memory(const rs_ctx *ctx);
-/* Resample in_path ("-" = stdin) into out_path ("-" = stdout) within opts->memory_bytes. Temporary
- * files are removed on every return path. Message of a failure in rs_ctx_last_error(ctx). */
+/* Resample in_path ("-" = stdin) into out_path ("-" = stdout) within opts->memory_bytes, with ctx's
+ * parameters (threads workers). Paths, opts (NULL: the defaults) and what it points to are borrowed
+ * for the call (progress is called on the calling thread); stats (may be NULL) is filled on success.
+ * Temporary files are removed on every return path. One thread per ctx. */
 RS_API int rs_stream_run(rs_ctx *ctx, const char *in_path, const char *out_path,
                          const rs_stream_opts *opts, rs_stream_stats *stats);
 

@@ -33,13 +33,18 @@ int rs__grow(void **p, size_t *cap, size_t need, size_t elem);
 double rs__now(void);
 /* buf = "place: " followed by the formatted message, truncated to size. */
 void rs__vmessage(char *buf, size_t size, const char *place, const char *fmt, va_list ap);
-/* snprintf into ctx's error buffer; returns status unchanged so callers can `return rs__ctx_fail(...)`. */
+/* snprintf into ctx's error buffer (nothing if ctx is NULL); returns status unchanged so callers can
+ * `return rs__ctx_fail(...)`. An argument may be ctx's own message: it is formatted aside first. */
 int rs__ctx_fail(rs_ctx *ctx, int status, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))
 #endif
     ;
+/* The same with a va_list and, if place is not NULL, "place: " in front (rs__vmessage). */
+int rs__ctx_vfail(rs_ctx *ctx, int status, const char *place, const char *fmt, va_list ap);
 
+/* The context: parameters and the detail message of the last failure of anything given it (directly,
+ * or through a reader, writer or evaluator opened with it). */
 struct rs_ctx {
     rs_params params;
     char error[512];

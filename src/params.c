@@ -1,6 +1,5 @@
 /* params.c - the paper's default parameters, their range checks, and the context that holds them. */
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -25,38 +24,46 @@ rs_params rs_params_default(void)
     return p;
 }
 
-/* Range check of one double field; writes the message and returns RS_EPARAM when out of range. */
-static int check_range(double v, double lo, double hi, const char *name, char *msg, size_t size)
+/* Range check of one field; on failure ctx's message names it and RS_EPARAM is returned. */
+static int check_range(rs_ctx *ctx, double v, double lo, double hi, const char *name)
 {
     if (isfinite(v) && v >= lo && v <= hi) return 0;
-    if (msg && size) snprintf(msg, size, "%s must be in [%g, %g], got %g", name, lo, hi, v);
-    return RS_EPARAM;
+    return rs__ctx_fail(ctx, RS_EPARAM, "%s must be in [%g, %g], got %g", name, lo, hi, v);
 }
 
-int rs_params_check(const rs_params *p, char *msg, size_t size)
+/* 0 if every field of p is in range, else RS_EPARAM with ctx's message naming the first one that is not. */
+static int check_params(rs_ctx *ctx, const rs_params *p)
 {
-    RS_TRY(check_range(p->k, 3, 255, "k", msg, size));
-    RS_TRY(check_range(p->cone_deg, 0.1, 180, "cone", msg, size));
-    RS_TRY(check_range(p->sigma_pos, 1e-3, 1e6, "sigma-pos", msg, size));
-    RS_TRY(check_range(p->sigma_normal, 1e-3, 1e6, "sigma-normal", msg, size));
-    RS_TRY(check_range(p->threshold, 0, 1e6, "threshold", msg, size));
-    RS_TRY(check_range(p->w_pos, 0, 1e6, "w_pos", msg, size));
-    RS_TRY(check_range(p->w_normal, 0, 1e6, "w_normal", msg, size));
-    RS_TRY(check_range(p->max_cluster, 1, 1e7, "max-cluster", msg, size));
-    RS_TRY(check_range(p->max_iter, 1, 1e5, "max-iter", msg, size));
-    RS_TRY(check_range(p->tolerance, 1e-12, 1, "tolerance", msg, size));
-    RS_TRY(check_range(p->threads, 1, 256, "threads", msg, size));
+    RS_TRY(check_range(ctx, p->k, 3, 255, "k"));
+    RS_TRY(check_range(ctx, p->cone_deg, 0.1, 180, "cone"));
+    RS_TRY(check_range(ctx, p->sigma_pos, 1e-3, 1e6, "sigma-pos"));
+    RS_TRY(check_range(ctx, p->sigma_normal, 1e-3, 1e6, "sigma-normal"));
+    RS_TRY(check_range(ctx, p->threshold, 0, 1e6, "threshold"));
+    RS_TRY(check_range(ctx, p->w_pos, 0, 1e6, "w_pos"));
+    RS_TRY(check_range(ctx, p->w_normal, 0, 1e6, "w_normal"));
+    RS_TRY(check_range(ctx, p->max_cluster, 1, 1e7, "max-cluster"));
+    RS_TRY(check_range(ctx, p->max_iter, 1, 1e5, "max-iter"));
+    RS_TRY(check_range(ctx, p->tolerance, 1e-12, 1, "tolerance"));
+    RS_TRY(check_range(ctx, p->threads, 1, 256, "threads"));
     return 0;
 }
 
-int rs_ctx_create(rs_ctx **out, const rs_params *p)
+int rs_ctx_create(rs_ctx **out)
 {
-    char msg[200];
-    if (rs_params_check(p, msg, sizeof msg) < 0) return RS_EPARAM;
+    if (!out) return RS_EPARAM;
     rs_ctx *ctx = calloc(1, sizeof *ctx);
     if (!ctx) return RS_ENOMEM;
-    ctx->params = *p;
+    ctx->params = rs_params_default();
     *out = ctx;
+    return 0;
+}
+
+int rs_ctx_set_params(rs_ctx *ctx, const rs_params *p)
+{
+    if (!ctx) return RS_EPARAM;
+    if (!p) return rs__ctx_fail(ctx, RS_EPARAM, "rs_ctx_set_params: NULL parameters");
+    RS_TRY(check_params(ctx, p));
+    ctx->params = *p;
     return 0;
 }
 

@@ -3,7 +3,7 @@
  * method's own bound (growth radius, size bound, cell size), and bad input. */
 #include "test.h"
 
-#include "resplat.h"
+#include "resplat_tools.h"
 
 #define PI 3.14159265358979323846
 
@@ -61,12 +61,21 @@ static double max_spread(const rs_points *in, const rs_baseline_result *r)
     return mx;
 }
 
+/* rs_baseline_run on a context of its own. */
+static int run_baseline(rs_baseline_method m, const rs_points *in, size_t target, rs_baseline_result *r)
+{
+    rs_ctx *ctx;
+    int rc = rs_ctx_create(&ctx);
+    if (rc == 0) rc = rs_baseline_run(ctx, m, in, target, r);
+    rs_ctx_free(ctx);
+    return rc;
+}
+
 /* Run method m at target on in; check the partition and the count within 2%. */
 static void check_method(rs_baseline_method m, const rs_points *in, size_t target)
 {
     rs_baseline_result r;
-    char err[128] = "";
-    ASSERT_EQ(rs_baseline_run(m, in, target, &r, err, sizeof err), 0);
+    ASSERT_EQ(run_baseline(m, in, target, &r), 0);
     size_t mx = 0;
     check_partition(in, &r, &mx);
     ASSERT_TRUE(mx > 0);
@@ -110,7 +119,7 @@ static void test_incremental_radius_bound(void)
     }
     rs_points in = {xyz, NULL, n};
     rs_baseline_result r;
-    ASSERT_EQ(rs_baseline_run(RS_BASELINE_INCREMENTAL, &in, 400, &r, NULL, 0), 0);
+    ASSERT_EQ(run_baseline(RS_BASELINE_INCREMENTAL, &in, 400, &r), 0);
     size_t mx;
     check_partition(&in, &r, &mx);
     ASSERT_NEAR((double)r.count, 400.0, 8.0);
@@ -137,7 +146,7 @@ static void test_hierarchical_adapts(void)
     }
     rs_points in = {xyz, NULL, n};
     rs_baseline_result r;
-    ASSERT_EQ(rs_baseline_run(RS_BASELINE_HIERARCHICAL, &in, 600, &r, NULL, 0), 0);
+    ASSERT_EQ(run_baseline(RS_BASELINE_HIERARCHICAL, &in, 600, &r), 0);
     ASSERT_EQ(r.count, 600);
     size_t curved = 0;
     for (size_t k = 0; k < r.count; k++) curved += r.xyz[3 * k] > 0;
@@ -159,18 +168,23 @@ static void test_names_and_bad_input(void)
     const double xyz[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0};
     rs_points in = {xyz, NULL, 4};
     rs_baseline_result r;
-    char err[128] = "";
-    ASSERT_EQ(rs_baseline_run(RS_BASELINE_VOXEL, &in, 0, &r, err, sizeof err), RS_EPARAM);
-    ASSERT_TRUE(err[0] != '\0');
-    ASSERT_EQ(rs_baseline_run(RS_BASELINE_VOXEL, &in, 5, &r, err, sizeof err), RS_EPARAM);
-    ASSERT_EQ(rs_baseline_run((rs_baseline_method)9, &in, 2, &r, err, sizeof err), RS_EPARAM);
+    rs_ctx *ctx;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_EQ(rs_baseline_run(ctx, RS_BASELINE_VOXEL, &in, 0, &r), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "target") != NULL);
+    ASSERT_EQ(rs_baseline_run(ctx, RS_BASELINE_VOXEL, &in, 5, &r), RS_EPARAM);
+    ASSERT_EQ(rs_baseline_run(ctx, (rs_baseline_method)9, &in, 2, &r), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "bad argument") != NULL);
+    ASSERT_EQ(rs_baseline_run(NULL, RS_BASELINE_VOXEL, &in, 2, &r), RS_EPARAM);
     /* target = n: every point its own cluster. */
     for (int i = RS_BASELINE_INCREMENTAL; i <= RS_BASELINE_VOXEL; i++) {
-        ASSERT_EQ(rs_baseline_run((rs_baseline_method)i, &in, 4, &r, err, sizeof err), 0);
+        ASSERT_EQ(rs_baseline_run(ctx, (rs_baseline_method)i, &in, 4, &r), 0);
         ASSERT_EQ(r.count, 4);
         rs_baseline_result_free(&r);
+        ASSERT_TRUE(r.xyz == NULL && r.count == 0);   /* zeroed */
     }
     rs_baseline_result_free(NULL);
+    rs_ctx_free(ctx);
 }
 
 int main(int argc, char **argv)

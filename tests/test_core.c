@@ -15,7 +15,10 @@ static rs_ctx *ctx_with(double threshold, double w_pos, unsigned threads)
     p.w_normal = 1.0 - w_pos;
     p.threads = threads;
     rs_ctx *ctx = NULL;
-    return rs_ctx_create(&ctx, &p) == 0 ? ctx : NULL;
+    if (rs_ctx_create(&ctx) < 0) return NULL;
+    if (rs_ctx_set_params(ctx, &p) == 0) return ctx;
+    rs_ctx_free(ctx);
+    return NULL;
 }
 
 static int resample(rs_result *r, const double *xyz, const float *nrm, size_t n, size_t core,
@@ -170,7 +173,8 @@ static void test_raw_centroid_inside(void)
     rs_params p = rs_params_default();
     p.raw_centroid = 1;
     rs_ctx *ctx;
-    ASSERT_EQ(rs_ctx_create(&ctx, &p), 0);
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_EQ(rs_ctx_set_params(ctx, &p), 0);
     rs_tile t = {{xyz, NULL, n}, n};
     rs_result r;
     ASSERT_EQ(rs_resample(ctx, &t, &r), 0);
@@ -490,16 +494,27 @@ static void test_curvature_aware_controls(void)
 static void test_bad_params(void)
 {
     rs_params p = rs_params_default();
-    char msg[128];
     rs_ctx *ctx = NULL;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_TRUE(strcmp(rs_ctx_last_error(ctx), "") == 0);
+    ASSERT_EQ(rs_ctx_params(ctx)->k, rs_params_default().k);   /* a new context has the defaults */
     p.k = 1;
-    ASSERT_EQ(rs_params_check(&p, msg, sizeof msg), RS_EPARAM);
-    ASSERT_TRUE(strstr(msg, "k") != NULL);
-    ASSERT_EQ(rs_ctx_create(&ctx, &p), RS_EPARAM);
+    ASSERT_EQ(rs_ctx_set_params(ctx, &p), RS_EPARAM);
+    ASSERT_TRUE(strcmp(rs_ctx_last_error(ctx), "k must be in [3, 255], got 1") == 0);
+    ASSERT_EQ(rs_ctx_params(ctx)->k, 16);                        /* refused: unchanged */
     p = rs_params_default();
     p.threshold = NAN;
-    ASSERT_EQ(rs_params_check(&p, msg, sizeof msg), RS_EPARAM);
-    ASSERT_TRUE(strstr(msg, "threshold") != NULL);
+    ASSERT_EQ(rs_ctx_set_params(ctx, &p), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "threshold") != NULL);
+    ASSERT_EQ(rs_ctx_set_params(ctx, NULL), RS_EPARAM);
+    p = rs_params_default();
+    p.k = 12;
+    ASSERT_EQ(rs_ctx_set_params(ctx, &p), 0);
+    ASSERT_EQ(rs_ctx_params(ctx)->k, 12);
+    rs_ctx_free(ctx);
+    rs_ctx_free(NULL);
+    ASSERT_EQ(rs_ctx_create(NULL), RS_EPARAM);
+    ASSERT_TRUE(strcmp(rs_ctx_last_error(NULL), "") == 0);
     ASSERT_TRUE(strcmp(rs_strerror(RS_ETRUNCATED), "input truncated") == 0);
 }
 

@@ -6,26 +6,27 @@
 /* Splat count of path at threshold t (other parameters at defaults), or 0 on failure. */
 static size_t count_at(const char *path, double t)
 {
-    double *xyz = NULL;
-    float *nrm = NULL;
-    size_t n = 0, out = 0;
-    char err[256];
-    if (rs_cloud_load(path, &xyz, &nrm, &n, err, sizeof err) < 0) return 0;
+    size_t out = 0;
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) return 0;
+    rs_cloud c;
+    if (rs_cloud_load(ctx, path, &c) < 0) {
+        rs_ctx_free(ctx);
+        return 0;
+    }
     rs_params p = rs_params_default();
     p.threshold = t;
     p.threads = 2;
-    rs_ctx *ctx;
     rs_result r;
-    rs_tile tile = {{xyz, nrm, n}, n};
-    if (rs_ctx_create(&ctx, &p) == 0 && rs_resample(ctx, &tile, &r) == 0) {
+    rs_tile tile = {{c.xyz, c.normals, c.count}, c.count};
+    if (rs_ctx_set_params(ctx, &p) == 0 && rs_resample(ctx, &tile, &r) == 0) {
         size_t sum = 0;
         for (size_t i = 0; i < r.splat_count; i++) sum += r.splats[i].point_count;
-        out = sum == n ? r.splat_count : 0;   /* every point in exactly one splat */
+        out = sum == c.count ? r.splat_count : 0;   /* every point in exactly one splat */
         rs_result_free(&r);
-        rs_ctx_free(ctx);
     }
-    free(xyz);
-    free(nrm);
+    rs_cloud_free(&c);
+    rs_ctx_free(ctx);
     return out;
 }
 

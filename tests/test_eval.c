@@ -2,7 +2,7 @@
  * the O(h^2) error of a sampled sphere, a copy shifted along the normal, far queries, bad input. */
 #include "test.h"
 
-#include "resplat.h"
+#include "resplat_tools.h"
 
 #define PI 3.14159265358979323846
 
@@ -41,9 +41,13 @@ static rs_eval_summary measure(const double *orig, size_t n, const double *simp,
     rs_eval_opts o = rs_eval_opts_default();
     o.threads = threads;
     rs_eval *e = NULL;
-    char err[256] = "";
-    *rc = rs_eval_create(&e, &s, &o, err, sizeof err);
-    if (*rc < 0) return none;
+    rs_ctx *ctx;
+    if ((*rc = rs_ctx_create(&ctx)) < 0) return none;
+    *rc = rs_eval_create(ctx, &e, &s, &o);
+    if (*rc < 0) {
+        rs_ctx_free(ctx);
+        return none;
+    }
     double *d = malloc(n * sizeof *d);
     rs_eval_stats st;
     memset(&st, 0, sizeof st);
@@ -51,6 +55,7 @@ static rs_eval_summary measure(const double *orig, size_t n, const double *simp,
     if (*rc == 0) rs_eval_stats_add(&st, orig, d, n);
     free(d);
     rs_eval_free(e);
+    rs_ctx_free(ctx);
     return rs_eval_stats_summary(&st);
 }
 
@@ -146,9 +151,12 @@ static void test_far_query(void)
     double q[6] = {0.5, 0.5, 250.0, 0.25, 0.75, -40.0}, d[2] = {0, 0};
     rs_points s = {simp, NULL, m};
     rs_eval *e = NULL;
-    ASSERT_EQ(rs_eval_create(&e, &s, NULL, NULL, 0), 0);
+    rs_ctx *ctx;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_EQ(rs_eval_create(ctx, &e, &s, NULL), 0);
     ASSERT_EQ(rs_eval_distances(e, q, 2, d), 0);
     rs_eval_free(e);
+    rs_ctx_free(ctx);
     free(simp);
     ASSERT_NEAR(d[0], 250.0, 1e-9);
     ASSERT_NEAR(d[1], 40.0, 1e-9);
@@ -179,21 +187,27 @@ static void test_bad_input(void)
     const double xyz[6] = {0, 0, 0, 1, 0, 0};
     rs_points s = {xyz, NULL, 2};
     rs_eval *e = NULL;
-    char err[128] = "";
-    ASSERT_EQ(rs_eval_create(&e, &s, NULL, err, sizeof err), RS_EPARAM);
-    ASSERT_TRUE(e == NULL && err[0] != '\0');
+    rs_ctx *ctx;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_EQ(rs_eval_create(ctx, &e, &s, NULL), RS_EPARAM);
+    ASSERT_TRUE(e == NULL && strstr(rs_ctx_last_error(ctx), "3 points") != NULL);
+    ASSERT_EQ(rs_eval_create(NULL, &e, &s, NULL), RS_EPARAM);
     double sq[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0};
     rs_points s4 = {sq, NULL, 4};
     rs_eval_opts o = rs_eval_opts_default();
     o.k = 1000;
-    ASSERT_EQ(rs_eval_create(&e, &s4, &o, err, sizeof err), RS_EPARAM);
+    ASSERT_EQ(rs_eval_create(ctx, &e, &s4, &o), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "k must be") != NULL);
     o = rs_eval_opts_default();
     o.tolerance = 0;
-    ASSERT_EQ(rs_eval_create(&e, &s4, &o, err, sizeof err), RS_EPARAM);
-    ASSERT_EQ(rs_eval_create(&e, &s4, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_eval_create(ctx, &e, &s4, &o), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "tolerance") != NULL);
+    ASSERT_EQ(rs_eval_create(ctx, &e, &s4, NULL), 0);
     ASSERT_EQ(rs_eval_distances(e, NULL, 3, NULL), RS_EPARAM);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "NULL") != NULL);   /* the evaluator keeps ctx */
     rs_eval_free(e);
     rs_eval_free(NULL);
+    rs_ctx_free(ctx);
 }
 
 /* Workers split the queries only: 1 and 2 threads give identical distances. */

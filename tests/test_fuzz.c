@@ -5,7 +5,7 @@
 #include <stdint.h>
 #include <unistd.h>
 
-#include "resplat.h"
+#include "resplat_tools.h"
 #include "test.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -20,25 +20,26 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (!f) return 0;
     fwrite(data, 1, size, f);
     fclose(f);
-    double *xyz = NULL;
-    float *nrm = NULL;
-    size_t n = 0;
-    char err[256];
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) return 0;
     int ok = 0;
-    if (rs_cloud_load(fuzz_path, &xyz, &nrm, &n, err, sizeof err) == 0) {
-        for (size_t i = 0; i < 3 * n; i++)
-            if (!isfinite(xyz[i])) abort();   /* the readers promise finite coordinates */
+    rs_cloud c;
+    if (rs_cloud_load(ctx, fuzz_path, &c) == 0) {
+        for (size_t i = 0; i < 3 * c.count; i++)
+            if (!isfinite(c.xyz[i])) abort();   /* the readers promise finite coordinates */
+        rs_cloud_free(&c);
         ok++;
+    } else if (!rs_ctx_last_error(ctx)[0]) {
+        abort();   /* and a message with every failure */
     }
-    free(xyz);
-    free(nrm);
     rs_mesh m;
-    if (rs_mesh_load(fuzz_path, &m, err, sizeof err) == 0) {
+    if (rs_mesh_load(ctx, fuzz_path, &m) == 0) {
         for (size_t t = 0; t < 3 * m.tri_count; t++)
             if (m.tri[t] >= m.vertex_count) abort();   /* and indices in range */
         rs_mesh_free(&m);
         ok++;
     }
+    rs_ctx_free(ctx);
     return ok;
 }
 

@@ -9,7 +9,7 @@
 #include <zstd.h>
 
 #include "io/io.h"
-#include "resplat.h"
+#include "resplat_tools.h"
 #include "test.h"
 
 static char tmp_root[256];
@@ -81,38 +81,45 @@ static void make_points(double *xyz, float *nrm, size_t n, unsigned long long se
     }
 }
 
-/* Load path and return its point count, or the negative status; *xyz / *nrm malloc'd on success. */
-static long load(const char *path, double **xyz, float **nrm)
+/* The context of every test here (made on first use, freed at the end of main). */
+static rs_ctx *test_ctx(void)
 {
-    size_t n = 0;
-    char err[512];
-    int rc = rs_cloud_load(path, xyz, nrm, &n, err, sizeof err);
-    return rc < 0 ? rc : (long)n;
+    static rs_ctx *ctx;
+    if (!ctx && rs_ctx_create(&ctx) < 0) abort();
+    return ctx;
+}
+
+/* Load path into *c and return its point count, or the negative status (*c untouched). */
+static long load(const char *path, rs_cloud *c)
+{
+    int rc = rs_cloud_load(test_ctx(), path, c);
+    return rc < 0 ? rc : (long)c->count;
 }
 
 /* Load and return only the status/count, freeing the arrays. */
 static long load_count(const char *path)
 {
-    double *xyz = NULL;
-    float *nrm = NULL;
-    long n = load(path, &xyz, &nrm);
-    if (n >= 0) {
-        free(xyz);
-        free(nrm);
-    }
+    rs_cloud c;
+    long n = load(path, &c);
+    if (n >= 0) rs_cloud_free(&c);
     return n;
 }
 
+/* Load path; the status in *rc and, on failure, the message of the context in err. */
 static void load_err(const char *path, int *rc, char *err, size_t size)
 {
-    double *xyz = NULL;
-    float *nrm = NULL;
-    size_t n;
-    *rc = rs_cloud_load(path, &xyz, &nrm, &n, err, size);
-    if (*rc == 0) {
-        free(xyz);
-        free(nrm);
-    }
+    rs_cloud c;
+    *rc = rs_cloud_load(test_ctx(), path, &c);
+    if (*rc == 0) rs_cloud_free(&c);
+    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+}
+
+/* rs_mesh_load with the message of a failure copied to err. */
+static int mesh_load(const char *path, rs_mesh *m, char *err, size_t size)
+{
+    int rc = rs_mesh_load(test_ctx(), path, m);
+    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    return rc;
 }
 
 /* ---- round trips ------------------------------------------------------------------------------ */
@@ -120,27 +127,25 @@ static void load_err(const char *path, int *rc, char *err, size_t size)
 static void points_round_trip(rs_format fmt, uint64_t hint, int with_normals)
 {
     enum { N = 3000 };
-    static double xyz[3 * N], *back;
-    static float nrm[3 * N], *nback;
+    static double xyz[3 * N];
+    static float nrm[3 * N];
     make_points(xyz, nrm, N, 42 + fmt);
     char path[600], dir[600];
     snprintf(dir, sizeof dir, "rt%d", (int)fmt);
     fresh_file(dir, "rt.ply", path, (int)sizeof path);
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, path, fmt, RS_CONTENT_POINTS, hint ? N : 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, fmt, RS_CONTENT_POINTS, hint ? N : 0, NULL), 0);
     rs_writer_set_normals(w, with_normals);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, 1000), 0);
     ASSERT_EQ(rs_writer_points(w, xyz + 3000, nrm + 3000, N - 1000), 0);
-    ASSERT_EQ(rs_writer_close(w), 0);
-    back = NULL;
-    nback = NULL;
-    ASSERT_EQ(load(path, &back, &nback), N);
-    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0);
-    if (with_normals) ASSERT_TRUE(nback && memcmp(nback, nrm, sizeof nrm) == 0);
-    else ASSERT_TRUE(nback == NULL);
-    free(back);
-    free(nback);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    rs_cloud back;
+    ASSERT_EQ(load(path, &back), N);
+    ASSERT_TRUE(memcmp(back.xyz, xyz, sizeof xyz) == 0);
+    if (with_normals) ASSERT_TRUE(back.normals && memcmp(back.normals, nrm, sizeof nrm) == 0);
+    else ASSERT_TRUE(back.normals == NULL);
+    rs_cloud_free(&back);
+    ASSERT_TRUE(back.xyz == NULL && back.normals == NULL && back.count == 0);   /* zeroed */
     ASSERT_EQ(dir_entries(tmp_path(dir)), 1); /* no temporary left beside it */
     unlink(path);
 }
@@ -175,19 +180,16 @@ static void splats_round_trip(rs_format fmt)
     make_splats(s, N);
     const char *path = tmp_path("splats.ply");
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, path, fmt, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, fmt, RS_CONTENT_SPLATS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_splats(w, s, N), 0);
-    ASSERT_EQ(rs_writer_close(w), 0);
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), N);
-    int same = nrm != NULL;
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), N);
+    int same = c.normals != NULL;
     for (size_t i = 0; same && i < N; i++)
         for (int k = 0; k < 3; k++)
-            same &= xyz[3 * i + k] == s[i].center[k] && nrm[3 * i + k] == s[i].normal[k];
-    free(xyz);
-    free(nrm);
+            same &= c.xyz[3 * i + k] == s[i].center[k] && c.normals[3 * i + k] == s[i].normal[k];
+    rs_cloud_free(&c);
     ASSERT_TRUE(same);
     size_t len;
     char *text = read_bytes(path, &len);
@@ -216,25 +218,28 @@ static void test_writer_hint_and_abort(void)
     fresh_file("hint", "hint.ply", path, (int)sizeof path);
     double xyz[6] = {1, 2, 3, 4, 5, 6};
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL, err, sizeof err), 0);
+    const char *err = rs_ctx_last_error(test_ctx());
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
-    err[0] = 0;
-    ASSERT_TRUE(rs_writer_finish(w, err, sizeof err) < 0);   /* the message survives the free */
+    ASSERT_TRUE(rs_writer_finish(w) < 0);   /* the message is in the writer's ctx, w is freed */
     ASSERT_TRUE(strstr(err, path) && strstr(err, "count_hint"));
     ASSERT_EQ(dir_entries(dir), 0);
-    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
     ASSERT_EQ(dir_entries(dir), 1); /* the temporary */
     ASSERT_TRUE(access(path, F_OK) != 0);
-    rs_writer_abort(w);
+    rs_writer_free(w);
     ASSERT_EQ(dir_entries(dir), 0);
-    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
     ASSERT_TRUE(rs_writer_points(w, xyz, NULL, 2) < 0); /* wrong content */
-    rs_writer_abort(w);
-    ASSERT_TRUE(rs_writer_open(&w, "/nonexistent-dir/x.ply", RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL, err,
-                               sizeof err) < 0);
+    ASSERT_TRUE(strstr(err, "writer opened for splats") != NULL);
+    rs_writer_free(w);
+    rs_writer_free(NULL);
+    ASSERT_EQ(rs_writer_finish(NULL), RS_EPARAM);
+    ASSERT_TRUE(rs_writer_open(test_ctx(), &w, "/nonexistent-dir/x.ply", RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0,
+                               NULL) < 0);
     ASSERT_TRUE(strstr(err, "/nonexistent-dir/x.ply: ") == err);
+    ASSERT_EQ(rs_writer_open(NULL, &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), RS_EPARAM);
 }
 
 /* An empty cloud is a valid PLY with zero vertices. */
@@ -242,9 +247,8 @@ static void test_writer_empty(void)
 {
     const char *path = tmp_path("empty.ply");
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL, err, sizeof err), 0);
-    ASSERT_EQ(rs_writer_close(w), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
     ASSERT_EQ(load_count(path), 0);
     unlink(path);
 }
@@ -320,15 +324,13 @@ static long load_text(const char *text, char *err, size_t size)
 {
     const char *path = tmp_path("case.ply");
     write_bytes(path, text, strlen(text));
-    int rc;
-    double *xyz;
-    float *nrm;
-    size_t n;
-    rc = rs_cloud_load(path, &xyz, &nrm, &n, err, size);
+    rs_cloud c;
+    int rc = rs_cloud_load(test_ctx(), path, &c);
+    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
     if (rc < 0) return rc;
-    free(xyz);
-    free(nrm);
-    return (long)n;
+    long n = (long)c.count;
+    rs_cloud_free(&c);
+    return n;
 }
 
 static void test_lying_header(void)
@@ -402,8 +404,7 @@ static void test_unknown_keyword_warns(void)
                        "property int8 x\nproperty int16 y\nproperty uint32 z\nend_header\n-1 -300 4000000000\n";
     write_bytes(path, text, strlen(text));
     rs_reader *r;
-    char err[512];
-    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
     ASSERT_EQ(rs_reader_warning_count(r), 1);
     ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "header line 4: unknown keyword 'frobnicate'") != NULL);
     double xyz[3];
@@ -413,7 +414,7 @@ static void test_unknown_keyword_warns(void)
     ASSERT_TRUE(xyz[0] == -1 && xyz[1] == -300 && xyz[2] == 4e9);
     ASSERT_EQ(rs_reader_read(r, xyz, NULL, 1, &n), 0);
     ASSERT_EQ(n, 0);
-    rs_reader_close(r);
+    rs_reader_free(r);
     unlink(path);
 }
 
@@ -428,17 +429,15 @@ static void test_element_order_and_lists(void)
                        "3 1 2 3 10 11 12 0 0 -1\n1 3\n0\n";
     const char *path = tmp_path("order.ply");
     write_bytes(path, text, strlen(text));
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), 4);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 4);
     const double wx[12] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12};
     const float wn[12] = {0, 0, 1, 0, 1, 0, 1, 0, 0, 0, 0, -1};
-    ASSERT_TRUE(memcmp(xyz, wx, sizeof wx) == 0 && nrm && memcmp(nrm, wn, sizeof wn) == 0);
-    free(xyz);
-    free(nrm);
+    ASSERT_TRUE(memcmp(c.xyz, wx, sizeof wx) == 0 && c.normals && memcmp(c.normals, wn, sizeof wn) == 0);
+    rs_cloud_free(&c);
     rs_mesh m;
     char err[512];
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), 0);
     ASSERT_EQ(m.vertex_count, 4);
     ASSERT_EQ(m.tri_count, 3); /* quad fanned into 2, plus 1 */
     const uint32_t wt[9] = {0, 1, 2, 0, 2, 3, 3, 2, 1};
@@ -473,14 +472,13 @@ static void test_binary_lists_and_range(void)
     n += 12;
     const char *path = tmp_path("be.ply");
     write_bytes(path, buf, n);
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), 2);
-    ASSERT_TRUE(memcmp(xyz, v, sizeof v) == 0);
-    free(xyz);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 2);
+    ASSERT_TRUE(memcmp(c.xyz, v, sizeof v) == 0);
+    rs_cloud_free(&c);
     rs_mesh m;
     char err[512];
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
     ASSERT_TRUE(strstr(err, "face 0: vertex index 2 out of range") != NULL);
     unlink(path);
 }
@@ -495,7 +493,7 @@ static void test_tristrips(void)
     write_bytes(path, text, strlen(text));
     rs_mesh m;
     char err[512];
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), 0);
     ASSERT_EQ(m.tri_count, 4);
     const uint32_t wt[12] = {0, 1, 2, 2, 1, 3, 2, 3, 4, 4, 3, 2};
     ASSERT_TRUE(memcmp(m.tri, wt, sizeof wt) == 0);
@@ -511,18 +509,16 @@ static void test_xyz_variants(void)
     const char *path = tmp_path("c.xyz");
     const char *t1 = "x,y,z\n# comment\n\n1,2,3,99\n 4\t5\t6\t7\n7 ; 8 ; 9\r\n-1e2 .5 5.\n";
     write_bytes(path, t1, strlen(t1));
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), 4);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 4);
     const double w1[12] = {1, 2, 3, 4, 5, 6, 7, 8, 9, -100, 0.5, 5};
-    ASSERT_TRUE(memcmp(xyz, w1, sizeof w1) == 0 && nrm == NULL);
-    free(xyz);
+    ASSERT_TRUE(memcmp(c.xyz, w1, sizeof w1) == 0 && c.normals == NULL);
+    rs_cloud_free(&c);
     const char *t2 = "1 2 3 0 0 1\n4 5 6 0 1 0 extra\n";
     write_bytes(path, t2, strlen(t2));
-    ASSERT_EQ(load(path, &xyz, &nrm), 2);
-    ASSERT_TRUE(nrm && nrm[2] == 1 && nrm[4] == 1 && xyz[5] == 6);
-    free(xyz);
-    free(nrm);
+    ASSERT_EQ(load(path, &c), 2);
+    ASSERT_TRUE(c.normals && c.normals[2] == 1 && c.normals[4] == 1 && c.xyz[5] == 6);
+    rs_cloud_free(&c);
     write_bytes(path, "1 2 3 0 0 1\n4 5 6\n", 18);
     int rc;
     load_err(path, &rc, err, sizeof err);
@@ -547,26 +543,25 @@ static void test_obj(void)
                        "v 1 1 0\nv 0 1 0\ng grp\nf 1/1/1 2/2/1 3/3/1 4/4/1\nf -4//1 -2//1 -1//1\n";
     const char *path = tmp_path("m.obj");
     write_bytes(path, text, strlen(text));
-    double *xyz;
-    float *nrm;
+    rs_cloud c;
     rs_reader *r;
     char err[512];
-    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
     ASSERT_TRUE(strcmp(rs_reader_format(r), "obj") == 0);
-    rs_reader_close(r);
-    ASSERT_EQ(load(path, &xyz, &nrm), 4);
-    ASSERT_TRUE(xyz[3] == 1 && xyz[7] == 1 && xyz[10] == 1 && nrm == NULL);
-    free(xyz);
+    rs_reader_free(r);
+    ASSERT_EQ(load(path, &c), 4);
+    ASSERT_TRUE(c.xyz[3] == 1 && c.xyz[7] == 1 && c.xyz[10] == 1 && c.normals == NULL);
+    rs_cloud_free(&c);
     rs_mesh m;
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), 0);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), 0);
     ASSERT_EQ(m.tri_count, 3);
     const uint32_t wt[9] = {0, 1, 2, 0, 2, 3, 0, 2, 3};
     ASSERT_TRUE(memcmp(m.tri, wt, sizeof wt) == 0);
     rs_mesh_free(&m);
     write_bytes(path, "v 0 0 0\nf 1 2 3\n", 16);
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
     write_bytes(path, "v 0 0 0\nf 1 -2 1\n", 17);
-    ASSERT_EQ(rs_mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
+    ASSERT_EQ(mesh_load(path, &m, err, sizeof err), RS_EFORMAT);
     ASSERT_TRUE(strstr(err, "line 2: vertex index -2 out of range") != NULL);
 }
 
@@ -604,13 +599,12 @@ static void test_las(void)
     size_t n = make_las(b);
     const char *path = tmp_path("t.las");
     write_bytes(path, b, n);
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), 3);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 3);
     for (int i = 0; i < 3; i++)
         for (int k = 0; k < 3; k++)
-            ASSERT_TRUE(xyz[3 * i + k] == (double)(i * 100 - k * 7 - 1) * (0.001 * (k + 1)) + 1000.0 * k);
-    free(xyz);
+            ASSERT_TRUE(c.xyz[3 * i + k] == (double)(i * 100 - k * 7 - 1) * (0.001 * (k + 1)) + 1000.0 * k);
+    rs_cloud_free(&c);
     for (size_t k = 0; k < n; k++) {
         write_bytes(path, b, k);
         long rc = load_count(path);
@@ -640,11 +634,10 @@ static void test_zstd(void)
     ASSERT_TRUE(!ZSTD_isError(zn));
     const char *path = tmp_path("c.ply.zst");
     write_bytes(path, z, zn);
-    double *xyz;
-    float *nrm;
-    ASSERT_EQ(load(path, &xyz, &nrm), 3);
-    ASSERT_TRUE(xyz[0] == 0.5 && xyz[4] == 250 && xyz[8] == 6.5);
-    free(xyz);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 3);
+    ASSERT_TRUE(c.xyz[0] == 0.5 && c.xyz[4] == 250 && c.xyz[8] == 6.5);
+    rs_cloud_free(&c);
     write_bytes(path, z, zn - 3);
     long rc = load_count(path);
     ASSERT_TRUE(rc == RS_ETRUNCATED || rc == RS_EFORMAT);
@@ -665,10 +658,9 @@ static void test_zstd_large(void)
     make_points(xyz, nrm, N, 7);
     const char *plain = tmp_path("big.ply"), *path = tmp_path("big.ply.zst");
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
-    ASSERT_EQ(rs_writer_close(w), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
     size_t len = 0;
     char *raw = read_bytes(plain, &len);
     ASSERT_TRUE(raw != NULL);
@@ -677,11 +669,11 @@ static void test_zstd_large(void)
     size_t zn = ZSTD_compress(z, zcap, raw, len, 1);
     ASSERT_TRUE(!ZSTD_isError(zn) && zn > 2 * ((size_t)1 << 20));
     write_bytes(path, z, zn);
-    double *back;
-    float *nback;
-    ASSERT_EQ(load(path, &back, &nback), N);
-    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0 && memcmp(nback, nrm, sizeof nrm) == 0);
-    free(back), free(nback), free(raw), free(z);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), N);
+    ASSERT_TRUE(memcmp(c.xyz, xyz, sizeof xyz) == 0 && memcmp(c.normals, nrm, sizeof nrm) == 0);
+    rs_cloud_free(&c);
+    free(raw), free(z);
     unlink(plain), unlink(path);
 }
 
@@ -704,28 +696,25 @@ static void test_pipe(void)
         close(fds[0]);
         close(fds[1]);
         rs_writer *w;
-        char err[512];
-        int rc = rs_writer_open(&w, "-", RS_FMT_PLY_BE, RS_CONTENT_POINTS, 0, spool, err, sizeof err);
+        int rc = rs_writer_open(test_ctx(), &w, "-", RS_FMT_PLY_BE, RS_CONTENT_POINTS, 0, spool);
         if (rc == 0) rc = rs_writer_points(w, xyz, nrm, N);
-        if (rc == 0) rc = rs_writer_close(w);
+        if (rc == 0) rc = rs_writer_finish(w);
         _exit(rc == 0 ? 0 : 1);
     }
     close(fds[1]);
     int saved = dup(0);
     dup2(fds[0], 0);
     close(fds[0]);
-    double *back;
-    float *nback;
-    long n = load("-", &back, &nback);
+    rs_cloud c;
+    long n = load("-", &c);
     dup2(saved, 0);
     close(saved);
     int status;
     waitpid(pid, &status, 0);
     ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
     ASSERT_EQ(n, N);
-    ASSERT_TRUE(memcmp(back, xyz, sizeof xyz) == 0 && memcmp(nback, nrm, sizeof nrm) == 0);
-    free(back);
-    free(nback);
+    ASSERT_TRUE(memcmp(c.xyz, xyz, sizeof xyz) == 0 && memcmp(c.normals, nrm, sizeof nrm) == 0);
+    rs_cloud_free(&c);
     ASSERT_EQ(dir_entries(spool), 0);
     rmdir(spool);
 }
@@ -775,13 +764,12 @@ static void test_batches(void)
     make_points(xyz, nrm, N, 3);
     const char *path = tmp_path("batch.ply");
     rs_writer *w;
-    char err[512];
-    ASSERT_EQ(rs_writer_open(&w, path, RS_FMT_PLY_BE, RS_CONTENT_POINTS, N, NULL, err, sizeof err), 0);
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BE, RS_CONTENT_POINTS, N, NULL), 0);
     rs_writer_set_normals(w, 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, N), 0);
-    ASSERT_EQ(rs_writer_close(w), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
     rs_reader *r;
-    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
     ASSERT_TRUE(strcmp(rs_reader_format(r), "ply-be") == 0);
     ASSERT_EQ(rs_reader_count_hint(r), N);
     ASSERT_EQ(rs_reader_has_normals(r), 0);
@@ -793,7 +781,7 @@ static void test_batches(void)
         for (size_t i = 0; i < 3 * n; i++) ASSERT_TRUE(nb[i] == 0); /* zeros when the input has none */
         total += n;
     } while (n > 0);
-    rs_reader_close(r);
+    rs_reader_free(r);
     ASSERT_EQ(total, N);
     ASSERT_TRUE(memcmp(got, xyz, sizeof xyz) == 0);
     unlink(path);
@@ -807,8 +795,8 @@ static void test_trailing_and_missing(void)
                        "property float z\nend_header\n1 2 3\n4 5 6\n";
     write_bytes(path, text, strlen(text));
     rs_reader *r;
-    char err[512];
-    ASSERT_EQ(rs_reader_open(&r, path, err, sizeof err), 0);
+    const char *err = rs_ctx_last_error(test_ctx());
+    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
     double xyz[6];
     size_t n;
     ASSERT_EQ(rs_reader_read(r, xyz, NULL, 2, &n), 0);
@@ -817,10 +805,10 @@ static void test_trailing_and_missing(void)
     ASSERT_EQ(n, 0);
     ASSERT_EQ(rs_reader_warning_count(r), 1);
     ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "data after the last element") != NULL);
-    rs_reader_close(r);
+    rs_reader_free(r);
     unlink(path);
     const char *gone = tmp_path("does-not-exist.ply");
-    ASSERT_EQ(rs_reader_open(&r, gone, err, sizeof err), RS_EIO);
+    ASSERT_EQ(rs_reader_open(test_ctx(), &r, gone), RS_EIO);
     ASSERT_TRUE(strncmp(err, gone, strlen(gone)) == 0 && strchr(err, '\n') == NULL);
 }
 
@@ -852,18 +840,16 @@ static int check_data(const char *rel, long count, double x, double y, double z,
 {
     const char *path = rs_test_data(rel);
     if (!path) return 0;
-    double *xyz;
-    float *nrm;
-    long n = load(path, &xyz, &nrm);
+    rs_cloud c;
+    long n = load(path, &c);
     if (n != count) {
         fprintf(stderr, "%s: %ld points, want %ld\n", rel, n, count);
-        if (n > 0) free(xyz);
+        if (n >= 0) rs_cloud_free(&c);
         return 1;
     }
-    int bad = fabs(xyz[0] - x) > tol || fabs(xyz[1] - y) > tol || fabs(xyz[2] - z) > tol;
-    if (bad) fprintf(stderr, "%s: first point %.9g %.9g %.9g\n", rel, xyz[0], xyz[1], xyz[2]);
-    free(xyz);
-    free(nrm);
+    int bad = fabs(c.xyz[0] - x) > tol || fabs(c.xyz[1] - y) > tol || fabs(c.xyz[2] - z) > tol;
+    if (bad) fprintf(stderr, "%s: first point %.9g %.9g %.9g\n", rel, c.xyz[0], c.xyz[1], c.xyz[2]);
+    rs_cloud_free(&c);
     return bad;
 }
 
@@ -884,7 +870,7 @@ static long mesh_tris(const char *rel, size_t *verts)
     if (!path) return -1;
     rs_mesh m;
     char err[512];
-    int rc = rs_mesh_load(path, &m, err, sizeof err);
+    int rc = mesh_load(path, &m, err, sizeof err);
     if (rc < 0) return rc;
     long n = (long)m.tri_count;
     *verts = m.vertex_count;
@@ -940,6 +926,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_stdin_message);
     RUN_TEST(test_shared_clouds);
     RUN_TEST(test_shared_meshes);
+    rs_ctx_free(test_ctx());
     if (tmp_root[0]) {
         char cmd[400];
         snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);

@@ -3,6 +3,7 @@
 #include <dirent.h>
 #include <unistd.h>
 
+#include "resplat_tools.h"
 #include "shapes.h"
 #include "stream/stream.h"
 #include "test.h"
@@ -62,14 +63,16 @@ static const char *path_in(const char *name)
 static int write_points(const char *path, const double *xyz, const float *nrm, size_t n)
 {
     rs_writer *w = NULL;
-    char err[256];
-    if (rs_writer_open(&w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, n, NULL, err, sizeof err) < 0) return -1;
-    rs_writer_set_normals(w, nrm != NULL);
-    if (rs_writer_points(w, xyz, nrm, n) < 0) {
-        rs_writer_abort(w);
-        return -1;
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) return -1;
+    int rc = rs_writer_open(ctx, &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, n, NULL);
+    if (rc == 0) {
+        rs_writer_set_normals(w, nrm != NULL);
+        if ((rc = rs_writer_points(w, xyz, nrm, n)) < 0) rs_writer_free(w);
+        else rc = rs_writer_finish(w);
     }
-    return rs_writer_close(w);
+    rs_ctx_free(ctx);
+    return rc;
 }
 
 /* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
@@ -134,7 +137,10 @@ static rs_ctx *make_ctx(unsigned threads)
     rs_params p = rs_params_default();
     p.threads = threads;
     rs_ctx *ctx = NULL;
-    return rs_ctx_create(&ctx, &p) == 0 ? ctx : NULL;
+    if (rs_ctx_create(&ctx) < 0) return NULL;
+    if (rs_ctx_set_params(ctx, &p) == 0) return ctx;
+    rs_ctx_free(ctx);
+    return NULL;
 }
 
 /* Run in -> out with tile_points (0 = budget) and threads; diag may be NULL. */
@@ -213,13 +219,15 @@ static double mean_error(const double *xyz, size_t n, const rs_splat *s, long ns
     rs_eval *e = NULL;
     double out = -1;
     double *dist = malloc(n * sizeof *dist);
-    if (rs_eval_create(&e, &sp, &eo, NULL, 0) == 0 && rs_eval_distances(e, xyz, n, dist) == 0) {
+    rs_ctx *ctx = NULL;
+    if (rs_ctx_create(&ctx) == 0 && rs_eval_create(ctx, &e, &sp, &eo) == 0 && rs_eval_distances(e, xyz, n, dist) == 0) {
         rs_eval_stats st;
         memset(&st, 0, sizeof st);
         rs_eval_stats_add(&st, xyz, dist, n);
         out = rs_eval_stats_summary(&st).delta_avg_norm;
     }
     rs_eval_free(e);
+    rs_ctx_free(ctx);
     free(dist);
     free(c);
     free(nr);
@@ -643,10 +651,13 @@ static void test_seam_report(void)
     rs__stream_diag d1, d2;
     ASSERT_EQ(run_stream(in, path_in("one.ply"), 200000, 1, &s1, &d1), 0);
     ASSERT_EQ(run_stream(in, path_in("many.ply"), tp, 1, &s2, &d2), 0);
-    double *xyz = NULL;
-    float *nn = NULL;
-    size_t np = 0;
-    ASSERT_EQ(rs_cloud_load(in, &xyz, &nn, &np, NULL, 0), 0);
+    rs_ctx *ctx = make_ctx(1);
+    rs_cloud cl;
+    ASSERT_TRUE(ctx != NULL);
+    ASSERT_EQ(rs_cloud_load(ctx, in, &cl), 0);
+    rs_ctx_free(ctx);
+    double *xyz = cl.xyz;
+    size_t np = cl.count;
     rs_splat *a = NULL, *b = NULL;
     long na = read_splats(path_in("one.ply"), &a), nb = read_splats(path_in("many.ply"), &b);
     double rsum = 0;
@@ -657,8 +668,8 @@ static void test_seam_report(void)
                 band_density(&d2, xyz, np, b, nb, delta));
     }
     fprintf(stderr, "err one %.4g many %.4g\n", mean_error(xyz, np, a, na), mean_error(xyz, np, b, nb));
-    free(nn);
-    free(a), free(b), free(xyz), free(d2.boxes), free(d1.boxes);
+    rs_cloud_free(&cl);
+    free(a), free(b), free(d2.boxes), free(d1.boxes);
     fprintf(stderr, "one: %llu splats, %llu tiles; many: %llu splats %llu tiles, border %llu merged %llu "
             "halo %llu reach %llu w %g maxtile %llu\n",
             (unsigned long long)s1.splats_out, (unsigned long long)d1.tiles, (unsigned long long)s2.splats_out,

@@ -11,9 +11,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "resplat.h"
-
-#define CHUNK 262144
+#include "resplat_tools.h"
 
 static void usage(FILE *f)
 {
@@ -35,67 +33,15 @@ static double now_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Read every point of path into *xyz / *nrm (normals NULL if the input has none). 0 or 1. */
-static int load_all(const char *path, double **out_xyz, float **out_nrm, size_t *out_n)
-{
-    char err[512] = "";
-    rs_reader *r = NULL;
-    if (rs_reader_open(&r, path, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-baseline: %s\n", err[0] ? err : path);
-        return 1;
-    }
-    double *xyz = NULL;
-    float *nrm = NULL;
-    size_t n = 0, cap = 0, got = 0;
-    int rc = 0;
-    do {
-        if (cap - n < CHUNK) {
-            cap = cap ? 2 * cap : CHUNK;
-            double *x = realloc(xyz, 3 * cap * sizeof *x);
-            if (x) xyz = x;
-            float *m = realloc(nrm, 3 * cap * sizeof *m);
-            if (m) nrm = m;
-            if (!x || !m) rc = RS_ENOMEM;
-        }
-        if (rc == 0) rc = rs_reader_read(r, xyz + 3 * n, nrm + 3 * n, CHUNK, &got);
-        if (rc == 0) n += got;
-    } while (rc == 0 && got > 0);
-    if (rc < 0) fprintf(stderr, "resplat-baseline: %s: %s\n", path, rc == RS_ENOMEM ? "out of memory" : rs_reader_error(r));
-    if (rc == 0 && !rs_reader_has_normals(r)) {
-        free(nrm);
-        nrm = NULL;
-    }
-    rs_reader_close(r);
-    if (rc < 0) {
-        free(xyz);
-        free(nrm);
-        return 1;
-    }
-    *out_xyz = xyz;
-    *out_nrm = nrm;
-    *out_n = n;
-    return 0;
-}
-
 /* Write the result's points; 0 or 1. */
-static int write_points(const char *path, rs_format fmt, const rs_baseline_result *r)
+static int write_points(rs_ctx *ctx, const char *path, rs_format fmt, const rs_baseline_result *r)
 {
-    char err[512] = "";
     rs_writer *w = NULL;
-    if (rs_writer_open(&w, path, fmt, RS_CONTENT_POINTS, r->count, NULL, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-baseline: %s\n", err[0] ? err : path);
-        return 1;
-    }
-    if (rs_writer_points(w, r->xyz, r->normals, r->count) < 0) {
-        fprintf(stderr, "resplat-baseline: %s\n", rs_writer_error(w));
-        rs_writer_abort(w);
-        return 1;
-    }
-    if (rs_writer_finish(w, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-baseline: %s\n", err);
-        return 1;
-    }
-    return 0;
+    int rc = rs_writer_open(ctx, &w, path, fmt, RS_CONTENT_POINTS, r->count, NULL);
+    if (rc == 0 && (rc = rs_writer_points(w, r->xyz, r->normals, r->count)) < 0) rs_writer_free(w);
+    else if (rc == 0) rc = rs_writer_finish(w);
+    if (rc < 0) fprintf(stderr, "resplat-baseline: %s\n", rs_ctx_last_error(ctx));
+    return rc < 0;
 }
 
 static int parse_format(const char *s, rs_format *out)
@@ -170,30 +116,38 @@ int main(int argc, char **argv)
         snprintf(out_default, sizeof out_default, "%s.%s.ply", c.in, rs_baseline_name(c.method));
         c.out = out_default;
     }
-    double *xyz;
-    float *nrm;
-    size_t n;
-    if (load_all(c.in, &xyz, &nrm, &n)) return 1;
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) {
+        fprintf(stderr, "resplat-baseline: out of memory\n");
+        return 1;
+    }
+    rs_cloud cloud;
+    if (rs_cloud_load(ctx, c.in, &cloud) < 0) {
+        fprintf(stderr, "resplat-baseline: %s\n", rs_ctx_last_error(ctx));
+        rs_ctx_free(ctx);
+        return 1;
+    }
+    size_t n = cloud.count;
     double t0 = now_seconds();
     size_t target = c.target > 0 ? (size_t)c.target : (size_t)llround(c.fraction * (double)n);
     if (target < 1) target = 1;
-    rs_points in = {xyz, nrm, n};
+    rs_points in = {cloud.xyz, cloud.normals, n};
     rs_baseline_result r;
-    char err[256] = "";
-    int rc = rs_baseline_run(c.method, &in, target, &r, err, sizeof err);
+    int rc = rs_baseline_run(ctx, c.method, &in, target, &r);
     double secs = now_seconds() - t0;
-    free(xyz);
-    free(nrm);
+    rs_cloud_free(&cloud);
     if (rc < 0) {
-        fprintf(stderr, "resplat-baseline: %s: %s\n", c.in, err);
+        fprintf(stderr, "resplat-baseline: %s: %s\n", c.in, rs_ctx_last_error(ctx));
+        rs_ctx_free(ctx);
         return 1;
     }
-    int bad = write_points(c.out, c.fmt, &r);
+    int bad = write_points(ctx, c.out, c.fmt, &r);
     if (!bad && !c.quiet)
         fprintf(stderr, "resplat-baseline: %s: %zu points in, %zu points out (%.2f%%), %.3f s, %s %.6g (%u runs)\n",
                 rs_baseline_name(c.method), n, r.count, 100.0 * (double)r.count / (double)n, secs,
                 c.method == RS_BASELINE_INCREMENTAL ? "radius" : c.method == RS_BASELINE_VOXEL ? "cell" : "variation",
                 r.parameter, r.searches);
     rs_baseline_result_free(&r);
+    rs_ctx_free(ctx);
     return bad;
 }

@@ -8,16 +8,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "resplat.h"
+#include "resplat_tools.h"
 
 #define CHUNK 262144   /* original points per read: large enough to keep the workers busy */
-
-typedef struct cloud {
-    double *xyz;
-    float *nrm;
-    size_t count, cap;
-    int has_normals;
-} cloud;
 
 static void usage(FILE *f)
 {
@@ -48,65 +41,34 @@ static unsigned parse_uint(const char *flag, const char *s, unsigned lo, unsigne
     return (unsigned)v;
 }
 
-/* Append up to CHUNK points from r to c, growing its arrays. Returns 0, 1 at end, or <0. */
-static int cloud_read_more(cloud *c, rs_reader *r)
+/* Stream the original through the evaluator into st, writing per-point distances to pp if not NULL.
+ * 0 or 1 after printing a message. */
+static int stream_original(rs_ctx *ctx, const rs_eval *e, const char *path, rs_eval_stats *st, FILE *pp)
 {
-    if (c->cap - c->count < CHUNK) {
-        size_t cap = c->cap ? 2 * c->cap : CHUNK;
-        double *x = realloc(c->xyz, 3 * cap * sizeof *x);
-        if (x) c->xyz = x;
-        float *n = realloc(c->nrm, 3 * cap * sizeof *n);
-        if (n) c->nrm = n;
-        if (!x || !n) return RS_ENOMEM;
-        c->cap = cap;
-    }
-    size_t got = 0;
-    int rc = rs_reader_read(r, c->xyz + 3 * c->count, c->nrm + 3 * c->count, CHUNK, &got);
-    if (rc < 0) return rc;
-    c->count += got;
-    return got == 0;
-}
-
-/* Load a whole cloud (the simplified set). 0 or 1 after printing a message. */
-static int cloud_load(cloud *c, const char *path)
-{
-    char err[512] = "";
     rs_reader *r = NULL;
-    memset(c, 0, sizeof *c);
-    if (rs_reader_open(&r, path, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-eval: %s\n", err[0] ? err : path);
-        return 1;
-    }
-    c->has_normals = rs_reader_has_normals(r);
-    int rc;
-    while ((rc = cloud_read_more(c, r)) == 0) {
-    }
-    if (rc < 0) fprintf(stderr, "resplat-eval: %s: %s\n", path, rc == RS_ENOMEM ? "out of memory" : rs_reader_error(r));
-    rs_reader_close(r);
-    return rc < 0;
-}
-
-/* Stream the original through the evaluator into st, writing per-point distances to pp if not NULL. */
-static int stream_original(const rs_eval *e, const char *path, rs_eval_stats *st, FILE *pp)
-{
-    char err[512] = "";
-    rs_reader *r = NULL;
-    if (rs_reader_open(&r, path, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-eval: %s\n", err[0] ? err : path);
+    if (rs_reader_open(ctx, &r, path) < 0) {
+        fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(ctx));
         return 1;
     }
     double *xyz = malloc(3 * CHUNK * sizeof *xyz), *d = malloc(CHUNK * sizeof *d);
-    int rc = xyz && d ? 0 : RS_ENOMEM;
-    size_t got = 0;
-    while (rc == 0 && (rc = rs_reader_read(r, xyz, NULL, CHUNK, &got)) == 0 && got > 0) {
-        if ((rc = rs_eval_distances(e, xyz, got, d)) < 0) break;
+    int rc = xyz && d ? 0 : RS_ENOMEM, eval_failed = 0;
+    while (rc == 0) {
+        size_t got = 0;
+        if ((rc = rs_reader_read(r, xyz, NULL, CHUNK, &got)) < 0 || got == 0) break;
+        if ((rc = rs_eval_distances(e, xyz, got, d)) < 0) {
+            eval_failed = 1;
+            break;
+        }
         rs_eval_stats_add(st, xyz, d, got);
         for (size_t i = 0; pp && i < got; i++) fprintf(pp, "%.9g\n", d[i]);
     }
-    if (rc < 0) fprintf(stderr, "resplat-eval: %s: %s\n", path, rc == RS_EFORMAT || rc == RS_EIO || rc == RS_ETRUNCATED ? rs_reader_error(r) : rs_strerror(rc));
+    /* Reader messages name the file; the evaluator's and a failed allocation here get it in front. */
+    if (rc < 0 && (!xyz || !d)) fprintf(stderr, "resplat-eval: %s: out of memory\n", path);
+    else if (rc < 0 && eval_failed) fprintf(stderr, "resplat-eval: %s: %s\n", path, rs_ctx_last_error(ctx));
+    else if (rc < 0) fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(ctx));
     free(d);
     free(xyz);
-    rs_reader_close(r);
+    rs_reader_free(r);
     return rc < 0;
 }
 
@@ -141,22 +103,30 @@ int main(int argc, char **argv)
         usage(stderr);
         return 1;
     }
-    cloud s;
-    if (cloud_load(&s, pos[1])) return 1;
-    rs_points sp = {s.xyz, s.has_normals ? s.nrm : NULL, s.count};
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) {
+        fprintf(stderr, "resplat-eval: out of memory\n");
+        return 1;
+    }
+    rs_cloud s;
+    if (rs_cloud_load(ctx, pos[1], &s) < 0) {
+        fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(ctx));
+        rs_ctx_free(ctx);
+        return 1;
+    }
+    rs_points sp = {s.xyz, s.normals, s.count};
     rs_eval *e = NULL;
-    char err[256] = "";
-    if (rs_eval_create(&e, &sp, &o, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-eval: %s: %s\n", pos[1], err);
-        free(s.xyz);
-        free(s.nrm);
+    if (rs_eval_create(ctx, &e, &sp, &o) < 0) {
+        fprintf(stderr, "resplat-eval: %s: %s\n", pos[1], rs_ctx_last_error(ctx));
+        rs_cloud_free(&s);
+        rs_ctx_free(ctx);
         return 1;
     }
     FILE *pp = NULL;
     if (per_point && !(pp = fopen(per_point, "w"))) fprintf(stderr, "resplat-eval: %s: %s\n", per_point, strerror(errno));
     rs_eval_stats st;
     memset(&st, 0, sizeof st);
-    int bad = (per_point && !pp) || stream_original(e, pos[0], &st, pp);
+    int bad = (per_point && !pp) || stream_original(ctx, e, pos[0], &st, pp);
     if (pp && fclose(pp) != 0 && !bad) {
         fprintf(stderr, "resplat-eval: %s: write failed\n", per_point);
         bad = 1;
@@ -172,7 +142,7 @@ int main(int argc, char **argv)
                (unsigned long long)r.count, s.count, r.diagonal, r.delta_max, r.delta_avg, r.delta_max_norm,
                r.delta_avg_norm);
     rs_eval_free(e);
-    free(s.xyz);
-    free(s.nrm);
+    rs_cloud_free(&s);
+    rs_ctx_free(ctx);
     return bad;
 }

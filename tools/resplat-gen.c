@@ -12,7 +12,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "resplat.h"
+#include "resplat_tools.h"
 
 #define BATCH 65536          /* points per rs_writer_points call */
 #define MAX_PARTS 16
@@ -387,9 +387,9 @@ static double mesh_areas(gen *g, double *area, uint32_t *tri_id, size_t *n_pos)
 }
 
 /* Load path and build the sampling tables. 0, or -1 with a message in err. */
-static int build_mesh(gen *g, const char *path, char *err, size_t err_size)
+static int build_mesh(gen *g, rs_ctx *ctx, const char *path, char *err, size_t err_size)
 {
-    if (rs_mesh_load(path, &g->mesh, err, err_size) < 0) return -1;
+    if (rs_mesh_load(ctx, path, &g->mesh) < 0) return snprintf(err, err_size, "%s", rs_ctx_last_error(ctx)), -1;
     g->is_mesh = 1;
     size_t tc = g->mesh.tri_count ? g->mesh.tri_count : 1, n = 0;
     if (g->mesh.tri_count > UINT32_MAX) return snprintf(err, err_size, "%s: too many triangles", path), -1;
@@ -611,11 +611,11 @@ static int parse_args(int argc, char **argv, opts *o, char *err, size_t err_size
 }
 
 /* Set up g for o's shape. 0, or -1 with a message in err. */
-static int gen_init(gen *g, const opts *o, char *err, size_t err_size)
+static int gen_init(gen *g, const opts *o, rs_ctx *ctx, char *err, size_t err_size)
 {
     memset(g, 0, sizeof *g);
     g->noise = o->noise;
-    if (strncmp(o->shape, "mesh:", 5) == 0) return build_mesh(g, o->shape + 5, err, err_size);
+    if (strncmp(o->shape, "mesh:", 5) == 0) return build_mesh(g, ctx, o->shape + 5, err, err_size);
     if (strcmp(o->shape, "strips") == 0) return build_strips(g, o->count), 0;
     for (size_t i = 0; i < sizeof shapes / sizeof shapes[0]; i++) {
         if (shapes[i].build && strcmp(o->shape, shapes[i].name) == 0) {
@@ -639,7 +639,7 @@ static void gen_free(gen *g)
 }
 
 /* Generate and write all points. 0, or -1 with a message in err. */
-static int run(gen *g, const opts *o, char *err, size_t err_size)
+static int run(gen *g, const opts *o, rs_ctx *ctx, char *err, size_t err_size)
 {
     rs_writer *w = NULL;
     double *xyz = malloc(3 * BATCH * sizeof *xyz);
@@ -649,7 +649,7 @@ static int run(gen *g, const opts *o, char *err, size_t err_size)
         snprintf(err, err_size, "out of memory");
         goto done;
     }
-    if (rs_writer_open(&w, o->out, o->fmt, RS_CONTENT_POINTS, o->count, NULL, err, err_size) < 0) goto done;
+    if (rs_writer_open(ctx, &w, o->out, o->fmt, RS_CONTENT_POINTS, o->count, NULL) < 0) goto done_api;
     rs_writer_set_normals(w, o->normals);
     rng r;
     rng_seed(&r, o->seed);
@@ -659,12 +659,12 @@ static int run(gen *g, const opts *o, char *err, size_t err_size)
         if (rs_writer_points(w, xyz, o->normals ? nrm : NULL, n) < 0) goto fail_write;
         done += n;
     }
-    rc = rs_writer_finish(w, err, err_size);
-    w = NULL;
-    goto done;
+    rc = rs_writer_finish(w);
+    goto done_api;
 fail_write:
-    snprintf(err, err_size, "%s", rs_writer_error(w));
-    rs_writer_abort(w);
+    rs_writer_free(w);
+done_api:
+    if (rc < 0) snprintf(err, err_size, "%s", rs_ctx_last_error(ctx));
 done:
     free(nrm);
     free(xyz);
@@ -687,9 +687,12 @@ int main(int argc, char **argv)
     }
     gen g;
     memset(&g, 0, sizeof g);
-    if (rc == 0) rc = gen_init(&g, &o, err, sizeof err);
-    if (rc == 0) rc = run(&g, &o, err, sizeof err);
+    rs_ctx *ctx = NULL;
+    if (rc == 0 && rs_ctx_create(&ctx) < 0) rc = -1, snprintf(err, sizeof err, "out of memory");
+    if (rc == 0) rc = gen_init(&g, &o, ctx, err, sizeof err);
+    if (rc == 0) rc = run(&g, &o, ctx, err, sizeof err);
     gen_free(&g);
+    rs_ctx_free(ctx);
     if (rc < 0) {
         fprintf(stderr, "resplat-gen: %s\n", err[0] ? err : "failed");
         return 1;

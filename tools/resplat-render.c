@@ -205,12 +205,11 @@ static int load_splats(const char *path, scene *s)
 }
 
 /* Load any point cloud through rs_reader. 0 or -1. */
-static int load_points(const char *path, scene *s)
+static int load_points(rs_ctx *ctx, const char *path, scene *s)
 {
-    char err[512] = "";
     rs_reader *r = NULL;
-    if (rs_reader_open(&r, path, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-render: %s\n", err[0] ? err : path);
+    if (rs_reader_open(ctx, &r, path) < 0) {
+        fprintf(stderr, "resplat-render: %s\n", rs_ctx_last_error(ctx));
         return -1;
     }
     size_t cap = 0, got = 0;
@@ -226,12 +225,13 @@ static int load_points(const char *path, scene *s)
         }
         if (rc == 0 && (rc = rs_reader_read(r, s->xyz + 3 * s->n, s->nrm + 3 * s->n, CHUNK, &got)) == 0) s->n += got;
     } while (rc == 0 && got > 0);
-    if (rc < 0) fprintf(stderr, "resplat-render: %s: %s\n", path, rc == RS_ENOMEM ? "out of memory" : rs_reader_error(r));
+    if (rc == RS_ENOMEM) fprintf(stderr, "resplat-render: %s: out of memory\n", path);
+    else if (rc < 0) fprintf(stderr, "resplat-render: %s\n", rs_ctx_last_error(ctx));   /* names the file */
     if (!rs_reader_has_normals(r)) {
         free(s->nrm);
         s->nrm = NULL;
     }
-    rs_reader_close(r);
+    rs_reader_free(r);
     return rc < 0 ? -1 : 0;
 }
 
@@ -537,7 +537,16 @@ int main(int argc, char **argv)
     scene s;
     memset(&s, 0, sizeof s);
     int rc = load_splats(o.in, &s);
-    if (rc == 0) rc = load_points(o.in, &s);
+    if (rc == 0) {
+        rs_ctx *ctx;
+        if (rs_ctx_create(&ctx) < 0) {
+            fprintf(stderr, "resplat-render: out of memory\n");
+            rc = -1;
+        } else {
+            rc = load_points(ctx, o.in, &s);
+            rs_ctx_free(ctx);
+        }
+    }
     if (rc >= 0 && s.n == 0) {
         fprintf(stderr, "resplat-render: %s: no points\n", o.in);
         rc = -1;

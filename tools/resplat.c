@@ -327,11 +327,18 @@ int main(int argc, char **argv)
     c.progress = -1;
     int prc = parse_args(&c, argc, argv);
     if (prc) return prc < 0 ? 0 : 1;
-    char msg[256];
-    if (rs_params_check(&c.params, msg, sizeof msg) < 0) return fail(&c, "%s", msg);
+    rs_ctx *ctx;
+    if (rs_ctx_create(&ctx) < 0) return fail(&c, "out of memory");
+    if (rs_ctx_set_params(ctx, &c.params) < 0) {
+        int st = fail(&c, "%s", rs_ctx_last_error(ctx));
+        rs_ctx_free(ctx);
+        return st;
+    }
     if (c.stream.format != RS_FMT_XYZ && c.stream.format != RS_FMT_PLY_ASCII && !c.force &&
-        !strcmp(c.out, "-") && isatty(STDOUT_FILENO))
+        !strcmp(c.out, "-") && isatty(STDOUT_FILENO)) {
+        rs_ctx_free(ctx);
         return fail(&c, "refusing to write binary output to a terminal (use -o FILE, or -f)");
+    }
     /* Tiles run on libuv's thread pool: make it as large as -j (it is 4 by default). */
     if (c.params.threads > 4 && !getenv("UV_THREADPOOL_SIZE")) {
         char n[16];
@@ -341,8 +348,6 @@ int main(int argc, char **argv)
 #if defined(__GLIBC__)
     tune_malloc(c.stream.memory_bytes);
 #endif
-    rs_ctx *ctx;
-    if (rs_ctx_create(&ctx, &c.params) < 0) return fail(&c, "out of memory");
     uint64_t min_memory = rs_estimate_memory(ctx);
     if (c.stream.memory_bytes < min_memory) {
         rs_ctx_free(ctx);

@@ -3,12 +3,12 @@
  * Each method has one size parameter (growth radius, variation bound, cell size) which is searched for
  * until the output count meets the target; every input point lands in exactly one cluster, and each
  * cluster is replaced by its centroid and the normalised mean of its (oriented) normals. */
-#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "core/core.h"
+#include "resplat_tools.h"
 
 #define BL_K 10              /* kNN graph of region growing and PCA normals */
 #define BL_SEARCHES 48       /* cap on runs of a method while searching its parameter */
@@ -25,11 +25,6 @@ typedef struct bl_input {
     double lo[3];
 } bl_input;
 
-static int fail(char *err, size_t err_size, int status, const char *msg)
-{
-    if (err && err_size) snprintf(err, err_size, "%s", msg);
-    return status;
-}
 
 const char *rs_baseline_name(rs_baseline_method m)
 {
@@ -477,12 +472,13 @@ static int voxel(const bl_input *b, size_t target, rs_baseline_result *out, uint
 }
 
 /* ---- entry point -------------------------------------------------------------------------------- */
-int rs_baseline_run(rs_baseline_method m, const rs_points *in, size_t target, rs_baseline_result *out,
-                    char *err, size_t err_size)
+int rs_baseline_run(rs_ctx *ctx, rs_baseline_method m, const rs_points *in, size_t target,
+                    rs_baseline_result *out)
 {
-    if (!in || !out || !in->xyz || !rs_baseline_name(m)) return fail(err, err_size, RS_EPARAM, "baseline: bad argument");
-    if (target == 0 || target > in->count) return fail(err, err_size, RS_EPARAM, "baseline: target must be in [1, point count]");
-    if (in->count >= UINT32_MAX) return fail(err, err_size, RS_ERANGE, "baseline: too many points");
+    if (!ctx) return RS_EPARAM;
+    if (!in || !out || !in->xyz || !rs_baseline_name(m)) return rs__ctx_fail(ctx, RS_EPARAM, "baseline: bad argument");
+    if (target == 0 || target > in->count) return rs__ctx_fail(ctx, RS_EPARAM, "baseline: target must be in [1, point count]");
+    if (in->count >= UINT32_MAX) return rs__ctx_fail(ctx, RS_ERANGE, "baseline: too many points");
     bl_input b;
     rs_baseline_result r;
     memset(&r, 0, sizeof r);
@@ -502,7 +498,7 @@ done:
     free(best);
     if (rc < 0) {
         rs_baseline_result_free(&r);
-        return fail(err, err_size, rc, "baseline: out of memory");
+        return rs__ctx_fail(ctx, rc, "baseline: out of memory");
     }
     *out = r;
     return 0;

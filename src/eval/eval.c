@@ -5,18 +5,19 @@
  * mean of their normals, x <- q - ((q - a(x)) . n(x)) n(x), iterated to a fixed point. Each point of S'
  * carries its own bandwidth (distance to its k_bandwidth-th neighbour), so the kernel follows the local
  * spacing of S' and the surface is as smooth on sparse as on dense parts. */
-#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "core/core.h"
+#include "resplat_tools.h"
 
 #define EVAL_K_MAX 64       /* cap on opts.k: the query scratch lives on the stack */
 #define PCA_K 10            /* neighbours of a PCA normal when S' has no normals */
 #define EVAL_GRAIN 1024     /* queries per parallel chunk */
 
 struct rs_eval {
+    rs_ctx *ctx;            /* borrowed: receives the messages of failures */
     rs_eval_opts opts;
     size_t n;
     double *xyz;            /* 3n: copy of S' */
@@ -32,13 +33,6 @@ rs_eval_opts rs_eval_opts_default(void)
 {
     rs_eval_opts o = {10, 2, 30, 1e-6, 1};
     return o;
-}
-
-/* snprintf into err if there is one; returns status. */
-static int fail(char *err, size_t err_size, int status, const char *msg)
-{
-    if (err && err_size) snprintf(err, err_size, "%s", msg);
-    return status;
 }
 
 /* Bandwidths from the k_bandwidth-th neighbour; PCA normals into e->nrm if need_normals. */
@@ -72,26 +66,29 @@ static int build_local_frames(rs_eval *e, int need_normals)
 }
 
 /* Check opts against their ranges; 0 or RS_EPARAM with a message. */
-static int check_opts(const rs_eval_opts *o, char *err, size_t err_size)
+static int check_opts(rs_ctx *ctx, const rs_eval_opts *o)
 {
-    if (o->k < 3 || o->k > EVAL_K_MAX) return fail(err, err_size, RS_EPARAM, "eval: k must be in [3, 64]");
+    if (o->k < 3 || o->k > EVAL_K_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "eval: k must be in [3, 64]");
     if (o->k_bandwidth < 1 || o->k_bandwidth > EVAL_K_MAX)
-        return fail(err, err_size, RS_EPARAM, "eval: k_bandwidth must be in [1, 64]");
-    if (o->max_iter < 1) return fail(err, err_size, RS_EPARAM, "eval: max_iter must be >= 1");
+        return rs__ctx_fail(ctx, RS_EPARAM, "eval: k_bandwidth must be in [1, 64]");
+    if (o->max_iter < 1) return rs__ctx_fail(ctx, RS_EPARAM, "eval: max_iter must be >= 1");
     if (!(o->tolerance > 0 && o->tolerance < 1))
-        return fail(err, err_size, RS_EPARAM, "eval: tolerance must be in (0, 1)");
-    if (o->threads < 1 || o->threads > 256) return fail(err, err_size, RS_EPARAM, "eval: threads must be in [1, 256]");
+        return rs__ctx_fail(ctx, RS_EPARAM, "eval: tolerance must be in (0, 1)");
+    if (o->threads < 1 || o->threads > 256) return rs__ctx_fail(ctx, RS_EPARAM, "eval: threads must be in [1, 256]");
     return 0;
 }
 
-int rs_eval_create(rs_eval **out, const rs_points *s, const rs_eval_opts *opts, char *err, size_t err_size)
+int rs_eval_create(rs_ctx *ctx, rs_eval **out, const rs_points *s, const rs_eval_opts *opts)
 {
+    if (!ctx) return RS_EPARAM;
+    if (!out) return rs__ctx_fail(ctx, RS_EPARAM, "eval: NULL argument");
     rs_eval_opts o = opts ? *opts : rs_eval_opts_default();
-    RS_TRY(check_opts(&o, err, err_size));
-    if (!s || !s->xyz || s->count < 3) return fail(err, err_size, RS_EPARAM, "eval: the simplified set needs 3 points or more");
-    if (s->count >= UINT32_MAX) return fail(err, err_size, RS_ERANGE, "eval: the simplified set is too large");
+    RS_TRY(check_opts(ctx, &o));
+    if (!s || !s->xyz || s->count < 3) return rs__ctx_fail(ctx, RS_EPARAM, "eval: the simplified set needs 3 points or more");
+    if (s->count >= UINT32_MAX) return rs__ctx_fail(ctx, RS_ERANGE, "eval: the simplified set is too large");
     rs_eval *e = calloc(1, sizeof *e);
-    if (!e) return fail(err, err_size, RS_ENOMEM, "eval: out of memory");
+    if (!e) return rs__ctx_fail(ctx, RS_ENOMEM, "eval: out of memory");
+    e->ctx = ctx;
     e->opts = o;
     e->n = s->count;
     e->xyz = rs__malloc_array(3 * e->n, sizeof *e->xyz);
@@ -108,7 +105,7 @@ int rs_eval_create(rs_eval **out, const rs_points *s, const rs_eval_opts *opts, 
     return 0;
 fail:
     rs_eval_free(e);
-    return fail(err, err_size, rc, rc == RS_ENOMEM ? "eval: out of memory" : "eval: cannot index the simplified set");
+    return rs__ctx_fail(ctx, rc, "%s", rc == RS_ENOMEM ? "eval: out of memory" : "eval: cannot index the simplified set");
 }
 
 void rs_eval_free(rs_eval *e)
@@ -207,13 +204,15 @@ static void dist_range(void *user, size_t begin, size_t end)
 
 int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist)
 {
-    if (!e || (n && (!xyz || !out_dist))) return RS_EPARAM;
+    if (!e) return RS_EPARAM;
+    if (n && (!xyz || !out_dist)) return rs__ctx_fail(e->ctx, RS_EPARAM, "eval: NULL points or distances");
     dist_job j = {e, xyz, out_dist};
     if (e->opts.threads <= 1 || n <= EVAL_GRAIN) {
         dist_range(&j, 0, n);
         return 0;
     }
-    return rs__parallel_for(e->opts.threads, n, EVAL_GRAIN, dist_range, &j);
+    int rc = rs__parallel_for(e->opts.threads, n, EVAL_GRAIN, dist_range, &j);
+    return rc < 0 ? rs__ctx_fail(e->ctx, rc, "eval: %zu distances: %s", n, rs_strerror(rc)) : 0;
 }
 
 void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n)

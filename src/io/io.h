@@ -50,6 +50,7 @@ int rs__sink_tri(rs__mesh_sink *s, uint32_t a, uint32_t b, uint32_t c);
 typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out_count);
 
 struct rs_reader {
+    rs_ctx *ctx;               /* borrowed: receives the messages of failures */
     rs__in in;
     char name[256];            /* path for messages, "<stdin>" for "-" */
     const char *format;
@@ -61,12 +62,11 @@ struct rs_reader {
     void *state;
     rs__mesh_sink *mesh;       /* not NULL while rs_mesh_load collects faces */
     int status;                /* sticky: once <0 every read returns it */
-    char error[512];
     char **warnings;
     size_t warning_count;
 };
 
-/* Set r's message to "name: " + fmt and return status. */
+/* Set r's ctx message to "name: " + fmt, make status sticky and return it. */
 int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))

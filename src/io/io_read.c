@@ -252,7 +252,7 @@ int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    rs__vmessage(r->error, sizeof r->error, r->name, fmt, ap);
+    rs__ctx_vfail(r->ctx, status, r->name, fmt, ap);
     va_end(ap);
     r->status = status;
     return status;
@@ -275,34 +275,25 @@ void rs__reader_warn(rs_reader *r, const char *fmt, ...)
     r->warnings[r->warning_count++] = w;
 }
 
-/* Copy err into the caller's buffer. */
-static void put_err(char *err, size_t err_size, const char *msg)
+int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
 {
-    if (err && err_size) snprintf(err, err_size, "%s", msg);
-}
-
-int rs_reader_open(rs_reader **out, const char *path, char *err, size_t err_size)
-{
-    if (!out || !path) {
-        put_err(err, err_size, "rs_reader_open: NULL argument");
-        return RS_EPARAM;
-    }
+    if (!ctx) return RS_EPARAM;
+    if (!out || !path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_reader_open: NULL argument");
     rs_reader *r = calloc(1, sizeof *r);
     char **warnings = calloc(MAX_WARNINGS, sizeof *warnings);
     if (!r || !warnings) {
         free(r);
         free(warnings);
-        put_err(err, err_size, "out of memory");
-        return RS_ENOMEM;
+        return rs__ctx_fail(ctx, RS_ENOMEM, "%s: out of memory", path);
     }
+    r->ctx = ctx;
     r->warnings = warnings;
     snprintf(r->name, sizeof r->name, "%s", strcmp(path, "-") == 0 ? "<stdin>" : path);
     int rc = in_open(&r->in, path);
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
     if (rc < 0) {
-        put_err(err, err_size, r->error);
-        rs_reader_close(r);
+        rs_reader_free(r);
         return rc;
     }
     *out = r;
@@ -311,7 +302,8 @@ int rs_reader_open(rs_reader **out, const char *path, char *err, size_t err_size
 
 int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count)
 {
-    if (!r || !xyz || !out_count) return RS_EPARAM;
+    if (!r) return RS_EPARAM;
+    if (!xyz || !out_count) return rs__ctx_fail(r->ctx, RS_EPARAM, "rs_reader_read: NULL argument");
     if (r->status < 0) return r->status;
     size_t n = 0;
     int rc = cap ? r->read(r, xyz, normals, cap, &n) : 0;
@@ -340,11 +332,6 @@ const char *rs_reader_format(const rs_reader *r)
     return r && r->format ? r->format : "";
 }
 
-const char *rs_reader_error(const rs_reader *r)
-{
-    return r ? r->error : "";
-}
-
 size_t rs_reader_warning_count(const rs_reader *r)
 {
     return r ? r->warning_count : 0;
@@ -356,7 +343,7 @@ const char *rs_reader_warning(const rs_reader *r, size_t i)
     return r->warnings[i];
 }
 
-void rs_reader_close(rs_reader *r)
+void rs_reader_free(rs_reader *r)
 {
     if (!r) return;
     if (r->free_state) r->free_state(r->state);

@@ -1,8 +1,9 @@
 /* io_write.c - writers for splats and points: PLY binary LE (default), ascii (%.17g doubles, %.9g floats:
  * values round-trip exactly), binary BE, and XYZ text. Output goes through a 1 MiB buffer to a temporary
- * file beside the target, renamed into place at close. With an unknown count the PLY header carries a
- * padding comment and is rewritten in place (same length) at close; on a pipe the body is spooled to an
- * already-unlinked file in tmp_dir and copied after the header. */
+ * file beside the target, renamed into place by rs_writer_finish (rs_writer_free removes it). With an
+ * unknown count the PLY header carries a padding comment and is rewritten in place (same length) at
+ * finish; on a pipe the body is spooled to an already-unlinked file in tmp_dir and copied after the
+ * header. Failures are sticky and their messages go to the writer's ctx. */
 #include <stdio.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -19,6 +20,7 @@
 #define PAD_MAX 21   /* header padding characters when the count is 0 (20 digits max) */
 
 struct rs_writer {
+    rs_ctx *ctx;               /* borrowed: receives the messages of failures */
     rs_format fmt;
     rs_content content;
     int with_normals, started, swap;
@@ -32,7 +34,6 @@ struct rs_writer {
     char tmp_dir[512];
     unsigned char *buf;
     size_t len;
-    char error[512];
 };
 
 static int wfail(rs_writer *w, int status, const char *fmt, ...)
@@ -41,12 +42,12 @@ static int wfail(rs_writer *w, int status, const char *fmt, ...)
 #endif
     ;
 
-/* Set w's message to "path: " + fmt and make status sticky. */
+/* Set w's ctx message to "path: " + fmt and make status sticky. */
 static int wfail(rs_writer *w, int status, const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    rs__vmessage(w->error, sizeof w->error, w->path ? w->path : "<stdout>", fmt, ap);
+    rs__ctx_vfail(w->ctx, status, w->path ? w->path : "<stdout>", fmt, ap);
     va_end(ap);
     w->status = status;
     return status;
@@ -235,7 +236,8 @@ static int begin_rows(rs_writer *w, rs_content want)
 
 int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n)
 {
-    if (!w || (!s && n)) return RS_EPARAM;
+    if (!w) return RS_EPARAM;
+    if (!s && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_splats: NULL splats");
     RS_TRY(begin_rows(w, RS_CONTENT_SPLATS));
     int text = w->fmt == RS_FMT_PLY_ASCII || w->fmt == RS_FMT_XYZ;
     for (size_t i = 0; i < n; i++) {
@@ -248,7 +250,8 @@ int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n)
 
 int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size_t n)
 {
-    if (!w || (!xyz && n)) return RS_EPARAM;
+    if (!w) return RS_EPARAM;
+    if (!xyz && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_points: NULL points");
     RS_TRY(begin_rows(w, RS_CONTENT_POINTS));
     int text = w->fmt == RS_FMT_PLY_ASCII || w->fmt == RS_FMT_XYZ;
     for (size_t i = 0; i < n; i++) {
@@ -324,19 +327,18 @@ static void writer_free(rs_writer *w)
     free(w);
 }
 
-int rs_writer_open(rs_writer **out, const char *path, rs_format fmt, rs_content content, uint64_t count_hint,
-                   const char *tmp_dir, char *err, size_t err_size)
+int rs_writer_open(rs_ctx *ctx, rs_writer **out, const char *path, rs_format fmt, rs_content content,
+                   uint64_t count_hint, const char *tmp_dir)
 {
-    if (!out || !path || (unsigned)fmt > RS_FMT_XYZ || (unsigned)content > RS_CONTENT_POINTS) {
-        if (err && err_size) snprintf(err, err_size, "rs_writer_open: bad argument");
-        return RS_EPARAM;
-    }
+    if (!ctx) return RS_EPARAM;
+    if (!out || !path || (unsigned)fmt > RS_FMT_XYZ || (unsigned)content > RS_CONTENT_POINTS)
+        return rs__ctx_fail(ctx, RS_EPARAM, "rs_writer_open: bad argument");
     rs_writer *w = calloc(1, sizeof *w);
     if (!w || !(w->buf = malloc(OUT_CAP))) {
         free(w);
-        if (err && err_size) snprintf(err, err_size, "out of memory");
-        return RS_ENOMEM;
+        return rs__ctx_fail(ctx, RS_ENOMEM, "%s: out of memory", strcmp(path, "-") ? path : "<stdout>");
     }
+    w->ctx = ctx;
     w->fmt = fmt;
     w->content = content;
     w->with_normals = 1;
@@ -347,7 +349,6 @@ int rs_writer_open(rs_writer **out, const char *path, rs_format fmt, rs_content 
     snprintf(w->tmp_dir, sizeof w->tmp_dir, "%s", td && *td ? td : "/tmp");
     int rc = open_output(w, path);
     if (rc < 0) {
-        if (err && err_size) snprintf(err, err_size, "%s", w->error);
         writer_free(w);
         return rc;
     }
@@ -408,23 +409,15 @@ static int finish(rs_writer *w)
     return 0;
 }
 
-int rs_writer_finish(rs_writer *w, char *err, size_t err_size)
+int rs_writer_finish(rs_writer *w)
 {
     if (!w) return RS_EPARAM;
     int rc = finish(w);
-    if (rc < 0 && err && err_size) snprintf(err, err_size, "%s", w->error[0] ? w->error : rs_strerror(rc));
     writer_free(w);
     return rc;
 }
 
-int rs_writer_close(rs_writer *w) { return rs_writer_finish(w, NULL, 0); }
-
-void rs_writer_abort(rs_writer *w)
+void rs_writer_free(rs_writer *w)
 {
     if (w) writer_free(w);
-}
-
-const char *rs_writer_error(const rs_writer *w)
-{
-    return w ? w->error : "";
 }

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "io/io.h"
+#include "resplat_tools.h"
 
 #define BATCH 65536
 #define PRESIZE_CAP ((uint64_t)1 << 20) /* trust a header's count this far before reading */
@@ -40,91 +41,83 @@ static int load_all(rs_reader *r, loaded *l, int with_normals)
     }
 }
 
-static void put_err(char *err, size_t err_size, const char *msg)
-{
-    if (err && err_size) snprintf(err, err_size, "%s", msg);
-}
-
-/* Load r into l; on failure the message goes to err and l is freed. */
-static int load_reader(rs_reader *r, loaded *l, int with_normals, char *err, size_t err_size)
+/* Load r into l; on failure the message is in r's ctx and l is freed. */
+static int load_reader(rs_reader *r, loaded *l, int with_normals)
 {
     int rc = load_all(r, l, with_normals);
     if (rc < 0) {
-        put_err(err, err_size, rc == RS_ENOMEM && !*rs_reader_error(r) ? "out of memory" : rs_reader_error(r));
+        if (r->status == 0) rs__reader_fail(r, rc, "%s", rs_strerror(rc));   /* not the reader's: memory */
         free(l->xyz);
         free(l->nrm);
     }
     return rc;
 }
 
-int rs_cloud_load(const char *path, double **out_xyz, float **out_normals, size_t *out_count, char *err,
-                  size_t err_size)
+int rs_cloud_load(rs_ctx *ctx, const char *path, rs_cloud *out)
 {
-    if (!path || !out_xyz || !out_count) {
-        put_err(err, err_size, "rs_cloud_load: NULL argument");
-        return RS_EPARAM;
-    }
+    if (!ctx) return RS_EPARAM;
+    if (!path || !out) return rs__ctx_fail(ctx, RS_EPARAM, "rs_cloud_load: NULL argument");
     rs_reader *r;
-    RS_TRY(rs_reader_open(&r, path, err, err_size));
+    RS_TRY(rs_reader_open(ctx, &r, path));
     loaded l = {0};
-    int with_normals = out_normals && rs_reader_has_normals(r);
-    int rc = load_reader(r, &l, with_normals, err, err_size);
-    rs_reader_close(r);
+    int rc = load_reader(r, &l, rs_reader_has_normals(r));
+    rs_reader_free(r);
     if (rc < 0) return rc;
-    *out_xyz = l.xyz;
-    if (out_normals) *out_normals = l.nrm;
-    *out_count = l.count;
+    out->xyz = l.xyz;
+    out->normals = l.nrm;
+    out->count = l.count;
     return 0;
+}
+
+void rs_cloud_free(rs_cloud *c)
+{
+    if (!c) return;
+    free(c->xyz);
+    free(c->normals);
+    memset(c, 0, sizeof *c);
 }
 
 /* Every triangle index must name a loaded vertex (OBJ may refer forward, so this runs at the end). */
-static int check_indices(const rs__mesh_sink *s, size_t vertex_count, const char *name, char *err,
-                         size_t err_size)
+static int check_indices(rs_reader *r, const rs__mesh_sink *s, size_t vertex_count)
 {
     for (size_t i = 0; i < 3 * s->count; i++) {
         if (s->tri[i] < vertex_count) continue;
-        if (err && err_size)
-            snprintf(err, err_size, "%s: triangle %zu: vertex index %u out of range (%zu vertices)", name,
-                     i / 3, (unsigned)s->tri[i], vertex_count);
-        return RS_EFORMAT;
+        return rs__reader_fail(r, RS_EFORMAT, "triangle %zu: vertex index %u out of range (%zu vertices)",
+                               i / 3, (unsigned)s->tri[i], vertex_count);
     }
     return 0;
 }
 
-int rs_mesh_load(const char *path, rs_mesh *out, char *err, size_t err_size)
+int rs_mesh_load(rs_ctx *ctx, const char *path, rs_mesh *out)
 {
-    if (!path || !out) {
-        put_err(err, err_size, "rs_mesh_load: NULL argument");
-        return RS_EPARAM;
-    }
+    if (!ctx) return RS_EPARAM;
+    if (!path || !out) return rs__ctx_fail(ctx, RS_EPARAM, "rs_mesh_load: NULL argument");
     rs_reader *r;
-    RS_TRY(rs_reader_open(&r, path, err, err_size));
+    RS_TRY(rs_reader_open(ctx, &r, path));
     rs__mesh_sink sink = {0};
     r->mesh = &sink;
     loaded l = {0};
-    int rc = load_reader(r, &l, 0, err, err_size);
+    int rc = load_reader(r, &l, 0);
     if (rc == 0 && l.count > UINT32_MAX) {
         rc = rs__reader_fail(r, RS_ERANGE, "more than 2^32 vertices");
-        put_err(err, err_size, rs_reader_error(r));
         free(l.xyz);
     }
-    if (rc == 0 && (rc = check_indices(&sink, l.count, r->name, err, err_size)) < 0) free(l.xyz);
-    rs_reader_close(r);
-    if (rc < 0) {
+    if (rc == 0 && (rc = check_indices(r, &sink, l.count)) < 0) free(l.xyz);
+    uint32_t *tri = rc == 0 && !sink.tri ? calloc(1, 3 * sizeof *tri) : sink.tri;   /* never NULL */
+    if (rc == 0 && !tri) {
+        free(l.xyz);
+        rc = rs__reader_fail(r, RS_ENOMEM, "out of memory");
+    }
+    if (rc == 0) {
+        out->xyz = l.xyz;
+        out->vertex_count = l.count;
+        out->tri = tri;
+        out->tri_count = sink.count;
+    } else {
         free(sink.tri);
-        return rc;
     }
-    out->xyz = l.xyz;
-    out->vertex_count = l.count;
-    out->tri = sink.tri ? sink.tri : calloc(1, 3 * sizeof *sink.tri);
-    out->tri_count = sink.count;
-    if (!out->tri) {
-        free(out->xyz);
-        memset(out, 0, sizeof *out);
-        put_err(err, err_size, "out of memory");
-        return RS_ENOMEM;
-    }
-    return 0;
+    rs_reader_free(r);
+    return rc;
 }
 
 void rs_mesh_free(rs_mesh *m)

@@ -87,7 +87,7 @@ int rs__run_cancelled(run *R)
     rs__run_fail(R, RS_EINTERRUPTED, "interrupted");
     /* Nothing may be left behind even while running tiles finish: the spill files are already
      * unlinked, so remove the partial output and the directory now. */
-    rs_writer_abort(R->w);
+    rs_writer_free(R->w);
     R->w = NULL;
     if (R->tmp_ok) {
         uv_fs_t req;
@@ -133,7 +133,7 @@ static void commit_ready(run *R)
         R->dg.reach_violations += r->reach_violations;
         R->dg.halo_width_max = RS_MAX(R->dg.halo_width_max, r->halo_width);
         int rc = rs__commit_tile(R, t);
-        if (rc < 0) rs__run_fail(R, rc, rc == RS_ENOMEM ? "out of memory" : rs_writer_error(R->w));
+        if (rc < 0) rs__run_fail(R, rc, rc == RS_ENOMEM ? "out of memory" : rs_ctx_last_error(R->ctx));
         rs__run_progress(R, 0);
     }
 }
@@ -267,7 +267,7 @@ static int open_run(run *R)
 
 static void close_run(run *R)
 {
-    rs_writer_abort(R->w);
+    rs_writer_free(R->w);
     R->w = NULL;
     for (size_t t = 0; R->res && t < R->grid.tile_count; t++) rs__tres_free(&R->res[t]);
     free(R->res);
@@ -305,18 +305,17 @@ static void close_run(run *R)
 /* Spool, bin, tiles, output; R->status holds the first failure. */
 static int run_passes(run *R, const char *in_path, const char *out_path)
 {
-    char err[512] = "";
     double t0 = rs__now();
-    int rc = rs_writer_open(&R->w, out_path, R->o.format, RS_CONTENT_SPLATS, 0, R->o.tmp_dir, err, sizeof err);
-    if (rc < 0) return rs__run_fail(R, rc, err);
+    int rc = rs_writer_open(R->ctx, &R->w, out_path, R->o.format, RS_CONTENT_SPLATS, 0, R->o.tmp_dir);
+    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     RS_TRY(rs__spool_input(R, in_path));
     if (R->points) RS_TRY(rs__bin_points(R));
     R->st.partition_seconds = rs__now() - t0;
     if (R->points) RS_TRY(run_tiles(R));
     rs_writer *w = R->w;
     R->w = NULL;
-    rc = rs_writer_finish(w, err, sizeof err);
-    if (rc < 0) return rs__run_fail(R, rc, err);
+    rc = rs_writer_finish(w);
+    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     return 0;
 }
 

@@ -115,8 +115,8 @@ int rs__spool_input(run *R, const char *in_path)
 {
     char err[512] = "";
     rs_reader *rd = NULL;
-    int rc = rs_reader_open(&rd, in_path, err, sizeof err);
-    if (rc < 0) return rs__run_fail(R, rc, err);
+    int rc = rs_reader_open(R->ctx, &rd, in_path);
+    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     R->with_normals = rs_reader_has_normals(rd);
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
@@ -129,7 +129,7 @@ int rs__spool_input(run *R, const char *in_path)
         size_t n = 0;
         rc = rs_reader_read(rd, xyz, R->with_normals ? nrm : NULL, READ_BATCH, &n);
         if (rc < 0) {
-            rs__run_fail(R, rc, rs_reader_error(rd));
+            rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
             break;
         }
         if (n == 0) break;
@@ -152,7 +152,7 @@ int rs__spool_input(run *R, const char *in_path)
     }
     if (rc == 0) rc = flush_stream(R, R->spool, &R->spool_stream);
     int wrc = flush_wait(R);
-    rs_reader_close(rd);
+    rs_reader_free(rd);
     free(xyz);
     free(nrm);
     return rc < 0 ? rc : wrc;

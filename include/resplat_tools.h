@@ -1,0 +1,122 @@
+/* resplat_tools.h - the API of the project's tools (resplat-gen, resplat-eval, resplat-baseline,
+ * resplat-render, the tests and benchmarks), not of the product: triangle meshes, the paper's error
+ * measure and the baseline simplifiers it is compared with. It may change with the tools; programs
+ * that resample point clouds need resplat.h alone.
+ *
+ * The conventions of resplat.h hold here too: fallible functions return 0 or a negative RS_E* status
+ * with the detail message in rs_ctx_last_error(ctx) (ctx given directly or kept by the evaluator),
+ * whatever the library creates is freed by rs_<type>_free, pointers passed in are borrowed for the
+ * call, and "One thread per ctx" / "Thread-safe" mean what they mean there. */
+#ifndef RESPLAT_TOOLS_H
+#define RESPLAT_TOOLS_H
+
+#include "resplat.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- triangle meshes (src/io/mesh.c) ----------------------------------------------------------- */
+/* A triangle mesh (PLY faces or tristrips, OBJ f lines) for sampling and evaluation tools. The
+ * arrays are owned by the mesh until rs_mesh_free(&m). */
+typedef struct rs_mesh {
+    double *xyz;           /* 3*vertex_count */
+    size_t vertex_count;
+    uint32_t *tri;         /* 3*tri_count vertex indices, each below vertex_count */
+    size_t tri_count;
+} rs_mesh;
+/* Load the mesh of path (as rs_reader_open; borrowed for the call) into out, filled only on success.
+ * RS_EFORMAT if a triangle names a vertex that is not there. One thread per ctx. */
+RS_API int rs_mesh_load(rs_ctx *ctx, const char *path, rs_mesh *out);
+/* Free the arrays of a mesh and zero it; accepts NULL. Thread-safe (on distinct meshes). */
+RS_API void rs_mesh_free(rs_mesh *m);
+
+/* ---- quality measurement (src/eval/eval.c) ----------------------------------------------------- */
+/* The geometric error of the paper's section 5.3: for a point q of the original S, d(q, S') = |q - P(q)|,
+ * P the "almost orthogonal" MLS projection (Alexa & Adamson 2004) onto the surface of the simplified
+ * set S': a plane through the Gaussian-weighted mean of q's nearest points of S', normal the weighted
+ * mean of their normals (PCA normals if S' has none), iterated until the foot point is stable. */
+typedef struct rs_eval_opts {
+    unsigned k;            /* points of S' weighted in one projection (10) */
+    unsigned k_bandwidth;  /* bandwidth of a point of S' = distance to its k_bandwidth-th neighbour (2) */
+    unsigned max_iter;     /* projection iterations per neighbour gathering (30) */
+    double tolerance;      /* a projection stops when a step is below tolerance * bandwidth (1e-6) */
+    unsigned threads;      /* worker threads (1) */
+} rs_eval_opts;
+
+typedef struct rs_eval rs_eval;
+
+/* Running totals of d over the original, filled chunk by chunk. Zero-initialise before use. */
+typedef struct rs_eval_stats {
+    uint64_t count;        /* original points seen */
+    double sum;            /* sum of d(q, S') */
+    double max;            /* largest d(q, S') = Delta_max */
+    double lo[3], hi[3];   /* bounding box of the original points seen */
+} rs_eval_stats;
+
+/* Delta values, raw (model units) and normalised by the original's bounding-box diagonal. */
+typedef struct rs_eval_summary {
+    uint64_t count;
+    double delta_max, delta_avg;
+    double diagonal;
+    double delta_max_norm, delta_avg_norm;   /* Delta*_max, Delta*_avg */
+} rs_eval_summary;
+
+/* The defaults above. Thread-safe. */
+RS_API rs_eval_opts rs_eval_opts_default(void);
+/* Build the evaluator of S' = simplified (copied: the view is borrowed for the call; normals may be
+ * NULL) with opts (borrowed; NULL: the defaults). RS_EPARAM if fewer than 3 points or opts out of
+ * range. *out is owned by the caller until rs_eval_free and keeps ctx (borrowed: it must outlive the
+ * evaluator), which receives the messages of its failures. ctx's parameters are not used.
+ * One thread per ctx. */
+RS_API int rs_eval_create(rs_ctx *ctx, rs_eval **out, const rs_points *simplified, const rs_eval_opts *opts);
+/* Free an evaluator; accepts NULL. One thread per ctx. */
+RS_API void rs_eval_free(rs_eval *e);
+/* out_dist[i] = d(q_i, S') for the n points xyz (3n doubles, borrowed for the call) into the caller's
+ * out_dist (n doubles), using opts.threads workers. One thread per ctx (a failure writes e's ctx). */
+RS_API int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
+/* Fold n points and their distances (borrowed for the call) into the caller's s. Thread-safe (on
+ * distinct s). */
+RS_API void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n);
+/* Delta_max, Delta_avg and their normalised values from s (zeros if s holds no point). Thread-safe. */
+RS_API rs_eval_summary rs_eval_stats_summary(const rs_eval_stats *s);
+
+/* ---- baseline simplifiers (src/eval/baseline.c) ------------------------------------------------ */
+
+/* Baselines of Pauly, Gross, Kobbelt 2002, "Efficient simplification of point-sampled surfaces",
+ * each driven to a target output count: a parameter of the method is searched for until the count is
+ * within 1% of the target where the method allows it (the result says what was found). */
+typedef enum rs_baseline_method {
+    RS_BASELINE_INCREMENTAL = 0,   /* uniform incremental clustering: region growing within a radius */
+    RS_BASELINE_HIERARCHICAL,      /* binary splits by cluster size and surface variation */
+    RS_BASELINE_VOXEL              /* centroid of the points of each occupied cell of a grid */
+} rs_baseline_method;
+
+/* Output of a baseline; the arrays are owned by the result until rs_baseline_result_free(&r). */
+typedef struct rs_baseline_result {
+    double *xyz;           /* 3*count: cluster centroids */
+    float *normals;        /* 3*count: unit mean normals of the clusters */
+    size_t count;
+    uint32_t *labels;      /* per input point: index of its cluster */
+    double parameter;      /* radius (incremental), variation bound (hierarchical), cell size (voxel) */
+    unsigned searches;     /* runs of the method made to meet the target */
+} rs_baseline_result;
+
+/* "incremental", "hierarchical", "voxel" (static strings; NULL for anything else). Thread-safe. */
+RS_API const char *rs_baseline_name(rs_baseline_method m);
+/* Method of a name (borrowed for the call) into *out, or RS_EPARAM (no message: there is no ctx).
+ * Thread-safe. */
+RS_API int rs_baseline_from_name(const char *name, rs_baseline_method *out);
+/* Simplify in (borrowed for the call; PCA normals are computed if in->normals is NULL) into about
+ * target clusters. RS_EPARAM if target is 0 or above in->count. out is filled only on success and
+ * then owned by the caller until rs_baseline_result_free(out). ctx's parameters are not used.
+ * One thread per ctx. */
+RS_API int rs_baseline_run(rs_ctx *ctx, rs_baseline_method m, const rs_points *in, size_t target,
+                           rs_baseline_result *out);
+/* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
+RS_API void rs_baseline_result_free(rs_baseline_result *r);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* RESPLAT_TOOLS_H */

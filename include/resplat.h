@@ -8,7 +8,8 @@
  * Errors: every fallible function returns 0 or a negative RS_E* status and is given an rs_ctx, either
  * as its first parameter or through the handle it made (a reader, writer or evaluator keeps the ctx it
  * was opened with). On failure its outputs are untouched and the one-line detail message
- * ("file: place: what") is in rs_ctx_last_error(ctx) until the next failure on that ctx.
+ * ("file: place: what") is in rs_ctx_last_error(ctx) until the next failure on that ctx. A NULL ctx or
+ * handle gives RS_EPARAM and no message (there is nowhere to put it).
  * Memory: whatever the library creates, it frees with rs_<type>_free, which accepts NULL: handles by
  * rs_<type>_free(h), result structs by rs_<type>_free(&r), which frees their arrays and zeroes them.
  * Pointers passed in are borrowed for the call unless a comment says otherwise.
@@ -90,11 +91,11 @@ RS_API void rs_ctx_free(rs_ctx *ctx);
  * the first field out of range ("k must be in [3, 255], got 2"); ctx's parameters are then unchanged.
  * One thread per ctx. */
 RS_API int rs_ctx_set_params(rs_ctx *ctx, const rs_params *p);
-/* Parameters in force; owned by ctx, valid until the next rs_ctx_set_params or rs_ctx_free.
+/* Parameters in force; owned by ctx until rs_ctx_free (rs_ctx_set_params changes what it points to).
  * One thread per ctx. */
 RS_API const rs_params *rs_ctx_params(const rs_ctx *ctx);
 /* Detail message of the last failure on ctx or on a handle opened with it ("" if none; "" also for a
- * NULL ctx); owned by ctx, valid until the next call on ctx or its handles. One thread per ctx. */
+ * NULL ctx); owned by ctx until rs_ctx_free, overwritten by the next failure. One thread per ctx. */
 RS_API const char *rs_ctx_last_error(const rs_ctx *ctx);
 
 /* ---- data -------------------------------------------------------------------------------------- */

@@ -833,6 +833,43 @@ static void test_stdin_message(void)
     ASSERT_TRUE(strcmp(err, "<stdin>: vertex 1 (line 9): row truncated (end of file)") == 0);
 }
 
+/* A handle's failures go to the ctx it was opened with, and only there; a NULL ctx is RS_EPARAM. */
+static void test_ctx_messages(void)
+{
+    rs_ctx *a, *b;
+    ASSERT_EQ(rs_ctx_create(&a), 0);
+    ASSERT_EQ(rs_ctx_create(&b), 0);
+    const char *path = tmp_path("short.ply");
+    const char *text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n1 2 3\n";
+    write_bytes(path, text, strlen(text));
+    rs_reader *r;
+    ASSERT_EQ(rs_reader_open(a, &r, path), 0);
+    double xyz[6];
+    size_t n;
+    int rc = 0;
+    for (int i = 0; i < 3 && rc == 0; i++) rc = rs_reader_read(r, xyz, NULL, 1, &n);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    ASSERT_TRUE(strncmp(rs_ctx_last_error(a), path, strlen(path)) == 0);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(a), "row truncated") != NULL);
+    ASSERT_EQ(rs_reader_read(r, xyz, NULL, 1, &n), RS_ETRUNCATED);   /* sticky */
+    ASSERT_TRUE(rs_ctx_last_error(b)[0] == '\0');
+    rs_reader_free(r);
+    rs_reader_free(NULL);
+    ASSERT_EQ(rs_reader_open(NULL, &r, path), RS_EPARAM);
+    rs_cloud c;
+    ASSERT_EQ(rs_cloud_load(NULL, path, &c), RS_EPARAM);
+    ASSERT_EQ(rs_cloud_load(b, path, &c), RS_ETRUNCATED);
+    ASSERT_TRUE(strcmp(rs_ctx_last_error(a), rs_ctx_last_error(b)) == 0);
+    rs_cloud_free(NULL);
+    rs_mesh m;
+    ASSERT_EQ(rs_mesh_load(NULL, path, &m), RS_EPARAM);
+    rs_mesh_free(NULL);
+    rs_ctx_free(a);
+    rs_ctx_free(b);
+    unlink(path);
+}
+
 /* ---- shared data ------------------------------------------------------------------------------ */
 
 /* Count of points in rel and its first point; skipped (returns 0) if the file is absent. */
@@ -924,6 +961,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_batches);
     RUN_TEST(test_trailing_and_missing);
     RUN_TEST(test_stdin_message);
+    RUN_TEST(test_ctx_messages);
     RUN_TEST(test_shared_clouds);
     RUN_TEST(test_shared_meshes);
     rs_ctx_free(test_ctx());

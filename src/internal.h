@@ -28,6 +28,25 @@ void *rs__realloc_array(void *p, size_t n, size_t elem);
 /* Grow *p (holding *cap elements) to at least need elements, doubling. 0 or RS_ENOMEM. */
 int rs__grow(void **p, size_t *cap, size_t need, size_t elem);
 
+/* ---- a worker's scratch arena (arena.c) -------------------------------------------------------- */
+/* Arrays for one tile, given back all at once by rs__arena_reset (the pages stay mapped for the next
+ * tile). Every function takes NULL for "no arena": then they are rs__malloc_array, rs__calloc_array
+ * and free. One thread at a time. */
+typedef struct rs__arena rs__arena;
+int rs__arena_create(rs__arena **out);
+/* Unmap everything; accepts NULL. */
+void rs__arena_free(rs__arena *a);
+/* n * elem bytes, 64-byte aligned, valid until the next reset; NULL on overflow or failure. */
+void *rs__arena_array(rs__arena *a, size_t n, size_t elem);
+void *rs__arena_calloc(rs__arena *a, size_t n, size_t elem);
+/* Give p back: free(p) without an arena, nothing with one (the reset does it). */
+void rs__arena_release(rs__arena *a, void *p);
+/* Every array of a given back; the memory is kept for reuse. */
+void rs__arena_reset(rs__arena *a);
+/* Most bytes handed out between two resets; bytes mapped now. */
+size_t rs__arena_peak(const rs__arena *a);
+size_t rs__arena_mapped(const rs__arena *a);
+
 /* ---- misc (util.c) ----------------------------------------------------------------------------- */
 /* Monotonic wall clock, seconds. */
 double rs__now(void);
@@ -50,9 +69,14 @@ struct rs_ctx {
 static inline int rs__cancelled(const rs_ctx *ctx) { return ctx && ctx->cancel && *ctx->cancel; }
 
 /* ---- parallel for on the run's threads (stream/pool.c) ----------------------------------------- */
+typedef struct rs__pool rs__pool;   /* worker threads started once (stream/pool.h) */
 typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
-/* Run fn over [0, n) in chunks of at least grain items on up to threads workers and wait. Chunk
- * boundaries depend only on n, threads and grain, so results written per item are deterministic. */
+/* Run fn over [0, n) in chunks of at least grain items on up to threads threads (the caller's among
+ * them) and wait. With a pool its workers help; without (NULL), threads - 1 threads are started for
+ * this call. Chunk boundaries depend only on n, threads and grain, so results written per item are
+ * deterministic. Several threads may run loops on one pool at once. */
+int rs__pool_for(rs__pool *pool, unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
+/* rs__pool_for without a pool. */
 int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
 
 #endif /* RS_INTERNAL_H */

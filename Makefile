@@ -97,8 +97,12 @@ test: $(TOOLS) $(TESTS) check-header check-deps
 asan:
 	$(Q)$(MAKE) --no-print-directory config=asan BUILD=build/asan BIN=build/asan/bin test
 
-bench: $(TOOLS)
-	$(Q)BIN=$(BIN) sh bench/run.sh
+# bench/api_stream: a plain program calling rs_stream_run (bench_api.sh runs it beside the CLI).
+$(BUILD)/bench/api_stream: $(BUILD)/bench/api_stream.o $(LIB)
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
+
+bench: $(TOOLS) $(BUILD)/bench/api_stream
+	$(Q)BIN=$(BIN) BUILD=$(BUILD) sh bench/run.sh
 
 deps:
 	$(Q)sh tools/deps.sh

@@ -1,5 +1,6 @@
 /* test.h - a minimal test harness (libuv's task.h style): each tests/test_<stage>.c is a program whose
- * main() calls RUN_TEST for each case; `prog NAME` runs one case, `prog --list` lists them. */
+ * main() calls RUN_TEST for each case; `prog NAME` runs one case, `prog --list` lists them. A case that
+ * cannot run here (shared data absent) calls SKIP("reason") and is counted as skipped, not passed. */
 #ifndef RS_TEST_H
 #define RS_TEST_H
 
@@ -45,10 +46,19 @@ extern int rs_test_checks;
         }                                                                               \
     } while (0)
 
-/* Runs fn if no filter was given or the filter equals its name; counts it. */
+/* Ends the current case as skipped: prints "SKIP <case>: <reason>" on stderr. Only inside a case. */
+#define SKIP(reason)                                                                    \
+    do {                                                                                \
+        rs_test_skip(reason);                                                           \
+        return;                                                                         \
+    } while (0)
+void rs_test_skip(const char *reason);
+
+/* Runs fn if no filter was given or the filter equals its name; counts it as passed, failed or skipped. */
 #define RUN_TEST(fn) rs_test_run(#fn, fn, argc, argv)
 void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv);
-/* Prints "<prog>: N passed, M failed" and returns the exit code. */
+/* Prints "<prog>: N passed, N failed, N skipped" on stdout (tests/run.sh reads this line) and returns the
+ * exit code: 0 if no case failed (skips do not fail), 1 otherwise. */
 int rs_test_finish(const char *prog);
 
 /* Path of a file under ../shared/data (RS_SHARED_DATA overrides), or NULL if it is not there. */

@@ -32,10 +32,7 @@ static size_t count_at(const char *path, double t)
 static void test_bunny_defaults(void)
 {
     const char *path = rs_test_data("bunny/reconstruction/bun_zipper.ply");
-    if (!path) {
-        fprintf(stderr, "test_bunny_defaults: ../shared/data missing, skipped\n");
-        return;
-    }
+    if (!path) SKIP("shared data absent (bunny/reconstruction/bun_zipper.ply; RS_SHARED_DATA sets the folder)");
     size_t n = 35947, c = count_at(path, 0.10);
     ASSERT_TRUE(c >= n * 3 / 100 && c <= n * 10 / 100);
 }
@@ -43,7 +40,7 @@ static void test_bunny_defaults(void)
 static void test_bunny_threshold(void)
 {
     const char *path = rs_test_data("bunny/reconstruction/bun_zipper.ply");
-    if (!path) return;
+    if (!path) SKIP("shared data absent (bunny/reconstruction/bun_zipper.ply; RS_SHARED_DATA sets the folder)");
     char copy[4096];
     snprintf(copy, sizeof copy, "%s", path);
     size_t lo = count_at(copy, 0.05), mid = count_at(copy, 0.10), hi = count_at(copy, 0.20);
@@ -52,11 +49,13 @@ static void test_bunny_threshold(void)
     ASSERT_TRUE((double)lo >= 1.2 * (double)hi);
 }
 
-/* The other shared models resample with every point in one splat, at a sane size. */
+/* The other shared models resample with every point in one splat, at a sane size (skipped if none is
+ * there; the ones present are checked). */
 static void test_shared_models(void)
 {
     const char *models[] = {"horse/horse.ply", "armadillo/armadillo.obj", "bunny/scans/bun000.ply.zst",
                             "lidar/autzen_trim.las"};
+    size_t found = 0;
     for (size_t i = 0; i < sizeof models / sizeof *models; i++) {
         const char *path = rs_test_data(models[i]);
         if (!path) continue;
@@ -64,7 +63,9 @@ static void test_shared_models(void)
         snprintf(copy, sizeof copy, "%s", path);
         size_t c = count_at(copy, 0.10);
         ASSERT_TRUE(c > 0);
+        found++;
     }
+    if (!found) SKIP("shared data absent (none of horse, armadillo, bun000, autzen_trim)");
 }
 
 int main(int argc, char **argv)

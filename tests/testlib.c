@@ -1,11 +1,19 @@
-/* testlib.c - support for test.h: runner, data paths, seeded random numbers. */
+/* testlib.c - support for test.h: runner, skips, data paths, seeded random numbers. */
 #include "test.h"
 
 #include <unistd.h>
 
 int rs_test_failures;
 int rs_test_checks;
-static int tests_run, tests_failed;
+static int tests_run, tests_failed, tests_skipped;
+static const char *current_name;   /* the case running, for SKIP's message */
+static int current_skipped;
+
+void rs_test_skip(const char *reason)
+{
+    current_skipped = 1;
+    fprintf(stderr, "SKIP %s: %s\n", current_name ? current_name : "?", reason);
+}
 
 void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv)
 {
@@ -15,11 +23,16 @@ void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv)
     }
     if (argc > 1 && strcmp(argv[1], name) != 0) return;
     int before = rs_test_failures;
+    current_name = name;
+    current_skipped = 0;
     fn();
+    current_name = NULL;
     tests_run++;
     if (rs_test_failures != before) {
         tests_failed++;
         fprintf(stderr, "FAIL %s\n", name);
+    } else if (current_skipped) {
+        tests_skipped++;
     } else if (getenv("RS_TEST_VERBOSE")) {
         fprintf(stderr, "ok   %s\n", name);
     }
@@ -28,7 +41,8 @@ void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv)
 int rs_test_finish(const char *prog)
 {
     const char *base = strrchr(prog, '/');
-    printf("%s: %d passed, %d failed\n", base ? base + 1 : prog, tests_run - tests_failed, tests_failed);
+    printf("%s: %d passed, %d failed, %d skipped\n", base ? base + 1 : prog,
+           tests_run - tests_failed - tests_skipped, tests_failed, tests_skipped);
     return tests_failed ? 1 : 0;
 }
 

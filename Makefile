@@ -49,6 +49,9 @@ TEST_SRC  := $(sort $(wildcard tests/test_*.c))
 TESTS     := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 TEST_SUPPORT := $(filter-out $(TEST_SRC),$(sort $(wildcard tests/*.c)))
 TEST_SUPPORT_OBJ := $(TEST_SUPPORT:%.c=$(BUILD)/%.o)
+# Measuring programs of bench/ (the library's internals, the tests' shapes); `make test` builds them so
+# that they follow the API, `make bench` runs them.
+BENCH_PROGS := $(BUILD)/bench/seams
 
 .PHONY: all test asan bench demo deps clean install check-header check-deps
 all: $(TOOLS)
@@ -80,6 +83,9 @@ $(BIN)/%: $(BUILD)/tools/%.o $(LIB)
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(TEST_SUPPORT_OBJ) $(LIB)
 	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
 
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(TEST_SUPPORT_OBJ) $(LIB)
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
+
 # The public header must compile alone as C99.
 check-header: $(BUILD)/ansi.ok
 $(BUILD)/ansi.ok: include/resplat.h
@@ -91,14 +97,14 @@ $(BUILD)/ansi.ok: include/resplat.h
 check-deps:
 	$(Q)sh tests/check_deps.sh src
 
-test: $(TOOLS) $(TESTS) check-header check-deps
+test: $(TOOLS) $(TESTS) $(BENCH_PROGS) check-header check-deps
 	$(Q)BUILD=$(BUILD) BIN=$(BIN) sh tests/run.sh $(TESTS)
 
 asan:
 	$(Q)$(MAKE) --no-print-directory config=asan BUILD=build/asan BIN=build/asan/bin test
 
-bench: $(TOOLS)
-	$(Q)BIN=$(BIN) sh bench/run.sh
+bench: $(TOOLS) $(BENCH_PROGS)
+	$(Q)BIN=$(BIN) BUILD=$(BUILD) sh bench/run.sh
 
 deps:
 	$(Q)sh tools/deps.sh
@@ -116,4 +122,5 @@ install: $(TOOLS) $(LIB)
 clean:
 	rm -rf build bin
 
--include $(LIB_OBJ:.o=.d) $(TOOL_SRC:%.c=$(BUILD)/%.d) $(TEST_SRC:%.c=$(BUILD)/%.d) $(TEST_SUPPORT_OBJ:.o=.d)
+-include $(LIB_OBJ:.o=.d) $(TOOL_SRC:%.c=$(BUILD)/%.d) $(TEST_SRC:%.c=$(BUILD)/%.d) $(TEST_SUPPORT_OBJ:.o=.d) \
+         $(BENCH_PROGS:=.d)

@@ -633,40 +633,6 @@ static void test_empty_and_truncated(void)
     ASSERT_TRUE(access(path_in("trunc_out.ply"), F_OK) != 0);
 }
 
-/* ---- experiment -------------------------------------------------------------------------------- */
-static void test_seam_report(void)
-{
-    const char *in = getenv("RS_IN") ? getenv("RS_IN") : wavy_cloud(100000, 7);
-    ASSERT_TRUE(in != NULL);
-    double tp = getenv("RS_TP") ? atof(getenv("RS_TP")) : 1400;
-    rs_stream_stats s1, s2;
-    rs__stream_diag d1, d2;
-    ASSERT_EQ(run_stream(in, path_in("one.ply"), 200000, 1, &s1, &d1), 0);
-    ASSERT_EQ(run_stream(in, path_in("many.ply"), tp, 1, &s2, &d2), 0);
-    double *xyz = NULL;
-    float *nn = NULL;
-    size_t np = 0;
-    ASSERT_EQ(rs_cloud_load(in, &xyz, &nn, &np, NULL, 0), 0);
-    rs_splat *a = NULL, *b = NULL;
-    long na = read_splats(path_in("one.ply"), &a), nb = read_splats(path_in("many.ply"), &b);
-    double rsum = 0;
-    for (long i = 0; i < na; i++) rsum += a[i].radius;
-    for (double f = 1; f <= 4; f++) {
-        double delta = f * rsum / na;
-        fprintf(stderr, "delta %g: density one %.3f many %.3f\n", delta, band_density(&d2, xyz, np, a, na, delta),
-                band_density(&d2, xyz, np, b, nb, delta));
-    }
-    fprintf(stderr, "err one %.4g many %.4g\n", mean_error(xyz, np, a, na), mean_error(xyz, np, b, nb));
-    free(nn);
-    free(a), free(b), free(xyz), free(d2.boxes), free(d1.boxes);
-    fprintf(stderr, "one: %llu splats, %llu tiles; many: %llu splats %llu tiles, border %llu merged %llu "
-            "halo %llu reach %llu w %g maxtile %llu\n",
-            (unsigned long long)s1.splats_out, (unsigned long long)d1.tiles, (unsigned long long)s2.splats_out,
-            (unsigned long long)d2.tiles, (unsigned long long)d2.border_clusters,
-            (unsigned long long)d2.merged_clusters, (unsigned long long)d2.halo_points,
-            (unsigned long long)d2.reach_violations, d2.halo_width_max, (unsigned long long)d2.max_tile_points);
-}
-
 int main(int argc, char **argv)
 {
     RUN_TEST(test_spill_round_trip);
@@ -685,7 +651,6 @@ int main(int argc, char **argv)
     RUN_TEST(test_cancel);
     RUN_TEST(test_bad_options);
     RUN_TEST(test_empty_and_truncated);
-    if (getenv("RS_STREAM_REPORT")) test_seam_report();
     rm_tree(test_dir());
     return rs_test_finish(argv[0]);
 }

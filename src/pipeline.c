@@ -1,7 +1,8 @@
-/* pipeline.c - one tile through every stage: kNN, normals, adaptive neighbourhoods (differential
- * estimation), mean-shift (iteration), hierarchical splitting and splat fitting (clustering). The
- * per-point stages run in parallel over point ranges (kNN and PCA normals together, over kd-tree leaf
- * ranges); every result is written per point, so the output does not depend on the thread count. */
+/* pipeline.c - one tile through every stage: a copy in Morton order, kNN, normals, adaptive
+ * neighbourhoods (differential estimation), mean-shift (iteration), hierarchical splitting and splat
+ * fitting (clustering). The per-point stages run in parallel over point ranges (kNN and PCA normals
+ * together, over kd-tree leaf ranges), the fit over clusters; every result is written per point or
+ * per cluster, so the output does not depend on the thread count. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -162,13 +163,8 @@ void rs__analysis_free(rs__analysis *a)
 {
     if (!a) return;
     rs__kd_free(a->kd);
-    free(a->nrm);
-    free(a->nbr);
-    free(a->nbr_count);
-    free(a->h);
-    free(a->active);
-    free(a->mode_pos);
-    free(a->mode_nrm);
+    free(a->nrm), free(a->nbr), free(a->nbr_count), free(a->h), free(a->active);
+    free(a->mode_pos), free(a->mode_nrm);
     memset(a, 0, sizeof *a);
 }
 
@@ -245,4 +241,118 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
     }
     return 0;
+}
+
+/* ---- the whole tile: sorted copy, analysis, clustering, fit ------------------------------------ */
+#define FIT_GRAIN 256   /* clusters per chunk of the fit */
+
+/* t's copy of in with its core and its halo each in Morton order (order.c): the stages' neighbour
+ * reads then hit the cache whatever order the points came in. */
+static int sorted_copy(rs__tile_out *t, const rs_tile *in)
+{
+    size_t n = in->points.count, core = in->core_count;
+    const float *sn = in->points.normals;
+    t->xyz = rs__malloc_array(n, 3 * sizeof *t->xyz);
+    t->nrm = sn ? rs__malloc_array(n, 3 * sizeof *t->nrm) : NULL;
+    t->perm = rs__malloc_array(n, sizeof *t->perm);
+    if (!t->xyz || (sn && !t->nrm) || !t->perm) return RS_ENOMEM;
+    RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core));
+    RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n));
+    for (size_t i = 0; i < n; i++) {
+        memcpy(&t->xyz[3 * i], &in->points.xyz[3 * (size_t)t->perm[i]], 3 * sizeof *t->xyz);
+        if (sn) memcpy(&t->nrm[3 * i], &sn[3 * (size_t)t->perm[i]], 3 * sizeof *t->nrm);
+    }
+    t->tile.points.xyz = t->xyz;
+    t->tile.points.normals = t->nrm;
+    t->tile.points.count = n;
+    t->tile.core_count = core;
+    return 0;
+}
+
+/* The core modes split into clusters: t->order, t->starts, t->count. The one call of the splitting
+ * in a tile. */
+static int tile_cluster(const rs_ctx *ctx, rs__tile_out *t)
+{
+    size_t core = t->tile.core_count;
+    t->order = rs__malloc_array(core, sizeof *t->order);
+    if (!t->order) return RS_ENOMEM;
+    for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
+    return rs__cluster(t->order, core, &t->starts, &t->count, t->a.mode_pos, t->a.mode_nrm, &ctx->params);
+}
+
+typedef struct fit_job {
+    const rs_ctx *ctx;
+    rs__tile_out *t;
+    const rs__tile_hooks *hooks;
+    int *status;                /* per chunk of clusters */
+} fit_job;
+
+/* Splats of the clusters [b, e), each handed to the hook; the first failure ends the chunk. */
+static void fit_range(void *user, size_t b, size_t e)
+{
+    fit_job *j = user;
+    rs__tile_out *t = j->t;
+    rs__hits hits = {0};
+    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
+    for (size_t c = b; c < e && rc == 0; c++) {
+        const uint32_t *mem = t->order + t->starts[c];
+        size_t m = t->starts[c + 1] - t->starts[c];
+        rc = rs__splat_fit(&t->splats[c], t->a.kd, t->xyz, t->a.nrm, t->a.h, mem, m, &j->ctx->params, &hits);
+        if (rc == 0 && j->hooks && j->hooks->fitted)
+            t->flags[c] = j->hooks->fitted(j->hooks->user, t, c, mem, m, &t->splats[c]);
+    }
+    rs__hits_free(&hits);
+    if (rc < 0) j->status[b / FIT_GRAIN] = rc;
+}
+
+/* One splat a cluster, in parallel over chunks of clusters (each with its own scratch). */
+static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_hooks *hooks)
+{
+    size_t chunks = t->count / FIT_GRAIN + 1;
+    int *status = rs__calloc_array(chunks, sizeof *status);
+    t->splats = rs__malloc_array(t->count, sizeof *t->splats);
+    t->flags = rs__calloc_array(t->count, 1);
+    fit_job j = {ctx, t, hooks, status};
+    int rc = status && t->splats && t->flags ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = rs__parallel_for(ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
+    for (size_t c = 0; rc == 0 && c < chunks; c++) rc = status[c];
+    free(status);
+    return rc;
+}
+
+int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_hooks *hooks, rs__tile_out *out,
+                      rs_stage_times *times)
+{
+    size_t n = in->points.count, core = in->core_count;
+    memset(out, 0, sizeof *out);
+    if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
+    int rc = sorted_copy(out, in);
+    if (rc < 0) {
+        rs__tile_out_free(out);
+        return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
+    }
+    if (hooks && hooks->sorted) hooks->sorted(hooks->user);
+    rc = rs__analyze(ctx, &out->tile, &out->a, times);
+    if (rc < 0) {   /* the message is set */
+        rs__tile_out_free(out);
+        return rc;
+    }
+    double t0 = rs__now();
+    rc = tile_cluster(ctx, out);
+    if (rc == 0) rc = tile_fit(ctx, out, hooks);
+    if (times) times->clustering += rs__now() - t0;
+    if (rc < 0) {
+        rs__tile_out_free(out);
+        return rs__ctx_fail(ctx, rc, "clustering %zu points: %s", core, rs_strerror(rc));
+    }
+    return 0;
+}
+
+void rs__tile_out_free(rs__tile_out *t)
+{
+    if (!t) return;
+    free(t->xyz), free(t->nrm), free(t->perm);
+    rs__analysis_free(&t->a);
+    free(t->order), free(t->starts), free(t->splats), free(t->flags);
+    memset(t, 0, sizeof *t);
 }

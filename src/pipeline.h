@@ -1,4 +1,6 @@
-/* pipeline.h - one tile through every stage (pipeline.c): the only place that chains the core stages. */
+/* pipeline.h - one tile through every stage (pipeline.c): the only place that chains the core stages.
+ * rs_resample (resample.c) and the streaming engine's tile (stream/stream_tile.c) both call
+ * rs__tile_resample. */
 #ifndef RS_PIPELINE_H
 #define RS_PIPELINE_H
 
@@ -22,5 +24,40 @@ typedef struct rs__analysis {
 /* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points. */
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
 void rs__analysis_free(rs__analysis *a);
+
+/* A tile after every stage; all arrays owned by it until rs__tile_out_free. */
+typedef struct rs__tile_out {
+    rs_tile tile;        /* the sorted tile: views of xyz and nrm */
+    double *xyz;         /* 3n: the input points, the core and the halo each in Morton order */
+    float *nrm;          /* 3n: their input normals, or NULL */
+    uint32_t *perm;      /* n: perm[t] = index in the input tile of sorted point t */
+    rs__analysis a;      /* of the sorted tile (kd-tree, normals, kNN rows, bandwidths, modes) */
+    uint32_t *order;     /* core: the sorted core indices, each cluster contiguous */
+    uint32_t *starts;    /* count + 1 offsets into order */
+    size_t count;        /* clusters */
+    rs_splat *splats;    /* count: the splat of cluster c */
+    uint8_t *flags;      /* count: the hook's value for cluster c (0 without a hook) */
+} rs__tile_out;
+
+/* What the caller of rs__tile_resample adds to the stages; every member may be NULL. */
+typedef struct rs__tile_hooks {
+    void *user;
+    /* The sorted copy is made and the input tile's arrays are read no more: the caller may free
+     * them (a tile in memory then holds one copy of its points). Called once, on the calling thread. */
+    void (*sorted)(void *user);
+    /* Cluster c is fitted: members mem[0..m) (sorted indices), splat s. Runs on the tile's worker
+     * threads, concurrently for distinct clusters; the value is kept in t->flags[c]. */
+    uint8_t (*fitted)(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
+                      const rs_splat *s);
+} rs__tile_hooks;
+
+/* One tile through every stage: a copy with its core [0, core_count) and its halo each in Morton
+ * order, the analysis (rs__analyze), the hierarchical splitting of the core modes, and one splat a
+ * cluster fitted in parallel over clusters (the hooks called on the way). hooks may be NULL; times
+ * (may be NULL) gains the stages' seconds. 0, or a negative status with ctx's message set and *out
+ * zeroed. */
+int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_hooks *hooks, rs__tile_out *out,
+                      rs_stage_times *times);
+void rs__tile_out_free(rs__tile_out *t);
 
 #endif /* RS_PIPELINE_H */

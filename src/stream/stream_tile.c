@@ -258,142 +258,115 @@ static uint32_t touch_list(const run *R, const uint32_t *adj, size_t na, const f
     return k;
 }
 
-/* Scratch of a tile's classification. */
-typedef struct tile_fit {
-    const pbuf *b;
-    const rs__analysis *a;
-    const uint32_t *order, *starts;
-    size_t count;
-    rs_splat *splats;          /* one per cluster */
-    uint8_t *border;           /* per cluster */
-    uint32_t *band_of;         /* per core point: band index or UINT32_MAX */
-    float *rk;                 /* per core point: kNN radius */
-} tile_fit;
+/* The stream's part of a tile's fit (rs__tile_resample's hooks): the kNN radii of the core points
+ * and the classification of each cluster. */
+#define CLUSTER_BORDER 1u          /* a member lies within its kNN radius of a neighbour's box */
+#define CLUSTER_REACH 2u           /* the fit ball leaves the halo */
 
-/* kNN radius of every core point: the farthest entry of its kNN row (the adaptive cut only reorders
- * the row). */
-static void knn_radii(float *rk, const rs__analysis *a, const double *xyz)
+typedef struct tile_hook {
+    const run *R;
+    uint32_t tile;
+    const tres *r;             /* adj, adj_count */
+    pbuf *in;                  /* the loaded points, freed once sorted */
+    float *rk;                 /* per core point: kNN radius, set by the cluster holding it */
+} tile_hook;
+
+static void free_loaded(void *user)
 {
-    for (size_t i = 0; i < a->core; i++) {
-        double m = 0;
-        for (size_t e = 0; e < a->k; e++) {
-            const double *q = &xyz[3 * (size_t)a->nbr[i * a->k + e]], *p = &xyz[3 * i];
-            m = RS_MAX(m, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
-        }
-        rk[i] = (float)sqrt(m);
-    }
+    tile_hook *h = user;
+    rs__pbuf_free(h->in);
 }
 
-/* Fit every cluster of the tile (rs__splat_fit with the tile's kd-tree and halo) and flag those with
- * a member within its kNN radius of a neighbour's box; count fits whose ball leaves the halo. The
- * clusters are independent: chunks of them run on the tile's threads, each with its own scratch and
- * counts, summed in chunk order. */
-#define FIT_GRAIN 512
-
-typedef struct fit_job {
-    tjob *j;
-    tres *r;
-    tile_fit *f;
-    uint64_t *violations;      /* per chunk */
-    int *status;               /* per chunk */
-} fit_job;
-
-static void fit_range(void *user, size_t b, size_t e)
+/* kNN radius of core point i: the farthest entry of its kNN row (the adaptive cut only reorders the
+ * row). */
+static float knn_radius(const rs__analysis *a, const double *xyz, size_t i)
 {
-    fit_job *fj = user;
-    tjob *j = fj->j;
-    tres *r = fj->r;
-    tile_fit *f = fj->f;
-    run *R = j->R;
-    const rs__box *box = rs__grid_box(&R->grid, j->tile);
-    rs__hits hits = {0};
-    size_t chunk = b / FIT_GRAIN;
-    for (size_t c = b; c < e && fj->status[chunk] == 0; c++) {
-        const uint32_t *mem = f->order + f->starts[c];
-        size_t m = f->starts[c + 1] - f->starts[c];
-        fj->status[chunk] = rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
-                                          &R->ctx->params, &hits);
-        if (r->adj_count == 0) continue;
-        double ctr[3], rho, rk = 0;
-        rs__splat_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
-        for (size_t a = 0; a < m; a++) rk += f->rk[mem[a]] / (double)m;
-        if (rho - rs__inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) fj->violations[chunk]++;
-        for (size_t a = 0; a < m && !f->border[c]; a++)
-            f->border[c] = (uint8_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * (size_t)mem[a]],
-                                               f->rk[mem[a]]);
+    double m = 0;
+    for (size_t e = 0; e < a->k; e++) {
+        const double *q = &xyz[3 * (size_t)a->nbr[i * a->k + e]], *p = &xyz[3 * i];
+        m = RS_MAX(m, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
     }
-    rs__hits_free(&hits);
+    return (float)sqrt(m);
 }
 
-static int fit_clusters(tjob *j, tres *r, tile_fit *f)
+/* The kNN radii of cluster c's members; CLUSTER_BORDER if one lies within its kNN radius of a
+ * neighbour's box, CLUSTER_REACH if the fit ball leaves the halo. */
+static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
+                                const rs_splat *s)
 {
-    size_t chunks = f->count / FIT_GRAIN + 1;
-    fit_job fj = {j, r, f, rs__calloc_array(chunks, sizeof(uint64_t)), rs__calloc_array(chunks, sizeof(int))};
-    int rc = fj.violations && fj.status ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__parallel_for(j->wctx.params.threads, f->count, FIT_GRAIN, fit_range, &fj);
-    for (size_t c = 0; rc == 0 && c < chunks; c++) {
-        rc = fj.status[c];
-        r->reach_violations += fj.violations[c];
-    }
-    free(fj.violations);
-    free(fj.status);
-    return rc;
+    tile_hook *h = user;
+    const run *R = h->R;
+    (void)c, (void)s;
+    for (size_t a = 0; a < m; a++) h->rk[mem[a]] = knn_radius(&t->a, t->xyz, mem[a]);
+    if (h->r->adj_count == 0) return 0;
+    double ctr[3], rho, rk = 0;
+    uint8_t flags = 0;
+    rs__splat_ball(ctr, &rho, t->xyz, t->a.h, mem, m);
+    for (size_t a = 0; a < m; a++) rk += h->rk[mem[a]] / (double)m;
+    const rs__box *box = rs__grid_box(&R->grid, h->tile);
+    if (rho - rs__inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) flags |= CLUSTER_REACH;
+    for (size_t a = 0; a < m && !(flags & CLUSTER_BORDER); a++)
+        if (adj_within(R, h->tile, h->r->adj, h->r->adj_count, &t->xyz[3 * (size_t)mem[a]], h->rk[mem[a]]))
+            flags |= CLUSTER_BORDER;
+    return flags;
 }
 
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
- * cluster, with their normals and bandwidths; and its kd-tree. */
-static int build_band(tjob *j, tres *r, tile_fit *f)
+ * cluster, with their normals and bandwidths; band_of[i] = band index of core point i, or
+ * UINT32_MAX. */
+static int build_band(tjob *j, tres *r, const rs__tile_out *t, const float *rk, uint32_t *band_of)
 {
     run *R = j->R;
     size_t core = r->core;
     for (size_t i = 0; i < core; i++)
-        f->band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * i],
-                                             rs__halo_width(f->rk[i], &j->R->ctx->params));
-    for (size_t c = 0; c < f->count; c++)
-        for (uint32_t m = f->starts[c]; f->border[c] && m < f->starts[c + 1]; m++) f->band_of[f->order[m]] = 1;
+        band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &t->xyz[3 * i],
+                                          rs__halo_width(rk[i], &R->ctx->params));
+    for (size_t c = 0; c < t->count; c++)
+        for (uint32_t m = t->starts[c]; (t->flags[c] & CLUSTER_BORDER) && m < t->starts[c + 1]; m++)
+            band_of[t->order[m]] = 1;
     size_t bn = 0;
-    for (size_t i = 0; i < core; i++) bn += f->band_of[i];
+    for (size_t i = 0; i < core; i++) bn += band_of[i];
     r->bxyz = rs__malloc_array(bn, 3 * sizeof(double));
     r->bnrm = rs__malloc_array(bn, 3 * sizeof(float));
     r->bh = rs__malloc_array(bn, sizeof(float));
     r->brk = rs__malloc_array(bn, sizeof(float));
     if (!r->bxyz || !r->bnrm || !r->bh || !r->brk) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) {
-        if (!f->band_of[i]) {
-            f->band_of[i] = UINT32_MAX;
+        if (!band_of[i]) {
+            band_of[i] = UINT32_MAX;
             continue;
         }
-        memcpy(&r->bxyz[3 * r->bn], &f->b->xyz[3 * i], 3 * sizeof(double));
-        memcpy(&r->bnrm[3 * r->bn], &f->a->nrm[3 * i], 3 * sizeof(float));
-        r->bh[r->bn] = f->a->h[i];
-        r->brk[r->bn] = f->rk[i];
-        f->band_of[i] = (uint32_t)r->bn++;
+        memcpy(&r->bxyz[3 * r->bn], &t->xyz[3 * i], 3 * sizeof(double));
+        memcpy(&r->bnrm[3 * r->bn], &t->a.nrm[3 * i], 3 * sizeof(float));
+        r->bh[r->bn] = t->a.h[i];
+        r->brk[r->bn] = rk[i];
+        band_of[i] = (uint32_t)r->bn++;
     }
     return 0;
 }
 
 /* Border cluster records (members in band indices, their modes, the tentative splat) and the final
  * splats of the other clusters, in cluster order. */
-static int split_results(tjob *j, tres *r, tile_fit *f)
+static int split_results(tjob *j, tres *r, const rs__tile_out *t, const float *rk, const uint32_t *band_of)
 {
     run *R = j->R;
     size_t nb = 0, ni = 0;
-    for (size_t c = 0; c < f->count; c++) nb += f->border[c];
-    r->splats = rs__malloc_array(f->count - nb, sizeof *r->splats);
+    for (size_t c = 0; c < t->count; c++) nb += t->flags[c] & CLUSTER_BORDER;
+    r->splats = rs__malloc_array(t->count - nb, sizeof *r->splats);
     r->border = rs__calloc_array(nb, sizeof *r->border);
     uint32_t *touch = rs__malloc_array(r->adj_count, sizeof *touch);
     if (!r->splats || !r->border || !touch) {
         free(touch);
         return RS_ENOMEM;
     }
-    for (size_t c = 0; c < f->count; c++) {
-        if (!f->border[c]) {
-            r->splats[ni++] = f->splats[c];
+    for (size_t c = 0; c < t->count; c++) {
+        if (!(t->flags[c] & CLUSTER_BORDER)) {
+            r->splats[ni++] = t->splats[c];
             continue;
         }
-        const uint32_t *mem = f->order + f->starts[c];
-        uint32_t m = f->starts[c + 1] - f->starts[c];
-        uint32_t tn = touch_list(R, r->adj, r->adj_count, f->rk, f->b->xyz, mem, m, touch);
+        const uint32_t *mem = t->order + t->starts[c];
+        uint32_t m = t->starts[c + 1] - t->starts[c];
+        uint32_t tn = touch_list(R, r->adj, r->adj_count, rk, t->xyz, mem, m, touch);
         bclus *bc = &r->border[r->border_count];
         if (rs__bclus_alloc(bc, m, tn) < 0) {
             free(touch);
@@ -403,11 +376,11 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
         memcpy(bc->touch, touch, tn * sizeof *touch);
         for (uint32_t a = 0; a < m; a++) {
             bc->tile[a] = j->tile;
-            bc->bidx[a] = f->band_of[mem[a]];
-            memcpy(&bc->mpos[3 * a], &f->a->mode_pos[3 * (size_t)mem[a]], 3 * sizeof(double));
-            memcpy(&bc->mnrm[3 * a], &f->a->mode_nrm[3 * (size_t)mem[a]], 3 * sizeof(float));
+            bc->bidx[a] = band_of[mem[a]];
+            memcpy(&bc->mpos[3 * a], &t->a.mode_pos[3 * (size_t)mem[a]], 3 * sizeof(double));
+            memcpy(&bc->mnrm[3 * a], &t->a.mode_nrm[3 * (size_t)mem[a]], 3 * sizeof(float));
         }
-        bc->tentative = f->splats[c];
+        bc->tentative = t->splats[c];
         bc->has_tentative = 1;
     }
     r->splat_count = ni;
@@ -415,82 +388,40 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
     return 0;
 }
 
-/* Clusters of the analysed tile: fit, classify, band, records. */
-static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
+/* The loaded tile b through the pipeline (b is freed once sorted), then its results: final splats,
+ * band and border clusters. */
+static int resample_tile(tjob *j, tres *r, pbuf *b)
 {
-    const rs_params *p = &j->R->ctx->params;
-    size_t core = r->core, count = 0;
-    uint32_t *order = rs__malloc_array(core, sizeof *order), *starts = NULL;
-    if (!order) return RS_ENOMEM;
-    for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
-    int rc = rs__cluster(order, core, &starts, &count, a->mode_pos, a->mode_nrm, p);
-    tile_fit f = {b, a, order, starts, count, NULL, NULL, NULL, NULL};
-    if (rc == 0) {
-        f.splats = rs__malloc_array(count, sizeof *f.splats);
-        f.border = rs__calloc_array(count, 1);
-        f.band_of = rs__malloc_array(core, sizeof *f.band_of);
-        f.rk = rs__malloc_array(core, sizeof *f.rk);
-        rc = f.splats && f.border && f.band_of && f.rk ? 0 : RS_ENOMEM;
-    }
-    if (rc == 0) knn_radii(f.rk, a, b->xyz);
-    if (rc == 0) rc = fit_clusters(j, r, &f);
-    if (rc == 0 && r->adj_count) rc = build_band(j, r, &f);
-    if (rc == 0) rc = split_results(j, r, &f);
-    free(f.splats);
-    free(f.border);
-    free(f.band_of);
-    free(f.rk);
-    free(order);
-    free(starts);
+    run *R = j->R;
+    tile_hook h = {R, j->tile, r, b, rs__malloc_array(r->core, sizeof(float))};
+    rs__tile_hooks hooks = {&h, free_loaded, classify_cluster};
+    rs_tile in = {{b->xyz, R->with_normals ? b->nrm : NULL, b->n}, r->core};
+    rs__tile_out t;
+    memset(&t, 0, sizeof t);
+    uint32_t *band_of = rs__malloc_array(r->core, sizeof *band_of);
+    int rc = h.rk && band_of ? rs__tile_resample(&j->wctx, &in, &hooks, &t, &r->times) : RS_ENOMEM;
+    double t0 = rs__now();
+    for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
+    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, band_of);
+    if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);
+    r->times.clustering += rs__now() - t0;
+    rs__tile_out_free(&t);
+    free(band_of);
+    free(h.rk);
     return rc;
 }
 
-/* Reorder b's core [0, core) and halo [core, n) each along a Morton curve (order.c): the stages'
- * neighbour reads then hit the cache whatever order the input came in. */
-static int sort_tile(pbuf *b, size_t core, int with_normals)
-{
-    size_t n = b->n;
-    uint32_t *perm = rs__malloc_array(n, sizeof *perm);
-    double *xyz = rs__malloc_array(b->cap, 3 * sizeof *xyz);
-    float *nrm = with_normals ? rs__malloc_array(b->cap, 3 * sizeof *nrm) : NULL;
-    int rc = perm && xyz && (nrm || !with_normals) ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__spatial_order(perm, b->xyz, 0, core);
-    if (rc == 0) rc = rs__spatial_order(perm + core, b->xyz, core, n);
-    for (size_t t = 0; rc == 0 && t < n; t++) {
-        memcpy(&xyz[3 * t], &b->xyz[3 * (size_t)perm[t]], 3 * sizeof *xyz);
-        if (nrm) memcpy(&nrm[3 * t], &b->nrm[3 * (size_t)perm[t]], 3 * sizeof *nrm);
-    }
-    if (rc == 0) {
-        free(b->xyz), b->xyz = xyz, xyz = NULL;
-        if (nrm) free(b->nrm), b->nrm = nrm, nrm = NULL;
-    }
-    free(perm);
-    free(xyz);
-    free(nrm);
-    return rc;
-}
-
-/* Load, analyse and cluster tile j->tile into its result slot. */
+/* Load and resample tile j->tile into its result slot. */
 static int process_tile(tjob *j, tres *r)
 {
     run *R = j->R;
     pbuf b = {0};
-    rs__analysis a;
-    memset(&a, 0, sizeof a);
     double w = 0;
     int rc = load_tile(j, &b, &w, &r->adj, &r->adj_count);
     r->core = R->streams[2 * j->tile].points + R->streams[2 * j->tile + 1].points;
     r->halo = b.n - r->core;
     r->halo_width = w;
-    if (rc == 0 && r->core) rc = sort_tile(&b, r->core, R->with_normals);
-    if (rc == 0 && r->core) {
-        rs_tile tile = {{b.xyz, R->with_normals ? b.nrm : NULL, b.n}, r->core};
-        rc = rs__analyze(&j->wctx, &tile, &a, &r->times);
-        double t0 = rs__now();
-        if (rc == 0) rc = finish_tile(j, r, &b, &a);
-        r->times.clustering += rs__now() - t0;
-    }
-    rs__analysis_free(&a);
+    if (rc == 0 && r->core) rc = resample_tile(j, r, &b);
     rs__pbuf_free(&b);
     return rc;
 }

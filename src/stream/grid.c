@@ -3,7 +3,8 @@
  * A deterministic hashed sample of the input stream stands in for the whole cloud; the bounding box
  * is cut recursively at the sample mean along the axis of largest spread (the core's own top-down
  * split, axis-aligned) until a node's estimated point count fits one tile, so dense regions (a statue beside a sparse room, overlapping LiDAR strips) get
- * small tiles and empty space gets none. Also: box distances, radius maps, and the halo width derived from a kNN radius. */
+ * small tiles and empty space gets none. Also: box distances, radius maps, and the halo width derived from a kNN radius and the distance to
+ * the faces another tile lies behind. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -381,4 +382,22 @@ double rs__halo_width(double r, const rs_params *p)
 {
     double fit = 1.0 + 2.0 * sqrt((double)p->max_cluster / (double)RS_MAX(p->k, 1u));
     return 1.25 * r * RS_MAX(2.0, fit);
+}
+
+/* The faces of b on the bounding box have no neighbour: points within the shell width of the other
+ * faces form the tile's shell, and only through them can a cluster reach another tile. */
+double rs__inner_face_dist(const rs__box *b, const rs__box *bbox, const double p[3])
+{
+    double d = INFINITY;
+    for (int a = 0; a < 3; a++) {
+        if (b->lo[a] > bbox->lo[a]) d = RS_MIN(d, p[a] - b->lo[a]);
+        if (b->hi[a] < bbox->hi[a]) d = RS_MIN(d, b->hi[a] - p[a]);
+    }
+    return d;
+}
+
+int rs__cmp_float(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return (x > y) - (x < y);
 }

@@ -6,17 +6,18 @@
  *    where it meets the splitting criteria); splats written as soon as no open border holds them.
  *    Bands and pending clusters that wait for a commit more than PARK_AHEAD away are parked in the
  *    tile file, so the open front in memory does not grow with the cloud.
- * This file: the budget, the scheduler, setup and teardown. The passes: stream_part.c (1, 2),
- * stream_tile.c (3), stream_commit.c (4); their shared state: stream_run.h. */
+ * This file: the budget, the scheduler (libuv's loop and work queue), setup and teardown. The passes:
+ * stream_part.c (1, 2), stream_tile.c (3), stream_commit.c and stream_park.c (4); each owns its
+ * state (stream_run.h), the run holds them. */
 #include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <uv.h>
 
 #include "stream/stream_run.h"
 
 #define MIN_TILE_POINTS 4096       /* smallest tile the budget may ask for */
-#define SAMPLE_CAP ((size_t)1 << 18)
 #define TILE_SLOTS 2u              /* tiles in memory at once; more threads work inside the tiles */
 #define PROGRESS_SECONDS 0.1
 #define CANCEL_POLL_MS 50
@@ -33,14 +34,6 @@ static uint64_t fixed_bytes(void)
     return ((uint64_t)16 << 20) + TILE_SLOTS * (rs__coder_bytes(1) + (uint64_t)RS__CHUNK_MAX * 36);
 }
 
-/* Memory of the partition pass at its smallest: the compress and read-back jobs' coders and buffers, the sample
- * (with its kNN rows of at most 8 neighbours), the read batch, 4 MiB of fill buffers. */
-static uint64_t partition_bytes(void)
-{
-    return (uint64_t)(FLUSH_SLOTS + BIN_SLOTS) * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
-           SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * 36 + ((uint64_t)4 << 20);
-}
-
 rs_stream_opts rs_stream_opts_default(void)
 {
     rs_stream_opts o;
@@ -54,8 +47,8 @@ rs_stream_opts rs_stream_opts_default(void)
 uint64_t rs_estimate_memory(const rs_ctx *ctx)
 {
     rs_params p = ctx ? ctx->params : rs_params_default();
-    double tile = (double)MIN_TILE_POINTS * HALO_FACTOR * (double)tile_point_bytes(&p) * TILE_SLOTS;
-    double need = RS_MAX((double)fixed_bytes() + tile, (double)partition_bytes());
+    double tile = (double)MIN_TILE_POINTS * RS__HALO_FACTOR * (double)tile_point_bytes(&p) * TILE_SLOTS;
+    double need = RS_MAX((double)fixed_bytes() + tile, (double)rs__part_bytes());
     return (uint64_t)ceil(need / 0.8);
 }
 
@@ -65,12 +58,35 @@ uint64_t rs_estimate_memory(const rs_ctx *ctx)
 static double budget_tile_points(uint64_t budget, const rs_params *p)
 {
     double usable = (double)budget * 0.8 - (double)fixed_bytes();
-    double tp = usable / ((double)TILE_SLOTS * HALO_FACTOR * (double)tile_point_bytes(p));
-    return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)partition_bytes() ? tp : 0;
+    double tp = usable / ((double)TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p));
+    return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes() ? tp : 0;
 }
 
+/* ---- the run with this file's own state ------------------------------------------------------- */
+typedef struct stream_run stream_run;
+
+typedef struct tile_job {      /* a tile job on libuv's thread pool */
+    uv_work_t req;
+    stream_run *S;
+    rs__tile_worker *w;        /* its worker state (stream_tile.c) */
+    uint32_t tile;
+    int busy;
+} tile_job;
+
+struct stream_run {
+    rs__run R;                 /* first: the stages get &S->R, and (stream_run *)R is S */
+    uv_loop_t loop;
+    uv_timer_t timer;
+    int loop_ok, timer_ok;
+    int tmp_ok;                /* R.tmp_dir exists */
+    double last_progress;
+    tile_job *jobs;            /* R.threads */
+    unsigned jobs_busy;
+    size_t next_sched;
+};
+
 /* Record the first failure of the run with its message. */
-int rs__run_fail(run *R, int status, const char *msg)
+int rs__run_fail(rs__run *R, int status, const char *msg)
 {
     if (R->status == 0) {
         R->status = status;
@@ -80,8 +96,9 @@ int rs__run_fail(run *R, int status, const char *msg)
 }
 
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
-int rs__run_cancelled(run *R)
+int rs__run_cancelled(rs__run *R)
 {
+    stream_run *S = (stream_run *)R;
     if (R->status == RS_EINTERRUPTED) return 1;
     if (!R->o.cancel || !*R->o.cancel) return 0;
     rs__run_fail(R, RS_EINTERRUPTED, "interrupted");
@@ -89,11 +106,11 @@ int rs__run_cancelled(run *R)
      * unlinked, so remove the partial output and the directory now. */
     rs_writer_abort(R->w);
     R->w = NULL;
-    if (R->tmp_ok) {
+    if (S->tmp_ok) {
         uv_fs_t req;
-        uv_fs_rmdir(&R->loop, &req, R->tmp_dir, NULL);
+        uv_fs_rmdir(&S->loop, &req, R->tmp_dir, NULL);
         uv_fs_req_cleanup(&req);
-        R->tmp_ok = 0;
+        S->tmp_ok = 0;
     }
     return 1;
 }
@@ -101,120 +118,127 @@ int rs__run_cancelled(run *R)
 static void on_timer(uv_timer_t *t) { rs__run_cancelled(t->data); }
 
 /* Report progress at most every PROGRESS_SECONDS (always if force). */
-void rs__run_progress(run *R, int force)
+void rs__run_progress(rs__run *R, int force)
 {
+    stream_run *S = (stream_run *)R;
     if (!R->o.progress) return;
     double now = rs__now();
-    if (!force && now - R->last_progress < PROGRESS_SECONDS) return;
-    R->last_progress = now;
-    R->o.progress(R->o.progress_user, R->points, R->next_commit, R->grid.tile_count);
+    if (!force && now - S->last_progress < PROGRESS_SECONDS) return;
+    S->last_progress = now;
+    R->o.progress(R->o.progress_user, R->part.points, R->commit.next, R->part.grid.tile_count);
 }
 
 /* ---- scheduler -------------------------------------------------------------------------------- */
-static void schedule(run *R);
+static void schedule(stream_run *S);
+
+/* Fold the statistics of tile t's result into the run's. */
+static void fold_stats(rs__run *R, const rs__tile_result *r)
+{
+    R->st.times.differential += r->times.differential;
+    R->st.times.iteration += r->times.iteration;
+    R->st.times.clustering += r->times.clustering;
+    R->dg.max_tile_points = RS_MAX(R->dg.max_tile_points, r->core);
+    R->dg.max_tile_total = RS_MAX(R->dg.max_tile_total, r->core + r->halo);
+    R->dg.halo_points += r->halo;
+    R->dg.border_clusters += r->border_count;
+    R->dg.reach_violations += r->reach_violations;
+    R->dg.halo_width_max = RS_MAX(R->dg.halo_width_max, r->halo_width);
+}
 
 /* Commit every finished tile in order; fold its statistics. */
-static void commit_ready(run *R)
+static void commit_ready(rs__run *R)
 {
-    while (R->status == 0 && R->next_commit < R->grid.tile_count && R->res[R->next_commit].done) {
-        uint32_t t = (uint32_t)R->next_commit;
-        tres *r = &R->res[t];
+    while (R->status == 0 && R->commit.next < R->part.grid.tile_count && R->tiles.res[R->commit.next].done) {
+        uint32_t t = (uint32_t)R->commit.next;
+        rs__tile_result *r = &R->tiles.res[t];
         if (r->status < 0) {
             rs__run_fail(R, r->status, "tile failed");
             return;
         }
-        R->st.times.differential += r->times.differential;
-        R->st.times.iteration += r->times.iteration;
-        R->st.times.clustering += r->times.clustering;
-        R->dg.max_tile_points = RS_MAX(R->dg.max_tile_points, r->core);
-        R->dg.max_tile_total = RS_MAX(R->dg.max_tile_total, r->core + r->halo);
-        R->dg.halo_points += r->halo;
-        R->dg.border_clusters += r->border_count;
-        R->dg.reach_violations += r->reach_violations;
-        R->dg.halo_width_max = RS_MAX(R->dg.halo_width_max, r->halo_width);
+        fold_stats(R, r);
         int rc = rs__commit_tile(R, t);
         if (rc < 0) rs__run_fail(R, rc, rc == RS_ENOMEM ? "out of memory" : rs_writer_error(R->w));
         rs__run_progress(R, 0);
     }
 }
 
+static void tile_work(uv_work_t *req)
+{
+    tile_job *j = req->data;
+    rs__tile_run(&j->S->R, j->w, j->tile);
+}
+
 static void tile_done(uv_work_t *req, int uv_status)
 {
-    tjob *j = req->data;
-    run *R = j->R;
-    tres *r = &R->res[j->tile];
+    tile_job *j = req->data;
+    stream_run *S = j->S;
+    rs__run *R = &S->R;
+    rs__tile_result *r = &R->tiles.res[j->tile];
     if (uv_status < 0 && r->status == 0) r->status = RS_EIO;
     if (r->status < 0 && R->status == 0) {
-        const char *m = j->wctx.error[0] ? j->wctx.error : rs_strerror(r->status);
+        const char *m = j->w->wctx.error[0] ? j->w->wctx.error : rs_strerror(r->status);
         char msg[600];
         snprintf(msg, sizeof msg, "tile %u: %s", j->tile, m);
         rs__run_fail(R, r->status, msg);
     }
     r->done = 1;
     j->busy = 0;
-    R->jobs_busy--;
-    schedule(R);   /* the next tile first: a commit can take a while, and the job would idle */
+    S->jobs_busy--;
+    schedule(S);   /* the next tile first: a commit can take a while, and the job would idle */
     commit_ready(R);
 }
 
 /* Start tiles while a job is free and the tile is within threads + 2 of the next to commit, so the
  * results waiting for their commit stay few. */
-static void schedule(run *R)
+static void schedule(stream_run *S)
 {
+    rs__run *R = &S->R;
     size_t window = R->threads + 2;
-    while (R->status == 0 && R->next_sched < R->grid.tile_count && R->next_sched < R->next_commit + window &&
-           R->jobs_busy < R->threads) {
-        tjob *j = NULL;
+    while (R->status == 0 && S->next_sched < R->part.grid.tile_count && S->next_sched < R->commit.next + window &&
+           S->jobs_busy < R->threads) {
+        tile_job *j = NULL;
         for (unsigned i = 0; i < R->threads && !j; i++)
-            if (!R->jobs[i].busy) j = &R->jobs[i];
-        j->tile = (uint32_t)R->next_sched++;
+            if (!S->jobs[i].busy) j = &S->jobs[i];
+        j->tile = (uint32_t)S->next_sched++;
         j->busy = 1;
         j->req.data = j;
-        j->wctx.error[0] = 0;
-        R->jobs_busy++;
-        if (uv_queue_work(&R->loop, &j->req, rs__tile_work, tile_done) < 0) {
-            j->busy = 0, R->jobs_busy--;
+        S->jobs_busy++;
+        if (uv_queue_work(&S->loop, &j->req, tile_work, tile_done) < 0) {
+            j->busy = 0, S->jobs_busy--;
             rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
         }
     }
 }
 
 /* Pass 3: every tile through the core on the thread pool, committed in order. */
-static int run_tiles(run *R)
+static int run_tiles(stream_run *S)
 {
-    size_t tiles = R->grid.tile_count;
-    R->res = rs__calloc_array(tiles, sizeof *R->res);
-    R->jobs = rs__calloc_array(R->threads, sizeof *R->jobs);
-    if (!R->res || !R->jobs) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    rs__run *R = &S->R;
+    size_t tiles = R->part.grid.tile_count;
     /* Every tile may use every thread: when fewer tiles than slots remain (the last ones, or a small
      * input), the running tile still keeps all cores busy; the oversubscription otherwise is at most
      * TILE_SLOTS threads a core. */
-    R->tile_threads = RS_MAX(1u, R->ctx->params.threads);
-    for (unsigned i = 0; i < R->threads; i++) {
-        tjob *j = &R->jobs[i];
-        j->R = R;
-        j->wctx = *R->ctx;
-        j->wctx.params.threads = R->tile_threads;
-        j->wctx.cancel = R->o.cancel;
-        j->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
-        j->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
-        if (!j->tmp_xyz || !j->tmp_nrm) return rs__run_fail(R, RS_ENOMEM, "out of memory");
-    }
+    unsigned tile_threads = RS_MAX(1u, R->ctx->params.threads);
+    S->jobs = rs__calloc_array(R->threads, sizeof *S->jobs);
+    if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel) < 0 ||
+        rs__commit_init(&R->commit, tiles) < 0 || rs__park_init(&R->park, tiles) < 0)
+        return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    for (unsigned i = 0; i < R->threads; i++) S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
     rs__run_progress(R, 1);
     for (;;) {
-        schedule(R);
-        if (R->jobs_busy == 0 && (R->status < 0 || R->next_commit == tiles)) break;
-        uv_run(&R->loop, UV_RUN_ONCE);
+        schedule(S);
+        if (S->jobs_busy == 0 && (R->status < 0 || R->commit.next == tiles)) break;
+        uv_run(&S->loop, UV_RUN_ONCE);
     }
     rs__run_progress(R, 1);
-    for (unsigned i = 0; i < R->threads; i++) R->dg.halo_narrowed += R->jobs[i].narrowed;
-    if (R->status == 0 && R->pending_count) return rs__run_fail(R, RS_EIO, "internal: open border clusters left");
+    for (unsigned i = 0; i < R->threads; i++) R->dg.halo_narrowed += R->tiles.workers[i].narrowed;
+    if (R->status == 0 && R->commit.pending_count) return rs__run_fail(R, RS_EIO, "internal: open border clusters left");
     return R->status;
 }
 
 /* ---- setup and teardown ------------------------------------------------------------------------ */
 /* Check the options and derive the tile size; messages name the offending option. */
-static int plan_run(run *R)
+static int plan_run(rs__run *R)
 {
     const rs_params *p = &R->ctx->params;
     char msg[256];
@@ -237,82 +261,69 @@ static int plan_run(run *R)
     return 0;
 }
 
-/* The event loop, the cancel timer and the temporary directory. */
-static int open_run(run *R)
+/* The event loop, the cancel timer, the temporary directory and the partition state. */
+static int open_run(stream_run *S)
 {
+    rs__run *R = &S->R;
     char msg[4200];
-    if (uv_loop_init(&R->loop) < 0) return rs__run_fail(R, RS_ENOMEM, "cannot create an event loop");
-    R->loop_ok = 1;
-    uv_timer_init(&R->loop, &R->timer);
-    R->timer.data = R;
-    R->timer_ok = 1;
-    if (R->o.cancel) uv_timer_start(&R->timer, on_timer, CANCEL_POLL_MS, CANCEL_POLL_MS);
+    if (uv_loop_init(&S->loop) < 0) return rs__run_fail(R, RS_ENOMEM, "cannot create an event loop");
+    S->loop_ok = 1;
+    R->loop = &S->loop;
+    uv_timer_init(&S->loop, &S->timer);
+    S->timer.data = R;
+    S->timer_ok = 1;
+    if (R->o.cancel) uv_timer_start(&S->timer, on_timer, CANCEL_POLL_MS, CANCEL_POLL_MS);
     const char *base = R->o.tmp_dir ? R->o.tmp_dir : getenv("TMPDIR");
     if (!base || !*base) base = "/tmp";
     char tpl[4096];
     if ((size_t)snprintf(tpl, sizeof tpl, "%s/resplat-XXXXXX", base) >= sizeof tpl)
         return rs__run_fail(R, RS_EPARAM, "temporary directory path too long");
     uv_fs_t req;
-    int rc = uv_fs_mkdtemp(&R->loop, &req, tpl, NULL);
+    int rc = uv_fs_mkdtemp(&S->loop, &req, tpl, NULL);
     if (rc == 0) snprintf(R->tmp_dir, sizeof R->tmp_dir, "%s", req.path);
     uv_fs_req_cleanup(&req);
     if (rc < 0) {
         snprintf(msg, sizeof msg, "%s: cannot create a temporary directory: %s", base, uv_strerror(rc));
         return rs__run_fail(R, RS_EIO, msg);
     }
-    R->tmp_ok = 1;
-    if (rs__sample_init(&R->sample, SAMPLE_CAP) < 0) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    S->tmp_ok = 1;
+    if (rs__part_init(&R->part) < 0) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     return 0;
 }
 
-static void close_run(run *R)
+/* Every stage's state freed by its own file (the spill files before the loop closes), then the
+ * directory and the loop. */
+static void close_run(stream_run *S)
 {
+    rs__run *R = &S->R;
     rs_writer_abort(R->w);
     R->w = NULL;
-    for (size_t t = 0; R->res && t < R->grid.tile_count; t++) rs__tres_free(&R->res[t]);
-    free(R->res);
-    for (size_t i = 0; i < R->pending_count; i++) rs__bclus_free(&R->pending[i]);
-    free(R->pending);
-    for (unsigned i = 0; R->jobs && i < R->threads; i++) {
-        rs__coder_free(&R->jobs[i].coder);
-        free(R->jobs[i].tmp_xyz);
-        free(R->jobs[i].tmp_nrm);
-    }
-    free(R->jobs);
-    for (size_t s = 0; R->streams && s < 2 * R->grid.tile_count; s++) rs__pstream_free(&R->streams[s]);
-    free(R->streams);
-    rs__pstream_free(&R->spool_stream);
-    rs__free_slot_buffers(R);
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->slots[i].coder);
-    rs__spill_close(R->spool);
-    rs__spill_close(R->tiles_spill);
-    rs__coder_free(&R->bcoder);
-    free(R->park_buf);
-    for (size_t t = 0; R->smaps && t < R->grid.tile_count; t++) rs__rmap_free(&R->smaps[t]);
-    free(R->smaps);
-    rs__grid_free(&R->grid);
-    rs__sample_free(&R->sample);
-    rs__hits_free(&R->hits);
+    rs__tiles_free(&R->tiles);
+    rs__commit_free(&R->commit);
+    rs__park_free(&R->park);
+    free(S->jobs);
+    rs__part_free(&R->part);
     uv_fs_t req;
-    if (R->tmp_ok) uv_fs_rmdir(R->loop_ok ? &R->loop : NULL, &req, R->tmp_dir, NULL), uv_fs_req_cleanup(&req);
-    if (R->timer_ok) uv_close((uv_handle_t *)&R->timer, NULL);
-    if (R->loop_ok) {
-        uv_run(&R->loop, UV_RUN_DEFAULT);
-        uv_loop_close(&R->loop);
+    if (S->tmp_ok) uv_fs_rmdir(S->loop_ok ? &S->loop : NULL, &req, R->tmp_dir, NULL), uv_fs_req_cleanup(&req);
+    if (S->timer_ok) uv_close((uv_handle_t *)&S->timer, NULL);
+    if (S->loop_ok) {
+        uv_run(&S->loop, UV_RUN_DEFAULT);
+        uv_loop_close(&S->loop);
     }
 }
 
 /* Spool, bin, tiles, output; R->status holds the first failure. */
-static int run_passes(run *R, const char *in_path, const char *out_path)
+static int run_passes(stream_run *S, const char *in_path, const char *out_path)
 {
+    rs__run *R = &S->R;
     char err[512] = "";
     double t0 = rs__now();
     int rc = rs_writer_open(&R->w, out_path, R->o.format, RS_CONTENT_SPLATS, 0, R->o.tmp_dir, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
-    RS_TRY(rs__spool_input(R, in_path));
-    if (R->points) RS_TRY(rs__bin_points(R));
+    RS_TRY(rs__part_spool(R, in_path));
+    if (R->part.points) RS_TRY(rs__part_bin(R));
     R->st.partition_seconds = rs__now() - t0;
-    if (R->points) RS_TRY(run_tiles(R));
+    if (R->part.points) RS_TRY(run_tiles(S));
     rs_writer *w = R->w;
     R->w = NULL;
     rc = rs_writer_finish(w, err, sizeof err);
@@ -320,35 +331,42 @@ static int run_passes(run *R, const char *in_path, const char *out_path)
     return 0;
 }
 
+/* The run's figures, for the caller (diag: the boxes are malloc'd). */
+static void collect_stats(rs__run *R, int with_boxes)
+{
+    R->dg.tiles = R->part.grid.tile_count;
+    R->dg.tile_points = (uint64_t)R->tile_points;
+    R->dg.spill_bytes = R->part.tiles_spill ? rs__spill_size(R->part.tiles_spill) : 0;
+    R->st.points_in = R->part.points;
+    R->st.tiles = R->part.grid.tile_count;
+    R->dg.bbox = R->part.bbox;
+    if (with_boxes && (R->dg.boxes = rs__malloc_array(R->part.grid.tile_count, sizeof(rs__box))))
+        for (size_t t = 0; t < R->part.grid.tile_count; t++) R->dg.boxes[t] = *rs__grid_box(&R->part.grid, (uint32_t)t);
+}
+
 int rs__stream_run_diag(rs_ctx *ctx, const char *in_path, const char *out_path,
                         const rs_stream_opts *opts, rs_stream_stats *stats, rs__stream_diag *diag)
 {
     if (!ctx) return RS_EPARAM;
     if (!in_path || !out_path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_stream_run: NULL path");
-    run *R = calloc(1, sizeof *R);
-    if (!R) return rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
+    stream_run *S = calloc(1, sizeof *S);
+    if (!S) return rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
+    rs__run *R = &S->R;
     R->ctx = ctx;
     R->o = opts ? *opts : rs_stream_opts_default();
-    R->bbox = rs__box_empty();
+    R->part.bbox = rs__box_empty();
     double t0 = rs__now();
     int rc = plan_run(R);
-    if (rc == 0) rc = open_run(R);
-    if (rc == 0) rc = run_passes(R, in_path, out_path);
+    if (rc == 0) rc = open_run(S);
+    if (rc == 0) rc = run_passes(S, in_path, out_path);
     if (rc == 0 && rs__run_cancelled(R)) rc = RS_EINTERRUPTED;
     rc = R->status < 0 ? R->status : rc;
-    R->dg.tiles = R->grid.tile_count;
-    R->dg.tile_points = (uint64_t)R->tile_points;
-    R->dg.spill_bytes = R->tiles_spill ? rs__spill_size(R->tiles_spill) : 0;
-    R->st.points_in = R->points;
-    R->st.tiles = R->grid.tile_count;
-    R->dg.bbox = R->bbox;
-    if (rc == 0 && diag && (R->dg.boxes = rs__malloc_array(R->grid.tile_count, sizeof(rs__box))))
-        for (size_t t = 0; t < R->grid.tile_count; t++) R->dg.boxes[t] = *rs__grid_box(&R->grid, (uint32_t)t);
-    close_run(R);
+    collect_stats(R, rc == 0 && diag);
+    close_run(S);
     R->st.total_seconds = rs__now() - t0;
     if (rc == 0 && stats) *stats = R->st;
     if (rc == 0 && diag) *diag = R->dg;
-    free(R);
+    free(S);
     return rc;
 }
 

@@ -1,7 +1,7 @@
 /* stream.h - internal interfaces of the out-of-core engine: zstd spill files (spill.c), the adaptive
  * tile grid, point sample and halo geometry (grid.c), and the diagnostics of a streaming run (stream.c).
- * Only the stream*.c files chain them (their shared run state is in stream_run.h); spill.c is the only
- * file with <zstd.h>, and besides pool.c and spill.c only the stream*.c files use <uv.h>. */
+ * Only the stream*.c files chain them (each stage's state is in stream_run.h); spill.c is the only
+ * file here with <zstd.h>, and <uv.h> is in pool.c, spill.c, stream.c and stream_part.c alone. */
 #ifndef RS_STREAM_H
 #define RS_STREAM_H
 
@@ -133,6 +133,12 @@ void rs__rmap_add(rs__rmap *m, const double p[3], float r);
 double rs__rmap_get(const rs__rmap *m, const double p[3]);
 /* Largest radius of the map. */
 double rs__rmap_max(const rs__rmap *m);
+
+/* Distance from p to the nearest face of box b that another tile lies behind (faces on the bounding
+ * box bbox have no neighbour). */
+double rs__inner_face_dist(const rs__box *b, const rs__box *bbox, const double p[3]);
+/* qsort comparison of floats, ascending (for percentiles of radii). */
+int rs__cmp_float(const void *a, const void *b);
 
 /* Halo width for a kNN radius r: covers the kNN of core points (r), the normals of their neighbours
  * (2 r) and the splat fit radius of a cluster of max_cluster points (derivation in grid.c). */

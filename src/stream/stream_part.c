@@ -1,11 +1,82 @@
-/* stream_part.c - the partition pass of a streaming run: spool the input once, then bin it into
- * the tile streams (zstd chunks written by compress jobs on the thread pool). */
+/* stream_part.c - the partition passes of a streaming run: spool the input once, then bin it into
+ * the tile streams (zstd chunks written by compress jobs on the thread pool). The partition state
+ * (rs__part) is this file's: what the passes leave for the tiles, and their own buffers and jobs. */
 #include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <uv.h>
 
 #include "stream/stream_run.h"
+
+#define READ_BATCH ((size_t)1 << 16)
+#define FLUSH_SLOTS 4              /* compress jobs in flight in the partition pass */
+#define BIN_SLOTS 2                /* spool chunks read back and located at once */
+#define SAMPLE_CAP ((size_t)1 << 18)
+
+typedef struct fslot {         /* a compress-and-write job of the partition pass */
+    uv_work_t req;
+    rs__run *R;
+    rs__spill *spill;
+    rs__coder coder;
+    double *xyz;
+    float *nrm;
+    size_t count;
+    rs__pstream *dest;
+    size_t chunk_index;
+    rs__chunk chunk;
+    int status, busy;
+} fslot;
+
+struct rs__part_work {
+    double seed[3];            /* the first point of largest x: its tile is tile 0, which orients all */
+    rs__sample sample;
+    rs__spill *spool;
+    rs__pstream spool_stream;
+    size_t stream_cap;         /* points per fill buffer */
+    fslot slots[FLUSH_SLOTS];
+    unsigned slots_busy;
+};
+
+/* Memory of the partition pass at its smallest: the compress and read-back jobs' coders and buffers,
+ * the sample (with its kNN rows of at most 8 neighbours), the read batch, 4 MiB of fill buffers. */
+uint64_t rs__part_bytes(void)
+{
+    return (uint64_t)(FLUSH_SLOTS + BIN_SLOTS) * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
+           SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * 36 + ((uint64_t)4 << 20);
+}
+
+int rs__part_init(rs__part *p)
+{
+    memset(p, 0, sizeof *p);
+    p->bbox = rs__box_empty();
+    p->work = calloc(1, sizeof *p->work);
+    if (!p->work) return RS_ENOMEM;
+    return rs__sample_init(&p->work->sample, SAMPLE_CAP);
+}
+
+static void free_slot_buffers(rs__part_work *W);
+static void pstream_free(rs__pstream *st);
+
+void rs__part_free(rs__part *p)
+{
+    rs__part_work *W = p->work;
+    if (W) {
+        pstream_free(&W->spool_stream);
+        free_slot_buffers(W);
+        for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&W->slots[i].coder);
+        rs__spill_close(W->spool);
+        rs__sample_free(&W->sample);
+        free(W);
+    }
+    for (size_t s = 0; p->streams && s < 2 * p->grid.tile_count; s++) pstream_free(&p->streams[s]);
+    free(p->streams);
+    rs__spill_close(p->tiles_spill);
+    for (size_t t = 0; p->smaps && t < p->grid.tile_count; t++) rs__rmap_free(&p->smaps[t]);
+    free(p->smaps);
+    rs__grid_free(&p->grid);
+    memset(p, 0, sizeof *p);
+}
 
 /* ---- partition pass: buffered streams flushed by compress jobs on the thread pool ---------------- */
 static void flush_work(uv_work_t *req)
@@ -17,9 +88,9 @@ static void flush_work(uv_work_t *req)
 static void flush_done(uv_work_t *req, int uv_status)
 {
     fslot *s = req->data;
-    run *R = s->R;
+    rs__run *R = s->R;
     s->busy = 0;
-    R->slots_busy--;
+    R->part.work->slots_busy--;
     if (uv_status < 0 || s->status < 0) {
         rs__run_fail(R, s->status < 0 ? s->status : RS_EIO, "cannot write the temporary spill file");
         return;
@@ -30,14 +101,14 @@ static void flush_done(uv_work_t *req, int uv_status)
 /* Give the first count points of st's buffer to an idle compress job (waiting for one), and take
  * that job's empty buffer in exchange. The chunk's place in st is reserved now, so the order of the
  * chunks in a stream is the order of submission, whatever the order in which the jobs finish. */
-static int flush_stream(run *R, rs__spill *spill, pstream *st)
+static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
 {
     if (st->fill == 0) return 0;
-    while (R->slots_busy == FLUSH_SLOTS && R->status == 0) uv_run(&R->loop, UV_RUN_ONCE);
+    while (R->part.work->slots_busy == FLUSH_SLOTS && R->status == 0) uv_run(R->loop, UV_RUN_ONCE);
     if (R->status < 0 || rs__run_cancelled(R)) return R->status;
     fslot *s = NULL;
     for (unsigned i = 0; i < FLUSH_SLOTS && !s; i++)
-        if (!R->slots[i].busy) s = &R->slots[i];
+        if (!R->part.work->slots[i].busy) s = &R->part.work->slots[i];
     if (rs__grow((void **)&st->chunks, &st->chunk_cap, st->chunk_count + 1, sizeof *st->chunks) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     double *x = s->xyz;
@@ -48,61 +119,60 @@ static int flush_stream(run *R, rs__spill *spill, pstream *st)
     st->fill = 0;
     s->spill = spill, s->dest = st, s->chunk_index = st->chunk_count++, s->busy = 1, s->R = R;
     s->req.data = s;
-    R->slots_busy++;
-    int rc = uv_queue_work(&R->loop, &s->req, flush_work, flush_done);
+    R->part.work->slots_busy++;
+    int rc = uv_queue_work(R->loop, &s->req, flush_work, flush_done);
     if (rc < 0) {
-        s->busy = 0, R->slots_busy--;
+        s->busy = 0, R->part.work->slots_busy--;
         return rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
     }
     return 0;
 }
 
 /* Wait for every compress job. */
-static int flush_wait(run *R)
+static int flush_wait(rs__run *R)
 {
-    while (R->slots_busy) uv_run(&R->loop, UV_RUN_ONCE);
+    while (R->part.work->slots_busy) uv_run(R->loop, UV_RUN_ONCE);
     return R->status;
 }
 
 /* Fill buffers of cap points for the flush slots and (lazily) the streams. */
-static int alloc_buffer(run *R, double **xyz, float **nrm)
+static int alloc_buffer(rs__run *R, double **xyz, float **nrm)
 {
     if (*xyz) return 0;
-    *xyz = rs__malloc_array(R->stream_cap, 3 * sizeof(double));
-    *nrm = R->with_normals ? rs__malloc_array(R->stream_cap, 3 * sizeof(float)) : NULL;
-    if (!*xyz || (R->with_normals && !*nrm)) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    *xyz = rs__malloc_array(R->part.work->stream_cap, 3 * sizeof(double));
+    *nrm = R->part.with_normals ? rs__malloc_array(R->part.work->stream_cap, 3 * sizeof(float)) : NULL;
+    if (!*xyz || (R->part.with_normals && !*nrm)) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     return 0;
 }
 
-void rs__free_slot_buffers(run *R)
+static void free_slot_buffers(rs__part_work *W)
 {
     for (unsigned i = 0; i < FLUSH_SLOTS; i++) {
-        free(R->slots[i].xyz);
-        free(R->slots[i].nrm);
-        R->slots[i].xyz = NULL, R->slots[i].nrm = NULL;
+        free(W->slots[i].xyz), free(W->slots[i].nrm);
+        W->slots[i].xyz = NULL, W->slots[i].nrm = NULL;
     }
 }
 
 /* Size the fill buffers to cap points and allocate the slots' buffers. */
-static int set_stream_cap(run *R, size_t cap)
+static int set_stream_cap(rs__run *R, size_t cap)
 {
-    rs__free_slot_buffers(R);
-    R->stream_cap = cap;
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &R->slots[i].xyz, &R->slots[i].nrm));
+    free_slot_buffers(R->part.work);
+    R->part.work->stream_cap = cap;
+    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &R->part.work->slots[i].xyz, &R->part.work->slots[i].nrm));
     return 0;
 }
 
 /* Append point i of (xyz, nrm) to stream st of spill, flushing a full buffer. */
-static int stream_push(run *R, rs__spill *spill, pstream *st, const double *xyz, const float *nrm)
+static int stream_push(rs__run *R, rs__spill *spill, rs__pstream *st, const double *xyz, const float *nrm)
 {
     RS_TRY(alloc_buffer(R, &st->xyz, &st->nrm));
     memcpy(&st->xyz[3 * st->fill], xyz, 3 * sizeof(double));
-    if (R->with_normals) memcpy(&st->nrm[3 * st->fill], nrm, 3 * sizeof(float));
-    if (++st->fill == R->stream_cap) return flush_stream(R, spill, st);
+    if (R->part.with_normals) memcpy(&st->nrm[3 * st->fill], nrm, 3 * sizeof(float));
+    if (++st->fill == R->part.work->stream_cap) return flush_stream(R, spill, st);
     return 0;
 }
 
-void rs__pstream_free(pstream *st)
+static void pstream_free(rs__pstream *st)
 {
     free(st->chunks);
     free(st->xyz);
@@ -111,23 +181,23 @@ void rs__pstream_free(pstream *st)
 }
 
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
-int rs__spool_input(run *R, const char *in_path)
+int rs__part_spool(rs__run *R, const char *in_path)
 {
     char err[512] = "";
     rs_reader *rd = NULL;
     int rc = rs_reader_open(&rd, in_path, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
-    R->with_normals = rs_reader_has_normals(rd);
+    R->part.with_normals = rs_reader_has_normals(rd);
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
     rc = xyz && nrm ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
-    if (rc == 0) rc = rs__spill_open(&R->spool, &R->loop, R->tmp_dir, "spool.zst", R->o.zstd_level,
-                                     R->with_normals, err, sizeof err);
+    if (rc == 0) rc = rs__spill_open(&R->part.work->spool, R->loop, R->tmp_dir, "spool.zst", R->o.zstd_level,
+                                     R->part.with_normals, err, sizeof err);
     if (rc < 0 && R->status == 0) rs__run_fail(R, rc, err);
     if (rc == 0) rc = set_stream_cap(R, RS__CHUNK_MAX);
     while (rc == 0) {
         size_t n = 0;
-        rc = rs_reader_read(rd, xyz, R->with_normals ? nrm : NULL, READ_BATCH, &n);
+        rc = rs_reader_read(rd, xyz, R->part.with_normals ? nrm : NULL, READ_BATCH, &n);
         if (rc < 0) {
             rs__run_fail(R, rc, rs_reader_error(rd));
             break;
@@ -136,38 +206,26 @@ int rs__spool_input(run *R, const char *in_path)
         for (size_t i = 0; i < 3 * n; i++)
             if (!isfinite(xyz[i])) {
                 snprintf(err, sizeof err, "%s: point %llu: coordinate is not finite", in_path,
-                         (unsigned long long)(R->points + i / 3));
+                         (unsigned long long)(R->part.points + i / 3));
                 rc = rs__run_fail(R, RS_EFORMAT, err);
                 break;
             }
         for (size_t i = 0; rc == 0 && i < n; i++)
-            rc = stream_push(R, R->spool, &R->spool_stream, &xyz[3 * i], &nrm[3 * i]);
-        rs__box_add(&R->bbox, xyz, n);
+            rc = stream_push(R, R->part.work->spool, &R->part.work->spool_stream, &xyz[3 * i], &nrm[3 * i]);
+        rs__box_add(&R->part.bbox, xyz, n);
         for (size_t i = 0; i < n; i++)
-            if (R->points + i == 0 || xyz[3 * i] > R->seed[0]) memcpy(R->seed, &xyz[3 * i], sizeof R->seed);
-        rs__sample_add(&R->sample, xyz, n);
-        R->points += n;
+            if (R->part.points + i == 0 || xyz[3 * i] > R->part.work->seed[0]) memcpy(R->part.work->seed, &xyz[3 * i], sizeof R->part.work->seed);
+        rs__sample_add(&R->part.work->sample, xyz, n);
+        R->part.points += n;
         rs__run_progress(R, 0);
         if (rs__run_cancelled(R)) rc = R->status;
     }
-    if (rc == 0) rc = flush_stream(R, R->spool, &R->spool_stream);
+    if (rc == 0) rc = flush_stream(R, R->part.work->spool, &R->part.work->spool_stream);
     int wrc = flush_wait(R);
     rs_reader_close(rd);
     free(xyz);
     free(nrm);
     return rc < 0 ? rc : wrc;
-}
-
-/* Distance from p to the nearest face of box b that another tile lies behind (faces on the bounding
- * box have no neighbour): points within the shell width of such a face form the tile's shell. */
-double rs__inner_face_dist(const rs__box *b, const rs__box *bbox, const double p[3])
-{
-    double d = INFINITY;
-    for (int a = 0; a < 3; a++) {
-        if (b->lo[a] > bbox->lo[a]) d = RS_MIN(d, p[a] - b->lo[a]);
-        if (b->hi[a] < bbox->hi[a]) d = RS_MIN(d, b->hi[a] - p[a]);
-    }
-    return d;
 }
 
 /* kNN radii estimated from the sample, per tile (maps of SAMPLE_CELLS cells a side), and the shell
@@ -178,12 +236,6 @@ double rs__inner_face_dist(const rs__box *b, const rs__box *bbox, const double p
 #define SAMPLE_CELLS 8
 #define RADII_CAP ((size_t)1 << 16)
 #define RADII_PER_TILE ((size_t)4096)   /* 8 per cell of a map */
-
-int rs__cmp_float(const void *a, const void *b)
-{
-    float x = *(const float *)a, y = *(const float *)b;
-    return (x > y) - (x < y);
-}
 
 typedef struct radii_job {      /* the sample's kNN, a range of leaves a call */
     const rs__kdtree *kd;
@@ -198,21 +250,21 @@ static void radii_range(void *user, size_t b, size_t e)
     rs__kd_knn_leaves(j->kd, j->m, b, e, j->idx, j->d2, NULL);
 }
 
-static int sample_radii(run *R)
+static int sample_radii(rs__run *R)
 {
     const rs_params *p = &R->ctx->params;
-    size_t n = R->sample.count, tiles = R->grid.tile_count;
-    R->smaps = rs__calloc_array(tiles, sizeof *R->smaps);
-    if (!R->smaps) return RS_ENOMEM;
-    for (size_t t = 0; t < tiles; t++) RS_TRY(rs__rmap_init(&R->smaps[t], rs__grid_box(&R->grid, (uint32_t)t), SAMPLE_CELLS));
-    R->shell_width = 0;
+    size_t n = R->part.work->sample.count, tiles = R->part.grid.tile_count;
+    R->part.smaps = rs__calloc_array(tiles, sizeof *R->part.smaps);
+    if (!R->part.smaps) return RS_ENOMEM;
+    for (size_t t = 0; t < tiles; t++) RS_TRY(rs__rmap_init(&R->part.smaps[t], rs__grid_box(&R->part.grid, (uint32_t)t), SAMPLE_CELLS));
+    R->part.shell_width = 0;
     if (n < 2) return 0;
     /* The radii need far fewer points than the tiling: at most RADII_CAP of the sample, and at most
      * RADII_PER_TILE per tile, evenly spread over it (every stride-th), which keeps this fixed cost of
      * every run small. */
     size_t cap = RS_MIN(RADII_CAP, RS_MAX((size_t)1, tiles) * RADII_PER_TILE);
     size_t stride = (n + cap - 1) / cap;
-    const double *sxyz = R->sample.xyz;
+    const double *sxyz = R->part.work->sample.xyz;
     double *sub = NULL;
     if (stride > 1) {
         size_t ns = (n + stride - 1) / stride;
@@ -221,7 +273,7 @@ static int sample_radii(run *R)
         for (size_t i = 0; i < ns; i++) memcpy(&sub[3 * i], &sxyz[3 * i * stride], 3 * sizeof *sub);
         sxyz = sub, n = ns;
     }
-    double scale = (double)R->points / (double)n;
+    double scale = (double)R->part.points / (double)n;
     size_t m = scale > 1.5 ? RS_MIN((size_t)p->k, (size_t)8) : p->k;
     double f = scale > 1.5 ? sqrt((double)p->k / ((double)m * scale)) : 1.0;
     m = RS_MIN(m, n);
@@ -235,13 +287,13 @@ static int sample_radii(run *R)
     for (size_t i = 0; rc == 0 && i < n; i++) {
         const double *q = &sxyz[3 * i];
         r[i] = (float)(f * sqrt(d2[i]));
-        rs__rmap_add(&R->smaps[rs__grid_locate(&R->grid, q)], q, r[i]);
+        rs__rmap_add(&R->part.smaps[rs__grid_locate(&R->part.grid, q)], q, r[i]);
     }
     free(idx);
     free(d2);
     if (rc == 0) {
         qsort(r, n, sizeof *r, rs__cmp_float);
-        R->shell_width = 2.0 * rs__halo_width(r[(size_t)(0.99 * (double)(n - 1))], p);
+        R->part.shell_width = 2.0 * rs__halo_width(r[(size_t)(0.99 * (double)(n - 1))], p);
     }
     rs__kd_free(kd);
     free(r);
@@ -255,17 +307,17 @@ static int sample_radii(run *R)
  * is beyond the shell width only when the interiors are read too. Points closer to an inner face
  * than this and than the shell width form the shell, so a dense tile's shell is as thin as its own
  * spacing asks. */
-static double shell_reach(const run *R, uint32_t t, const double q[3])
+static double shell_reach(const rs__run *R, uint32_t t, const double q[3])
 {
-    double rn = rs__rmap_get(&R->smaps[t], q);
-    return rn > 0 ? (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params) : R->shell_width;
+    double rn = rs__rmap_get(&R->part.smaps[t], q);
+    return rn > 0 ? (1.0 + 1e-9) * rs__halo_width(2.0 * rn, &R->ctx->params) : R->part.shell_width;
 }
 
 /* A spool chunk being read back and located on the thread pool: its points and, per point, the
  * stream it goes to (2 * tile + shell). */
 typedef struct bslot {
     uv_work_t req;
-    run *R;
+    rs__run *R;
     size_t chunk;              /* index in the spool stream */
     rs__coder coder;
     double *xyz;
@@ -277,14 +329,14 @@ typedef struct bslot {
 static void locate_work(uv_work_t *req)
 {
     bslot *b = req->data;
-    run *R = b->R;
-    const rs__chunk *ch = &R->spool_stream.chunks[b->chunk];
-    b->status = rs__spill_read(R->spool, &b->coder, ch, b->xyz, R->with_normals ? b->nrm : NULL);
+    rs__run *R = b->R;
+    const rs__chunk *ch = &R->part.work->spool_stream.chunks[b->chunk];
+    b->status = rs__spill_read(R->part.work->spool, &b->coder, ch, b->xyz, R->part.with_normals ? b->nrm : NULL);
     for (size_t i = 0; b->status == 0 && i < ch->count; i++) {
         const double *q = &b->xyz[3 * i];
-        uint32_t t = rs__grid_locate(&R->grid, q);
-        double fd = rs__inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, q);
-        int shell = fd <= R->shell_width && fd <= shell_reach(R, t, q);   /* cheap test first */
+        uint32_t t = rs__grid_locate(&R->part.grid, q);
+        double fd = rs__inner_face_dist(rs__grid_box(&R->part.grid, t), &R->part.bbox, q);
+        int shell = fd <= R->part.shell_width && fd <= shell_reach(R, t, q);   /* cheap test first */
         b->dest[i] = 2 * t + (uint32_t)shell;
     }
 }
@@ -297,10 +349,10 @@ static void locate_done(uv_work_t *req, int uv_status)
 }
 
 /* Queue the read-back of spool chunk c on slot b. */
-static int locate_queue(run *R, bslot *b, size_t c)
+static int locate_queue(rs__run *R, bslot *b, size_t c)
 {
     b->R = R, b->chunk = c, b->status = 0, b->busy = 1, b->req.data = b;
-    if (uv_queue_work(&R->loop, &b->req, locate_work, locate_done) < 0) {
+    if (uv_queue_work(R->loop, &b->req, locate_work, locate_done) < 0) {
         b->busy = 0;
         return rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
     }
@@ -310,22 +362,22 @@ static int locate_queue(run *R, bslot *b, size_t c)
 /* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. The
  * pool reads back and locates the chunks, BIN_SLOTS at a time; the loop thread appends them to the
  * streams in spool order, so the streams are the same whatever the timing. */
-int rs__bin_points(run *R)
+int rs__part_bin(rs__run *R)
 {
     char err[512] = "";
-    double scale = R->sample.count ? (double)R->points / (double)R->sample.count : 1.0;
-    RS_TRY(rs__grid_build(&R->grid, &R->bbox, R->sample.xyz, R->sample.count, scale, R->tile_points, R->seed) < 0
+    double scale = R->part.work->sample.count ? (double)R->part.points / (double)R->part.work->sample.count : 1.0;
+    RS_TRY(rs__grid_build(&R->part.grid, &R->part.bbox, R->part.work->sample.xyz, R->part.work->sample.count, scale, R->tile_points, R->part.work->seed) < 0
                ? rs__run_fail(R, RS_ENOMEM, "out of memory")
                : 0);
     RS_TRY(sample_radii(R) < 0 ? rs__run_fail(R, RS_ENOMEM, "out of memory") : 0);
-    rs__sample_free(&R->sample);
-    size_t tiles = R->grid.tile_count, ns = 2 * tiles, chunks = R->spool_stream.chunk_count;
-    R->streams = rs__calloc_array(ns, sizeof *R->streams);
-    if (!R->streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    rs__sample_free(&R->part.work->sample);
+    size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = R->part.work->spool_stream.chunk_count;
+    R->part.streams = rs__calloc_array(ns, sizeof *R->part.streams);
+    if (!R->part.streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / 36);
     RS_TRY(set_stream_cap(R, RS_MAX((size_t)256, RS_MIN((size_t)RS__CHUNK_MAX, per))));
-    int rc = rs__spill_open(&R->tiles_spill, &R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
-                            R->with_normals, err, sizeof err);
+    int rc = rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
+                            R->part.with_normals, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
     bslot bs[BIN_SLOTS];
     memset(bs, 0, sizeof bs);
@@ -338,28 +390,28 @@ int rs__bin_points(run *R)
     for (size_t c = 0; rc == 0 && c < RS_MIN(chunks, (size_t)BIN_SLOTS); c++) rc = locate_queue(R, &bs[c], c);
     for (size_t c = 0; rc == 0 && c < chunks; c++) {
         bslot *b = &bs[c % BIN_SLOTS];
-        while (b->busy) uv_run(&R->loop, UV_RUN_ONCE);
+        while (b->busy) uv_run(R->loop, UV_RUN_ONCE);
         if (b->status < 0) rc = rs__run_fail(R, b->status, "cannot read back the temporary spool");
-        for (size_t i = 0; rc == 0 && i < R->spool_stream.chunks[c].count; i++)
-            rc = stream_push(R, R->tiles_spill, &R->streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
+        for (size_t i = 0; rc == 0 && i < R->part.work->spool_stream.chunks[c].count; i++)
+            rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
         if (rc == 0 && rs__run_cancelled(R)) rc = R->status;
         if (rc == 0 && c + BIN_SLOTS < chunks) rc = locate_queue(R, b, c + BIN_SLOTS);
     }
     for (unsigned i = 0; i < BIN_SLOTS; i++)
-        while (bs[i].busy) uv_run(&R->loop, UV_RUN_ONCE);
-    for (size_t s = 0; rc == 0 && s < ns; s++) rc = flush_stream(R, R->tiles_spill, &R->streams[s]);
+        while (bs[i].busy) uv_run(R->loop, UV_RUN_ONCE);
+    for (size_t s = 0; rc == 0 && s < ns; s++) rc = flush_stream(R, R->part.tiles_spill, &R->part.streams[s]);
     int wrc = flush_wait(R);
     for (size_t s = 0; s < ns; s++) {
-        free(R->streams[s].xyz), free(R->streams[s].nrm);
-        R->streams[s].xyz = NULL, R->streams[s].nrm = NULL;
+        free(R->part.streams[s].xyz), free(R->part.streams[s].nrm);
+        R->part.streams[s].xyz = NULL, R->part.streams[s].nrm = NULL;
     }
-    rs__free_slot_buffers(R);
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->slots[i].coder);
+    free_slot_buffers(R->part.work);
+    for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->part.work->slots[i].coder);
     for (unsigned i = 0; i < BIN_SLOTS; i++) {
         rs__coder_free(&bs[i].coder);
         free(bs[i].xyz), free(bs[i].nrm), free(bs[i].dest);
     }
-    rs__spill_close(R->spool);
-    R->spool = NULL;
+    rs__spill_close(R->part.work->spool);
+    R->part.work->spool = NULL;
     return rc < 0 ? rc : wrc;
 }

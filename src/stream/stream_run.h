@@ -1,45 +1,62 @@
-/* stream_run.h - the state of one streaming run, shared by the stages of the out-of-core engine:
- * stream.c (budget, scheduler, setup), stream_part.c (partition pass), stream_tile.c (one tile on a
- * worker), stream_commit.c (border merge, output and parking, on the loop thread). Internal. */
+/* stream_run.h - one streaming run: the state of each stage, owned by the file of that stage (struct,
+ * init and free together), and the run that holds them with what every stage reads. Stages:
+ * stream.c (budget, scheduler, setup), stream_part.c (partition passes), stream_tile.c (one tile on a
+ * worker), stream_commit.c (border merge and output, on the loop thread), stream_park.c (bands and
+ * clusters waiting in the tile file). Internal. libuv's types stay in the files that use libuv. */
 #ifndef RS_STREAM_RUN_H
 #define RS_STREAM_RUN_H
 
-#include <uv.h>
-
 #include "stream/stream.h"
 
-#define READ_BATCH ((size_t)1 << 16)
-#define FLUSH_SLOTS 4              /* compress jobs in flight in the partition pass */
-#define BIN_SLOTS 2                /* spool chunks read back and located at once */
-#define HALO_FACTOR 1.2            /* planned core + halo points per core point */
+struct uv_loop_s;
 
-/* ---- run state ---------------------------------------------------------------------------------- */
-typedef struct pstream {       /* one stream of chunks in a spill file */
+#define RS__HALO_FACTOR 1.2        /* planned core + halo points per core point (budget, halo cap) */
+
+typedef struct rs__run rs__run;
+
+/* ---- partition state (stream_part.c) ----------------------------------------------------------- */
+typedef struct rs__pstream {   /* one stream of chunks in a spill file */
     rs__chunk *chunks;
     size_t chunk_count, chunk_cap;
     uint64_t points;
-    double *xyz;               /* fill buffer, cap points */
+    double *xyz;               /* fill buffer during the passes */
     float *nrm;
     size_t fill;
-} pstream;
+} rs__pstream;
 
-typedef struct run run;
+typedef struct rs__part_work rs__part_work;   /* the passes' own buffers and jobs */
 
-typedef struct fslot {         /* a compress-and-write job of the partition pass */
-    uv_work_t req;
-    run *R;
-    rs__spill *spill;
-    rs__coder coder;
+typedef struct rs__part {      /* what the partition passes leave for the tiles */
+    int with_normals;          /* the input has normals */
+    uint64_t points;           /* points read */
+    rs__box bbox;              /* of the input */
+    rs__grid grid;             /* the tiles */
+    rs__rmap *smaps;           /* per tile: kNN radii estimated from the sample */
+    double shell_width;        /* points this near an inner face are in their tile's shell stream */
+    rs__spill *tiles_spill;    /* the tile streams' file; parking appends to it */
+    rs__pstream *streams;      /* 2 per tile: interior, shell */
+    rs__part_work *work;       /* NULL after rs__part_free */
+} rs__part;
+int rs__part_init(rs__part *p);
+void rs__part_free(rs__part *p);
+/* Bytes the partition passes hold at their smallest (for the budget). */
+uint64_t rs__part_bytes(void);
+/* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
+int rs__part_spool(rs__run *R, const char *in_path);
+/* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
+int rs__part_bin(rs__run *R);
+
+/* ---- tile state and results (stream_tile.c) ---------------------------------------------------- */
+typedef struct rs__pbuf {      /* growable points */
     double *xyz;
     float *nrm;
-    size_t count;
-    pstream *dest;
-    size_t chunk_index;
-    rs__chunk chunk;
-    int status, busy;
-} fslot;
+    size_t n, cap;
+} rs__pbuf;
+/* Room for need points in b (normals too if with_normals). */
+int rs__pbuf_reserve(rs__pbuf *b, size_t need, int with_normals);
+void rs__pbuf_free(rs__pbuf *b);
 
-typedef struct bclus {         /* a cluster at an open tile border */
+typedef struct rs__bclus {     /* a cluster at an open tile border */
     uint32_t n;                /* members */
     uint32_t *tile, *bidx;     /* member i: point bidx[i] of the band of tile[i] */
     double *mpos;              /* 3n mode positions */
@@ -48,126 +65,128 @@ typedef struct bclus {         /* a cluster at an open tile border */
     rs_splat tentative;        /* fitted in the tile with its halo; valid if has_tentative */
     int has_tentative;
     uint64_t seq;              /* order of entry into the pending list */
-} bclus;
+} rs__bclus;
+/* One block (mpos first) for the arrays of a border cluster of n members touching touch_n tiles. */
+int rs__bclus_alloc(rs__bclus *c, uint32_t n, uint32_t touch_n);
+/* Bytes of that block. */
+size_t rs__bclus_block_bytes(const rs__bclus *c);
+void rs__bclus_free(rs__bclus *c);
 
-typedef struct tres {          /* a tile's result, kept from its job to its commit (band: longer) */
+typedef struct rs__band {      /* a tile's core points near neighbours and border cluster members */
+    double *xyz;               /* 3n */
+    float *nrm, *h, *rk;       /* 3n normals, n bandwidths, n kNN radii */
+    size_t n;                  /* kept while the arrays are parked */
+    rs__kdtree *kd;            /* built on demand */
+} rs__band;
+/* Arrays for n points (b->n = n). 0 or RS_ENOMEM (then rs__band_free frees what was made). */
+int rs__band_alloc(rs__band *b, size_t n);
+/* Free the arrays and the kd-tree; n = 0. */
+void rs__band_free(rs__band *b);
+
+typedef struct rs__tile_result {   /* a tile's result, from its job to its commit (band: longer) */
     int done, status;
     rs_splat *splats;          /* clusters touching no neighbour, final */
     size_t splat_count;
-    bclus *border;
+    rs__bclus *border;
     size_t border_count;
-    double *bxyz;              /* band: core points near neighbours and border cluster members */
-    float *bnrm, *bh, *brk;    /* normals, bandwidths, kNN radii */
-    size_t bn;
-    rs__kdtree *bkd;
-    rs__chunk bpark;           /* the band's copy in the tile file, valid if bstored */
-    int bparked, bstored;      /* parked: arrays NULL, bn kept; stored: bpark holds the band */
-    size_t near_stamp;         /* commit after which a near pending cluster holds members here */
-    rs__chunk *parcels;        /* parked pending clusters whose first touched tile is this one */
-    size_t parcel_count, parcel_cap;
+    rs__band band;
     uint32_t *adj;             /* tiles within the band width, ascending */
     size_t adj_count;
-    uint32_t refs;             /* members of pending clusters in this band */
     rs_stage_times times;
     uint64_t core, halo, reach_violations;
     double halo_width;
-} tres;
+} rs__tile_result;
+void rs__tile_result_free(rs__tile_result *r);
 
-typedef struct tjob {          /* a tile job on the thread pool */
-    uv_work_t req;
-    run *R;
-    uint32_t tile;
-    rs_ctx wctx;
+typedef struct rs__tile_worker {   /* what one tile job keeps between tiles */
+    rs_ctx wctx;               /* the run's context with the tile's thread count */
     rs__coder coder;
-    double *tmp_xyz;
+    double *tmp_xyz;           /* a chunk read back */
     float *tmp_nrm;
     uint64_t narrowed;         /* halos read again narrower */
-    int busy;
-} tjob;
+} rs__tile_worker;
 
-struct run {
+typedef struct rs__tiles {
+    rs__tile_result *res;      /* per tile */
+    size_t tile_count;
+    rs__tile_worker *workers;
+    unsigned worker_count;
+} rs__tiles;
+/* Results for `tiles` tiles, and `workers` workers with copies of ctx that run a tile on `threads`
+ * threads and stop once *cancel is set (cancel may be NULL). 0 or RS_ENOMEM. */
+int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *ctx, unsigned threads,
+                   volatile const int *cancel);
+void rs__tiles_free(rs__tiles *T);
+/* Load and resample tile t on worker w (a worker thread; distinct t and w run concurrently) into
+ * R->tiles.res[t]: final splats, band and border clusters; its status in res[t].status, the
+ * message of a failure in w->wctx.error. */
+void rs__tile_run(rs__run *R, rs__tile_worker *w, uint32_t t);
+
+/* ---- parking state (stream_park.c) ------------------------------------------------------------- */
+typedef struct rs__park_tile {
+    rs__chunk band;            /* the band's copy in the tile file, valid if stored */
+    int parked, stored;        /* parked: band arrays freed, n kept; stored: the copy is written */
+    size_t near_stamp;         /* commit after which a near pending cluster holds members here */
+    rs__chunk *parcels;        /* parked pending clusters whose first touched tile is this one */
+    size_t parcel_count, parcel_cap;
+} rs__park_tile;
+
+typedef struct rs__park {
+    rs__park_tile *tiles;      /* per tile */
+    size_t tile_count;
+    rs__coder coder;           /* the loop thread's */
+    unsigned char *buf;
+    size_t cap;
+} rs__park;
+int rs__park_init(rs__park *P, size_t tiles);
+void rs__park_free(rs__park *P);
+/* Bring the band of tile x back into memory if it is parked. */
+int rs__park_band_load(rs__run *R, uint32_t x);
+/* Bring back the clusters parked for tile t, into the pending list in seq order. */
+int rs__park_parcels_load(rs__run *R, uint32_t t);
+/* After a commit: park the bands and pending clusters that no commit within PARK_AHEAD needs. */
+int rs__park_far(rs__run *R);
+/* Tile x's band is freed for good: forget its parked copy. */
+void rs__park_forget_band(rs__park *P, uint32_t x);
+
+/* ---- commit state (stream_commit.c) ------------------------------------------------------------ */
+typedef struct rs__commit {
+    size_t next;               /* the next tile to commit */
+    size_t band_lo;            /* tiles below hold no band */
+    rs__bclus *pending;        /* open border clusters, in entry (seq) order */
+    size_t pending_count, pending_cap;
+    uint64_t next_seq;
+    uint32_t *refs;            /* per tile: members of pending clusters in its band */
+    rs__hits hits;
+} rs__commit;
+int rs__commit_init(rs__commit *C, size_t tiles);
+void rs__commit_free(rs__commit *C);
+/* Commit tile t (the next in order): merge its border clusters with the committed neighbours', write
+ * the splats no open border holds, park what waits for far commits. */
+int rs__commit_tile(rs__run *R, uint32_t t);
+
+/* ---- the run (stream.c) ------------------------------------------------------------------------ */
+struct rs__run {
     rs_ctx *ctx;
     rs_stream_opts o;
     rs_stream_stats st;
     rs__stream_diag dg;
-    uv_loop_t loop;
-    uv_timer_t timer;
-    int loop_ok, timer_ok;
+    struct uv_loop_s *loop;    /* stream.c's event loop */
     int status;                /* first error, sticky */
     char tmp_dir[4096];
-    int tmp_ok;
-    rs_writer *w;
-    int with_normals;
-    unsigned threads, tile_threads;
-    double tile_points, shell_width, last_progress;
-    double seed[3];            /* the first point of largest x: its tile is tile 0, which orients all */
-    uint64_t points;
-    rs__box bbox;
-    rs__sample sample;
-    rs__spill *spool, *tiles_spill;
-    pstream spool_stream;
-    pstream *streams;          /* 2 per tile: interior, shell */
-    size_t stream_cap;         /* points per fill buffer */
-    fslot slots[FLUSH_SLOTS];
-    unsigned slots_busy;
-    rs__grid grid;
-    rs__rmap *smaps;           /* per tile: kNN radii estimated from the sample */
-    tres *res;
-    tjob *jobs;
-    unsigned jobs_busy;
-    size_t next_sched, next_commit;
-    size_t band_lo;            /* tiles below hold no band */
-    bclus *pending;
-    size_t pending_count, pending_cap;
-    rs__hits hits;
-    uint64_t next_seq;         /* of the pending clusters */
-    rs__coder bcoder;          /* the loop thread's, for parked bands and clusters */
-    unsigned char *park_buf;
-    size_t park_cap;
+    rs_writer *w;              /* the output */
+    unsigned threads;          /* tiles in memory at once */
+    double tile_points;        /* target core points per tile */
+    rs__part part;
+    rs__tiles tiles;
+    rs__commit commit;
+    rs__park park;
 };
-
-
-typedef struct pbuf {          /* growable points */
-    double *xyz;
-    float *nrm;
-    size_t n, cap;
-} pbuf;
-
-/* ---- stream.c ---------------------------------------------------------------------------------- */
 /* Record the first failure of the run with its message; returns status. */
-int rs__run_fail(run *R, int status, const char *msg);
+int rs__run_fail(rs__run *R, int status, const char *msg);
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
-int rs__run_cancelled(run *R);
+int rs__run_cancelled(rs__run *R);
 /* Report progress at most every PROGRESS_SECONDS of stream.c (always if force). */
-void rs__run_progress(run *R, int force);
-/* ---- stream_part.c: the partition pass --------------------------------------------------------- */
-/* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
-int rs__spool_input(run *R, const char *in_path);
-/* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
-int rs__bin_points(run *R);
-/* Distance from p to the nearest face of box b that another tile lies behind. */
-double rs__inner_face_dist(const rs__box *b, const rs__box *bbox, const double p[3]);
-/* qsort comparison of floats, ascending. */
-int rs__cmp_float(const void *a, const void *b);
-void rs__pstream_free(pstream *st);
-void rs__free_slot_buffers(run *R);
-
-/* ---- stream_tile.c: one tile on a worker thread ------------------------------------------------ */
-/* Room for need points in b (normals too if with_normals). */
-int rs__pbuf_reserve(pbuf *b, size_t need, int with_normals);
-void rs__pbuf_free(pbuf *b);
-/* One block for the arrays of a border cluster of n members touching touch_n tiles. */
-int rs__bclus_alloc(bclus *c, uint32_t n, uint32_t touch_n);
-void rs__bclus_free(bclus *c);
-/* Free a tile result's band (and its kd-tree); all of the result. */
-void rs__tres_free_band(tres *r);
-void rs__tres_free(tres *r);
-/* The uv work callback of a tile job: load, core, split into final splats, band and border clusters. */
-void rs__tile_work(uv_work_t *req);
-
-/* ---- stream_commit.c: border merge and output in tile order ------------------------------------ */
-/* Commit tile t (the next in order): merge its border clusters with the committed neighbours', write
- * the splats no open border holds, park what waits for far commits. */
-int rs__commit_tile(run *R, uint32_t t);
+void rs__run_progress(rs__run *R, int force);
 
 #endif

@@ -1,14 +1,21 @@
 /* stream_tile.c - one tile of a streaming run on a worker thread: core points and halo read back,
- * the core (unchanged), then final splats, the band and the border clusters. */
+ * the tile pipeline (pipeline.c), then final splats, the band and the border clusters. The tile state
+ * (rs__tiles: the results and the workers' buffers) is this file's. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "stream/stream_run.h"
 
+typedef struct tile_job {      /* tile `tile` of run R on worker w */
+    rs__run *R;
+    rs__tile_worker *w;
+    uint32_t tile;
+} tile_job;
+
 /* ---- one tile on a worker thread ----------------------------------------------------------------- */
 /* Room for need points, growing by a quarter (not doubling: a tile's arrays are the budget). */
-int rs__pbuf_reserve(pbuf *b, size_t need, int with_normals)
+int rs__pbuf_reserve(rs__pbuf *b, size_t need, int with_normals)
 {
     if (need <= b->cap) return 0;
     size_t cap = RS_MAX(RS_MAX(need, b->cap + b->cap / 4), (size_t)256);
@@ -24,7 +31,7 @@ int rs__pbuf_reserve(pbuf *b, size_t need, int with_normals)
     return 0;
 }
 
-void rs__pbuf_free(pbuf *b)
+void rs__pbuf_free(rs__pbuf *b)
 {
     free(b->xyz);
     free(b->nrm);
@@ -52,7 +59,7 @@ typedef struct probes {
 
 /* The core points of b within two cells of an inner face of box into *sel (3 * *ns coordinates,
  * malloc'd, in b's order). */
-static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs__box *bbox, const pbuf *b,
+static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs__box *bbox, const rs__pbuf *b,
                          double cell)
 {
     size_t n = 0;
@@ -66,7 +73,7 @@ static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs_
     return 0;
 }
 
-static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const pbuf *core,
+static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const rs__pbuf *core,
                         const rs_params *p)
 {
     rs__kdtree *kd = NULL;
@@ -114,24 +121,24 @@ static double probes_radius(const probes *pr, const double q[3])
  * halo width of the local kNN radius, the smaller of the tile's side (pr) and twice the sample's
  * estimate on the point's side (theirs). A single width for the tile would be set by its sparsest
  * part and drag a dense neighbour's points in by the million (a statue beside a sparse floor). */
-static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near, const probes *pr,
+static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs__box *near, const probes *pr,
                        const rs__rmap *theirs)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     const rs_params *p = &R->ctx->params;
-    int wn = R->with_normals;
+    int wn = R->part.with_normals;
     double wmax = pr ? pr->wmax : 0;
     for (size_t c = 0; c < st->chunk_count; c++) {
         const rs__chunk *ch = &st->chunks[c];
         RS_TRY(rs__pbuf_reserve(b, b->n + ch->count, wn));
         if (!near) {
-            RS_TRY(rs__spill_read(R->tiles_spill, &j->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
+            RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
             b->n += ch->count;
             continue;
         }
-        RS_TRY(rs__spill_read(R->tiles_spill, &j->coder, ch, j->tmp_xyz, wn ? j->tmp_nrm : NULL));
+        RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
         for (size_t i = 0; i < ch->count; i++) {
-            const double *q = &j->tmp_xyz[3 * i];
+            const double *q = &j->w->tmp_xyz[3 * i];
             double d = rs__box_dist(near, q);
             if (d > wmax) continue;
             double r = probes_radius(pr, q), rn = rs__rmap_get(theirs, q);
@@ -139,7 +146,7 @@ static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near,
             if (d > pr->scale * rs__halo_width(r, p)) continue;
             if (b->n == pr->cap) return 1;   /* over the cap: the caller narrows the halo */
             memcpy(&b->xyz[3 * b->n], q, 3 * sizeof(double));
-            if (wn) memcpy(&b->nrm[3 * b->n], &j->tmp_nrm[3 * i], 3 * sizeof(float));
+            if (wn) memcpy(&b->nrm[3 * b->n], &j->w->tmp_nrm[3 * i], 3 * sizeof(float));
             b->n++;
         }
     }
@@ -148,38 +155,38 @@ static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near,
 
 /* Core points of tile t, then the halo from the neighbours (tile order) within the largest halo
  * width: their shells, or everything if that width exceeds the shell width. */
-static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_count)
+static int load_tile(tile_job *j, rs__pbuf *b, double *w, uint32_t **adj, size_t *adj_count)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     uint32_t t = j->tile;
-    RS_TRY(rs__pbuf_reserve(b, R->streams[2 * t].points + R->streams[2 * t + 1].points, R->with_normals));
-    RS_TRY(read_stream(j, &R->streams[2 * t], b, NULL, NULL, NULL));
-    RS_TRY(read_stream(j, &R->streams[2 * t + 1], b, NULL, NULL, NULL));
+    RS_TRY(rs__pbuf_reserve(b, R->part.streams[2 * t].points + R->part.streams[2 * t + 1].points, R->part.with_normals));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t], b, NULL, NULL, NULL));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t + 1], b, NULL, NULL, NULL));
     *w = 0, *adj = NULL, *adj_count = 0;
-    if (R->grid.tile_count == 1 || b->n == 0) return 0;
+    if (R->part.grid.tile_count == 1 || b->n == 0) return 0;
     probes pr;
     memset(&pr, 0, sizeof pr);
-    const rs__box *box = rs__grid_box(&R->grid, t);
-    int rc = probes_build(&pr, box, &R->bbox, b, &R->ctx->params);
+    const rs__box *box = rs__grid_box(&R->part.grid, t);
+    int rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params);
     *w = pr.wmax;
-    if (rc == 0) rc = rs__grid_near(&R->grid, box, *w, t, adj, adj_count);
-    /* The tile's memory was planned for tile_points * HALO_FACTOR points: where a denser neighbour
+    if (rc == 0) rc = rs__grid_near(&R->part.grid, box, *w, t, adj, adj_count);
+    /* The tile's memory was planned for tile_points * RS__HALO_FACTOR points: where a denser neighbour
      * would exceed that, every halo width shrinks by 0.7 and the halo is read again. */
     size_t core = b->n;
-    pr.cap = RS_MAX((size_t)(R->tile_points * HALO_FACTOR), core + core / 8);
+    pr.cap = RS_MAX((size_t)(R->tile_points * RS__HALO_FACTOR), core + core / 8);
     pr.scale = 1.0;
     /* The whole cap at once: growing by copies would fault every page twice (untouched pages cost
      * nothing, the array is mapped). */
-    if (rc == 0) rc = rs__pbuf_reserve(b, pr.cap, R->with_normals);
+    if (rc == 0) rc = rs__pbuf_reserve(b, pr.cap, R->part.with_normals);
     for (rc = rc < 0 ? rc : 1; rc == 1;) {
         b->n = core;
         rc = 0;
         for (size_t i = 0; rc == 0 && i < *adj_count; i++) {
             uint32_t nb = (*adj)[i];
-            if (*w > R->shell_width) rc = read_stream(j, &R->streams[2 * nb], b, box, &pr, &R->smaps[nb]);
-            if (rc == 0) rc = read_stream(j, &R->streams[2 * nb + 1], b, box, &pr, &R->smaps[nb]);
+            if (*w > R->part.shell_width) rc = read_stream(j, &R->part.streams[2 * nb], b, box, &pr, &R->part.smaps[nb]);
+            if (rc == 0) rc = read_stream(j, &R->part.streams[2 * nb + 1], b, box, &pr, &R->part.smaps[nb]);
         }
-        if (rc == 1) pr.scale *= 0.7, j->narrowed++;
+        if (rc == 1) pr.scale *= 0.7, j->w->narrowed++;
     }
     *w = pr.wmax * pr.scale;
     rs__rmap_free(&pr.map);
@@ -188,67 +195,80 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
 
 /* 1 if the box of a tile in adj lies within lim of p, a point of tile t. Another tile's box is
  * never nearer than the nearest inner face of t's own box, which settles most points at once. */
-static int adj_within(const run *R, uint32_t t, const uint32_t *adj, size_t na, const double p[3], double lim)
+static int adj_within(const rs__run *R, uint32_t t, const uint32_t *adj, size_t na, const double p[3], double lim)
 {
-    if (rs__inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, p) > lim) return 0;
+    if (rs__inner_face_dist(rs__grid_box(&R->part.grid, t), &R->part.bbox, p) > lim) return 0;
     for (size_t i = 0; i < na; i++)
-        if (rs__box_dist(rs__grid_box(&R->grid, adj[i]), p) <= lim) return 1;
+        if (rs__box_dist(rs__grid_box(&R->part.grid, adj[i]), p) <= lim) return 1;
     return 0;
 }
 
 /* One block for the arrays of a border cluster of n members touching touch_n tiles. */
-int rs__bclus_alloc(bclus *c, uint32_t n, uint32_t touch_n)
+int rs__bclus_alloc(rs__bclus *c, uint32_t n, uint32_t touch_n)
 {
     memset(c, 0, sizeof *c);
-    size_t bytes = (size_t)n * (3 * sizeof(double) + 3 * sizeof(float) + 2 * sizeof(uint32_t)) +
-                   (size_t)touch_n * sizeof(uint32_t);
+    c->n = n, c->touch_n = touch_n;
+    size_t bytes = rs__bclus_block_bytes(c);
     unsigned char *m = malloc(bytes ? bytes : 1);
-    if (!m) return RS_ENOMEM;
+    if (!m) {
+        memset(c, 0, sizeof *c);
+        return RS_ENOMEM;
+    }
     c->mpos = (double *)m;
     c->mnrm = (float *)(m + (size_t)n * 3 * sizeof(double));
     c->tile = (uint32_t *)(m + (size_t)n * (3 * sizeof(double) + 3 * sizeof(float)));
     c->bidx = c->tile + n;
     c->touch = c->bidx + n;
-    c->n = n, c->touch_n = touch_n;
     return 0;
 }
 
-void rs__bclus_free(bclus *c)
+void rs__bclus_free(rs__bclus *c)
 {
     free(c->mpos);
     memset(c, 0, sizeof *c);
 }
 
-void rs__tres_free_band(tres *r)
+size_t rs__bclus_block_bytes(const rs__bclus *c)
 {
-    rs__kd_free(r->bkd);
-    free(r->bxyz);
-    free(r->bnrm);
-    free(r->bh);
-    free(r->brk);
-    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0;
-    r->bparked = r->bstored = 0;
+    return (size_t)c->n * (3 * sizeof(double) + 3 * sizeof(float) + 2 * sizeof(uint32_t)) +
+           (size_t)c->touch_n * sizeof(uint32_t);
 }
 
-void rs__tres_free(tres *r)
+int rs__band_alloc(rs__band *b, size_t n)
+{
+    b->xyz = rs__malloc_array(n, 3 * sizeof(double));
+    b->nrm = rs__malloc_array(n, 3 * sizeof(float));
+    b->h = rs__malloc_array(n, sizeof(float));
+    b->rk = rs__malloc_array(n, sizeof(float));
+    b->n = n;
+    return b->xyz && b->nrm && b->h && b->rk ? 0 : RS_ENOMEM;
+}
+
+void rs__band_free(rs__band *b)
+{
+    rs__kd_free(b->kd);
+    free(b->xyz), free(b->nrm), free(b->h), free(b->rk);
+    memset(b, 0, sizeof *b);
+}
+
+void rs__tile_result_free(rs__tile_result *r)
 {
     free(r->splats);
     for (size_t i = 0; i < r->border_count; i++) rs__bclus_free(&r->border[i]);
     free(r->border);
-    rs__tres_free_band(r);
+    rs__band_free(&r->band);
     free(r->adj);
-    free(r->parcels);
     memset(r, 0, sizeof *r);
 }
 
 /* Tiles of adj whose box lies within the kNN radius rk of some member of the cluster, into out
  * (ascending): the cluster touches them. */
-static uint32_t touch_list(const run *R, const uint32_t *adj, size_t na, const float *rk, const double *xyz,
+static uint32_t touch_list(const rs__run *R, const uint32_t *adj, size_t na, const float *rk, const double *xyz,
                            const uint32_t *mem, size_t m, uint32_t *out)
 {
     uint32_t k = 0;
     for (size_t t = 0; t < na; t++) {
-        const rs__box *box = rs__grid_box(&R->grid, adj[t]);
+        const rs__box *box = rs__grid_box(&R->part.grid, adj[t]);
         for (size_t a = 0; a < m; a++)
             if (rs__box_dist(box, &xyz[3 * (size_t)mem[a]]) <= rk[mem[a]]) {
                 out[k++] = adj[t];
@@ -264,10 +284,10 @@ static uint32_t touch_list(const run *R, const uint32_t *adj, size_t na, const f
 #define CLUSTER_REACH 2u           /* the fit ball leaves the halo */
 
 typedef struct tile_hook {
-    const run *R;
+    const rs__run *R;
     uint32_t tile;
-    const tres *r;             /* adj, adj_count */
-    pbuf *in;                  /* the loaded points, freed once sorted */
+    const rs__tile_result *r;             /* adj, adj_count */
+    rs__pbuf *in;                  /* the loaded points, freed once sorted */
     float *rk;                 /* per core point: kNN radius, set by the cluster holding it */
 } tile_hook;
 
@@ -295,7 +315,7 @@ static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, con
                                 const rs_splat *s)
 {
     tile_hook *h = user;
-    const run *R = h->R;
+    const rs__run *R = h->R;
     (void)c, (void)s;
     for (size_t a = 0; a < m; a++) h->rk[mem[a]] = knn_radius(&t->a, t->xyz, mem[a]);
     if (h->r->adj_count == 0) return 0;
@@ -303,8 +323,8 @@ static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, con
     uint8_t flags = 0;
     rs__splat_ball(ctr, &rho, t->xyz, t->a.h, mem, m);
     for (size_t a = 0; a < m; a++) rk += h->rk[mem[a]] / (double)m;
-    const rs__box *box = rs__grid_box(&R->grid, h->tile);
-    if (rho - rs__inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) flags |= CLUSTER_REACH;
+    const rs__box *box = rs__grid_box(&R->part.grid, h->tile);
+    if (rho - rs__inner_face_dist(box, &R->part.bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) flags |= CLUSTER_REACH;
     for (size_t a = 0; a < m && !(flags & CLUSTER_BORDER); a++)
         if (adj_within(R, h->tile, h->r->adj, h->r->adj_count, &t->xyz[3 * (size_t)mem[a]], h->rk[mem[a]]))
             flags |= CLUSTER_BORDER;
@@ -314,9 +334,9 @@ static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, con
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
  * cluster, with their normals and bandwidths; band_of[i] = band index of core point i, or
  * UINT32_MAX. */
-static int build_band(tjob *j, tres *r, const rs__tile_out *t, const float *rk, uint32_t *band_of)
+static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, uint32_t *band_of)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     size_t core = r->core;
     for (size_t i = 0; i < core; i++)
         band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &t->xyz[3 * i],
@@ -326,30 +346,27 @@ static int build_band(tjob *j, tres *r, const rs__tile_out *t, const float *rk, 
             band_of[t->order[m]] = 1;
     size_t bn = 0;
     for (size_t i = 0; i < core; i++) bn += band_of[i];
-    r->bxyz = rs__malloc_array(bn, 3 * sizeof(double));
-    r->bnrm = rs__malloc_array(bn, 3 * sizeof(float));
-    r->bh = rs__malloc_array(bn, sizeof(float));
-    r->brk = rs__malloc_array(bn, sizeof(float));
-    if (!r->bxyz || !r->bnrm || !r->bh || !r->brk) return RS_ENOMEM;
-    for (size_t i = 0; i < core; i++) {
+    rs__band *band = &r->band;
+    RS_TRY(rs__band_alloc(band, bn));
+    for (size_t i = 0, k = 0; i < core; i++) {
         if (!band_of[i]) {
             band_of[i] = UINT32_MAX;
             continue;
         }
-        memcpy(&r->bxyz[3 * r->bn], &t->xyz[3 * i], 3 * sizeof(double));
-        memcpy(&r->bnrm[3 * r->bn], &t->a.nrm[3 * i], 3 * sizeof(float));
-        r->bh[r->bn] = t->a.h[i];
-        r->brk[r->bn] = rk[i];
-        band_of[i] = (uint32_t)r->bn++;
+        memcpy(&band->xyz[3 * k], &t->xyz[3 * i], 3 * sizeof(double));
+        memcpy(&band->nrm[3 * k], &t->a.nrm[3 * i], 3 * sizeof(float));
+        band->h[k] = t->a.h[i];
+        band->rk[k] = rk[i];
+        band_of[i] = (uint32_t)k++;
     }
     return 0;
 }
 
 /* Border cluster records (members in band indices, their modes, the tentative splat) and the final
  * splats of the other clusters, in cluster order. */
-static int split_results(tjob *j, tres *r, const rs__tile_out *t, const float *rk, const uint32_t *band_of)
+static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const uint32_t *band_of)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     size_t nb = 0, ni = 0;
     for (size_t c = 0; c < t->count; c++) nb += t->flags[c] & CLUSTER_BORDER;
     r->splats = rs__malloc_array(t->count - nb, sizeof *r->splats);
@@ -367,7 +384,7 @@ static int split_results(tjob *j, tres *r, const rs__tile_out *t, const float *r
         const uint32_t *mem = t->order + t->starts[c];
         uint32_t m = t->starts[c + 1] - t->starts[c];
         uint32_t tn = touch_list(R, r->adj, r->adj_count, rk, t->xyz, mem, m, touch);
-        bclus *bc = &r->border[r->border_count];
+        rs__bclus *bc = &r->border[r->border_count];
         if (rs__bclus_alloc(bc, m, tn) < 0) {
             free(touch);
             return RS_ENOMEM;
@@ -390,16 +407,16 @@ static int split_results(tjob *j, tres *r, const rs__tile_out *t, const float *r
 
 /* The loaded tile b through the pipeline (b is freed once sorted), then its results: final splats,
  * band and border clusters. */
-static int resample_tile(tjob *j, tres *r, pbuf *b)
+static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     tile_hook h = {R, j->tile, r, b, rs__malloc_array(r->core, sizeof(float))};
     rs__tile_hooks hooks = {&h, free_loaded, classify_cluster};
-    rs_tile in = {{b->xyz, R->with_normals ? b->nrm : NULL, b->n}, r->core};
+    rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     memset(&t, 0, sizeof t);
     uint32_t *band_of = rs__malloc_array(r->core, sizeof *band_of);
-    int rc = h.rk && band_of ? rs__tile_resample(&j->wctx, &in, &hooks, &t, &r->times) : RS_ENOMEM;
+    int rc = h.rk && band_of ? rs__tile_resample(&j->w->wctx, &in, &hooks, &t, &r->times) : RS_ENOMEM;
     double t0 = rs__now();
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
     if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, band_of);
@@ -412,13 +429,13 @@ static int resample_tile(tjob *j, tres *r, pbuf *b)
 }
 
 /* Load and resample tile j->tile into its result slot. */
-static int process_tile(tjob *j, tres *r)
+static int process_tile(tile_job *j, rs__tile_result *r)
 {
-    run *R = j->R;
-    pbuf b = {0};
+    rs__run *R = j->R;
+    rs__pbuf b = {0};
     double w = 0;
     int rc = load_tile(j, &b, &w, &r->adj, &r->adj_count);
-    r->core = R->streams[2 * j->tile].points + R->streams[2 * j->tile + 1].points;
+    r->core = R->part.streams[2 * j->tile].points + R->part.streams[2 * j->tile + 1].points;
     r->halo = b.n - r->core;
     r->halo_width = w;
     if (rc == 0 && r->core) rc = resample_tile(j, r, &b);
@@ -426,9 +443,43 @@ static int process_tile(tjob *j, tres *r)
     return rc;
 }
 
-void rs__tile_work(uv_work_t *req)
+void rs__tile_run(rs__run *R, rs__tile_worker *w, uint32_t t)
 {
-    tjob *j = req->data;
-    tres *r = &j->R->res[j->tile];
-    r->status = process_tile(j, r);
+    tile_job j = {R, w, t};
+    rs__tile_result *r = &R->tiles.res[t];
+    w->wctx.error[0] = 0;
+    r->status = process_tile(&j, r);
+}
+
+/* ---- tile state ---------------------------------------------------------------------------------- */
+int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *ctx, unsigned threads,
+                   volatile const int *cancel)
+{
+    memset(T, 0, sizeof *T);
+    T->res = rs__calloc_array(tiles, sizeof *T->res);
+    T->workers = rs__calloc_array(workers, sizeof *T->workers);
+    if (!T->res || !T->workers) return RS_ENOMEM;
+    T->tile_count = tiles, T->worker_count = workers;
+    for (unsigned i = 0; i < workers; i++) {
+        rs__tile_worker *w = &T->workers[i];
+        w->wctx = *ctx;
+        w->wctx.params.threads = threads;
+        w->wctx.cancel = cancel;
+        w->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
+        w->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
+        if (!w->tmp_xyz || !w->tmp_nrm) return RS_ENOMEM;
+    }
+    return 0;
+}
+
+void rs__tiles_free(rs__tiles *T)
+{
+    for (size_t t = 0; T->res && t < T->tile_count; t++) rs__tile_result_free(&T->res[t]);
+    free(T->res);
+    for (unsigned i = 0; T->workers && i < T->worker_count; i++) {
+        rs__coder_free(&T->workers[i].coder);
+        free(T->workers[i].tmp_xyz), free(T->workers[i].tmp_nrm);
+    }
+    free(T->workers);
+    memset(T, 0, sizeof *T);
 }

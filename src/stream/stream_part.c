@@ -103,12 +103,13 @@ static void flush_done(uv_work_t *req, int uv_status)
  * chunks in a stream is the order of submission, whatever the order in which the jobs finish. */
 static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
 {
+    rs__part_work *W = R->part.work;
     if (st->fill == 0) return 0;
-    while (R->part.work->slots_busy == FLUSH_SLOTS && R->status == 0) uv_run(R->loop, UV_RUN_ONCE);
+    while (W->slots_busy == FLUSH_SLOTS && R->status == 0) uv_run(R->loop, UV_RUN_ONCE);
     if (R->status < 0 || rs__run_cancelled(R)) return R->status;
     fslot *s = NULL;
     for (unsigned i = 0; i < FLUSH_SLOTS && !s; i++)
-        if (!R->part.work->slots[i].busy) s = &R->part.work->slots[i];
+        if (!W->slots[i].busy) s = &W->slots[i];
     if (rs__grow((void **)&st->chunks, &st->chunk_cap, st->chunk_count + 1, sizeof *st->chunks) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     double *x = s->xyz;
@@ -119,10 +120,10 @@ static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
     st->fill = 0;
     s->spill = spill, s->dest = st, s->chunk_index = st->chunk_count++, s->busy = 1, s->R = R;
     s->req.data = s;
-    R->part.work->slots_busy++;
+    W->slots_busy++;
     int rc = uv_queue_work(R->loop, &s->req, flush_work, flush_done);
     if (rc < 0) {
-        s->busy = 0, R->part.work->slots_busy--;
+        s->busy = 0, W->slots_busy--;
         return rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
     }
     return 0;
@@ -138,9 +139,10 @@ static int flush_wait(rs__run *R)
 /* Fill buffers of cap points for the flush slots and (lazily) the streams. */
 static int alloc_buffer(rs__run *R, double **xyz, float **nrm)
 {
+    rs__part_work *W = R->part.work;
     if (*xyz) return 0;
-    *xyz = rs__malloc_array(R->part.work->stream_cap, 3 * sizeof(double));
-    *nrm = R->part.with_normals ? rs__malloc_array(R->part.work->stream_cap, 3 * sizeof(float)) : NULL;
+    *xyz = rs__malloc_array(W->stream_cap, 3 * sizeof(double));
+    *nrm = R->part.with_normals ? rs__malloc_array(W->stream_cap, 3 * sizeof(float)) : NULL;
     if (!*xyz || (R->part.with_normals && !*nrm)) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     return 0;
 }
@@ -156,9 +158,10 @@ static void free_slot_buffers(rs__part_work *W)
 /* Size the fill buffers to cap points and allocate the slots' buffers. */
 static int set_stream_cap(rs__run *R, size_t cap)
 {
-    free_slot_buffers(R->part.work);
-    R->part.work->stream_cap = cap;
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &R->part.work->slots[i].xyz, &R->part.work->slots[i].nrm));
+    rs__part_work *W = R->part.work;
+    free_slot_buffers(W);
+    W->stream_cap = cap;
+    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &W->slots[i].xyz, &W->slots[i].nrm));
     return 0;
 }
 
@@ -183,6 +186,7 @@ static void pstream_free(rs__pstream *st)
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
 int rs__part_spool(rs__run *R, const char *in_path)
 {
+    rs__part_work *W = R->part.work;
     char err[512] = "";
     rs_reader *rd = NULL;
     int rc = rs_reader_open(&rd, in_path, err, sizeof err);
@@ -191,7 +195,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
     rc = xyz && nrm ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
-    if (rc == 0) rc = rs__spill_open(&R->part.work->spool, R->loop, R->tmp_dir, "spool.zst", R->o.zstd_level,
+    if (rc == 0) rc = rs__spill_open(&W->spool, R->loop, R->tmp_dir, "spool.zst", R->o.zstd_level,
                                      R->part.with_normals, err, sizeof err);
     if (rc < 0 && R->status == 0) rs__run_fail(R, rc, err);
     if (rc == 0) rc = set_stream_cap(R, RS__CHUNK_MAX);
@@ -211,16 +215,16 @@ int rs__part_spool(rs__run *R, const char *in_path)
                 break;
             }
         for (size_t i = 0; rc == 0 && i < n; i++)
-            rc = stream_push(R, R->part.work->spool, &R->part.work->spool_stream, &xyz[3 * i], &nrm[3 * i]);
+            rc = stream_push(R, W->spool, &W->spool_stream, &xyz[3 * i], &nrm[3 * i]);
         rs__box_add(&R->part.bbox, xyz, n);
         for (size_t i = 0; i < n; i++)
-            if (R->part.points + i == 0 || xyz[3 * i] > R->part.work->seed[0]) memcpy(R->part.work->seed, &xyz[3 * i], sizeof R->part.work->seed);
-        rs__sample_add(&R->part.work->sample, xyz, n);
+            if (R->part.points + i == 0 || xyz[3 * i] > W->seed[0]) memcpy(W->seed, &xyz[3 * i], sizeof W->seed);
+        rs__sample_add(&W->sample, xyz, n);
         R->part.points += n;
         rs__run_progress(R, 0);
         if (rs__run_cancelled(R)) rc = R->status;
     }
-    if (rc == 0) rc = flush_stream(R, R->part.work->spool, &R->part.work->spool_stream);
+    if (rc == 0) rc = flush_stream(R, W->spool, &W->spool_stream);
     int wrc = flush_wait(R);
     rs_reader_close(rd);
     free(xyz);
@@ -252,8 +256,9 @@ static void radii_range(void *user, size_t b, size_t e)
 
 static int sample_radii(rs__run *R)
 {
+    rs__part_work *W = R->part.work;
     const rs_params *p = &R->ctx->params;
-    size_t n = R->part.work->sample.count, tiles = R->part.grid.tile_count;
+    size_t n = W->sample.count, tiles = R->part.grid.tile_count;
     R->part.smaps = rs__calloc_array(tiles, sizeof *R->part.smaps);
     if (!R->part.smaps) return RS_ENOMEM;
     for (size_t t = 0; t < tiles; t++) RS_TRY(rs__rmap_init(&R->part.smaps[t], rs__grid_box(&R->part.grid, (uint32_t)t), SAMPLE_CELLS));
@@ -264,7 +269,7 @@ static int sample_radii(rs__run *R)
      * every run small. */
     size_t cap = RS_MIN(RADII_CAP, RS_MAX((size_t)1, tiles) * RADII_PER_TILE);
     size_t stride = (n + cap - 1) / cap;
-    const double *sxyz = R->part.work->sample.xyz;
+    const double *sxyz = W->sample.xyz;
     double *sub = NULL;
     if (stride > 1) {
         size_t ns = (n + stride - 1) / stride;
@@ -330,8 +335,9 @@ static void locate_work(uv_work_t *req)
 {
     bslot *b = req->data;
     rs__run *R = b->R;
-    const rs__chunk *ch = &R->part.work->spool_stream.chunks[b->chunk];
-    b->status = rs__spill_read(R->part.work->spool, &b->coder, ch, b->xyz, R->part.with_normals ? b->nrm : NULL);
+    rs__part_work *W = R->part.work;
+    const rs__chunk *ch = &W->spool_stream.chunks[b->chunk];
+    b->status = rs__spill_read(W->spool, &b->coder, ch, b->xyz, R->part.with_normals ? b->nrm : NULL);
     for (size_t i = 0; b->status == 0 && i < ch->count; i++) {
         const double *q = &b->xyz[3 * i];
         uint32_t t = rs__grid_locate(&R->part.grid, q);
@@ -364,14 +370,15 @@ static int locate_queue(rs__run *R, bslot *b, size_t c)
  * streams in spool order, so the streams are the same whatever the timing. */
 int rs__part_bin(rs__run *R)
 {
+    rs__part_work *W = R->part.work;
     char err[512] = "";
-    double scale = R->part.work->sample.count ? (double)R->part.points / (double)R->part.work->sample.count : 1.0;
-    RS_TRY(rs__grid_build(&R->part.grid, &R->part.bbox, R->part.work->sample.xyz, R->part.work->sample.count, scale, R->tile_points, R->part.work->seed) < 0
+    double scale = W->sample.count ? (double)R->part.points / (double)W->sample.count : 1.0;
+    RS_TRY(rs__grid_build(&R->part.grid, &R->part.bbox, W->sample.xyz, W->sample.count, scale, R->tile_points, W->seed) < 0
                ? rs__run_fail(R, RS_ENOMEM, "out of memory")
                : 0);
     RS_TRY(sample_radii(R) < 0 ? rs__run_fail(R, RS_ENOMEM, "out of memory") : 0);
-    rs__sample_free(&R->part.work->sample);
-    size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = R->part.work->spool_stream.chunk_count;
+    rs__sample_free(&W->sample);
+    size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = W->spool_stream.chunk_count;
     R->part.streams = rs__calloc_array(ns, sizeof *R->part.streams);
     if (!R->part.streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / 36);
@@ -392,7 +399,7 @@ int rs__part_bin(rs__run *R)
         bslot *b = &bs[c % BIN_SLOTS];
         while (b->busy) uv_run(R->loop, UV_RUN_ONCE);
         if (b->status < 0) rc = rs__run_fail(R, b->status, "cannot read back the temporary spool");
-        for (size_t i = 0; rc == 0 && i < R->part.work->spool_stream.chunks[c].count; i++)
+        for (size_t i = 0; rc == 0 && i < W->spool_stream.chunks[c].count; i++)
             rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
         if (rc == 0 && rs__run_cancelled(R)) rc = R->status;
         if (rc == 0 && c + BIN_SLOTS < chunks) rc = locate_queue(R, b, c + BIN_SLOTS);
@@ -405,13 +412,13 @@ int rs__part_bin(rs__run *R)
         free(R->part.streams[s].xyz), free(R->part.streams[s].nrm);
         R->part.streams[s].xyz = NULL, R->part.streams[s].nrm = NULL;
     }
-    free_slot_buffers(R->part.work);
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&R->part.work->slots[i].coder);
+    free_slot_buffers(W);
+    for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&W->slots[i].coder);
     for (unsigned i = 0; i < BIN_SLOTS; i++) {
         rs__coder_free(&bs[i].coder);
         free(bs[i].xyz), free(bs[i].nrm), free(bs[i].dest);
     }
-    rs__spill_close(R->part.work->spool);
-    R->part.work->spool = NULL;
+    rs__spill_close(W->spool);
+    W->spool = NULL;
     return rc < 0 ? rc : wrc;
 }

@@ -283,7 +283,7 @@ static int tile_cluster(const rs_ctx *ctx, rs__tile_out *t)
 typedef struct fit_job {
     const rs_ctx *ctx;
     rs__tile_out *t;
-    const rs__tile_hooks *hooks;
+    const rs__tile_opts *opts;
     int *status;                /* per chunk of clusters */
 } fit_job;
 
@@ -298,21 +298,21 @@ static void fit_range(void *user, size_t b, size_t e)
         const uint32_t *mem = t->order + t->starts[c];
         size_t m = t->starts[c + 1] - t->starts[c];
         rc = rs__splat_fit(&t->splats[c], t->a.kd, t->xyz, t->a.nrm, t->a.h, mem, m, &j->ctx->params, &hits);
-        if (rc == 0 && j->hooks && j->hooks->fitted)
-            t->flags[c] = j->hooks->fitted(j->hooks->user, t, c, mem, m, &t->splats[c]);
+        if (rc == 0 && j->opts && j->opts->fitted)
+            t->flags[c] = j->opts->fitted(j->opts->user, t, c, mem, m, &t->splats[c]);
     }
     rs__hits_free(&hits);
     if (rc < 0) j->status[b / FIT_GRAIN] = rc;
 }
 
 /* One splat a cluster, in parallel over chunks of clusters (each with its own scratch). */
-static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_hooks *hooks)
+static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts)
 {
     size_t chunks = t->count / FIT_GRAIN + 1;
     int *status = rs__calloc_array(chunks, sizeof *status);
     t->splats = rs__malloc_array(t->count, sizeof *t->splats);
     t->flags = rs__calloc_array(t->count, 1);
-    fit_job j = {ctx, t, hooks, status};
+    fit_job j = {ctx, t, opts, status};
     int rc = status && t->splats && t->flags ? 0 : RS_ENOMEM;
     if (rc == 0) rc = rs__parallel_for(ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
     for (size_t c = 0; rc == 0 && c < chunks; c++) rc = status[c];
@@ -320,7 +320,7 @@ static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_hooks *ho
     return rc;
 }
 
-int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_hooks *hooks, rs__tile_out *out,
+int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts, rs__tile_out *out,
                       rs_stage_times *times)
 {
     size_t n = in->points.count, core = in->core_count;
@@ -331,15 +331,17 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_hooks *hook
         rs__tile_out_free(out);
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
     }
-    if (hooks && hooks->sorted) hooks->sorted(hooks->user);
+    if (!opts || !opts->keep_perm) free(out->perm), out->perm = NULL;   /* n indices less in memory */
+    if (opts && opts->sorted) opts->sorted(opts->user);
     rc = rs__analyze(ctx, &out->tile, &out->a, times);
     if (rc < 0) {   /* the message is set */
         rs__tile_out_free(out);
         return rc;
     }
     double t0 = rs__now();
-    rc = tile_cluster(ctx, out);
-    if (rc == 0) rc = tile_fit(ctx, out, hooks);
+    rc = opts && opts->analysed ? opts->analysed(opts->user, out) : 0;
+    if (rc == 0) rc = tile_cluster(ctx, out);
+    if (rc == 0) rc = tile_fit(ctx, out, opts);
     if (times) times->clustering += rs__now() - t0;
     if (rc < 0) {
         rs__tile_out_free(out);

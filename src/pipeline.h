@@ -30,7 +30,7 @@ typedef struct rs__tile_out {
     rs_tile tile;        /* the sorted tile: views of xyz and nrm */
     double *xyz;         /* 3n: the input points, the core and the halo each in Morton order */
     float *nrm;          /* 3n: their input normals, or NULL */
-    uint32_t *perm;      /* n: perm[t] = index in the input tile of sorted point t */
+    uint32_t *perm;      /* n: perm[t] = index in the input tile of sorted point t (if keep_perm) */
     rs__analysis a;      /* of the sorted tile (kd-tree, normals, kNN rows, bandwidths, modes) */
     uint32_t *order;     /* core: the sorted core indices, each cluster contiguous */
     uint32_t *starts;    /* count + 1 offsets into order */
@@ -39,24 +39,29 @@ typedef struct rs__tile_out {
     uint8_t *flags;      /* count: the hook's value for cluster c (0 without a hook) */
 } rs__tile_out;
 
-/* What the caller of rs__tile_resample adds to the stages; every member may be NULL. */
-typedef struct rs__tile_hooks {
+/* What the caller of rs__tile_resample adds to the stages: the permutation kept, and hooks (each may
+ * be NULL) with their user pointer. */
+typedef struct rs__tile_opts {
+    int keep_perm;       /* keep t->perm (else it is freed after the sort: NULL) */
     void *user;
     /* The sorted copy is made and the input tile's arrays are read no more: the caller may free
      * them (a tile in memory then holds one copy of its points). Called once, on the calling thread. */
     void (*sorted)(void *user);
+    /* The analysis is done (t->a is set), the splitting comes next: for what the per-cluster hook
+     * reads. 0, or a negative status that fails the tile. */
+    int (*analysed)(void *user, const rs__tile_out *t);
     /* Cluster c is fitted: members mem[0..m) (sorted indices), splat s. Runs on the tile's worker
      * threads, concurrently for distinct clusters; the value is kept in t->flags[c]. */
     uint8_t (*fitted)(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
                       const rs_splat *s);
-} rs__tile_hooks;
+} rs__tile_opts;
 
 /* One tile through every stage: a copy with its core [0, core_count) and its halo each in Morton
  * order, the analysis (rs__analyze), the hierarchical splitting of the core modes, and one splat a
- * cluster fitted in parallel over clusters (the hooks called on the way). hooks may be NULL; times
+ * cluster fitted in parallel over clusters (the hooks called on the way). opts may be NULL; times
  * (may be NULL) gains the stages' seconds. 0, or a negative status with ctx's message set and *out
  * zeroed. */
-int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_hooks *hooks, rs__tile_out *out,
+int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts, rs__tile_out *out,
                       rs_stage_times *times);
 void rs__tile_out_free(rs__tile_out *t);
 

@@ -10,7 +10,8 @@ int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
     rs__tile_out t;
     rs_result r;
     memset(&r, 0, sizeof r);
-    RS_TRY(rs__tile_resample(ctx, tile, NULL, &t, &r.times));
+    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL};
+    RS_TRY(rs__tile_resample(ctx, tile, &opts, &t, &r.times));
     r.labels = rs__malloc_array(tile->core_count, sizeof *r.labels);
     if (!r.labels) {
         rs__tile_out_free(&t);

@@ -286,9 +286,9 @@ static uint32_t touch_list(const rs__run *R, const uint32_t *adj, size_t na, con
 typedef struct tile_hook {
     const rs__run *R;
     uint32_t tile;
-    const rs__tile_result *r;             /* adj, adj_count */
-    rs__pbuf *in;                  /* the loaded points, freed once sorted */
-    float *rk;                 /* per core point: kNN radius, set by the cluster holding it */
+    const rs__tile_result *r;  /* adj, adj_count */
+    rs__pbuf *in;              /* the loaded points, freed once sorted */
+    float *rk;                 /* per core point: kNN radius (malloc'd by knn_radii) */
 } tile_hook;
 
 static void free_loaded(void *user)
@@ -297,27 +297,34 @@ static void free_loaded(void *user)
     rs__pbuf_free(h->in);
 }
 
-/* kNN radius of core point i: the farthest entry of its kNN row (the adaptive cut only reorders the
- * row). */
-static float knn_radius(const rs__analysis *a, const double *xyz, size_t i)
+/* kNN radius of every core point (into a new h->rk): the farthest entry of its kNN row (the adaptive
+ * cut only reorders the row). */
+static int knn_radii(void *user, const rs__tile_out *t)
 {
-    double m = 0;
-    for (size_t e = 0; e < a->k; e++) {
-        const double *q = &xyz[3 * (size_t)a->nbr[i * a->k + e]], *p = &xyz[3 * i];
-        m = RS_MAX(m, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+    tile_hook *h = user;
+    const rs__analysis *a = &t->a;
+    const double *xyz = t->xyz;
+    h->rk = rs__malloc_array(a->core, sizeof *h->rk);
+    if (!h->rk) return RS_ENOMEM;
+    for (size_t i = 0; i < a->core; i++) {
+        double m = 0;
+        for (size_t e = 0; e < a->k; e++) {
+            const double *q = &xyz[3 * (size_t)a->nbr[i * a->k + e]], *p = &xyz[3 * i];
+            m = RS_MAX(m, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+        }
+        h->rk[i] = (float)sqrt(m);
     }
-    return (float)sqrt(m);
+    return 0;
 }
 
-/* The kNN radii of cluster c's members; CLUSTER_BORDER if one lies within its kNN radius of a
- * neighbour's box, CLUSTER_REACH if the fit ball leaves the halo. */
+/* CLUSTER_BORDER if a member of cluster c lies within its kNN radius of a neighbour's box,
+ * CLUSTER_REACH if the fit ball leaves the halo. */
 static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
                                 const rs_splat *s)
 {
-    tile_hook *h = user;
+    const tile_hook *h = user;
     const rs__run *R = h->R;
     (void)c, (void)s;
-    for (size_t a = 0; a < m; a++) h->rk[mem[a]] = knn_radius(&t->a, t->xyz, mem[a]);
     if (h->r->adj_count == 0) return 0;
     double ctr[3], rho, rk = 0;
     uint8_t flags = 0;
@@ -410,14 +417,14 @@ static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t,
 static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
 {
     rs__run *R = j->R;
-    tile_hook h = {R, j->tile, r, b, rs__malloc_array(r->core, sizeof(float))};
-    rs__tile_hooks hooks = {&h, free_loaded, classify_cluster};
+    tile_hook h = {R, j->tile, r, b, NULL};
+    rs__tile_opts opts = {0, &h, free_loaded, knn_radii, classify_cluster};
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
-    memset(&t, 0, sizeof t);
-    uint32_t *band_of = rs__malloc_array(r->core, sizeof *band_of);
-    int rc = h.rk && band_of ? rs__tile_resample(&j->w->wctx, &in, &hooks, &t, &r->times) : RS_ENOMEM;
+    uint32_t *band_of = NULL;
+    int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
     double t0 = rs__now();
+    if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
     if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, band_of);
     if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);

@@ -269,15 +269,20 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in)
     return 0;
 }
 
-/* The core modes split into clusters: t->order, t->starts, t->count. The one call of the splitting
- * in a tile. */
+int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
+                    uint32_t **out_starts, size_t *out_count)
+{
+    return rs__cluster(order, n, out_starts, out_count, pos, nrm, p);
+}
+
+/* The core modes split into clusters: t->order, t->starts, t->count. */
 static int tile_cluster(const rs_ctx *ctx, rs__tile_out *t)
 {
     size_t core = t->tile.core_count;
     t->order = rs__malloc_array(core, sizeof *t->order);
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
-    return rs__cluster(t->order, core, &t->starts, &t->count, t->a.mode_pos, t->a.mode_nrm, &ctx->params);
+    return rs__split_modes(t->order, core, t->a.mode_pos, t->a.mode_nrm, &ctx->params, &t->starts, &t->count);
 }
 
 typedef struct fit_job {

@@ -25,6 +25,13 @@ typedef struct rs__analysis {
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
 void rs__analysis_free(rs__analysis *a);
 
+/* The hierarchical splitting (rs__cluster) of the modes pos/nrm of the set order[0..n) with p's
+ * criteria: the one place that calls it, for the core of a tile and for the streaming engine's
+ * re-split of the clusters at a tile border, so both split alike. order is permuted, *out_starts
+ * (malloc'd) holds *out_count + 1 offsets. */
+int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
+                    uint32_t **out_starts, size_t *out_count);
+
 /* A tile after every stage; all arrays owned by it until rs__tile_out_free. */
 typedef struct rs__tile_out {
     rs_tile tile;        /* the sorted tile: views of xyz and nrm */

@@ -173,7 +173,7 @@ static int orient_group(group *g)
     return 0;
 }
 
-/* Flatten the group's clusters into mode arrays for rs__cluster. */
+/* Flatten the group's clusters into mode arrays for rs__split_modes. */
 static int group_flatten(const rs__run *R, group *g)
 {
     size_t touch_cap = 0;
@@ -249,7 +249,7 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     support s;
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
-    RS_TRY(rs__cluster(g->order, g->n, &starts, &count, g->pos, g->nrm, &R->ctx->params));
+    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, &starts, &count));
     rs_splat *out = rs__malloc_array(count, sizeof *out);
     int rc = out ? 0 : RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < count; c++) {

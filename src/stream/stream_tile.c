@@ -1,14 +1,21 @@
 /* stream_tile.c - one tile of a streaming run on a worker thread: core points and halo read back,
- * the core (unchanged), then final splats, the band and the border clusters. */
+ * the tile pipeline (pipeline.c), then final splats, the band and the border clusters. The tile state
+ * (rs__tiles: the results and the workers' buffers) is this file's. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "stream/stream_run.h"
 
+typedef struct tile_job {      /* tile `tile` of run R on worker w */
+    rs__run *R;
+    rs__tile_worker *w;
+    uint32_t tile;
+} tile_job;
+
 /* ---- one tile on a worker thread ----------------------------------------------------------------- */
 /* Room for need points, growing by a quarter (not doubling: a tile's arrays are the budget). */
-int rs__pbuf_reserve(pbuf *b, size_t need, int with_normals)
+int rs__pbuf_reserve(rs__pbuf *b, size_t need, int with_normals)
 {
     if (need <= b->cap) return 0;
     size_t cap = RS_MAX(RS_MAX(need, b->cap + b->cap / 4), (size_t)256);
@@ -24,7 +31,7 @@ int rs__pbuf_reserve(pbuf *b, size_t need, int with_normals)
     return 0;
 }
 
-void rs__pbuf_free(pbuf *b)
+void rs__pbuf_free(rs__pbuf *b)
 {
     free(b->xyz);
     free(b->nrm);
@@ -52,7 +59,7 @@ typedef struct probes {
 
 /* The core points of b within two cells of an inner face of box into *sel (3 * *ns coordinates,
  * malloc'd, in b's order). */
-static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs__box *bbox, const pbuf *b,
+static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs__box *bbox, const rs__pbuf *b,
                          double cell)
 {
     size_t n = 0;
@@ -66,7 +73,7 @@ static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs_
     return 0;
 }
 
-static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const pbuf *core,
+static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const rs__pbuf *core,
                         const rs_params *p)
 {
     rs__kdtree *kd = NULL;
@@ -114,24 +121,24 @@ static double probes_radius(const probes *pr, const double q[3])
  * halo width of the local kNN radius, the smaller of the tile's side (pr) and twice the sample's
  * estimate on the point's side (theirs). A single width for the tile would be set by its sparsest
  * part and drag a dense neighbour's points in by the million (a statue beside a sparse floor). */
-static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near, const probes *pr,
+static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs__box *near, const probes *pr,
                        const rs__rmap *theirs)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     const rs_params *p = &R->ctx->params;
-    int wn = R->with_normals;
+    int wn = R->part.with_normals;
     double wmax = pr ? pr->wmax : 0;
     for (size_t c = 0; c < st->chunk_count; c++) {
         const rs__chunk *ch = &st->chunks[c];
         RS_TRY(rs__pbuf_reserve(b, b->n + ch->count, wn));
         if (!near) {
-            RS_TRY(rs__spill_read(R->tiles_spill, &j->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
+            RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
             b->n += ch->count;
             continue;
         }
-        RS_TRY(rs__spill_read(R->tiles_spill, &j->coder, ch, j->tmp_xyz, wn ? j->tmp_nrm : NULL));
+        RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
         for (size_t i = 0; i < ch->count; i++) {
-            const double *q = &j->tmp_xyz[3 * i];
+            const double *q = &j->w->tmp_xyz[3 * i];
             double d = rs__box_dist(near, q);
             if (d > wmax) continue;
             double r = probes_radius(pr, q), rn = rs__rmap_get(theirs, q);
@@ -139,7 +146,7 @@ static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near,
             if (d > pr->scale * rs__halo_width(r, p)) continue;
             if (b->n == pr->cap) return 1;   /* over the cap: the caller narrows the halo */
             memcpy(&b->xyz[3 * b->n], q, 3 * sizeof(double));
-            if (wn) memcpy(&b->nrm[3 * b->n], &j->tmp_nrm[3 * i], 3 * sizeof(float));
+            if (wn) memcpy(&b->nrm[3 * b->n], &j->w->tmp_nrm[3 * i], 3 * sizeof(float));
             b->n++;
         }
     }
@@ -148,38 +155,38 @@ static int read_stream(tjob *j, const pstream *st, pbuf *b, const rs__box *near,
 
 /* Core points of tile t, then the halo from the neighbours (tile order) within the largest halo
  * width: their shells, or everything if that width exceeds the shell width. */
-static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_count)
+static int load_tile(tile_job *j, rs__pbuf *b, double *w, uint32_t **adj, size_t *adj_count)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     uint32_t t = j->tile;
-    RS_TRY(rs__pbuf_reserve(b, R->streams[2 * t].points + R->streams[2 * t + 1].points, R->with_normals));
-    RS_TRY(read_stream(j, &R->streams[2 * t], b, NULL, NULL, NULL));
-    RS_TRY(read_stream(j, &R->streams[2 * t + 1], b, NULL, NULL, NULL));
+    RS_TRY(rs__pbuf_reserve(b, R->part.streams[2 * t].points + R->part.streams[2 * t + 1].points, R->part.with_normals));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t], b, NULL, NULL, NULL));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t + 1], b, NULL, NULL, NULL));
     *w = 0, *adj = NULL, *adj_count = 0;
-    if (R->grid.tile_count == 1 || b->n == 0) return 0;
+    if (R->part.grid.tile_count == 1 || b->n == 0) return 0;
     probes pr;
     memset(&pr, 0, sizeof pr);
-    const rs__box *box = rs__grid_box(&R->grid, t);
-    int rc = probes_build(&pr, box, &R->bbox, b, &R->ctx->params);
+    const rs__box *box = rs__grid_box(&R->part.grid, t);
+    int rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params);
     *w = pr.wmax;
-    if (rc == 0) rc = rs__grid_near(&R->grid, box, *w, t, adj, adj_count);
-    /* The tile's memory was planned for tile_points * HALO_FACTOR points: where a denser neighbour
+    if (rc == 0) rc = rs__grid_near(&R->part.grid, box, *w, t, adj, adj_count);
+    /* The tile's memory was planned for tile_points * RS__HALO_FACTOR points: where a denser neighbour
      * would exceed that, every halo width shrinks by 0.7 and the halo is read again. */
     size_t core = b->n;
-    pr.cap = RS_MAX((size_t)(R->tile_points * HALO_FACTOR), core + core / 8);
+    pr.cap = RS_MAX((size_t)(R->tile_points * RS__HALO_FACTOR), core + core / 8);
     pr.scale = 1.0;
     /* The whole cap at once: growing by copies would fault every page twice (untouched pages cost
      * nothing, the array is mapped). */
-    if (rc == 0) rc = rs__pbuf_reserve(b, pr.cap, R->with_normals);
+    if (rc == 0) rc = rs__pbuf_reserve(b, pr.cap, R->part.with_normals);
     for (rc = rc < 0 ? rc : 1; rc == 1;) {
         b->n = core;
         rc = 0;
         for (size_t i = 0; rc == 0 && i < *adj_count; i++) {
             uint32_t nb = (*adj)[i];
-            if (*w > R->shell_width) rc = read_stream(j, &R->streams[2 * nb], b, box, &pr, &R->smaps[nb]);
-            if (rc == 0) rc = read_stream(j, &R->streams[2 * nb + 1], b, box, &pr, &R->smaps[nb]);
+            if (*w > R->part.shell_width) rc = read_stream(j, &R->part.streams[2 * nb], b, box, &pr, &R->part.smaps[nb]);
+            if (rc == 0) rc = read_stream(j, &R->part.streams[2 * nb + 1], b, box, &pr, &R->part.smaps[nb]);
         }
-        if (rc == 1) pr.scale *= 0.7, j->narrowed++;
+        if (rc == 1) pr.scale *= 0.7, j->w->narrowed++;
     }
     *w = pr.wmax * pr.scale;
     rs__rmap_free(&pr.map);
@@ -188,67 +195,80 @@ static int load_tile(tjob *j, pbuf *b, double *w, uint32_t **adj, size_t *adj_co
 
 /* 1 if the box of a tile in adj lies within lim of p, a point of tile t. Another tile's box is
  * never nearer than the nearest inner face of t's own box, which settles most points at once. */
-static int adj_within(const run *R, uint32_t t, const uint32_t *adj, size_t na, const double p[3], double lim)
+static int adj_within(const rs__run *R, uint32_t t, const uint32_t *adj, size_t na, const double p[3], double lim)
 {
-    if (rs__inner_face_dist(rs__grid_box(&R->grid, t), &R->bbox, p) > lim) return 0;
+    if (rs__inner_face_dist(rs__grid_box(&R->part.grid, t), &R->part.bbox, p) > lim) return 0;
     for (size_t i = 0; i < na; i++)
-        if (rs__box_dist(rs__grid_box(&R->grid, adj[i]), p) <= lim) return 1;
+        if (rs__box_dist(rs__grid_box(&R->part.grid, adj[i]), p) <= lim) return 1;
     return 0;
 }
 
 /* One block for the arrays of a border cluster of n members touching touch_n tiles. */
-int rs__bclus_alloc(bclus *c, uint32_t n, uint32_t touch_n)
+int rs__bclus_alloc(rs__bclus *c, uint32_t n, uint32_t touch_n)
 {
     memset(c, 0, sizeof *c);
-    size_t bytes = (size_t)n * (3 * sizeof(double) + 3 * sizeof(float) + 2 * sizeof(uint32_t)) +
-                   (size_t)touch_n * sizeof(uint32_t);
+    c->n = n, c->touch_n = touch_n;
+    size_t bytes = rs__bclus_block_bytes(c);
     unsigned char *m = malloc(bytes ? bytes : 1);
-    if (!m) return RS_ENOMEM;
+    if (!m) {
+        memset(c, 0, sizeof *c);
+        return RS_ENOMEM;
+    }
     c->mpos = (double *)m;
     c->mnrm = (float *)(m + (size_t)n * 3 * sizeof(double));
     c->tile = (uint32_t *)(m + (size_t)n * (3 * sizeof(double) + 3 * sizeof(float)));
     c->bidx = c->tile + n;
     c->touch = c->bidx + n;
-    c->n = n, c->touch_n = touch_n;
     return 0;
 }
 
-void rs__bclus_free(bclus *c)
+void rs__bclus_free(rs__bclus *c)
 {
     free(c->mpos);
     memset(c, 0, sizeof *c);
 }
 
-void rs__tres_free_band(tres *r)
+size_t rs__bclus_block_bytes(const rs__bclus *c)
 {
-    rs__kd_free(r->bkd);
-    free(r->bxyz);
-    free(r->bnrm);
-    free(r->bh);
-    free(r->brk);
-    r->bkd = NULL, r->bxyz = NULL, r->bnrm = NULL, r->bh = NULL, r->brk = NULL, r->bn = 0;
-    r->bparked = r->bstored = 0;
+    return (size_t)c->n * (3 * sizeof(double) + 3 * sizeof(float) + 2 * sizeof(uint32_t)) +
+           (size_t)c->touch_n * sizeof(uint32_t);
 }
 
-void rs__tres_free(tres *r)
+int rs__band_alloc(rs__band *b, size_t n)
+{
+    b->xyz = rs__malloc_array(n, 3 * sizeof(double));
+    b->nrm = rs__malloc_array(n, 3 * sizeof(float));
+    b->h = rs__malloc_array(n, sizeof(float));
+    b->rk = rs__malloc_array(n, sizeof(float));
+    b->n = n;
+    return b->xyz && b->nrm && b->h && b->rk ? 0 : RS_ENOMEM;
+}
+
+void rs__band_free(rs__band *b)
+{
+    rs__kd_free(b->kd);
+    free(b->xyz), free(b->nrm), free(b->h), free(b->rk);
+    memset(b, 0, sizeof *b);
+}
+
+void rs__tile_result_free(rs__tile_result *r)
 {
     free(r->splats);
     for (size_t i = 0; i < r->border_count; i++) rs__bclus_free(&r->border[i]);
     free(r->border);
-    rs__tres_free_band(r);
+    rs__band_free(&r->band);
     free(r->adj);
-    free(r->parcels);
     memset(r, 0, sizeof *r);
 }
 
 /* Tiles of adj whose box lies within the kNN radius rk of some member of the cluster, into out
  * (ascending): the cluster touches them. */
-static uint32_t touch_list(const run *R, const uint32_t *adj, size_t na, const float *rk, const double *xyz,
+static uint32_t touch_list(const rs__run *R, const uint32_t *adj, size_t na, const float *rk, const double *xyz,
                            const uint32_t *mem, size_t m, uint32_t *out)
 {
     uint32_t k = 0;
     for (size_t t = 0; t < na; t++) {
-        const rs__box *box = rs__grid_box(&R->grid, adj[t]);
+        const rs__box *box = rs__grid_box(&R->part.grid, adj[t]);
         for (size_t a = 0; a < m; a++)
             if (rs__box_dist(box, &xyz[3 * (size_t)mem[a]]) <= rk[mem[a]]) {
                 out[k++] = adj[t];
@@ -258,143 +278,120 @@ static uint32_t touch_list(const run *R, const uint32_t *adj, size_t na, const f
     return k;
 }
 
-/* Scratch of a tile's classification. */
-typedef struct tile_fit {
-    const pbuf *b;
-    const rs__analysis *a;
-    const uint32_t *order, *starts;
-    size_t count;
-    rs_splat *splats;          /* one per cluster */
-    uint8_t *border;           /* per cluster */
-    uint32_t *band_of;         /* per core point: band index or UINT32_MAX */
-    float *rk;                 /* per core point: kNN radius */
-} tile_fit;
+/* The stream's part of a tile's fit (rs__tile_resample's hooks): the kNN radii of the core points
+ * and the classification of each cluster. */
+#define CLUSTER_BORDER 1u          /* a member lies within its kNN radius of a neighbour's box */
+#define CLUSTER_REACH 2u           /* the fit ball leaves the halo */
 
-/* kNN radius of every core point: the farthest entry of its kNN row (the adaptive cut only reorders
- * the row). */
-static void knn_radii(float *rk, const rs__analysis *a, const double *xyz)
+typedef struct tile_hook {
+    const rs__run *R;
+    uint32_t tile;
+    const rs__tile_result *r;  /* adj, adj_count */
+    rs__pbuf *in;              /* the loaded points, freed once sorted */
+    float *rk;                 /* per core point: kNN radius (malloc'd by knn_radii) */
+} tile_hook;
+
+static void free_loaded(void *user)
 {
+    tile_hook *h = user;
+    rs__pbuf_free(h->in);
+}
+
+/* kNN radius of every core point (into a new h->rk): the farthest entry of its kNN row (the adaptive
+ * cut only reorders the row). */
+static int knn_radii(void *user, const rs__tile_out *t)
+{
+    tile_hook *h = user;
+    const rs__analysis *a = &t->a;
+    const double *xyz = t->xyz;
+    h->rk = rs__malloc_array(a->core, sizeof *h->rk);
+    if (!h->rk) return RS_ENOMEM;
     for (size_t i = 0; i < a->core; i++) {
         double m = 0;
         for (size_t e = 0; e < a->k; e++) {
             const double *q = &xyz[3 * (size_t)a->nbr[i * a->k + e]], *p = &xyz[3 * i];
             m = RS_MAX(m, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
         }
-        rk[i] = (float)sqrt(m);
+        h->rk[i] = (float)sqrt(m);
     }
+    return 0;
 }
 
-/* Fit every cluster of the tile (rs__splat_fit with the tile's kd-tree and halo) and flag those with
- * a member within its kNN radius of a neighbour's box; count fits whose ball leaves the halo. The
- * clusters are independent: chunks of them run on the tile's threads, each with its own scratch and
- * counts, summed in chunk order. */
-#define FIT_GRAIN 512
-
-typedef struct fit_job {
-    tjob *j;
-    tres *r;
-    tile_fit *f;
-    uint64_t *violations;      /* per chunk */
-    int *status;               /* per chunk */
-} fit_job;
-
-static void fit_range(void *user, size_t b, size_t e)
+/* CLUSTER_BORDER if a member of cluster c lies within its kNN radius of a neighbour's box,
+ * CLUSTER_REACH if the fit ball leaves the halo. */
+static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
+                                const rs_splat *s)
 {
-    fit_job *fj = user;
-    tjob *j = fj->j;
-    tres *r = fj->r;
-    tile_fit *f = fj->f;
-    run *R = j->R;
-    const rs__box *box = rs__grid_box(&R->grid, j->tile);
-    rs__hits hits = {0};
-    size_t chunk = b / FIT_GRAIN;
-    for (size_t c = b; c < e && fj->status[chunk] == 0; c++) {
-        const uint32_t *mem = f->order + f->starts[c];
-        size_t m = f->starts[c + 1] - f->starts[c];
-        fj->status[chunk] = rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
-                                          &R->ctx->params, &hits);
-        if (r->adj_count == 0) continue;
-        double ctr[3], rho, rk = 0;
-        rs__splat_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
-        for (size_t a = 0; a < m; a++) rk += f->rk[mem[a]] / (double)m;
-        if (rho - rs__inner_face_dist(box, &R->bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) fj->violations[chunk]++;
-        for (size_t a = 0; a < m && !f->border[c]; a++)
-            f->border[c] = (uint8_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * (size_t)mem[a]],
-                                               f->rk[mem[a]]);
-    }
-    rs__hits_free(&hits);
-}
-
-static int fit_clusters(tjob *j, tres *r, tile_fit *f)
-{
-    size_t chunks = f->count / FIT_GRAIN + 1;
-    fit_job fj = {j, r, f, rs__calloc_array(chunks, sizeof(uint64_t)), rs__calloc_array(chunks, sizeof(int))};
-    int rc = fj.violations && fj.status ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__parallel_for(j->wctx.params.threads, f->count, FIT_GRAIN, fit_range, &fj);
-    for (size_t c = 0; rc == 0 && c < chunks; c++) {
-        rc = fj.status[c];
-        r->reach_violations += fj.violations[c];
-    }
-    free(fj.violations);
-    free(fj.status);
-    return rc;
+    const tile_hook *h = user;
+    const rs__run *R = h->R;
+    (void)c, (void)s;
+    if (h->r->adj_count == 0) return 0;
+    double ctr[3], rho, rk = 0;
+    uint8_t flags = 0;
+    rs__splat_ball(ctr, &rho, t->xyz, t->a.h, mem, m);
+    for (size_t a = 0; a < m; a++) rk += h->rk[mem[a]] / (double)m;
+    const rs__box *box = rs__grid_box(&R->part.grid, h->tile);
+    if (rho - rs__inner_face_dist(box, &R->part.bbox, ctr) > rs__halo_width(rk, &R->ctx->params)) flags |= CLUSTER_REACH;
+    for (size_t a = 0; a < m && !(flags & CLUSTER_BORDER); a++)
+        if (adj_within(R, h->tile, h->r->adj, h->r->adj_count, &t->xyz[3 * (size_t)mem[a]], h->rk[mem[a]]))
+            flags |= CLUSTER_BORDER;
+    return flags;
 }
 
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
- * cluster, with their normals and bandwidths; and its kd-tree. */
-static int build_band(tjob *j, tres *r, tile_fit *f)
+ * cluster, with their normals and bandwidths; band_of[i] = band index of core point i, or
+ * UINT32_MAX. */
+static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, uint32_t *band_of)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     size_t core = r->core;
     for (size_t i = 0; i < core; i++)
-        f->band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &f->b->xyz[3 * i],
-                                             rs__halo_width(f->rk[i], &j->R->ctx->params));
-    for (size_t c = 0; c < f->count; c++)
-        for (uint32_t m = f->starts[c]; f->border[c] && m < f->starts[c + 1]; m++) f->band_of[f->order[m]] = 1;
+        band_of[i] = (uint32_t)adj_within(R, j->tile, r->adj, r->adj_count, &t->xyz[3 * i],
+                                          rs__halo_width(rk[i], &R->ctx->params));
+    for (size_t c = 0; c < t->count; c++)
+        for (uint32_t m = t->starts[c]; (t->flags[c] & CLUSTER_BORDER) && m < t->starts[c + 1]; m++)
+            band_of[t->order[m]] = 1;
     size_t bn = 0;
-    for (size_t i = 0; i < core; i++) bn += f->band_of[i];
-    r->bxyz = rs__malloc_array(bn, 3 * sizeof(double));
-    r->bnrm = rs__malloc_array(bn, 3 * sizeof(float));
-    r->bh = rs__malloc_array(bn, sizeof(float));
-    r->brk = rs__malloc_array(bn, sizeof(float));
-    if (!r->bxyz || !r->bnrm || !r->bh || !r->brk) return RS_ENOMEM;
-    for (size_t i = 0; i < core; i++) {
-        if (!f->band_of[i]) {
-            f->band_of[i] = UINT32_MAX;
+    for (size_t i = 0; i < core; i++) bn += band_of[i];
+    rs__band *band = &r->band;
+    RS_TRY(rs__band_alloc(band, bn));
+    for (size_t i = 0, k = 0; i < core; i++) {
+        if (!band_of[i]) {
+            band_of[i] = UINT32_MAX;
             continue;
         }
-        memcpy(&r->bxyz[3 * r->bn], &f->b->xyz[3 * i], 3 * sizeof(double));
-        memcpy(&r->bnrm[3 * r->bn], &f->a->nrm[3 * i], 3 * sizeof(float));
-        r->bh[r->bn] = f->a->h[i];
-        r->brk[r->bn] = f->rk[i];
-        f->band_of[i] = (uint32_t)r->bn++;
+        memcpy(&band->xyz[3 * k], &t->xyz[3 * i], 3 * sizeof(double));
+        memcpy(&band->nrm[3 * k], &t->a.nrm[3 * i], 3 * sizeof(float));
+        band->h[k] = t->a.h[i];
+        band->rk[k] = rk[i];
+        band_of[i] = (uint32_t)k++;
     }
     return 0;
 }
 
 /* Border cluster records (members in band indices, their modes, the tentative splat) and the final
  * splats of the other clusters, in cluster order. */
-static int split_results(tjob *j, tres *r, tile_fit *f)
+static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const uint32_t *band_of)
 {
-    run *R = j->R;
+    rs__run *R = j->R;
     size_t nb = 0, ni = 0;
-    for (size_t c = 0; c < f->count; c++) nb += f->border[c];
-    r->splats = rs__malloc_array(f->count - nb, sizeof *r->splats);
+    for (size_t c = 0; c < t->count; c++) nb += t->flags[c] & CLUSTER_BORDER;
+    r->splats = rs__malloc_array(t->count - nb, sizeof *r->splats);
     r->border = rs__calloc_array(nb, sizeof *r->border);
     uint32_t *touch = rs__malloc_array(r->adj_count, sizeof *touch);
     if (!r->splats || !r->border || !touch) {
         free(touch);
         return RS_ENOMEM;
     }
-    for (size_t c = 0; c < f->count; c++) {
-        if (!f->border[c]) {
-            r->splats[ni++] = f->splats[c];
+    for (size_t c = 0; c < t->count; c++) {
+        if (!(t->flags[c] & CLUSTER_BORDER)) {
+            r->splats[ni++] = t->splats[c];
             continue;
         }
-        const uint32_t *mem = f->order + f->starts[c];
-        uint32_t m = f->starts[c + 1] - f->starts[c];
-        uint32_t tn = touch_list(R, r->adj, r->adj_count, f->rk, f->b->xyz, mem, m, touch);
-        bclus *bc = &r->border[r->border_count];
+        const uint32_t *mem = t->order + t->starts[c];
+        uint32_t m = t->starts[c + 1] - t->starts[c];
+        uint32_t tn = touch_list(R, r->adj, r->adj_count, rk, t->xyz, mem, m, touch);
+        rs__bclus *bc = &r->border[r->border_count];
         if (rs__bclus_alloc(bc, m, tn) < 0) {
             free(touch);
             return RS_ENOMEM;
@@ -403,11 +400,11 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
         memcpy(bc->touch, touch, tn * sizeof *touch);
         for (uint32_t a = 0; a < m; a++) {
             bc->tile[a] = j->tile;
-            bc->bidx[a] = f->band_of[mem[a]];
-            memcpy(&bc->mpos[3 * a], &f->a->mode_pos[3 * (size_t)mem[a]], 3 * sizeof(double));
-            memcpy(&bc->mnrm[3 * a], &f->a->mode_nrm[3 * (size_t)mem[a]], 3 * sizeof(float));
+            bc->bidx[a] = band_of[mem[a]];
+            memcpy(&bc->mpos[3 * a], &t->a.mode_pos[3 * (size_t)mem[a]], 3 * sizeof(double));
+            memcpy(&bc->mnrm[3 * a], &t->a.mode_nrm[3 * (size_t)mem[a]], 3 * sizeof(float));
         }
-        bc->tentative = f->splats[c];
+        bc->tentative = t->splats[c];
         bc->has_tentative = 1;
     }
     r->splat_count = ni;
@@ -415,89 +412,81 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
     return 0;
 }
 
-/* Clusters of the analysed tile: fit, classify, band, records. */
-static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
+/* The loaded tile b through the pipeline (b is freed once sorted), then its results: final splats,
+ * band and border clusters. */
+static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
 {
-    const rs_params *p = &j->R->ctx->params;
-    size_t core = r->core, count = 0;
-    uint32_t *order = rs__malloc_array(core, sizeof *order), *starts = NULL;
-    if (!order) return RS_ENOMEM;
-    for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
-    int rc = rs__cluster(order, core, &starts, &count, a->mode_pos, a->mode_nrm, p);
-    tile_fit f = {b, a, order, starts, count, NULL, NULL, NULL, NULL};
-    if (rc == 0) {
-        f.splats = rs__malloc_array(count, sizeof *f.splats);
-        f.border = rs__calloc_array(count, 1);
-        f.band_of = rs__malloc_array(core, sizeof *f.band_of);
-        f.rk = rs__malloc_array(core, sizeof *f.rk);
-        rc = f.splats && f.border && f.band_of && f.rk ? 0 : RS_ENOMEM;
-    }
-    if (rc == 0) knn_radii(f.rk, a, b->xyz);
-    if (rc == 0) rc = fit_clusters(j, r, &f);
-    if (rc == 0 && r->adj_count) rc = build_band(j, r, &f);
-    if (rc == 0) rc = split_results(j, r, &f);
-    free(f.splats);
-    free(f.border);
-    free(f.band_of);
-    free(f.rk);
-    free(order);
-    free(starts);
+    rs__run *R = j->R;
+    tile_hook h = {R, j->tile, r, b, NULL};
+    rs__tile_opts opts = {0, &h, free_loaded, knn_radii, classify_cluster};
+    rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
+    rs__tile_out t;
+    uint32_t *band_of = NULL;
+    int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
+    double t0 = rs__now();
+    if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
+    for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
+    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, band_of);
+    if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);
+    r->times.clustering += rs__now() - t0;
+    rs__tile_out_free(&t);
+    free(band_of);
+    free(h.rk);
     return rc;
 }
 
-/* Reorder b's core [0, core) and halo [core, n) each along a Morton curve (order.c): the stages'
- * neighbour reads then hit the cache whatever order the input came in. */
-static int sort_tile(pbuf *b, size_t core, int with_normals)
+/* Load and resample tile j->tile into its result slot. */
+static int process_tile(tile_job *j, rs__tile_result *r)
 {
-    size_t n = b->n;
-    uint32_t *perm = rs__malloc_array(n, sizeof *perm);
-    double *xyz = rs__malloc_array(b->cap, 3 * sizeof *xyz);
-    float *nrm = with_normals ? rs__malloc_array(b->cap, 3 * sizeof *nrm) : NULL;
-    int rc = perm && xyz && (nrm || !with_normals) ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__spatial_order(perm, b->xyz, 0, core);
-    if (rc == 0) rc = rs__spatial_order(perm + core, b->xyz, core, n);
-    for (size_t t = 0; rc == 0 && t < n; t++) {
-        memcpy(&xyz[3 * t], &b->xyz[3 * (size_t)perm[t]], 3 * sizeof *xyz);
-        if (nrm) memcpy(&nrm[3 * t], &b->nrm[3 * (size_t)perm[t]], 3 * sizeof *nrm);
-    }
-    if (rc == 0) {
-        free(b->xyz), b->xyz = xyz, xyz = NULL;
-        if (nrm) free(b->nrm), b->nrm = nrm, nrm = NULL;
-    }
-    free(perm);
-    free(xyz);
-    free(nrm);
-    return rc;
-}
-
-/* Load, analyse and cluster tile j->tile into its result slot. */
-static int process_tile(tjob *j, tres *r)
-{
-    run *R = j->R;
-    pbuf b = {0};
-    rs__analysis a;
-    memset(&a, 0, sizeof a);
+    rs__run *R = j->R;
+    rs__pbuf b = {0};
     double w = 0;
     int rc = load_tile(j, &b, &w, &r->adj, &r->adj_count);
-    r->core = R->streams[2 * j->tile].points + R->streams[2 * j->tile + 1].points;
+    r->core = R->part.streams[2 * j->tile].points + R->part.streams[2 * j->tile + 1].points;
     r->halo = b.n - r->core;
     r->halo_width = w;
-    if (rc == 0 && r->core) rc = sort_tile(&b, r->core, R->with_normals);
-    if (rc == 0 && r->core) {
-        rs_tile tile = {{b.xyz, R->with_normals ? b.nrm : NULL, b.n}, r->core};
-        rc = rs__analyze(&j->wctx, &tile, &a, &r->times);
-        double t0 = rs__now();
-        if (rc == 0) rc = finish_tile(j, r, &b, &a);
-        r->times.clustering += rs__now() - t0;
-    }
-    rs__analysis_free(&a);
+    if (rc == 0 && r->core) rc = resample_tile(j, r, &b);
     rs__pbuf_free(&b);
     return rc;
 }
 
-void rs__tile_work(uv_work_t *req)
+void rs__tile_run(rs__run *R, rs__tile_worker *w, uint32_t t)
 {
-    tjob *j = req->data;
-    tres *r = &j->R->res[j->tile];
-    r->status = process_tile(j, r);
+    tile_job j = {R, w, t};
+    rs__tile_result *r = &R->tiles.res[t];
+    w->wctx.error[0] = 0;
+    r->status = process_tile(&j, r);
+}
+
+/* ---- tile state ---------------------------------------------------------------------------------- */
+int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *ctx, unsigned threads,
+                   volatile const int *cancel)
+{
+    memset(T, 0, sizeof *T);
+    T->res = rs__calloc_array(tiles, sizeof *T->res);
+    T->workers = rs__calloc_array(workers, sizeof *T->workers);
+    if (!T->res || !T->workers) return RS_ENOMEM;
+    T->tile_count = tiles, T->worker_count = workers;
+    for (unsigned i = 0; i < workers; i++) {
+        rs__tile_worker *w = &T->workers[i];
+        w->wctx = *ctx;
+        w->wctx.params.threads = threads;
+        w->wctx.cancel = cancel;
+        w->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
+        w->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
+        if (!w->tmp_xyz || !w->tmp_nrm) return RS_ENOMEM;
+    }
+    return 0;
+}
+
+void rs__tiles_free(rs__tiles *T)
+{
+    for (size_t t = 0; T->res && t < T->tile_count; t++) rs__tile_result_free(&T->res[t]);
+    free(T->res);
+    for (unsigned i = 0; T->workers && i < T->worker_count; i++) {
+        rs__coder_free(&T->workers[i].coder);
+        free(T->workers[i].tmp_xyz), free(T->workers[i].tmp_nrm);
+    }
+    free(T->workers);
+    memset(T, 0, sizeof *T);
 }

@@ -64,17 +64,24 @@ int rs__ctx_vfail(rs_ctx *ctx, int status, const char *place, const char *fmt, v
 
 /* The context: parameters and the detail message of the last failure of anything given it (directly,
  * or through a reader, writer or evaluator opened with it). */
+typedef struct rs__pool rs__pool;   /* worker threads started once (parallel for below; stream/pool.h) */
+
 struct rs_ctx {
     rs_params params;
     char error[512];
     volatile const int *cancel;   /* borrowed: the run stops with RS_EINTERRUPTED once *cancel != 0 */
+    rs__pool *pool;               /* borrowed: the run's workers that help its loops (NULL: none) */
 };
 
 /* 1 if ctx's run was asked to stop. */
 static inline int rs__cancelled(const rs_ctx *ctx) { return ctx && ctx->cancel && *ctx->cancel; }
 
 /* ---- parallel for on the run's threads (stream/pool.c) ----------------------------------------- */
-typedef struct rs__pool rs__pool;   /* worker threads started once (stream/pool.h) */
+/* Start threads workers (0: loops run on their caller alone). notify(user) is called on a worker
+ * each time a task (stream/pool.h) has finished; may be NULL. 0 or RS_ENOMEM. */
+int rs__pool_create(rs__pool **out, unsigned threads, void (*notify)(void *user), void *notify_user);
+/* Stop and join the workers; tasks still queued are not run. Accepts NULL. */
+void rs__pool_free(rs__pool *p);
 typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
 /* Run fn over [0, n) in chunks of at least grain items on up to threads threads (the caller's among
  * them) and wait. With a pool its workers help; without (NULL), threads - 1 threads are started for

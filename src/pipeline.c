@@ -94,7 +94,7 @@ static int tile_knn(stage_job *j, unsigned threads)
     int rc = j->kth_d2 && j->leaves && want && done ? 0 : RS_ENOMEM;
     for (size_t i = 0; rc == 0 && i < a->core; i++) want[i] = 1;
     if (rc == 0) list_leaves(j, want, done, &count);
-    if (rc == 0) rc = rs__parallel_for(threads, count, LEAF_GRAIN, knn_range, j);
+    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, count, LEAF_GRAIN, knn_range, j);
     if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows unset */
     for (size_t i = 0; rc == 0 && i < a->core; i++)
         for (size_t e = 0; e < a->k; e++) want[a->nbr[i * a->k + e]] = 1;
@@ -102,7 +102,7 @@ static int tile_knn(stage_job *j, unsigned threads)
     if (rc == 0) list_leaves(j, want, done, &count);
     if (rc == 0 && count > listed) {
         j->leaves += listed;
-        rc = rs__parallel_for(threads, count - listed, LEAF_GRAIN, knn_range, j);
+        rc = rs__pool_for(j->ctx->pool, threads, count - listed, LEAF_GRAIN, knn_range, j);
         j->leaves -= listed;
     }
     for (size_t i = 0; rc == 0 && i < a->n; i++) {
@@ -223,12 +223,12 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0 && n) rc = tile_normals(&j);
-    if (rc == 0 && core) rc = rs__parallel_for(p->threads, core, GRAIN, nbhd_range, &j);
+    if (rc == 0 && core) rc = rs__pool_for(ctx->pool, p->threads, core, GRAIN, nbhd_range, &j);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows incomplete */
     double t1 = rs__now();
     if (rc == 0 && core) {
         j.chunk_iters = rs__calloc_array(core / GRAIN + 1, sizeof *j.chunk_iters);
-        rc = j.chunk_iters ? rs__parallel_for(p->threads, core, GRAIN, meanshift_range, &j) : RS_ENOMEM;
+        rc = j.chunk_iters ? rs__pool_for(ctx->pool, p->threads, core, GRAIN, meanshift_range, &j) : RS_ENOMEM;
         for (size_t c = 0; rc == 0 && c <= core / GRAIN; c++) a->iterations += j.chunk_iters[c];
         free(j.chunk_iters);
     }
@@ -319,7 +319,7 @@ static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opt
     t->flags = rs__calloc_array(t->count, 1);
     fit_job j = {ctx, t, opts, status};
     int rc = status && t->splats && t->flags ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__parallel_for(ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
+    if (rc == 0) rc = rs__pool_for(ctx->pool, ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
     for (size_t c = 0; rc == 0 && c < chunks; c++) rc = status[c];
     free(status);
     return rc;

@@ -5,13 +5,26 @@
 
 #include "pipeline.h"
 
+/* The tile through the pipeline on ctx's threads: workers started for this call (the caller works
+ * too), or the pool ctx already has. */
+static int resample_pooled(rs_ctx *ctx, const rs_tile *tile, rs__tile_out *t, rs_stage_times *times)
+{
+    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL};
+    if (ctx->pool || ctx->params.threads <= 1) return rs__tile_resample(ctx, tile, &opts, t, times);
+    if (rs__pool_create(&ctx->pool, ctx->params.threads - 1, NULL, NULL) < 0)
+        return rs__ctx_fail(ctx, RS_ENOMEM, "cannot start %u threads", ctx->params.threads);
+    int rc = rs__tile_resample(ctx, tile, &opts, t, times);
+    rs__pool_free(ctx->pool);
+    ctx->pool = NULL;
+    return rc;
+}
+
 int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
 {
     rs__tile_out t;
     rs_result r;
     memset(&r, 0, sizeof r);
-    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL};
-    RS_TRY(rs__tile_resample(ctx, tile, &opts, &t, &r.times));
+    RS_TRY(resample_pooled(ctx, tile, &t, &r.times));
     r.labels = rs__malloc_array(tile->core_count, sizeof *r.labels);
     if (!r.labels) {
         rs__tile_out_free(&t);

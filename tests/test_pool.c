@@ -79,7 +79,7 @@ static void test_pool_tasks_nest(void)
     ASSERT_EQ(rs__pool_create(&p, 2, count_notify, &notified), 0);
     nested_task t[6];
     for (int i = 0; i < 6; i++) {
-        t[i] = (nested_task){{run_nested, NULL}, p, 5000 + 1000 * (size_t)i, 0};
+        t[i] = (nested_task){{run_nested, NULL, NULL}, p, 5000 + 1000 * (size_t)i, 0};
         rs__pool_submit(p, &t[i].task);
     }
     int back = 0;

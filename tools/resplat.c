@@ -3,7 +3,6 @@
  * A client of include/resplat.h only. Exit status: 0 done, 1 bad usage or runtime error, 2 interrupted
  * (partial output and temporary files removed). Display levels: 0 nothing, 1 errors, 2 summary and
  * warnings (default), 3 progress, 4 detail; -q and -v step through them. */
-#define _DEFAULT_SOURCE   /* sbrk and madvise, for the allocator set-up on glibc */
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
@@ -15,10 +14,6 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
-#if defined(__GLIBC__)
-#include <malloc.h>
-#include <sys/mman.h>
-#endif
 
 #include "resplat.h"
 
@@ -286,37 +281,6 @@ static void install_signals(void)
     sigaction(SIGTERM, &sa, NULL);
 }
 
-#if defined(__GLIBC__)
-/* glibc's allocator set for a run within budget bytes.
- * - One arena. Tile arrays are allocated and freed on several threads, and the small blocks of the
- *   border state (clusters and bands held for open borders) fragment every arena they pass through:
- *   a 20M-point run peaked at 174 MB with one arena, 211 MB with the default (8 per core).
- * - Tile arrays up to 32 MB (the largest mmap threshold glibc takes) come from that heap, and freed
- *   memory stays in it up to the budget: mapping them fresh for every tile and faulting them in again
- *   cost a quarter of a 50M-point run (135 s against 100 s, 35 s of it in the kernel) for 60 MB less
- *   peak RSS.
- * - The heap grows by the budget at once (untouched pages cost nothing) and asks for transparent huge
- *   pages: the first use of every page is one fault in 512 and the kNN walks miss the TLB less (5M
- *   scene: 11.65 to 10.77 s). */
-static void tune_malloc(uint64_t budget)
-{
-    int cap = budget < INT_MAX ? (int)budget : INT_MAX;
-    mallopt(M_MMAP_THRESHOLD, 32 << 20);
-    mallopt(M_TRIM_THRESHOLD, cap);
-    mallopt(M_ARENA_MAX, 1);
-#if defined(MADV_HUGEPAGE)
-    mallopt(M_TOP_PAD, cap);
-    char *p = malloc((size_t)1 << 20);   /* extends the heap by the pad */
-    uintptr_t huge = (uintptr_t)2 << 20, top = (uintptr_t)sbrk(0);
-    uintptr_t lo = ((uintptr_t)p + huge - 1) & ~(huge - 1), hi = top & ~(huge - 1);
-    /* only where p is in the brk heap and the range is the extension just made */
-    if (p && (uintptr_t)p < top && hi > lo && hi - lo <= (uintptr_t)cap + huge)
-        (void)madvise((void *)lo, hi - lo, MADV_HUGEPAGE);
-    free(p);
-#endif
-}
-#endif
-
 int main(int argc, char **argv)
 {
     cli c;
@@ -339,15 +303,6 @@ int main(int argc, char **argv)
         rs_ctx_free(ctx);
         return fail(&c, "refusing to write binary output to a terminal (use -o FILE, or -f)");
     }
-    /* Tiles run on libuv's thread pool: make it as large as -j (it is 4 by default). */
-    if (c.params.threads > 4 && !getenv("UV_THREADPOOL_SIZE")) {
-        char n[16];
-        snprintf(n, sizeof n, "%u", c.params.threads);
-        setenv("UV_THREADPOOL_SIZE", n, 1);
-    }
-#if defined(__GLIBC__)
-    tune_malloc(c.stream.memory_bytes);
-#endif
     uint64_t min_memory = rs_estimate_memory(ctx);
     if (c.stream.memory_bytes < min_memory) {
         rs_ctx_free(ctx);

@@ -187,6 +187,13 @@ rs__task *rs__pool_collect(rs__pool *p)
     return t;
 }
 
+void rs__pool_reap(rs__pool *p)
+{
+    rs__task *t;
+    while ((t = rs__pool_collect(p)) != NULL)
+        if (t->done) t->done(t);
+}
+
 /* Without a pool: threads - 1 threads started for this loop alone, the caller working too. */
 typedef struct spawned_job {
     const loop_job *j;

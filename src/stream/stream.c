@@ -15,6 +15,7 @@
 #include <string.h>
 #include <uv.h>
 
+#include "stream/pool.h"
 #include "stream/stream_run.h"
 
 #define MIN_TILE_POINTS 4096       /* smallest tile the budget may ask for */
@@ -65,8 +66,8 @@ static double budget_tile_points(uint64_t budget, const rs_params *p)
 /* ---- the run with this file's own state ------------------------------------------------------- */
 typedef struct stream_run stream_run;
 
-typedef struct tile_job {      /* a tile job on libuv's thread pool */
-    uv_work_t req;
+typedef struct tile_job {      /* a tile job on the run's workers */
+    rs__task task;             /* first: the pool hands back &task */
     stream_run *S;
     rs__tile_worker *w;        /* its worker state (stream_tile.c) */
     uint32_t tile;
@@ -77,7 +78,8 @@ struct stream_run {
     rs__run R;                 /* first: the stages get &S->R, and (stream_run *)R is S */
     uv_loop_t loop;
     uv_timer_t timer;
-    int loop_ok, timer_ok;
+    uv_async_t async;          /* a worker finished a task: reap it on the loop thread */
+    int loop_ok, timer_ok, async_ok;
     int tmp_ok;                /* R.tmp_dir exists */
     double last_progress;
     tile_job *jobs;            /* R.threads */
@@ -116,6 +118,19 @@ int rs__run_cancelled(rs__run *R)
 }
 
 static void on_timer(uv_timer_t *t) { rs__run_cancelled(t->data); }
+
+/* On a worker: a task finished. */
+static void notify_loop(void *user) { uv_async_send(&((stream_run *)user)->async); }
+
+/* On the loop thread: the finished tasks' done callbacks. */
+static void on_async(uv_async_t *a)
+{
+    rs__run *R = a->data;
+    rs__pool_reap(R->pool);
+}
+
+/* Wait for something to happen (a task finished, the cancel timer) and handle it. */
+void rs__run_wait(rs__run *R) { uv_run(R->loop, UV_RUN_ONCE); }
 
 /* Report progress at most every PROGRESS_SECONDS (always if force). */
 void rs__run_progress(rs__run *R, int force)
@@ -162,19 +177,18 @@ static void commit_ready(rs__run *R)
     }
 }
 
-static void tile_work(uv_work_t *req)
+static void tile_work(rs__task *t)
 {
-    tile_job *j = req->data;
+    tile_job *j = (tile_job *)t;
     rs__tile_run(&j->S->R, j->w, j->tile);
 }
 
-static void tile_done(uv_work_t *req, int uv_status)
+static void tile_done(rs__task *t)
 {
-    tile_job *j = req->data;
+    tile_job *j = (tile_job *)t;
     stream_run *S = j->S;
     rs__run *R = &S->R;
     rs__tile_result *r = &R->tiles.res[j->tile];
-    if (uv_status < 0 && r->status == 0) r->status = RS_EIO;
     if (r->status < 0 && R->status == 0) {
         const char *m = j->w->wctx.error[0] ? j->w->wctx.error : rs_strerror(r->status);
         char msg[600];
@@ -201,12 +215,9 @@ static void schedule(stream_run *S)
             if (!S->jobs[i].busy) j = &S->jobs[i];
         j->tile = (uint32_t)S->next_sched++;
         j->busy = 1;
-        j->req.data = j;
+        j->task.run = tile_work, j->task.done = tile_done;
         S->jobs_busy++;
-        if (uv_queue_work(&S->loop, &j->req, tile_work, tile_done) < 0) {
-            j->busy = 0, S->jobs_busy--;
-            rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
-        }
+        rs__pool_submit(R->pool, &j->task);
     }
 }
 
@@ -223,12 +234,15 @@ static int run_tiles(stream_run *S)
     if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel) < 0 ||
         rs__commit_init(&R->commit, tiles) < 0 || rs__park_init(&R->park, tiles) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
-    for (unsigned i = 0; i < R->threads; i++) S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
+    for (unsigned i = 0; i < R->threads; i++) {
+        S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
+        R->tiles.workers[i].wctx.pool = R->pool;
+    }
     rs__run_progress(R, 1);
     for (;;) {
         schedule(S);
         if (S->jobs_busy == 0 && (R->status < 0 || R->commit.next == tiles)) break;
-        uv_run(&S->loop, UV_RUN_ONCE);
+        rs__run_wait(R);
     }
     rs__run_progress(R, 1);
     for (unsigned i = 0; i < R->threads; i++) R->dg.halo_narrowed += R->tiles.workers[i].narrowed;
@@ -273,6 +287,13 @@ static int open_run(stream_run *S)
     S->timer.data = R;
     S->timer_ok = 1;
     if (R->o.cancel) uv_timer_start(&S->timer, on_timer, CANCEL_POLL_MS, CANCEL_POLL_MS);
+    if (uv_async_init(&S->loop, &S->async, on_async) < 0) return rs__run_fail(R, RS_ENOMEM, "cannot create an event loop");
+    S->async.data = R;
+    S->async_ok = 1;
+    /* The workers, started once for the run: tiles and the partition's jobs run on them, and the
+     * loops inside a tile are helped by those idle. The loop thread only commits and waits. */
+    if (rs__pool_create(&R->pool, RS_MAX(1u, R->ctx->params.threads), notify_loop, S) < 0)
+        return rs__run_fail(R, RS_ENOMEM, "cannot start the worker threads");
     const char *base = R->o.tmp_dir ? R->o.tmp_dir : getenv("TMPDIR");
     if (!base || !*base) base = "/tmp";
     char tpl[4096];
@@ -296,6 +317,8 @@ static int open_run(stream_run *S)
 static void close_run(stream_run *S)
 {
     rs__run *R = &S->R;
+    rs__pool_free(R->pool);   /* joins the workers: no task touches the stages' state after this */
+    R->pool = NULL;
     rs_writer_free(R->w);
     R->w = NULL;
     rs__tiles_free(&R->tiles);
@@ -306,6 +329,7 @@ static void close_run(stream_run *S)
     uv_fs_t req;
     if (S->tmp_ok) uv_fs_rmdir(S->loop_ok ? &S->loop : NULL, &req, R->tmp_dir, NULL), uv_fs_req_cleanup(&req);
     if (S->timer_ok) uv_close((uv_handle_t *)&S->timer, NULL);
+    if (S->async_ok) uv_close((uv_handle_t *)&S->async, NULL);
     if (S->loop_ok) {
         uv_run(&S->loop, UV_RUN_DEFAULT);
         uv_loop_close(&S->loop);

@@ -5,8 +5,8 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-#include <uv.h>
 
+#include "stream/pool.h"
 #include "stream/stream_run.h"
 
 #define READ_BATCH ((size_t)1 << 16)
@@ -15,7 +15,7 @@
 #define SAMPLE_CAP ((size_t)1 << 18)
 
 typedef struct fslot {         /* a compress-and-write job of the partition pass */
-    uv_work_t req;
+    rs__task task;             /* first: the pool hands back &task */
     rs__run *R;
     rs__spill *spill;
     rs__coder coder;
@@ -79,20 +79,20 @@ void rs__part_free(rs__part *p)
 }
 
 /* ---- partition pass: buffered streams flushed by compress jobs on the thread pool ---------------- */
-static void flush_work(uv_work_t *req)
+static void flush_work(rs__task *t)
 {
-    fslot *s = req->data;
+    fslot *s = (fslot *)t;
     s->status = rs__spill_write(s->spill, &s->coder, s->xyz, s->nrm, s->count, &s->chunk);
 }
 
-static void flush_done(uv_work_t *req, int uv_status)
+static void flush_done(rs__task *t)
 {
-    fslot *s = req->data;
+    fslot *s = (fslot *)t;
     rs__run *R = s->R;
     s->busy = 0;
     R->part.work->slots_busy--;
-    if (uv_status < 0 || s->status < 0) {
-        rs__run_fail(R, s->status < 0 ? s->status : RS_EIO, "cannot write the temporary spill file");
+    if (s->status < 0) {
+        rs__run_fail(R, s->status, "cannot write the temporary spill file");
         return;
     }
     s->dest->chunks[s->chunk_index] = s->chunk;
@@ -105,7 +105,7 @@ static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
 {
     rs__part_work *W = R->part.work;
     if (st->fill == 0) return 0;
-    while (W->slots_busy == FLUSH_SLOTS && R->status == 0) uv_run(R->loop, UV_RUN_ONCE);
+    while (W->slots_busy == FLUSH_SLOTS && R->status == 0) rs__run_wait(R);
     if (R->status < 0 || rs__run_cancelled(R)) return R->status;
     fslot *s = NULL;
     for (unsigned i = 0; i < FLUSH_SLOTS && !s; i++)
@@ -119,20 +119,16 @@ static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
     st->points += st->fill;
     st->fill = 0;
     s->spill = spill, s->dest = st, s->chunk_index = st->chunk_count++, s->busy = 1, s->R = R;
-    s->req.data = s;
+    s->task.run = flush_work, s->task.done = flush_done;
     W->slots_busy++;
-    int rc = uv_queue_work(R->loop, &s->req, flush_work, flush_done);
-    if (rc < 0) {
-        s->busy = 0, W->slots_busy--;
-        return rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
-    }
+    rs__pool_submit(R->pool, &s->task);
     return 0;
 }
 
 /* Wait for every compress job. */
 static int flush_wait(rs__run *R)
 {
-    while (R->part.work->slots_busy) uv_run(R->loop, UV_RUN_ONCE);
+    while (R->part.work->slots_busy) rs__run_wait(R);
     return R->status;
 }
 
@@ -288,7 +284,7 @@ static int sample_radii(rs__run *R)
     double *d2 = rs__malloc_array(n, sizeof *d2);
     int rc = r && idx && d2 ? rs__kd_build(&kd, sxyz, n) : RS_ENOMEM;
     radii_job job = {kd, m, idx, d2};
-    if (rc == 0) rc = rs__parallel_for(R->threads, rs__kd_leaf_count(kd), 64, radii_range, &job);
+    if (rc == 0) rc = rs__pool_for(R->pool, R->threads, rs__kd_leaf_count(kd), 64, radii_range, &job);
     for (size_t i = 0; rc == 0 && i < n; i++) {
         const double *q = &sxyz[3 * i];
         r[i] = (float)(f * sqrt(d2[i]));
@@ -321,7 +317,7 @@ static double shell_reach(const rs__run *R, uint32_t t, const double q[3])
 /* A spool chunk being read back and located on the thread pool: its points and, per point, the
  * stream it goes to (2 * tile + shell). */
 typedef struct bslot {
-    uv_work_t req;
+    rs__task task;             /* first: the pool hands back &task */
     rs__run *R;
     size_t chunk;              /* index in the spool stream */
     rs__coder coder;
@@ -331,9 +327,9 @@ typedef struct bslot {
     int status, busy;
 } bslot;
 
-static void locate_work(uv_work_t *req)
+static void locate_work(rs__task *task)
 {
-    bslot *b = req->data;
+    bslot *b = (bslot *)task;
     rs__run *R = b->R;
     rs__part_work *W = R->part.work;
     const rs__chunk *ch = &W->spool_stream.chunks[b->chunk];
@@ -347,21 +343,14 @@ static void locate_work(uv_work_t *req)
     }
 }
 
-static void locate_done(uv_work_t *req, int uv_status)
-{
-    bslot *b = req->data;
-    b->busy = 0;
-    if (uv_status < 0 && b->status == 0) b->status = RS_EIO;
-}
+static void locate_done(rs__task *t) { ((bslot *)t)->busy = 0; }
 
 /* Queue the read-back of spool chunk c on slot b. */
 static int locate_queue(rs__run *R, bslot *b, size_t c)
 {
-    b->R = R, b->chunk = c, b->status = 0, b->busy = 1, b->req.data = b;
-    if (uv_queue_work(R->loop, &b->req, locate_work, locate_done) < 0) {
-        b->busy = 0;
-        return rs__run_fail(R, RS_EIO, "cannot queue work on the libuv thread pool");
-    }
+    b->R = R, b->chunk = c, b->status = 0, b->busy = 1;
+    b->task.run = locate_work, b->task.done = locate_done;
+    rs__pool_submit(R->pool, &b->task);
     return 0;
 }
 
@@ -397,7 +386,7 @@ int rs__part_bin(rs__run *R)
     for (size_t c = 0; rc == 0 && c < RS_MIN(chunks, (size_t)BIN_SLOTS); c++) rc = locate_queue(R, &bs[c], c);
     for (size_t c = 0; rc == 0 && c < chunks; c++) {
         bslot *b = &bs[c % BIN_SLOTS];
-        while (b->busy) uv_run(R->loop, UV_RUN_ONCE);
+        while (b->busy) rs__run_wait(R);
         if (b->status < 0) rc = rs__run_fail(R, b->status, "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < W->spool_stream.chunks[c].count; i++)
             rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
@@ -405,7 +394,7 @@ int rs__part_bin(rs__run *R)
         if (rc == 0 && c + BIN_SLOTS < chunks) rc = locate_queue(R, b, c + BIN_SLOTS);
     }
     for (unsigned i = 0; i < BIN_SLOTS; i++)
-        while (bs[i].busy) uv_run(R->loop, UV_RUN_ONCE);
+        while (bs[i].busy) rs__run_wait(R);
     for (size_t s = 0; rc == 0 && s < ns; s++) rc = flush_stream(R, R->part.tiles_spill, &R->part.streams[s]);
     int wrc = flush_wait(R);
     for (size_t s = 0; s < ns; s++) {

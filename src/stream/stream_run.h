@@ -171,7 +171,8 @@ struct rs__run {
     rs_stream_opts o;
     rs_stream_stats st;
     rs__stream_diag dg;
-    struct uv_loop_s *loop;    /* stream.c's event loop */
+    struct uv_loop_s *loop;    /* stream.c's event loop (spill files' libuv calls) */
+    rs__pool *pool;            /* the run's workers (stream/pool.h), started once */
     int status;                /* first error, sticky */
     char tmp_dir[4096];
     rs_writer *w;              /* the output */
@@ -186,6 +187,8 @@ struct rs__run {
 int rs__run_fail(rs__run *R, int status, const char *msg);
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
 int rs__run_cancelled(rs__run *R);
+/* On the loop thread: wait for a finished task (whose done callback then runs) or the cancel timer. */
+void rs__run_wait(rs__run *R);
 /* Report progress at most every PROGRESS_SECONDS of stream.c (always if force). */
 void rs__run_progress(rs__run *R, int force);
 

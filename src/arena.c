@@ -25,10 +25,13 @@ struct rs__arena {
     size_t in_use, peak;                  /* bytes handed out since the reset; most ever */
 };
 
-/* A fresh mapping of size bytes (a multiple of HUGE_PAGE), or NULL. */
+static int add_block(rs__arena *a, size_t bytes);
+
+/* A fresh mapping of size bytes (a multiple of HUGE_PAGE), or NULL. Address space only: a page
+ * costs memory from its first use. */
 static unsigned char *map_block(size_t size)
 {
-    void *p = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    void *p = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
     if (p == MAP_FAILED) return NULL;
 #if defined(MADV_HUGEPAGE)
     (void)madvise(p, size, MADV_HUGEPAGE);
@@ -36,10 +39,14 @@ static unsigned char *map_block(size_t size)
     return p;
 }
 
-int rs__arena_create(rs__arena **out)
+int rs__arena_create(rs__arena **out, size_t reserve)
 {
     rs__arena *a = calloc(1, sizeof *a);
     if (!a) return RS_ENOMEM;
+    if (reserve && add_block(a, reserve) < 0) {
+        rs__arena_free(a);
+        return RS_ENOMEM;
+    }
     *out = a;
     return 0;
 }

@@ -33,7 +33,9 @@ int rs__grow(void **p, size_t *cap, size_t need, size_t elem);
  * tile). Every function takes NULL for "no arena": then they are rs__malloc_array, rs__calloc_array
  * and free. One thread at a time. */
 typedef struct rs__arena rs__arena;
-int rs__arena_create(rs__arena **out);
+/* reserve: address space mapped at once for the first block (0: none); memory is used only as the
+ * arrays touch it. */
+int rs__arena_create(rs__arena **out, size_t reserve);
 /* Unmap everything; accepts NULL. */
 void rs__arena_free(rs__arena *a);
 /* n * elem bytes, 64-byte aligned, valid until the next reset; NULL on overflow or failure. */
@@ -71,6 +73,7 @@ struct rs_ctx {
     char error[512];
     volatile const int *cancel;   /* borrowed: the run stops with RS_EINTERRUPTED once *cancel != 0 */
     rs__pool *pool;               /* borrowed: the run's workers that help its loops (NULL: none) */
+    rs__arena *arena;             /* borrowed: a worker's scratch for one tile (NULL: the heap) */
 };
 
 /* 1 if ctx's run was asked to stop. */

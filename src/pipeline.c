@@ -88,9 +88,10 @@ static int tile_knn(stage_job *j, unsigned threads)
 {
     rs__analysis *a = j->a;
     size_t leaves = rs__kd_leaf_count(a->kd), count = 0, listed = 0;
-    j->kth_d2 = rs__malloc_array(a->n, sizeof *j->kth_d2);
-    j->leaves = rs__malloc_array(leaves, sizeof *j->leaves);
-    uint8_t *want = rs__calloc_array(a->n, 1), *done = rs__calloc_array(leaves, 1);
+    rs__arena *ar = a->arena;
+    j->kth_d2 = rs__arena_array(ar, a->n, sizeof *j->kth_d2);
+    j->leaves = rs__arena_array(ar, leaves, sizeof *j->leaves);
+    uint8_t *want = rs__arena_calloc(ar, a->n, 1), *done = rs__arena_calloc(ar, leaves, 1);
     int rc = j->kth_d2 && j->leaves && want && done ? 0 : RS_ENOMEM;
     for (size_t i = 0; rc == 0 && i < a->core; i++) want[i] = 1;
     if (rc == 0) list_leaves(j, want, done, &count);
@@ -114,10 +115,10 @@ static int tile_knn(stage_job *j, unsigned threads)
         for (size_t e = 0; e < a->k; e++) a->nbr[i * a->k + e] = (uint32_t)i;
         if (!j->tile->points.normals) a->nrm[3 * i] = a->nrm[3 * i + 1] = a->nrm[3 * i + 2] = 0.0f;
     }
-    free(j->kth_d2);
-    free(j->leaves);
-    free(want);
-    free(done);
+    rs__arena_release(ar, j->kth_d2);
+    rs__arena_release(ar, j->leaves);
+    rs__arena_release(ar, want);
+    rs__arena_release(ar, done);
     j->kth_d2 = NULL, j->leaves = NULL;
     return rc;
 }
@@ -142,18 +143,19 @@ static void meanshift_range(void *user, size_t b, size_t e)
     j->chunk_iters[b / GRAIN] += it;
 }
 
-/* Allocate the analysis arrays for n points of which core are core points. */
-static int analysis_alloc(rs__analysis *a, size_t n, size_t core, size_t k)
+/* Allocate the analysis arrays for n points of which core are core points, from arena (NULL: the
+ * heap). */
+static int analysis_alloc(rs__analysis *a, size_t n, size_t core, size_t k, rs__arena *arena)
 {
     memset(a, 0, sizeof *a);
-    a->n = n, a->core = core, a->k = k;
-    a->nrm = rs__malloc_array(n, 3 * sizeof(float));
-    a->nbr = rs__malloc_array(n, k * sizeof(uint32_t));
-    a->nbr_count = rs__malloc_array(core, 1);
-    a->h = rs__malloc_array(n, sizeof(float));
-    a->active = rs__calloc_array(n, 1);
-    a->mode_pos = rs__malloc_array(core, 3 * sizeof(double));
-    a->mode_nrm = rs__malloc_array(core, 3 * sizeof(float));
+    a->n = n, a->core = core, a->k = k, a->arena = arena;
+    a->nrm = rs__arena_array(arena, n, 3 * sizeof(float));
+    a->nbr = rs__arena_array(arena, n, k * sizeof(uint32_t));
+    a->nbr_count = rs__arena_array(arena, core, 1);
+    a->h = rs__arena_array(arena, n, sizeof(float));
+    a->active = rs__arena_calloc(arena, n, 1);
+    a->mode_pos = rs__arena_array(arena, core, 3 * sizeof(double));
+    a->mode_nrm = rs__arena_array(arena, core, 3 * sizeof(float));
     if (!a->nrm || !a->nbr || !a->nbr_count || !a->h || !a->active || !a->mode_pos || !a->mode_nrm)
         return RS_ENOMEM;
     return 0;
@@ -162,9 +164,11 @@ static int analysis_alloc(rs__analysis *a, size_t n, size_t core, size_t k)
 void rs__analysis_free(rs__analysis *a)
 {
     if (!a) return;
+    rs__arena *ar = a->arena;
     rs__kd_free(a->kd);
-    free(a->nrm), free(a->nbr), free(a->nbr_count), free(a->h), free(a->active);
-    free(a->mode_pos), free(a->mode_nrm);
+    rs__arena_release(ar, a->nrm), rs__arena_release(ar, a->nbr), rs__arena_release(ar, a->nbr_count);
+    rs__arena_release(ar, a->h), rs__arena_release(ar, a->active);
+    rs__arena_release(ar, a->mode_pos), rs__arena_release(ar, a->mode_nrm);
     memset(a, 0, sizeof *a);
 }
 
@@ -185,7 +189,7 @@ static rs__ms_params ms_params(const rs_params *p, int signed_normals)
 static int core_order(stage_job *j, size_t n, size_t core)
 {
     j->order = rs__kd_order(j->a->kd);
-    j->core_order = rs__malloc_array(core, sizeof *j->core_order);
+    j->core_order = rs__arena_array(j->a->arena, core, sizeof *j->core_order);
     if (!j->core_order) return RS_ENOMEM;
     size_t c = 0;
     for (size_t t = 0; t < n; t++)
@@ -217,8 +221,8 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
     stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL};
-    int rc = analysis_alloc(a, n, core, k);
-    if (rc == 0 && n) rc = rs__kd_build(&a->kd, tile->points.xyz, n);
+    int rc = analysis_alloc(a, n, core, k, ctx->arena);
+    if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena);
     if (rc == 0 && n) rc = core_order(&j, n, core);
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
@@ -232,7 +236,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
         for (size_t c = 0; rc == 0 && c <= core / GRAIN; c++) a->iterations += j.chunk_iters[c];
         free(j.chunk_iters);
     }
-    free(j.core_order);
+    rs__arena_release(ctx->arena, j.core_order);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     double t2 = rs__now();
     if (times) times->differential += t1 - t0, times->iteration += t2 - t1;
@@ -252,9 +256,9 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in)
 {
     size_t n = in->points.count, core = in->core_count;
     const float *sn = in->points.normals;
-    t->xyz = rs__malloc_array(n, 3 * sizeof *t->xyz);
-    t->nrm = sn ? rs__malloc_array(n, 3 * sizeof *t->nrm) : NULL;
-    t->perm = rs__malloc_array(n, sizeof *t->perm);
+    t->xyz = rs__arena_array(t->arena, n, 3 * sizeof *t->xyz);
+    t->nrm = sn ? rs__arena_array(t->arena, n, 3 * sizeof *t->nrm) : NULL;
+    t->perm = rs__arena_array(t->arena, n, sizeof *t->perm);
     if (!t->xyz || (sn && !t->nrm) || !t->perm) return RS_ENOMEM;
     RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core));
     RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n));
@@ -279,7 +283,7 @@ int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *n
 static int tile_cluster(const rs_ctx *ctx, rs__tile_out *t)
 {
     size_t core = t->tile.core_count;
-    t->order = rs__malloc_array(core, sizeof *t->order);
+    t->order = rs__arena_array(t->arena, core, sizeof *t->order);
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
     return rs__split_modes(t->order, core, t->a.mode_pos, t->a.mode_nrm, &ctx->params, &t->starts, &t->count);
@@ -315,8 +319,8 @@ static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opt
 {
     size_t chunks = t->count / FIT_GRAIN + 1;
     int *status = rs__calloc_array(chunks, sizeof *status);
-    t->splats = rs__malloc_array(t->count, sizeof *t->splats);
-    t->flags = rs__calloc_array(t->count, 1);
+    t->splats = rs__arena_array(t->arena, t->count, sizeof *t->splats);
+    t->flags = rs__arena_calloc(t->arena, t->count, 1);
     fit_job j = {ctx, t, opts, status};
     int rc = status && t->splats && t->flags ? 0 : RS_ENOMEM;
     if (rc == 0) rc = rs__pool_for(ctx->pool, ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
@@ -330,13 +334,14 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
 {
     size_t n = in->points.count, core = in->core_count;
     memset(out, 0, sizeof *out);
+    out->arena = ctx->arena;
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     int rc = sorted_copy(out, in);
     if (rc < 0) {
         rs__tile_out_free(out);
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
     }
-    if (!opts || !opts->keep_perm) free(out->perm), out->perm = NULL;   /* n indices less in memory */
+    if (!opts || !opts->keep_perm) rs__arena_release(out->arena, out->perm), out->perm = NULL;   /* n indices less in memory */
     if (opts && opts->sorted) opts->sorted(opts->user);
     rc = rs__analyze(ctx, &out->tile, &out->a, times);
     if (rc < 0) {   /* the message is set */
@@ -358,8 +363,10 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
 void rs__tile_out_free(rs__tile_out *t)
 {
     if (!t) return;
-    free(t->xyz), free(t->nrm), free(t->perm);
+    rs__arena *ar = t->arena;
+    rs__arena_release(ar, t->xyz), rs__arena_release(ar, t->nrm), rs__arena_release(ar, t->perm);
     rs__analysis_free(&t->a);
-    free(t->order), free(t->starts), free(t->splats), free(t->flags);
+    rs__arena_release(ar, t->order), free(t->starts);
+    rs__arena_release(ar, t->splats), rs__arena_release(ar, t->flags);
     memset(t, 0, sizeof *t);
 }

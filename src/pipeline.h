@@ -20,6 +20,7 @@ typedef struct rs__analysis {
     double *mode_pos;    /* 3*core */
     float *mode_nrm;     /* 3*core */
     uint64_t iterations; /* mean-shift iterations summed */
+    rs__arena *arena;    /* of the arrays above and the kd-tree (the ctx's; NULL: the heap) */
 } rs__analysis;
 /* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points. */
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
@@ -44,6 +45,7 @@ typedef struct rs__tile_out {
     size_t count;        /* clusters */
     rs_splat *splats;    /* count: the splat of cluster c */
     uint8_t *flags;      /* count: the hook's value for cluster c (0 without a hook) */
+    rs__arena *arena;    /* the arrays above but starts come from it (the ctx's; NULL: the heap) */
 } rs__tile_out;
 
 /* What the caller of rs__tile_resample adds to the stages: the permutation kept, and hooks (each may

@@ -97,7 +97,7 @@ static void test_pool_tasks_nest(void)
 static void test_arena(void)
 {
     rs__arena *a = NULL;
-    ASSERT_EQ(rs__arena_create(&a), 0);
+    ASSERT_EQ(rs__arena_create(&a, 0), 0);
     double *x = rs__arena_array(a, 1000, sizeof *x);
     uint32_t *y = rs__arena_calloc(a, 3000000, sizeof *y);   /* larger than a block: a second one */
     ASSERT_TRUE(x && y);

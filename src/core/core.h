@@ -37,6 +37,8 @@ void rs__hits_free(rs__hits *h);
 
 /* Build a kd-tree over n points xyz (borrowed: must outlive the tree). n < 2^32. */
 int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n);
+/* The same with its large arrays from arena (the tree must be freed before the arena's reset). */
+int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena);
 void rs__kd_free(rs__kdtree *kd);
 /* The n point indices in tree (spatially coherent) order: per-point loops that follow it read
  * neighbouring data from cache. Owned by the tree. */

@@ -33,6 +33,7 @@ struct rs__kdtree {
     double *box;           /* 6 per node: tight bounds of its points, lo[3] then hi[3] */
     uint32_t *leaves;      /* leaf node indices in tree order */
     size_t leaf_count;
+    rs__arena *arena;      /* of perm, pts, box and leaves (NULL: the heap) */
 };
 
 /* Widest dimension of the points pts[b, e) (tree order). */
@@ -141,8 +142,8 @@ static void collect_leaves(rs__kdtree *kd, size_t ni)
  * them first) and the list of leaves in tree order. */
 static int finish_boxes(rs__kdtree *kd)
 {
-    kd->box = rs__malloc_array(kd->node_count, 6 * sizeof(double));
-    kd->leaves = rs__malloc_array(kd->node_count, sizeof(uint32_t));
+    kd->box = rs__arena_array(kd->arena, kd->node_count, 6 * sizeof(double));
+    kd->leaves = rs__arena_array(kd->arena, kd->node_count, sizeof(uint32_t));
     if (!kd->box || !kd->leaves) return RS_ENOMEM;
     for (size_t ni = kd->node_count; ni-- > 0;) {
         const kd_node *nd = &kd->nodes[ni];
@@ -160,14 +161,17 @@ static int finish_boxes(rs__kdtree *kd)
     return 0;
 }
 
-int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n)
+int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n) { return rs__kd_build_in(out, xyz, n, NULL); }
+
+int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena)
 {
     if (n >= UINT32_MAX) return RS_ERANGE;
     rs__kdtree *kd = calloc(1, sizeof *kd);
     if (!kd) return RS_ENOMEM;
     kd->n = n;
-    kd->perm = rs__malloc_array(n, sizeof *kd->perm);
-    kd->pts = rs__malloc_array(n, 3 * sizeof(double));
+    kd->arena = arena;
+    kd->perm = rs__arena_array(arena, n, sizeof *kd->perm);
+    kd->pts = rs__arena_array(arena, n, 3 * sizeof(double));
     if (!kd->perm || !kd->pts || add_node(kd) == SIZE_MAX) goto fail;
     for (size_t i = 0; i < n; i++) kd->perm[i] = (uint32_t)i;
     if (n) memcpy(kd->pts, xyz, n * 3 * sizeof(double));
@@ -187,11 +191,11 @@ const uint32_t *rs__kd_order(const rs__kdtree *kd) { return kd->perm; }
 void rs__kd_free(rs__kdtree *kd)
 {
     if (!kd) return;
-    free(kd->perm);
-    free(kd->pts);
+    rs__arena_release(kd->arena, kd->perm);
+    rs__arena_release(kd->arena, kd->pts);
+    rs__arena_release(kd->arena, kd->box);
+    rs__arena_release(kd->arena, kd->leaves);
     free(kd->nodes);
-    free(kd->box);
-    free(kd->leaves);
     free(kd);
 }
 

@@ -63,6 +63,14 @@ static double budget_tile_points(uint64_t budget, const rs_params *p)
     return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes() ? tp : 0;
 }
 
+/* Address space for a tile's scratch: the planned tile with its halo, twice (a tile may come out
+ * larger than planned, and the arena then maps another block). */
+static size_t tile_scratch_bytes(const rs__run *R)
+{
+    double b = 2.0 * R->tile_points * RS__HALO_FACTOR * (double)tile_point_bytes(&R->ctx->params);
+    return b < (double)((size_t)1 << 40) ? (size_t)b : (size_t)1 << 40;
+}
+
 /* ---- the run with this file's own state ------------------------------------------------------- */
 typedef struct stream_run stream_run;
 
@@ -231,7 +239,7 @@ static int run_tiles(stream_run *S)
      * TILE_SLOTS threads a core. */
     unsigned tile_threads = RS_MAX(1u, R->ctx->params.threads);
     S->jobs = rs__calloc_array(R->threads, sizeof *S->jobs);
-    if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel) < 0 ||
+    if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel, tile_scratch_bytes(R)) < 0 ||
         rs__commit_init(&R->commit, tiles) < 0 || rs__park_init(&R->park, tiles) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     for (unsigned i = 0; i < R->threads; i++) {

@@ -99,7 +99,8 @@ typedef struct rs__tile_result {   /* a tile's result, from its job to its commi
 void rs__tile_result_free(rs__tile_result *r);
 
 typedef struct rs__tile_worker {   /* what one tile job keeps between tiles */
-    rs_ctx wctx;               /* the run's context with the tile's thread count */
+    rs_ctx wctx;               /* the run's context with the tile's thread count, pool and arena */
+    rs__arena *arena;          /* the tile's scratch, reset at the start of each tile */
     rs__coder coder;
     double *tmp_xyz;           /* a chunk read back */
     float *tmp_nrm;
@@ -113,9 +114,10 @@ typedef struct rs__tiles {
     unsigned worker_count;
 } rs__tiles;
 /* Results for `tiles` tiles, and `workers` workers with copies of ctx that run a tile on `threads`
- * threads and stop once *cancel is set (cancel may be NULL). 0 or RS_ENOMEM. */
+ * threads and stop once *cancel is set (cancel may be NULL), each with an arena reserving tile_bytes
+ * of address space for a tile's scratch. 0 or RS_ENOMEM. */
 int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *ctx, unsigned threads,
-                   volatile const int *cancel);
+                   volatile const int *cancel, size_t tile_bytes);
 void rs__tiles_free(rs__tiles *T);
 /* Load and resample tile t on worker w (a worker thread; distinct t and w run concurrently) into
  * R->tiles.res[t]: final splats, band and border clusters; its status in res[t].status, the

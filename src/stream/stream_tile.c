@@ -455,12 +455,13 @@ void rs__tile_run(rs__run *R, rs__tile_worker *w, uint32_t t)
     tile_job j = {R, w, t};
     rs__tile_result *r = &R->tiles.res[t];
     w->wctx.error[0] = 0;
+    rs__arena_reset(w->arena);   /* the last tile's arrays are all gone: their pages serve this one */
     r->status = process_tile(&j, r);
 }
 
 /* ---- tile state ---------------------------------------------------------------------------------- */
 int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *ctx, unsigned threads,
-                   volatile const int *cancel)
+                   volatile const int *cancel, size_t tile_bytes)
 {
     memset(T, 0, sizeof *T);
     T->res = rs__calloc_array(tiles, sizeof *T->res);
@@ -474,7 +475,8 @@ int rs__tiles_init(rs__tiles *T, size_t tiles, unsigned workers, const rs_ctx *c
         w->wctx.cancel = cancel;
         w->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
         w->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
-        if (!w->tmp_xyz || !w->tmp_nrm) return RS_ENOMEM;
+        if (!w->tmp_xyz || !w->tmp_nrm || rs__arena_create(&w->arena, tile_bytes) < 0) return RS_ENOMEM;
+        w->wctx.arena = w->arena;
     }
     return 0;
 }
@@ -486,6 +488,7 @@ void rs__tiles_free(rs__tiles *T)
     for (unsigned i = 0; T->workers && i < T->worker_count; i++) {
         rs__coder_free(&T->workers[i].coder);
         free(T->workers[i].tmp_xyz), free(T->workers[i].tmp_nrm);
+        rs__arena_free(T->workers[i].arena);
     }
     free(T->workers);
     memset(T, 0, sizeof *T);

@@ -100,6 +100,7 @@ int rs__run_fail(rs__run *R, int status, const char *msg)
 {
     if (R->status == 0) {
         R->status = status;
+        snprintf(R->message, sizeof R->message, "%s", msg);
         rs__ctx_fail(R->ctx, status, "%s", msg);
     }
     return status;
@@ -394,6 +395,8 @@ int rs__stream_run_diag(rs_ctx *ctx, const char *in_path, const char *out_path,
     rc = R->status < 0 ? R->status : rc;
     collect_stats(R, rc == 0 && diag);
     close_run(S);
+    /* The first failure's message: a reader, writer or tile failing after it wrote its own to ctx. */
+    if (R->status < 0) rs__ctx_fail(ctx, R->status, "%s", R->message);
     R->st.total_seconds = rs__now() - t0;
     if (rc == 0 && stats) *stats = R->st;
     if (rc == 0 && diag) *diag = R->dg;

@@ -176,6 +176,7 @@ struct rs__run {
     struct uv_loop_s *loop;    /* stream.c's event loop (spill files' libuv calls) */
     rs__pool *pool;            /* the run's workers (stream/pool.h), started once */
     int status;                /* first error, sticky */
+    char message[600];         /* its message (ctx's may be overwritten by later failures) */
     char tmp_dir[4096];
     rs_writer *w;              /* the output */
     unsigned threads;          /* tiles in memory at once */

@@ -100,7 +100,9 @@ int rs__run_fail(rs__run *R, int status, const char *msg)
 {
     if (R->status == 0) {
         R->status = status;
-        snprintf(R->message, sizeof R->message, "%s", msg);
+        size_t len = strnlen(msg, sizeof R->message - 1);   /* truncated like ctx's own */
+        memcpy(R->message, msg, len);
+        R->message[len] = 0;
         rs__ctx_fail(R->ctx, status, "%s", msg);
     }
     return status;

@@ -280,6 +280,69 @@ RS_API int rs_baseline_run(rs_baseline_method m, const rs_points *in, size_t tar
 /* Free the arrays of a result and zero it; accepts NULL. */
 RS_API void rs_baseline_result_free(rs_baseline_result *r);
 
+/* -- issue 10: sampling baselines and further measures (one block; err/err_size as their neighbours) --
+ * Farthest-point sampling: the first point is the one farthest from the input's centroid (ties: the
+ * smaller index), then repeatedly the point farthest from those chosen (ties: the smaller index), exact,
+ * until target points are chosen (exactly target). out->xyz are the chosen input points in the order
+ * chosen, out->normals their normals (the input's, else oriented PCA normals of 10 neighbours),
+ * out->labels[i] the index of the chosen point nearest to point i, out->parameter the covering radius
+ * left (largest distance from an input point to the chosen set). About O(n log m) for a surface.
+ * in is borrowed for the call. RS_EPARAM if target is 0 or above in->count; message in err. */
+RS_API int rs_baseline_fps(const rs_points *in, size_t target, rs_baseline_result *out, char *err,
+                           size_t err_size);
+/* Uniform random subset of exactly target points (no repeats), a function of (in->count, target, seed)
+ * alone; the chosen points in input order, normals and labels as rs_baseline_fps, out->parameter = seed. */
+RS_API int rs_baseline_random(const rs_points *in, size_t target, uint64_t seed, rs_baseline_result *out,
+                              char *err, size_t err_size);
+
+/* Reconstruction measure: out_dist[i] = distance from q_i to the plane through its RS_EVAL_PLANE_K
+ * nearest points of S' (e's set): Gaussian-weighted PCA, weights exp(-d^2 / h^2) with d the distance of
+ * the neighbour to q_i and h the distance to the RS_EVAL_PLANE_K-th. Normals of S' are not used.
+ * Thread-safe on one e, as rs_eval_distances; opts.threads workers. 0 or <0. */
+#define RS_EVAL_PLANE_K 8
+RS_API int rs_eval_plane_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
+
+/* Coverage of the input by splat discs: the distance from a point to the nearest splat's elliptical
+ * disc (centre, normal, major direction, axis_major, axis_minor), in 3D: the in-plane offset clamped
+ * to the ellipse, combined with the offset along the normal. Exact minimum over all splats. */
+typedef struct rs_coverage rs_coverage;
+/* Index the count splats (copied: borrowed for the call). RS_EPARAM if count is 0. */
+RS_API int rs_coverage_create(rs_coverage **out, const rs_splat *splats, size_t count, unsigned threads,
+                              char *err, size_t err_size);
+RS_API void rs_coverage_free(rs_coverage *c);   /* accepts NULL */
+/* out_dist[i] = distance from point i of xyz (3n) to the nearest disc. Thread-safe on one c. 0 or <0. */
+RS_API int rs_coverage_distances(const rs_coverage *c, const double *xyz, size_t n, double *out_dist);
+/* Distance from q to one splat's disc (the function rs_coverage_distances minimises). */
+RS_API double rs_splat_disc_distance(const rs_splat *s, const double q[3]);
+
+/* The input's local surface, for measures of where output points sit: a kd-tree over the original S
+ * and, per point of S, its surface variation l0 / (l0 + l1 + l2) from the PCA of its
+ * RS_SURFACE_K nearest points of S (itself included). */
+#define RS_SURFACE_K 16
+typedef struct rs_surface rs_surface;
+/* Build from original (copied: borrowed for the call; at least RS_SURFACE_K points). */
+RS_API int rs_surface_create(rs_surface **out, const rs_points *original, unsigned threads, char *err,
+                             size_t err_size);
+RS_API void rs_surface_free(rs_surface *s);     /* accepts NULL */
+/* Centre-on-surface: out_dist[i] = distance from point i of xyz (3n) to the PCA plane (centroid and
+ * smallest-eigenvalue normal) of its RS_SURFACE_K nearest points of S. Thread-safe. 0 or <0. */
+RS_API int rs_surface_distances(const rs_surface *s, const double *xyz, size_t n, double *out_dist);
+/* Surface variation of point i of S. */
+RS_API double rs_surface_variation(const rs_surface *s, size_t i);
+
+/* Curvature contrast: each of the n output points is counted at its nearest point of S (ties: the
+ * smaller index); the points of S are ranked by surface variation (ties: index), the top decile being
+ * the ceil(count/10) highest and the bottom decile the ceil(count/10) lowest. */
+typedef struct rs_contrast {
+    double rate_top;       /* output points per point of S in the top decile of curvature */
+    double rate_bottom;    /* the same in the bottom decile */
+    double contrast;       /* rate_top / rate_bottom (INFINITY if rate_bottom is 0 and rate_top not) */
+    double variation_top;  /* smallest surface variation in the top decile */
+    double variation_bottom; /* largest surface variation in the bottom decile */
+} rs_contrast;
+RS_API int rs_surface_contrast(const rs_surface *s, const double *xyz, size_t n, rs_contrast *out);
+/* -- end of the issue 10 block -- */
+
 /* ---- streaming (out-of-core) ------------------------------------------------------------------- */
 typedef struct rs_stream_opts {
     uint64_t memory_bytes;         /* budget (default 512 MiB) */

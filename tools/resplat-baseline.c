@@ -1,9 +1,10 @@
-/* resplat-baseline.c - the comparison simplifiers of Pauly, Gross, Kobbelt 2002 on the command line.
+/* resplat-baseline.c - the comparison simplifiers on the command line.
  *
  * `resplat-baseline METHOD --target N IN -o OUT`: METHOD is incremental (uniform incremental
- * clustering), hierarchical (splits by size and surface variation) or voxel (grid centroids). Loads
- * IN whole, runs rs_baseline_run and writes the cluster centroids with their normals through
- * rs_writer as a point cloud. One summary line on stderr. */
+ * clustering), hierarchical (splits by size and surface variation) or voxel (grid centroids), the
+ * clustering methods of Pauly, Gross, Kobbelt 2002, or fps (farthest-point sampling) or random (a
+ * seeded uniform subset), which keep input points. Loads IN whole, runs the method and writes the
+ * points with their normals through rs_writer as a point cloud. One summary line on stderr. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -19,9 +20,12 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: resplat-baseline METHOD (--target N | --fraction F) [options] IN|- [-o OUT|-]\n"
-            "  METHOD          incremental | hierarchical | voxel (Pauly, Gross, Kobbelt 2002)\n"
-            "  --target N      output point count (met within 1%% where the method allows)\n"
+            "  METHOD          incremental | hierarchical | voxel (Pauly, Gross, Kobbelt 2002),\n"
+            "                  fps (farthest-point sampling) | random (uniform subset)\n"
+            "  --target N      output point count (met within 1%% where the method allows;\n"
+            "                  exactly by fps and random)\n"
             "  --fraction F    output count as a fraction of the input count, 0 < F <= 1\n"
+            "  --seed N        random: seed of the subset (1)\n"
             "  -o OUT          output point cloud with normals (default: IN.METHOD.ply)\n"
             "  --format F      ply (binary LE, default) | ply-ascii | ply-be | xyz\n"
             "  -q              no summary line\n"
@@ -110,8 +114,13 @@ static int parse_format(const char *s, rs_format *out)
     return -1;
 }
 
+/* Methods beyond rs_baseline_method: the subset samplers. */
+enum { SUBSET_NONE = 0, SUBSET_FPS, SUBSET_RANDOM };
+
 typedef struct cli {
     rs_baseline_method method;
+    int subset;               /* SUBSET_*: fps or random instead of method */
+    unsigned long long seed;
     const char *in, *out;
     double target, fraction;
     rs_format fmt;
@@ -127,8 +136,10 @@ static void parse_args(int argc, char **argv, cli *c)
         char *end = NULL;
         if (done || a[0] != '-' || a[1] == '\0') {
             if (!have_method) {
-                if (rs_baseline_from_name(a, &c->method) < 0) {
-                    fprintf(stderr, "resplat-baseline: unknown method %s (incremental, hierarchical, voxel)\n", a);
+                if (!strcmp(a, "fps") || !strcmp(a, "random")) c->subset = a[0] == 'f' ? SUBSET_FPS : SUBSET_RANDOM;
+                else if (rs_baseline_from_name(a, &c->method) < 0) {
+                    fprintf(stderr, "resplat-baseline: unknown method %s (incremental, hierarchical, voxel, fps, "
+                                    "random)\n", a);
                     exit(1);
                 }
                 have_method = 1;
@@ -147,6 +158,8 @@ static void parse_args(int argc, char **argv, cli *c)
         else if (!strcmp(a, "--target") && v && (c->target = strtod(v, &end), *end == '\0') && c->target >= 1 &&
                  c->target == floor(c->target))
             i++;
+        else if (!strcmp(a, "--seed") && v && (c->seed = strtoull(v, &end, 10), *end == '\0' && v[0] != '-'))
+            i++;
         else if (!strcmp(a, "--fraction") && v && (c->fraction = strtod(v, &end), *end == '\0') && c->fraction > 0 &&
                  c->fraction <= 1)
             i++;
@@ -161,13 +174,25 @@ static void parse_args(int argc, char **argv, cli *c)
     }
 }
 
+static const char *method_name(const cli *c)
+{
+    return c->subset == SUBSET_FPS ? "fps" : c->subset == SUBSET_RANDOM ? "random" : rs_baseline_name(c->method);
+}
+
+/* What the result's parameter is, for the summary line. */
+static const char *parameter_name(const cli *c)
+{
+    if (c->subset) return c->subset == SUBSET_FPS ? "covering radius" : "seed";
+    return c->method == RS_BASELINE_INCREMENTAL ? "radius" : c->method == RS_BASELINE_VOXEL ? "cell" : "variation";
+}
+
 int main(int argc, char **argv)
 {
-    cli c = {RS_BASELINE_INCREMENTAL, NULL, NULL, 0, 0, RS_FMT_PLY_BIN, 0};
+    cli c = {RS_BASELINE_INCREMENTAL, SUBSET_NONE, 1, NULL, NULL, 0, 0, RS_FMT_PLY_BIN, 0};
     parse_args(argc, argv, &c);
     char out_default[4096];
     if (!c.out) {
-        snprintf(out_default, sizeof out_default, "%s.%s.ply", c.in, rs_baseline_name(c.method));
+        snprintf(out_default, sizeof out_default, "%s.%s.ply", c.in, method_name(&c));
         c.out = out_default;
     }
     double *xyz;
@@ -180,7 +205,9 @@ int main(int argc, char **argv)
     rs_points in = {xyz, nrm, n};
     rs_baseline_result r;
     char err[256] = "";
-    int rc = rs_baseline_run(c.method, &in, target, &r, err, sizeof err);
+    int rc = c.subset == SUBSET_FPS      ? rs_baseline_fps(&in, target, &r, err, sizeof err)
+             : c.subset == SUBSET_RANDOM ? rs_baseline_random(&in, target, c.seed, &r, err, sizeof err)
+                                         : rs_baseline_run(c.method, &in, target, &r, err, sizeof err);
     double secs = now_seconds() - t0;
     free(xyz);
     free(nrm);
@@ -191,8 +218,7 @@ int main(int argc, char **argv)
     int bad = write_points(c.out, c.fmt, &r);
     if (!bad && !c.quiet)
         fprintf(stderr, "resplat-baseline: %s: %zu points in, %zu points out (%.2f%%), %.3f s, %s %.6g (%u runs)\n",
-                rs_baseline_name(c.method), n, r.count, 100.0 * (double)r.count / (double)n, secs,
-                c.method == RS_BASELINE_INCREMENTAL ? "radius" : c.method == RS_BASELINE_VOXEL ? "cell" : "variation",
+                method_name(&c), n, r.count, 100.0 * (double)r.count / (double)n, secs, parameter_name(&c),
                 r.parameter, r.searches);
     rs_baseline_result_free(&r);
     return bad;

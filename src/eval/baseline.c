@@ -85,21 +85,27 @@ static int build_graph(bl_input *b)
     return 0;
 }
 
+/* b->lo and b->extent from b->xyz. */
+static void bbox(bl_input *b)
+{
+    double hi[3];
+    for (int c = 0; c < 3; c++) b->lo[c] = hi[c] = b->xyz[c];
+    for (size_t i = 0; i < b->n; i++) {
+        for (int c = 0; c < 3; c++) {
+            b->lo[c] = RS_MIN(b->lo[c], b->xyz[3 * i + c]);
+            hi[c] = RS_MAX(hi[c], b->xyz[3 * i + c]);
+        }
+    }
+    b->extent = RS_MAX(RS_MAX(hi[0] - b->lo[0], hi[1] - b->lo[1]), hi[2] - b->lo[2]);
+}
+
 /* Fill b from in; the kNN graph is built if need_graph or if normals must be estimated. */
 static int input_prepare(bl_input *b, const rs_points *in, int need_graph)
 {
     memset(b, 0, sizeof *b);
     b->n = in->count;
     b->xyz = in->xyz;
-    double hi[3];
-    for (int c = 0; c < 3; c++) b->lo[c] = hi[c] = in->xyz[c];
-    for (size_t i = 0; i < b->n; i++) {
-        for (int c = 0; c < 3; c++) {
-            b->lo[c] = RS_MIN(b->lo[c], in->xyz[3 * i + c]);
-            hi[c] = RS_MAX(hi[c], in->xyz[3 * i + c]);
-        }
-    }
-    b->extent = RS_MAX(RS_MAX(hi[0] - b->lo[0], hi[1] - b->lo[1]), hi[2] - b->lo[2]);
+    bbox(b);
     b->nrm = rs__malloc_array(3 * b->n, sizeof *b->nrm);
     if (!b->nrm) return RS_ENOMEM;
     if (need_graph || !in->normals) RS_TRY(build_graph(b));
@@ -506,4 +512,436 @@ done:
     }
     *out = r;
     return 0;
+}
+
+/* ---- farthest-point sampling -------------------------------------------------------------------- */
+/* Exact greedy FPS: after choosing s, only the points nearer to s than to every earlier choice change
+ * their distance, and those lie within the current covering radius of s (no point is farther from the
+ * chosen set than s was). A grid of buckets answers that radius query, an indexed max-heap on the
+ * distances gives the next choice. The kd-tree's radius query sorts its hits, which is quadratic for
+ * the first, large queries; the grid visits cells and points only. */
+#define FPS_SAMPLE 1024      /* points whose nearest-neighbour distance estimates the input spacing */
+
+typedef struct fps_grid {
+    double lo[3], cell;      /* cell (ix, iy, iz) covers lo + cell * [ix, ix + 1) ... */
+    size_t cells;            /* occupied cells */
+    uint64_t *key;           /* cells: packed (ix, iy, iz), ascending */
+    uint32_t *start;         /* cells + 1: range of pts for each cell */
+    uint32_t *pts;           /* n: point indices grouped by cell */
+    uint32_t *slot;          /* hash table of cell indices (UINT32_MAX empty), mask + 1 entries */
+    size_t mask;
+} fps_grid;
+
+/* A heap entry: the distance the point had when it was last at the top (an upper bound of its
+ * distance now, since distances only fall). */
+typedef struct fps_entry {
+    double d2;
+    uint32_t idx;
+} fps_entry;
+
+typedef struct fps_state {
+    const bl_input *b;
+    double *d2;              /* n: squared distance to the chosen set */
+    fps_entry *heap;         /* lazy max-heap on (d2 desc, index asc) */
+    size_t hn;
+    uint32_t *labels;        /* n: index of the nearest choice */
+    fps_grid g;
+} fps_state;
+
+static uint64_t cell_pack(const fps_grid *g, const double *p, int64_t out_ijk[3])
+{
+    uint64_t k = 0;
+    for (int d = 0; d < 3; d++) {
+        double f = floor((p[d] - g->lo[d]) / g->cell);
+        out_ijk[d] = (int64_t)RS_MIN(RS_MAX(f, 0.0), 2097151.0);
+        k = (k << 21) | (uint64_t)out_ijk[d];
+    }
+    return k;
+}
+
+static size_t cell_hash(uint64_t k, size_t mask) { return (size_t)((k * 0x9E3779B97F4A7C15ull) >> 20) & mask; }
+
+/* Index of the occupied cell with key k, or UINT32_MAX. */
+static uint32_t cell_find(const fps_grid *g, uint64_t k)
+{
+    for (size_t h = cell_hash(k, g->mask);; h = (h + 1) & g->mask) {
+        uint32_t c = g->slot[h];
+        if (c == UINT32_MAX || g->key[c] == k) return c;
+    }
+}
+
+static void grid_free(fps_grid *g)
+{
+    free(g->key);
+    free(g->start);
+    free(g->pts);
+    free(g->slot);
+}
+
+/* Cell side: twice the covering radius expected at the target on a surface, spacing * sqrt(n / target),
+ * the spacing being the median nearest-neighbour distance of FPS_SAMPLE evenly spread points. */
+static double fps_cell_size(const bl_input *b, size_t target)
+{
+    rs__kdtree *kd = NULL;
+    size_t m = RS_MIN((size_t)FPS_SAMPLE, b->n), got = 0;
+    double *nn = rs__malloc_array(m, sizeof *nn), d2[2];
+    uint32_t idx[2];
+    double cell = 0;
+    if (nn && rs__kd_build(&kd, b->xyz, b->n) == 0) {
+        for (size_t s = 0; s < m; s++) {
+            size_t i = (size_t)((double)s * (double)b->n / (double)m);
+            if (rs__kd_knn(kd, b->xyz + 3 * i, 2, idx, d2) == 2 && d2[1] > 0) nn[got++] = sqrt(d2[1]);
+        }
+        rs__kd_free(kd);
+    }
+    if (got) {
+        for (size_t i = 1; i < got; i++)   /* insertion sort: got <= FPS_SAMPLE */
+            for (size_t j = i; j > 0 && nn[j] < nn[j - 1]; j--) { double t = nn[j]; nn[j] = nn[j - 1]; nn[j - 1] = t; }
+        cell = 2.0 * nn[got / 2] * sqrt((double)b->n / (double)target);   /* 2x: fewer empty cells early */
+    }
+    free(nn);
+    /* At least extent / 2e6: cell indices then fit their 21 bits without clamping. */
+    double ext = b->extent > 0 ? b->extent : 1.0;
+    return cell > ext / 2000000.0 ? cell : ext / 2000000.0;
+}
+
+/* Bucket the points into cells of side cell. 0 or RS_ENOMEM. */
+static int grid_build(fps_grid *g, const bl_input *b, double cell)
+{
+    memset(g, 0, sizeof *g);
+    memcpy(g->lo, b->lo, sizeof g->lo);
+    g->cell = cell;
+    cell_key *ck = rs__malloc_array(b->n, sizeof *ck);
+    g->pts = rs__malloc_array(b->n, sizeof *g->pts);
+    if (!ck || !g->pts) { free(ck); return RS_ENOMEM; }
+    int64_t ijk[3];
+    for (size_t i = 0; i < b->n; i++) ck[i].key = cell_pack(g, b->xyz + 3 * i, ijk), ck[i].idx = (uint32_t)i;
+    qsort(ck, b->n, sizeof *ck, cmp_cell);
+    for (size_t i = 0; i < b->n; i++) g->cells += i == 0 || ck[i].key != ck[i - 1].key;
+    for (g->mask = 1; g->mask < 2 * g->cells; g->mask <<= 1) {
+    }
+    g->key = rs__malloc_array(g->cells, sizeof *g->key);
+    g->start = rs__malloc_array(g->cells + 1, sizeof *g->start);
+    g->slot = rs__malloc_array(g->mask, sizeof *g->slot);
+    g->mask--;
+    if (!g->key || !g->start || !g->slot) { free(ck); return RS_ENOMEM; }
+    memset(g->slot, 0xff, (g->mask + 1) * sizeof *g->slot);
+    size_t c = 0;
+    for (size_t i = 0; i < b->n; i++) {
+        if (i == 0 || ck[i].key != ck[i - 1].key) {
+            g->key[c] = ck[i].key;
+            g->start[c] = (uint32_t)i;
+            size_t h = cell_hash(ck[i].key, g->mask);
+            while (g->slot[h] != UINT32_MAX) h = (h + 1) & g->mask;
+            g->slot[h] = (uint32_t)c++;
+        }
+        g->pts[i] = ck[i].idx;
+    }
+    g->start[c] = (uint32_t)b->n;
+    free(ck);
+    return 0;
+}
+
+/* Heap order: larger d2 first, then the smaller index. */
+static int fps_above(const fps_entry *a, const fps_entry *b)
+{
+    return a->d2 > b->d2 || (a->d2 == b->d2 && a->idx < b->idx);
+}
+
+static void fps_sift_down(fps_state *f, size_t i)
+{
+    fps_entry e = f->heap[i];
+    for (;;) {
+        size_t l = 2 * i + 1, r = l + 1, m = l;
+        if (l >= f->hn) break;
+        if (r < f->hn && fps_above(&f->heap[r], &f->heap[l])) m = r;
+        if (!fps_above(&f->heap[m], &e)) break;
+        f->heap[i] = f->heap[m];
+        i = m;
+    }
+    f->heap[i] = e;
+}
+
+/* Remove and return the point farthest from the chosen set. The entries are upper bounds, so an
+ * entry at the top that is up to date is the maximum (ties included: a stale entry ties only with
+ * a larger index); a stale one is refreshed and sunk. */
+static uint32_t fps_pop(fps_state *f)
+{
+    while (f->heap[0].d2 != f->d2[f->heap[0].idx]) {
+        f->heap[0].d2 = f->d2[f->heap[0].idx];
+        fps_sift_down(f, 0);
+    }
+    uint32_t top = f->heap[0].idx;
+    f->heap[0] = f->heap[--f->hn];
+    if (f->hn) fps_sift_down(f, 0);
+    return top;
+}
+
+/* Lower the distance of point i to the new choice s (number c) if it is nearer. */
+static void fps_offer(fps_state *f, uint32_t i, const double *s, uint32_t c)
+{
+    const double *p = f->b->xyz + 3 * (size_t)i;
+    double d = (p[0] - s[0]) * (p[0] - s[0]) + (p[1] - s[1]) * (p[1] - s[1]) + (p[2] - s[2]) * (p[2] - s[2]);
+    if (d >= f->d2[i]) return;
+    f->d2[i] = d;
+    f->labels[i] = c;
+}
+
+/* Squared distance from p to the box of cell (i, j, k). */
+static double cell_gap2(const fps_grid *g, const double *p, const int64_t ijk[3])
+{
+    double s = 0;
+    for (int d = 0; d < 3; d++) {
+        double a = g->lo[d] + g->cell * (double)ijk[d], z = a + g->cell;
+        double t = p[d] < a ? a - p[d] : p[d] > z ? p[d] - z : 0;
+        s += t * t;
+    }
+    return s;
+}
+
+static void fps_offer_cell(fps_state *f, size_t c, const double *s, uint32_t num)
+{
+    for (uint32_t t = f->g.start[c]; t < f->g.start[c + 1]; t++) fps_offer(f, f->g.pts[t], s, num);
+}
+
+/* Offer choice s (number num) to every point within radius r of it: the cells of the box around s,
+ * or every occupied cell when that box holds more cells than are occupied. */
+static void fps_update(fps_state *f, const double *s, double r, uint32_t num)
+{
+    const fps_grid *g = &f->g;
+    int64_t c0[3], ijk[3];
+    cell_pack(g, s, c0);
+    double span = ceil(r / g->cell);
+    double box = (2 * span + 1) * (2 * span + 1) * (2 * span + 1);
+    if (!(box < (double)g->cells)) {
+        for (size_t c = 0; c < g->cells; c++) {
+            uint64_t k = g->key[c];
+            int64_t kk[3] = {(int64_t)(k >> 42), (int64_t)((k >> 21) & 2097151), (int64_t)(k & 2097151)};
+            if (cell_gap2(g, s, kk) <= r * r) fps_offer_cell(f, c, s, num);
+        }
+        return;
+    }
+    int64_t R = (int64_t)span;
+    for (ijk[0] = RS_MAX(c0[0] - R, 0); ijk[0] <= RS_MIN(c0[0] + R, 2097151); ijk[0]++)
+        for (ijk[1] = RS_MAX(c0[1] - R, 0); ijk[1] <= RS_MIN(c0[1] + R, 2097151); ijk[1]++)
+            for (ijk[2] = RS_MAX(c0[2] - R, 0); ijk[2] <= RS_MIN(c0[2] + R, 2097151); ijk[2]++) {
+                if (cell_gap2(g, s, ijk) > r * r) continue;
+                uint32_t c = cell_find(g, ((uint64_t)ijk[0] << 42) | ((uint64_t)ijk[1] << 21) | (uint64_t)ijk[2]);
+                if (c != UINT32_MAX) fps_offer_cell(f, c, s, num);
+            }
+}
+
+/* The first choice: the point farthest from the centroid, ties to the smaller index. */
+static uint32_t fps_first(const bl_input *b)
+{
+    double c[3] = {0, 0, 0}, best = -1;
+    uint32_t first = 0;
+    for (size_t i = 0; i < b->n; i++)
+        for (int d = 0; d < 3; d++) c[d] += b->xyz[3 * i + d] / (double)b->n;
+    for (size_t i = 0; i < b->n; i++) {
+        const double *p = b->xyz + 3 * i;
+        double d = (p[0] - c[0]) * (p[0] - c[0]) + (p[1] - c[1]) * (p[1] - c[1]) + (p[2] - c[2]) * (p[2] - c[2]);
+        if (d > best) best = d, first = (uint32_t)i;
+    }
+    return first;
+}
+
+/* Choose target points into chosen[]; the labels into f->labels. The first choice sets every
+ * distance (one pass, then heapify); each later one is offered to the points within the covering
+ * radius it was chosen at. */
+static void fps_run(fps_state *f, size_t target, uint32_t *chosen, double *out_radius)
+{
+    const bl_input *b = f->b;
+    uint32_t s = fps_first(b);
+    const double *p = b->xyz + 3 * (size_t)s;
+    f->hn = 0;
+    for (size_t i = 0; i < b->n; i++) {
+        const double *q = b->xyz + 3 * i;
+        f->d2[i] = (q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1]) + (q[2] - p[2]) * (q[2] - p[2]);
+        f->labels[i] = 0;
+        if (i != s) f->heap[f->hn].d2 = f->d2[i], f->heap[f->hn++].idx = (uint32_t)i;
+    }
+    for (size_t i = f->hn / 2 + 1; i-- > 0;) fps_sift_down(f, i);   /* heapify */
+    f->d2[s] = 0;
+    chosen[0] = s;
+    for (size_t c = 1; c < target; c++) {
+        s = fps_pop(f);
+        double r = sqrt(f->d2[s]);
+        chosen[c] = s;
+        f->d2[s] = 0;
+        f->labels[s] = (uint32_t)c;
+        fps_update(f, b->xyz + 3 * (size_t)s, r, (uint32_t)c);
+    }
+    *out_radius = 0;
+    for (size_t i = 0; i < b->n; i++) *out_radius = RS_MAX(*out_radius, f->d2[i]);
+    *out_radius = sqrt(*out_radius);
+}
+
+/* Normals of the m chosen points into out (3m): the input's, else PCA over their BL_K nearest input
+ * points, oriented along the kNN graph of the chosen set. Only the chosen points need one, so the
+ * input's graph is never built. */
+static int subset_normals(float *out, const rs_points *in, const uint32_t *chosen, size_t m)
+{
+    if (in->normals) {
+        for (size_t c = 0; c < m; c++) memcpy(out + 3 * c, in->normals + 3 * (size_t)chosen[c], 3 * sizeof *out);
+        return 0;
+    }
+    size_t k = RS_MIN((size_t)BL_K, in->count), kc = RS_MIN((size_t)BL_K, m);
+    uint32_t *nbr = rs__malloc_array(m, BL_K * sizeof *nbr);
+    double *cx = rs__malloc_array(3 * m, sizeof *cx), d2[BL_K];
+    rs__kdtree *kd = NULL;
+    int rc = nbr && cx ? rs__kd_build(&kd, in->xyz, in->count) : RS_ENOMEM;
+    for (size_t c = 0; rc == 0 && c < m; c++) {
+        rs__kd_knn(kd, in->xyz + 3 * (size_t)chosen[c], k, nbr + c * k, d2);
+        memcpy(cx + 3 * c, in->xyz + 3 * (size_t)chosen[c], 3 * sizeof *cx);
+    }
+    rs__kd_free(kd);
+    kd = NULL;
+    if (rc == 0) rs__normals_pca(out, in->xyz, nbr, k, NULL, 0, m);
+    if (rc == 0) rc = rs__kd_build(&kd, cx, m);
+    for (size_t c = 0; rc == 0 && c < m; c++) rs__kd_knn(kd, cx + 3 * c, kc, nbr + c * kc, d2);
+    if (rc == 0) rc = rs__normals_orient(out, cx, nbr, kc, m, NULL);
+    rs__kd_free(kd);
+    free(cx);
+    free(nbr);
+    return rc;
+}
+
+/* The chosen points and their normals into out (labels handed over). */
+static int subset_result(rs_baseline_result *out, const rs_points *in, const uint32_t *chosen, size_t m,
+                         uint32_t *labels)
+{
+    out->xyz = rs__malloc_array(3 * m, sizeof *out->xyz);
+    out->normals = rs__malloc_array(3 * m, sizeof *out->normals);
+    if (!out->xyz || !out->normals) return RS_ENOMEM;
+    for (size_t c = 0; c < m; c++) memcpy(out->xyz + 3 * c, in->xyz + 3 * (size_t)chosen[c], 3 * sizeof *out->xyz);
+    RS_TRY(subset_normals(out->normals, in, chosen, m));
+    out->labels = labels;
+    out->count = m;
+    return 0;
+}
+
+static int fps(const bl_input *b, const rs_points *in, size_t target, rs_baseline_result *out)
+{
+    fps_state f;
+    memset(&f, 0, sizeof f);
+    f.b = b;
+    f.d2 = rs__malloc_array(b->n, sizeof *f.d2);
+    f.heap = rs__malloc_array(b->n, sizeof *f.heap);
+    f.labels = rs__malloc_array(b->n, sizeof *f.labels);
+    uint32_t *chosen = rs__malloc_array(target, sizeof *chosen);
+    int rc = RS_ENOMEM;
+    if (f.d2 && f.heap && f.labels && chosen && grid_build(&f.g, b, fps_cell_size(b, target)) == 0) {
+        fps_run(&f, target, chosen, &out->parameter);
+        out->searches = 1;
+        rc = subset_result(out, in, chosen, target, f.labels);
+        if (rc == 0) f.labels = NULL;   /* handed to out */
+    }
+    grid_free(&f.g);
+    free(chosen);
+    free(f.labels);
+    free(f.heap);
+    free(f.d2);
+    return rc;
+}
+
+/* ---- uniform random subset ---------------------------------------------------------------------- */
+/* splitmix64 (Steele, Lea, Flood 2014): a full-period generator whose stream is fixed by its seed. */
+static uint64_t splitmix64(uint64_t *s)
+{
+    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+/* Uniform in [0, bound) without modulo bias (rejection of the incomplete last block). */
+static uint64_t rand_below(uint64_t *s, uint64_t bound)
+{
+    uint64_t limit = UINT64_MAX - UINT64_MAX % bound, x;
+    do x = splitmix64(s);
+    while (x >= limit);
+    return x % bound;
+}
+
+static int cmp_u32(const void *pa, const void *pb)
+{
+    uint32_t a = *(const uint32_t *)pa, b = *(const uint32_t *)pb;
+    return a < b ? -1 : a > b;
+}
+
+/* labels[i] = index of the chosen point nearest to point i (the chosen points map to themselves). */
+static int nearest_labels(const bl_input *b, const uint32_t *chosen, size_t m, uint32_t *labels)
+{
+    double *cx = rs__malloc_array(3 * m, sizeof *cx), d2;
+    rs__kdtree *kd = NULL;
+    if (!cx) return RS_ENOMEM;
+    for (size_t c = 0; c < m; c++) memcpy(cx + 3 * c, b->xyz + 3 * (size_t)chosen[c], 3 * sizeof *cx);
+    int rc = rs__kd_build(&kd, cx, m);
+    for (size_t i = 0; rc == 0 && i < b->n; i++) rs__kd_knn(kd, b->xyz + 3 * i, 1, labels + i, &d2);
+    for (size_t c = 0; rc == 0 && c < m; c++) labels[chosen[c]] = (uint32_t)c;
+    rs__kd_free(kd);
+    free(cx);
+    return rc;
+}
+
+static int random_subset(const bl_input *b, const rs_points *in, size_t target, uint64_t seed,
+                         rs_baseline_result *out)
+{
+    uint32_t *idx = rs__malloc_array(b->n, sizeof *idx);
+    uint32_t *labels = rs__malloc_array(b->n, sizeof *labels);
+    int rc = RS_ENOMEM;
+    if (idx && labels) {
+        uint64_t s = seed;
+        for (size_t i = 0; i < b->n; i++) idx[i] = (uint32_t)i;
+        for (size_t i = 0; i < target; i++) {   /* partial Fisher-Yates */
+            size_t j = i + (size_t)rand_below(&s, (uint64_t)(b->n - i));
+            uint32_t t = idx[i];
+            idx[i] = idx[j];
+            idx[j] = t;
+        }
+        qsort(idx, target, sizeof *idx, cmp_u32);
+        rc = nearest_labels(b, idx, target, labels);
+        if (rc == 0) rc = subset_result(out, in, idx, target, labels);
+        if (rc == 0) labels = NULL;
+        out->parameter = (double)seed;
+        out->searches = 1;
+    }
+    free(labels);
+    free(idx);
+    return rc;
+}
+
+/* Shared entry of the two subset baselines: checks, normals, run, cleanup. */
+static int subset_run(int use_fps, const rs_points *in, size_t target, uint64_t seed, rs_baseline_result *out,
+                      char *err, size_t err_size)
+{
+    if (!in || !out || !in->xyz) return fail(err, err_size, RS_EPARAM, "baseline: bad argument");
+    if (target == 0 || target > in->count) return fail(err, err_size, RS_EPARAM, "baseline: target must be in [1, point count]");
+    if (in->count >= UINT32_MAX) return fail(err, err_size, RS_ERANGE, "baseline: too many points");
+    bl_input b;
+    rs_baseline_result r;
+    memset(&r, 0, sizeof r);
+    memset(&b, 0, sizeof b);   /* the bounding box alone: normals are made for the chosen points only */
+    b.n = in->count;
+    b.xyz = in->xyz;
+    bbox(&b);
+    int rc = use_fps ? fps(&b, in, target, &r) : random_subset(&b, in, target, seed, &r);
+    if (rc < 0) {
+        rs_baseline_result_free(&r);
+        return fail(err, err_size, rc, "baseline: out of memory");
+    }
+    *out = r;
+    return 0;
+}
+
+int rs_baseline_fps(const rs_points *in, size_t target, rs_baseline_result *out, char *err, size_t err_size)
+{
+    return subset_run(1, in, target, 0, out, err, err_size);
+}
+
+int rs_baseline_random(const rs_points *in, size_t target, uint64_t seed, rs_baseline_result *out, char *err,
+                       size_t err_size)
+{
+    return subset_run(0, in, target, seed, out, err, err_size);
 }

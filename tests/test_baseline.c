@@ -1,6 +1,7 @@
 /* test_baseline.c - invariants of the Pauly et al. 2002 baselines and the voxel grid: every point in
  * exactly one non-empty cluster, centroids and unit normals, the target count met within 2%, each
- * method's own bound (growth radius, size bound, cell size), and bad input. */
+ * method's own bound (growth radius, size bound, cell size), and bad input; farthest-point sampling
+ * against the O(n m) greedy algorithm, and the seeded random subset. */
 #include "test.h"
 
 #include "resplat.h"
@@ -173,11 +174,166 @@ static void test_names_and_bad_input(void)
     rs_baseline_result_free(NULL);
 }
 
+
+/* ---- farthest-point sampling and the random subset ---------------------------------------------- */
+/* Greedy FPS the slow way, O(n m): the reference for the grid + heap version. */
+static void fps_reference(const double *xyz, size_t n, size_t m, uint32_t *chosen)
+{
+    double *d2 = malloc(n * sizeof *d2), c[3] = {0, 0, 0}, best = -1;
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++) c[k] += xyz[3 * i + k] / (double)n;
+    for (size_t i = 0; i < n; i++) {
+        double d = 0;
+        for (int k = 0; k < 3; k++) d += (xyz[3 * i + k] - c[k]) * (xyz[3 * i + k] - c[k]);
+        if (d > best) best = d, chosen[0] = (uint32_t)i;
+    }
+    for (size_t i = 0; i < n; i++) d2[i] = INFINITY;
+    for (size_t j = 0; j < m; j++) {
+        const double *s = xyz + 3 * (size_t)chosen[j];
+        double far = -1;
+        for (size_t i = 0; i < n; i++) {
+            double d = 0;
+            for (int k = 0; k < 3; k++) d += (xyz[3 * i + k] - s[k]) * (xyz[3 * i + k] - s[k]);
+            if (d < d2[i]) d2[i] = d;
+            if (j + 1 < m && d2[i] > far) far = d2[i], chosen[j + 1] = (uint32_t)i;
+        }
+    }
+    free(d2);
+}
+
+/* On 11 points of a line, FPS takes the two ends, then the middle, then the first of the tied
+ * quarter points; labels point to the nearest choice and the covering radius is left. */
+static void test_fps_line(void)
+{
+    double xyz[33];
+    for (int i = 0; i < 11; i++) xyz[3 * i] = 0.5 * i, xyz[3 * i + 1] = -0.25 * i, xyz[3 * i + 2] = 1;
+    rs_points in = {xyz, NULL, 11};
+    rs_baseline_result r;
+    ASSERT_EQ(rs_baseline_fps(&in, 5, &r, NULL, 0), 0);
+    ASSERT_EQ(r.count, 5);
+    const int want[5] = {0, 10, 5, 2, 7};
+    for (int c = 0; c < 5; c++) {
+        ASSERT_TRUE(memcmp(r.xyz + 3 * c, xyz + 3 * want[c], 3 * sizeof *xyz) == 0);
+        ASSERT_NEAR(r.normals[3 * c] * 0.5 - r.normals[3 * c + 1] * 0.25, 0.0, 1e-5);   /* across the line */
+    }
+    const uint32_t labels[11] = {0, 0, 3, 3, 2, 2, 2, 4, 4, 1, 1};   /* ties to the earlier choice */
+    for (int i = 0; i < 11; i++) ASSERT_EQ(r.labels[i], labels[i]);
+    ASSERT_NEAR(r.parameter, sqrt(0.5 * 0.5 + 0.25 * 0.25), 1e-12);
+    rs_baseline_result_free(&r);
+    ASSERT_EQ(rs_baseline_fps(&in, 3, &r, NULL, 0), 0);
+    ASSERT_TRUE(r.xyz[0] == 0 && r.xyz[3] == 5 && r.xyz[6] == 2.5);
+    ASSERT_NEAR(r.parameter, 2 * sqrt(0.5 * 0.5 + 0.25 * 0.25), 1e-12);
+    rs_baseline_result_free(&r);
+}
+
+/* On a noisy torus and on a sheet with a dense patch, the choices are those of the O(n m) greedy
+ * algorithm, in the same order, and every label is a nearest choice. */
+static void test_fps_matches_greedy(void)
+{
+    float *nrm;
+    size_t n = 6000, m = 400;
+    double *xyz = torus_points(n, &nrm, 17);
+    unsigned long long seed = 3;
+    for (size_t i = 0; i < n / 3; i++) {   /* a third squeezed into a small patch: uneven density */
+        xyz[3 * i] = 3 + 0.05 * rs_test_rand(&seed);
+        xyz[3 * i + 1] = 0.05 * rs_test_rand(&seed);
+        xyz[3 * i + 2] = 0;
+    }
+    uint32_t *ref = malloc(m * sizeof *ref);
+    fps_reference(xyz, n, m, ref);
+    rs_points in = {xyz, nrm, n};
+    rs_baseline_result r;
+    ASSERT_EQ(rs_baseline_fps(&in, m, &r, NULL, 0), 0);
+    ASSERT_EQ(r.count, m);
+    double cover = 0;
+    for (size_t c = 0; c < m; c++) {
+        ASSERT_TRUE(memcmp(r.xyz + 3 * c, xyz + 3 * (size_t)ref[c], 3 * sizeof *xyz) == 0);
+        ASSERT_TRUE(memcmp(r.normals + 3 * c, nrm + 3 * (size_t)ref[c], 3 * sizeof *nrm) == 0);
+    }
+    for (size_t i = 0; i < n; i++) {
+        double best = INFINITY, mine = 0;
+        for (size_t c = 0; c < m; c++) {
+            double d = 0;
+            for (int k = 0; k < 3; k++) d += (xyz[3 * i + k] - r.xyz[3 * c + k]) * (xyz[3 * i + k] - r.xyz[3 * c + k]);
+            if (d < best) best = d;
+            if (c == r.labels[i]) mine = d;
+        }
+        ASSERT_TRUE(mine == best);
+        cover = best > cover ? best : cover;
+    }
+    ASSERT_NEAR(r.parameter, sqrt(cover), 1e-12);
+    rs_baseline_result_free(&r);
+    free(ref);
+    free(xyz);
+    free(nrm);
+}
+
+/* The random subset: exactly target distinct input points in input order, the same for the same
+ * seed, another for another seed; unit PCA normals; labels at a nearest chosen point. */
+static void test_random_subset(void)
+{
+    float *nrm;
+    size_t n = 5000, m = 300;
+    double *xyz = torus_points(n, &nrm, 23);
+    rs_points in = {xyz, NULL, n};
+    rs_baseline_result a, b, c;
+    ASSERT_EQ(rs_baseline_random(&in, m, 7, &a, NULL, 0), 0);
+    ASSERT_EQ(rs_baseline_random(&in, m, 7, &b, NULL, 0), 0);
+    ASSERT_EQ(rs_baseline_random(&in, m, 8, &c, NULL, 0), 0);
+    ASSERT_EQ(a.count, m);
+    ASSERT_EQ(c.count, m);
+    ASSERT_TRUE(memcmp(a.xyz, b.xyz, 3 * m * sizeof *a.xyz) == 0);
+    ASSERT_TRUE(memcmp(a.normals, b.normals, 3 * m * sizeof *a.normals) == 0);
+    ASSERT_TRUE(memcmp(a.labels, b.labels, n * sizeof *a.labels) == 0);
+    ASSERT_TRUE(memcmp(a.xyz, c.xyz, 3 * m * sizeof *a.xyz) != 0);
+    ASSERT_TRUE(a.parameter == 7);
+    size_t at = 0, prev = 0;
+    for (size_t k = 0; k < m; k++) {   /* each a distinct input point, in input order */
+        while (at < n && memcmp(xyz + 3 * at, a.xyz + 3 * k, 3 * sizeof *xyz) != 0) at++;
+        ASSERT_TRUE(at < n && (k == 0 || at > prev));
+        prev = at;
+        const float *q = a.normals + 3 * k;
+        ASSERT_NEAR(sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), 1.0, 1e-5);
+        ASSERT_TRUE(fabs(q[0] * nrm[3 * at] + q[1] * nrm[3 * at + 1] + q[2] * nrm[3 * at + 2]) > 0.95);
+    }
+    for (size_t i = 0; i < n; i += 7) {
+        const double *p = xyz + 3 * i, *l = a.xyz + 3 * (size_t)a.labels[i];
+        double dl = (p[0] - l[0]) * (p[0] - l[0]) + (p[1] - l[1]) * (p[1] - l[1]) + (p[2] - l[2]) * (p[2] - l[2]);
+        for (size_t k = 0; k < m; k++) {
+            const double *q = a.xyz + 3 * k;
+            ASSERT_TRUE(dl <= (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+        }
+    }
+    rs_baseline_result_free(&a);
+    rs_baseline_result_free(&b);
+    rs_baseline_result_free(&c);
+    /* all of it, and bad targets */
+    ASSERT_EQ(rs_baseline_random(&in, n, 1, &a, NULL, 0), 0);
+    ASSERT_TRUE(memcmp(a.xyz, xyz, 3 * n * sizeof *xyz) == 0);
+    rs_baseline_result_free(&a);
+    char err[128] = "";
+    ASSERT_EQ(rs_baseline_random(&in, 0, 1, &a, err, sizeof err), RS_EPARAM);
+    ASSERT_TRUE(err[0] != '\0');
+    ASSERT_EQ(rs_baseline_random(&in, n + 1, 1, &a, NULL, 0), RS_EPARAM);
+    ASSERT_EQ(rs_baseline_fps(&in, 0, &a, NULL, 0), RS_EPARAM);
+    ASSERT_EQ(rs_baseline_fps(&in, n + 1, &a, NULL, 0), RS_EPARAM);
+    ASSERT_EQ(rs_baseline_fps(&in, n, &a, NULL, 0), 0);   /* every point, each once */
+    ASSERT_EQ(a.count, n);
+    ASSERT_TRUE(a.parameter == 0);
+    for (size_t i = 0; i < n; i++) ASSERT_TRUE(memcmp(a.xyz + 3 * (size_t)a.labels[i], xyz + 3 * i, 3 * sizeof *xyz) == 0);
+    rs_baseline_result_free(&a);
+    free(xyz);
+    free(nrm);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_every_method_meets_target);
     RUN_TEST(test_incremental_radius_bound);
     RUN_TEST(test_hierarchical_adapts);
     RUN_TEST(test_names_and_bad_input);
+    RUN_TEST(test_fps_line);
+    RUN_TEST(test_fps_matches_greedy);
+    RUN_TEST(test_random_subset);
     return rs_test_finish(argv[0]);
 }

@@ -1,9 +1,12 @@
-/* resplat-eval.c - the paper's section 5.3 error of a simplified cloud against its original.
+/* resplat-eval.c - quality measures of a simplified cloud against its original.
  *
- * `resplat-eval [options] ORIGINAL SIMPLIFIED`: the simplified set (splat PLY or any point cloud the
- * readers know) is loaded whole; the original is streamed in chunks, so it may exceed RAM. Prints
- * Delta_max, Delta_avg, raw and normalised by the original's bounding-box diagonal, and the counts. */
+ * `resplat-eval [options] ORIGINAL SIMPLIFIED`: the simplified set (resplat's splat PLY or any point
+ * cloud the readers know) is loaded whole. Measures: the paper's section 5.3 MLS projection error, the
+ * reconstruction measure (plane of the 8 nearest output points), the coverage distance of the input by
+ * the splat discs, the output's distance to the input's surface and the curvature contrast (issue 10).
+ * The original is streamed in chunks unless a measure needs it whole (surface, contrast). */
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -11,6 +14,15 @@
 #include "resplat.h"
 
 #define CHUNK 262144   /* original points per read: large enough to keep the workers busy */
+#define MAX_PROPS 32
+
+#define TRY(e)                   \
+    do {                         \
+        int rc_ = (e);           \
+        if (rc_ < 0) return rc_; \
+    } while (0)
+
+enum { M_MLS = 1, M_PLANE = 2, M_COVERAGE = 4, M_SURFACE = 8, M_CONTRAST = 16, M_ALL = 31 };
 
 typedef struct cloud {
     double *xyz;
@@ -19,20 +31,42 @@ typedef struct cloud {
     int has_normals;
 } cloud;
 
+typedef struct measures {
+    unsigned which;          /* M_* */
+    rs_eval *mls;            /* evaluator of S' (MLS and plane) */
+    rs_coverage *cov;
+    rs_surface *surf;
+    rs_eval_stats st_mls, st_plane, st_cov;
+    double *d;               /* CHUNK scratch */
+    FILE *per_point;
+} measures;
+
 static void usage(FILE *f)
 {
     fprintf(f,
             "usage: resplat-eval [options] ORIGINAL SIMPLIFIED\n"
-            "  Error of SIMPLIFIED against ORIGINAL (paper section 5.3): for every original point q,\n"
-            "  d(q, S') = distance to its MLS projection onto the simplified set.\n"
-            "  --per-point FILE  write d(q, S') of every original point, one a line, in input order\n"
-            "  -k N              simplified points weighted per projection (10)\n"
-            "  --bandwidth-k N   bandwidth = distance to the N-th neighbour in S' (2)\n"
+            "  Quality of SIMPLIFIED (splat PLY from resplat, or points) against ORIGINAL:\n"
+            "    mls       d(q, S') = distance of each original point to its MLS projection onto S'\n"
+            "              (paper section 5.3): delta_max, delta_avg, and /diagonal (_norm)\n"
+            "    plane     distance of each original point to the Gaussian-weighted PCA plane of its 8\n"
+            "              nearest points of S': plane_delta_*\n"
+            "    coverage  (splats only) distance of each original point to the nearest splat's\n"
+            "              elliptical disc: coverage_max, coverage_mean, and _norm\n"
+            "    surface   distance of each point/centre of S' to the PCA plane of its 16 nearest\n"
+            "              original points: surface_mean, surface_max, and _norm\n"
+            "    contrast  points of S' per original point (each at its nearest) in the top decile of\n"
+            "              curvature (surface variation, 16 neighbours) over the bottom decile\n"
+            "  --measure LIST    comma-separated subset of mls,plane,coverage,surface,contrast or all\n"
+            "                    (default: all that apply)\n"
+            "  --json            one JSON object instead of `name value` lines\n"
+            "  --per-point FILE  write the mls d(q, S') of every original point, one a line, in input order\n"
+            "  -k N              mls: simplified points weighted per projection (10)\n"
+            "  --bandwidth-k N   mls: bandwidth = distance to the N-th neighbour in S' (2)\n"
             "  -j N              worker threads (1)\n"
             "  -q                print nothing but errors\n"
             "  -h                this help\n"
-            "Output (stdout): lines `name value`: original_points, simplified_points, diagonal,\n"
-            "delta_max, delta_avg, delta_max_norm, delta_avg_norm (norm = divided by the diagonal).\n");
+            "Output (stdout): original_points, simplified_points, splats (1 if S' holds splats), diagonal,\n"
+            "then each measure's values; _norm = divided by the original's bounding-box diagonal.\n");
 }
 
 /* Parse an unsigned option value in [lo, hi]; exits with a message naming the flag. */
@@ -48,6 +82,171 @@ static unsigned parse_uint(const char *flag, const char *s, unsigned lo, unsigne
     return (unsigned)v;
 }
 
+/* Measures of a comma list; exits on an unknown name. */
+static unsigned parse_measures(const char *s)
+{
+    static const char *names[] = {"mls", "plane", "coverage", "surface", "contrast", "all"};
+    static const unsigned bits[] = {M_MLS, M_PLANE, M_COVERAGE, M_SURFACE, M_CONTRAST, M_ALL};
+    unsigned which = 0;
+    while (s && *s) {
+        size_t len = strcspn(s, ","), k = 0;
+        while (k < 6 && (strlen(names[k]) != len || strncmp(s, names[k], len) != 0)) k++;
+        if (k == 6) break;
+        which |= bits[k];
+        s += len + (s[len] == ',');
+    }
+    if (!s || *s || !which) {
+        fprintf(stderr, "resplat-eval: --measure needs a list of mls, plane, coverage, surface, contrast, all\n");
+        exit(1);
+    }
+    return which;
+}
+
+/* ---- splat PLY reader (vertex element first; ascii, binary LE/BE), as in resplat-render -------- */
+typedef struct ply_prop {
+    char name[64];
+    int size, is_float, is_signed;
+} ply_prop;
+
+typedef struct ply_header {
+    int fmt;                 /* 0 ascii, 1 LE, 2 BE */
+    size_t count;
+    int nprop;
+    ply_prop props[MAX_PROPS];
+} ply_header;
+
+/* Size and kind of a PLY scalar type name; 0 if unknown. */
+static int type_info(const char *t, int *is_float, int *is_signed)
+{
+    static const char *names[] = {"char", "int8", "uchar", "uint8", "short", "int16", "ushort", "uint16",
+                                  "int", "int32", "uint", "uint32", "float", "float32", "double", "float64"};
+    static const int sizes[] = {1, 1, 1, 1, 2, 2, 2, 2, 4, 4, 4, 4, 4, 4, 8, 8};
+    for (int i = 0; i < 16; i++) {
+        if (strcmp(t, names[i]) == 0) {
+            *is_float = i >= 12;
+            *is_signed = i < 12 && (i / 2) % 2 == 0;
+            return sizes[i];
+        }
+    }
+    return 0;
+}
+
+/* One binary value of property p at b, in the file's byte order. */
+static double decode(const unsigned char *b, const ply_prop *p, int big_endian)
+{
+    unsigned char t[8];
+    for (int i = 0; i < p->size; i++) t[i] = big_endian ? b[p->size - 1 - i] : b[i];
+    if (p->is_float && p->size == 4) {
+        float f;
+        memcpy(&f, t, 4);
+        return f;
+    }
+    if (p->is_float) {
+        double d;
+        memcpy(&d, t, 8);
+        return d;
+    }
+    uint64_t u = 0;
+    for (int i = p->size - 1; i >= 0; i--) u = (u << 8) | t[i];
+    if (p->is_signed && (u >> (8 * p->size - 1))) return (double)(int64_t)(u | (~0ULL << (8 * p->size - 1)));
+    return (double)u;
+}
+
+/* Parse the header; 1 if it is a PLY whose first element is a vertex of scalar properties that
+ * include the splat axes, 0 otherwise (the caller then reads S' as points). */
+static int ply_header_read(FILE *f, ply_header *h)
+{
+    char line[512], a[64], b[64], c[64];
+    int in_vertex = 0, elements = 0, splat = 0;
+    memset(h, 0, sizeof *h);
+    if (!fgets(line, sizeof line, f) || strncmp(line, "ply", 3) != 0) return 0;
+    while (fgets(line, sizeof line, f)) {
+        int k = sscanf(line, "%63s %63s %63s", a, b, c);
+        if (k >= 1 && !strcmp(a, "end_header")) return splat && h->count > 0;
+        if (k >= 2 && !strcmp(a, "format")) h->fmt = !strcmp(b, "ascii") ? 0 : !strcmp(b, "binary_little_endian") ? 1 : 2;
+        if (k == 3 && !strcmp(a, "element")) {
+            in_vertex = elements++ == 0 && !strcmp(b, "vertex");
+            if (in_vertex) h->count = (size_t)strtoull(c, NULL, 10);
+        }
+        if (k == 3 && !strcmp(a, "property") && in_vertex) {
+            ply_prop *p = &h->props[h->nprop];
+            if (h->nprop == MAX_PROPS || !(p->size = type_info(b, &p->is_float, &p->is_signed))) return 0;
+            snprintf(p->name, sizeof p->name, "%s", c);
+            splat |= !strcmp(c, "scalar_axis_major");
+            h->nprop++;
+        } else if (k >= 2 && !strcmp(a, "property") && in_vertex) {
+            return 0;   /* a list property in the vertex element */
+        }
+    }
+    return 0;
+}
+
+/* Store property value v into the splat field its name selects. */
+static void assign(rs_splat *s, const char *name, double v)
+{
+    static const char *names[] = {"x", "y", "z", "nx", "ny", "nz", "scalar_major_x", "scalar_major_y",
+                                  "scalar_major_z", "scalar_axis_major", "scalar_axis_minor", "radius"};
+    for (int k = 0; k < 12; k++) {
+        if (strcmp(name, names[k]) != 0) continue;
+        if (k < 3) s->center[k] = v;
+        else if (k < 6) s->normal[k - 3] = (float)v;
+        else if (k < 9) s->major[k - 6] = (float)v;
+        else if (k == 9) s->axis_major = (float)v;
+        else if (k == 10) s->axis_minor = (float)v;
+        else s->radius = (float)v;
+        return;
+    }
+}
+
+/* Read the vertex rows of a splat PLY. 0 or -1. */
+static int ply_body_read(FILE *f, const ply_header *h, rs_splat *s)
+{
+    int rec = 0;
+    for (int p = 0; p < h->nprop; p++) rec += h->props[p].size;
+    unsigned char row[MAX_PROPS * 8];
+    char line[4096];
+    for (size_t i = 0; i < h->count; i++) {
+        if (h->fmt == 0) {
+            char *q = line, *end;
+            if (!fgets(line, sizeof line, f)) return -1;
+            for (int p = 0; p < h->nprop; p++, q = end) {
+                double v = strtod(q, &end);
+                if (end == q) return -1;
+                assign(&s[i], h->props[p].name, v);
+            }
+            continue;
+        }
+        if (fread(row, 1, (size_t)rec, f) != (size_t)rec) return -1;
+        for (int p = 0, off = 0; p < h->nprop; off += h->props[p].size, p++)
+            assign(&s[i], h->props[p].name, decode(row + off, &h->props[p], h->fmt == 2));
+    }
+    return 0;
+}
+
+/* Load a splat PLY into *out (malloc'd); 1 = loaded, 0 = not a splat PLY, -1 = error (printed). */
+static int load_splats(const char *path, rs_splat **out, size_t *out_n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return 0;
+    ply_header h;
+    int ok = ply_header_read(f, &h);
+    if (ok && h.count > (size_t)1 << 31) ok = 0;
+    if (ok) {
+        rs_splat *s = calloc(h.count, sizeof *s);
+        if (!s || ply_body_read(f, &h, s) < 0) {
+            fprintf(stderr, "resplat-eval: %s: cannot read the splats\n", path);
+            free(s);
+            ok = -1;
+        } else {
+            *out = s;
+            *out_n = h.count;
+        }
+    }
+    fclose(f);
+    return ok;
+}
+
+/* ---- point clouds ------------------------------------------------------------------------------ */
 /* Append up to CHUNK points from r to c, growing its arrays. Returns 0, 1 at end, or <0. */
 static int cloud_read_more(cloud *c, rs_reader *r)
 {
@@ -67,7 +266,7 @@ static int cloud_read_more(cloud *c, rs_reader *r)
     return got == 0;
 }
 
-/* Load a whole cloud (the simplified set). 0 or 1 after printing a message. */
+/* Load a whole cloud. 0 or 1 after printing a message. */
 static int cloud_load(cloud *c, const char *path)
 {
     char err[512] = "";
@@ -86,8 +285,32 @@ static int cloud_load(cloud *c, const char *path)
     return rc < 0;
 }
 
-/* Stream the original through the evaluator into st, writing per-point distances to pp if not NULL. */
-static int stream_original(const rs_eval *e, const char *path, rs_eval_stats *st, FILE *pp)
+/* ---- the measures over the original ------------------------------------------------------------ */
+/* The per-original-point measures of n points; 0 or <0. */
+static int measure_chunk(measures *m, const double *xyz, size_t n)
+{
+    if (m->which & M_MLS) {
+        TRY(rs_eval_distances(m->mls, xyz, n, m->d));
+        rs_eval_stats_add(&m->st_mls, xyz, m->d, n);
+        for (size_t i = 0; m->per_point && i < n; i++) fprintf(m->per_point, "%.9g\n", m->d[i]);
+    }
+    if (m->which & M_PLANE) {
+        TRY(rs_eval_plane_distances(m->mls, xyz, n, m->d));
+        rs_eval_stats_add(&m->st_plane, xyz, m->d, n);
+    }
+    if (m->which & M_COVERAGE) {
+        TRY(rs_coverage_distances(m->cov, xyz, n, m->d));
+        rs_eval_stats_add(&m->st_cov, xyz, m->d, n);
+    }
+    if (!(m->which & (M_MLS | M_PLANE | M_COVERAGE))) {   /* the box (diagonal) alone */
+        memset(m->d, 0, n * sizeof *m->d);
+        rs_eval_stats_add(&m->st_mls, xyz, m->d, n);
+    }
+    return 0;
+}
+
+/* Stream the original from path through the measures; 0 or 1 after printing a message. */
+static int stream_original(measures *m, const char *path)
 {
     char err[512] = "";
     rs_reader *r = NULL;
@@ -95,83 +318,238 @@ static int stream_original(const rs_eval *e, const char *path, rs_eval_stats *st
         fprintf(stderr, "resplat-eval: %s\n", err[0] ? err : path);
         return 1;
     }
-    double *xyz = malloc(3 * CHUNK * sizeof *xyz), *d = malloc(CHUNK * sizeof *d);
-    int rc = xyz && d ? 0 : RS_ENOMEM;
+    double *xyz = malloc(3 * CHUNK * sizeof *xyz);
+    int rc = xyz ? 0 : RS_ENOMEM;
     size_t got = 0;
-    while (rc == 0 && (rc = rs_reader_read(r, xyz, NULL, CHUNK, &got)) == 0 && got > 0) {
-        if ((rc = rs_eval_distances(e, xyz, got, d)) < 0) break;
-        rs_eval_stats_add(st, xyz, d, got);
-        for (size_t i = 0; pp && i < got; i++) fprintf(pp, "%.9g\n", d[i]);
-    }
-    if (rc < 0) fprintf(stderr, "resplat-eval: %s: %s\n", path, rc == RS_EFORMAT || rc == RS_EIO || rc == RS_ETRUNCATED ? rs_reader_error(r) : rs_strerror(rc));
-    free(d);
+    while (rc == 0 && (rc = rs_reader_read(r, xyz, NULL, CHUNK, &got)) == 0 && got > 0) rc = measure_chunk(m, xyz, got);
+    if (rc < 0)
+        fprintf(stderr, "resplat-eval: %s: %s\n", path,
+                rc == RS_EFORMAT || rc == RS_EIO || rc == RS_ETRUNCATED ? rs_reader_error(r) : rs_strerror(rc));
     free(xyz);
     rs_reader_close(r);
     return rc < 0;
 }
 
-int main(int argc, char **argv)
+/* The same over an original held in memory. */
+static int memory_original(measures *m, const cloud *o)
 {
-    rs_eval_opts o = rs_eval_opts_default();
-    const char *pos[2] = {NULL, NULL}, *per_point = NULL;
-    int npos = 0, quiet = 0, opts_done = 0;
+    for (size_t b = 0; b < o->count; b += CHUNK) {
+        int rc = measure_chunk(m, o->xyz + 3 * b, o->count - b < CHUNK ? o->count - b : CHUNK);
+        if (rc < 0) {
+            fprintf(stderr, "resplat-eval: %s\n", rs_strerror(rc));
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* ---- output ------------------------------------------------------------------------------------ */
+typedef struct printer {
+    int json, first;
+} printer;
+
+static void put(printer *p, const char *name, double v)
+{
+    if (p->json) {
+        if (isfinite(v)) printf("%s\"%s\": %.9g", p->first ? "{" : ", ", name, v);
+        else printf("%s\"%s\": %s", p->first ? "{" : ", ", name, isinf(v) ? "\"inf\"" : "null");
+    } else {
+        printf("%s %.9g\n", name, v);
+    }
+    p->first = 0;
+}
+
+/* Print raw and normalised max/mean of st under prefix, with the names given. */
+static void put_stats(printer *p, const rs_eval_stats *st, double diag, const char *max_name, const char *avg_name)
+{
+    char name[64];
+    rs_eval_summary r = rs_eval_stats_summary(st);
+    put(p, max_name, r.delta_max);
+    put(p, avg_name, r.delta_avg);
+    snprintf(name, sizeof name, "%s_norm", max_name);
+    put(p, name, diag > 0 ? r.delta_max / diag : 0);
+    snprintf(name, sizeof name, "%s_norm", avg_name);
+    put(p, name, diag > 0 ? r.delta_avg / diag : 0);
+}
+
+/* Centre-on-surface and contrast of the simplified points; 0 or 1. */
+static int put_surface(printer *p, const measures *m, const double *sxyz, size_t sn, double diag)
+{
+    if (m->which & M_SURFACE) {
+        double *d = malloc((sn ? sn : 1) * sizeof *d), sum = 0, mx = 0;
+        if (!d || rs_surface_distances(m->surf, sxyz, sn, d) < 0) {
+            free(d);
+            return 1;
+        }
+        for (size_t i = 0; i < sn; i++) sum += d[i], mx = d[i] > mx ? d[i] : mx;
+        free(d);
+        put(p, "surface_max", mx);
+        put(p, "surface_mean", sum / (double)sn);
+        put(p, "surface_max_norm", diag > 0 ? mx / diag : 0);
+        put(p, "surface_mean_norm", diag > 0 ? sum / (double)sn / diag : 0);
+    }
+    if (m->which & M_CONTRAST) {
+        rs_contrast c;
+        if (rs_surface_contrast(m->surf, sxyz, sn, &c) < 0) return 1;
+        put(p, "curvature_rate_top", c.rate_top);
+        put(p, "curvature_rate_bottom", c.rate_bottom);
+        put(p, "curvature_contrast", c.contrast);
+        put(p, "curvature_variation_top", c.variation_top);
+        put(p, "curvature_variation_bottom", c.variation_bottom);
+    }
+    return 0;
+}
+
+/* Everything measured, as lines or one JSON object. */
+static int print_all(const measures *m, int json, const double *sxyz, size_t sn, int splats)
+{
+    printer p = {json, 1};
+    const rs_eval_stats *box = &m->st_mls;
+    if (!(m->which & M_MLS) && (m->which & M_PLANE)) box = &m->st_plane;
+    if (!(m->which & (M_MLS | M_PLANE)) && (m->which & M_COVERAGE)) box = &m->st_cov;
+    rs_eval_summary b = rs_eval_stats_summary(box);
+    put(&p, "original_points", (double)b.count);
+    put(&p, "simplified_points", (double)sn);
+    put(&p, "splats", splats);
+    put(&p, "diagonal", b.diagonal);
+    if (m->which & M_MLS) put_stats(&p, &m->st_mls, b.diagonal, "delta_max", "delta_avg");
+    if (m->which & M_PLANE) put_stats(&p, &m->st_plane, b.diagonal, "plane_delta_max", "plane_delta_avg");
+    if (m->which & M_COVERAGE) put_stats(&p, &m->st_cov, b.diagonal, "coverage_max", "coverage_mean");
+    int bad = put_surface(&p, m, sxyz, sn, b.diagonal);
+    if (json) printf("}\n");
+    if (bad) fprintf(stderr, "resplat-eval: out of memory\n");
+    return bad;
+}
+
+/* ---- main -------------------------------------------------------------------------------------- */
+typedef struct cli {
+    rs_eval_opts o;
+    const char *orig, *simp, *per_point;
+    unsigned which;          /* 0: all that apply */
+    int quiet, json;
+} cli;
+
+static void parse_args(int argc, char **argv, cli *c)
+{
+    int npos = 0, done = 0;
     for (int i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        if (opts_done || a[0] != '-' || a[1] == '\0') {
+        const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+        if (done || a[0] != '-' || a[1] == '\0') {
             if (npos == 2) {
                 fprintf(stderr, "resplat-eval: too many arguments\n");
-                return 1;
+                exit(1);
             }
-            pos[npos++] = a;
-        } else if (!strcmp(a, "--")) opts_done = 1;
-        else if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
-            usage(stdout);
-            return 0;
-        } else if (!strcmp(a, "-q")) quiet = 1;
-        else if (!strcmp(a, "-k")) o.k = parse_uint("-k", i + 1 < argc ? argv[++i] : NULL, 3, 64);
-        else if (!strcmp(a, "--bandwidth-k")) o.k_bandwidth = parse_uint("--bandwidth-k", i + 1 < argc ? argv[++i] : NULL, 1, 64);
-        else if (!strcmp(a, "-j")) o.threads = parse_uint("-j", i + 1 < argc ? argv[++i] : NULL, 1, 256);
-        else if (!strcmp(a, "--per-point") && i + 1 < argc) per_point = argv[++i];
+            *(npos++ ? &c->simp : &c->orig) = a;
+        } else if (!strcmp(a, "--")) done = 1;
+        else if (!strcmp(a, "-h") || !strcmp(a, "--help")) usage(stdout), exit(0);
+        else if (!strcmp(a, "-q")) c->quiet = 1;
+        else if (!strcmp(a, "--json")) c->json = 1;
+        else if (!strcmp(a, "--measure")) c->which = parse_measures(v), i++;
+        else if (!strcmp(a, "-k")) c->o.k = parse_uint("-k", v, 3, 64), i++;
+        else if (!strcmp(a, "--bandwidth-k")) c->o.k_bandwidth = parse_uint("--bandwidth-k", v, 1, 64), i++;
+        else if (!strcmp(a, "-j")) c->o.threads = parse_uint("-j", v, 1, 256), i++;
+        else if (!strcmp(a, "--per-point") && v) c->per_point = v, i++;
         else {
             fprintf(stderr, "resplat-eval: unknown option %s (try -h)\n", a);
-            return 1;
+            exit(1);
         }
     }
     if (npos != 2) {
         usage(stderr);
+        exit(1);
+    }
+}
+
+/* S' as points (the splat centres and normals for splats) into s. 0 or 1. */
+static int load_simplified(const char *path, cloud *s, rs_splat **splats, size_t *ns)
+{
+    int k = load_splats(path, splats, ns);
+    if (k < 0) return 1;
+    if (k == 0) return cloud_load(s, path);
+    memset(s, 0, sizeof *s);
+    s->xyz = malloc(3 * *ns * sizeof *s->xyz);
+    s->nrm = malloc(3 * *ns * sizeof *s->nrm);
+    if (!s->xyz || !s->nrm) {
+        fprintf(stderr, "resplat-eval: out of memory\n");
         return 1;
     }
-    cloud s;
-    if (cloud_load(&s, pos[1])) return 1;
-    rs_points sp = {s.xyz, s.has_normals ? s.nrm : NULL, s.count};
-    rs_eval *e = NULL;
+    for (size_t i = 0; i < *ns; i++) {
+        memcpy(s->xyz + 3 * i, (*splats)[i].center, 3 * sizeof *s->xyz);
+        memcpy(s->nrm + 3 * i, (*splats)[i].normal, 3 * sizeof *s->nrm);
+    }
+    s->count = *ns;
+    s->has_normals = 1;
+    return 0;
+}
+
+/* Build the evaluators m->which needs; 0 or 1 after printing a message. */
+static int build(measures *m, const cli *c, const cloud *s, const rs_splat *splats, size_t ns, const cloud *orig)
+{
     char err[256] = "";
-    if (rs_eval_create(&e, &sp, &o, err, sizeof err) < 0) {
-        fprintf(stderr, "resplat-eval: %s: %s\n", pos[1], err);
-        free(s.xyz);
-        free(s.nrm);
+    rs_points sp = {s->xyz, s->has_normals ? s->nrm : NULL, s->count};
+    if ((m->which & (M_MLS | M_PLANE)) && rs_eval_create(&m->mls, &sp, &c->o, err, sizeof err) < 0) {
+        fprintf(stderr, "resplat-eval: %s: %s\n", c->simp, err);
         return 1;
     }
-    FILE *pp = NULL;
-    if (per_point && !(pp = fopen(per_point, "w"))) fprintf(stderr, "resplat-eval: %s: %s\n", per_point, strerror(errno));
-    rs_eval_stats st;
-    memset(&st, 0, sizeof st);
-    int bad = (per_point && !pp) || stream_original(e, pos[0], &st, pp);
-    if (pp && fclose(pp) != 0 && !bad) {
-        fprintf(stderr, "resplat-eval: %s: write failed\n", per_point);
+    if ((m->which & M_COVERAGE) && rs_coverage_create(&m->cov, splats, ns, c->o.threads, err, sizeof err) < 0) {
+        fprintf(stderr, "resplat-eval: %s: %s\n", c->simp, err);
+        return 1;
+    }
+    rs_points op = {orig->xyz, NULL, orig->count};
+    if ((m->which & (M_SURFACE | M_CONTRAST)) && rs_surface_create(&m->surf, &op, c->o.threads, err, sizeof err) < 0) {
+        fprintf(stderr, "resplat-eval: %s: %s\n", c->orig, err);
+        return 1;
+    }
+    if (!(m->d = malloc(CHUNK * sizeof *m->d))) {
+        fprintf(stderr, "resplat-eval: out of memory\n");
+        return 1;
+    }
+    if (c->per_point && (m->which & M_MLS) && !(m->per_point = fopen(c->per_point, "w"))) {
+        fprintf(stderr, "resplat-eval: %s: %s\n", c->per_point, strerror(errno));
+        return 1;
+    }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    cli c;
+    memset(&c, 0, sizeof c);
+    c.o = rs_eval_opts_default();
+    parse_args(argc, argv, &c);
+    cloud s, orig;
+    memset(&s, 0, sizeof s);
+    memset(&orig, 0, sizeof orig);
+    rs_splat *splats = NULL;
+    size_t ns = 0;
+    measures m;
+    memset(&m, 0, sizeof m);
+    int bad = load_simplified(c.simp, &s, &splats, &ns);
+    m.which = c.which ? c.which : splats ? M_ALL : M_ALL & ~M_COVERAGE;
+    if (!bad && (m.which & M_COVERAGE) && !splats) {
+        fprintf(stderr, "resplat-eval: %s: coverage needs splats (a splat PLY from resplat)\n", c.simp);
         bad = 1;
     }
-    rs_eval_summary r = rs_eval_stats_summary(&st);
-    if (!bad && r.count == 0) {
-        fprintf(stderr, "resplat-eval: %s: no points\n", pos[0]);
+    int whole = (m.which & (M_SURFACE | M_CONTRAST)) != 0;
+    if (!bad && whole) bad = cloud_load(&orig, c.orig);
+    if (!bad) bad = build(&m, &c, &s, splats, ns, &orig);
+    if (!bad) bad = whole ? memory_original(&m, &orig) : stream_original(&m, c.orig);
+    if (m.per_point && fclose(m.per_point) != 0 && !bad) {
+        fprintf(stderr, "resplat-eval: %s: write failed\n", c.per_point);
         bad = 1;
     }
-    if (!bad && !quiet)
-        printf("original_points %llu\nsimplified_points %zu\ndiagonal %.9g\ndelta_max %.6g\ndelta_avg %.6g\n"
-               "delta_max_norm %.6g\ndelta_avg_norm %.6g\n",
-               (unsigned long long)r.count, s.count, r.diagonal, r.delta_max, r.delta_avg, r.delta_max_norm,
-               r.delta_avg_norm);
-    rs_eval_free(e);
+    if (!bad && rs_eval_stats_summary(&m.st_mls).count + m.st_plane.count + m.st_cov.count == 0) {
+        fprintf(stderr, "resplat-eval: %s: no points\n", c.orig);
+        bad = 1;
+    }
+    if (!bad && !c.quiet) bad = print_all(&m, c.json, s.xyz, s.count, splats != NULL);
+    rs_surface_free(m.surf);
+    rs_coverage_free(m.cov);
+    rs_eval_free(m.mls);
+    free(m.d);
+    free(orig.xyz);
+    free(orig.nrm);
+    free(splats);
     free(s.xyz);
     free(s.nrm);
     return bad;

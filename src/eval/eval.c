@@ -1,4 +1,5 @@
-/* eval.c - the geometric error of the paper's section 5.3 (Delta_max, Delta_avg, normalised).
+/* eval.c - the geometric error of the paper's section 5.3 (Delta_max, Delta_avg, normalised), and the
+ * reconstruction measure of issue 10 (distance to the weighted PCA plane of the 8 nearest points of S').
  *
  * d(q, S') is the distance from q to its "almost orthogonal" MLS projection onto the simplified set S'
  * (Alexa & Adamson 2004): a(x) = Gaussian-weighted mean of x's nearest points of S', n(x) = weighted
@@ -192,28 +193,69 @@ static double project_distance(const rs_eval *e, const double q[3])
     return sqrt(mv2);
 }
 
+/* Reconstruction measure at q: the plane through the Gaussian-weighted centroid of q's RS_EVAL_PLANE_K
+ * nearest points of S', normal the eigenvector of the smallest eigenvalue of their weighted covariance;
+ * the bandwidth h is the distance to the farthest of them, so the weights fall from 1 to 1/e. */
+static double plane_distance(const rs_eval *e, const double q[3])
+{
+    uint32_t idx[RS_EVAL_PLANE_K];
+    double d2[RS_EVAL_PLANE_K], w[RS_EVAL_PLANE_K], c[3] = {0, 0, 0}, ws = 0, cov[9] = {0};
+    size_t m = rs__kd_knn(e->kd, q, RS_EVAL_PLANE_K, idx, d2);
+    double h2 = d2[m - 1];
+    if (!(h2 > 0)) return 0;   /* every neighbour at q itself */
+    for (size_t j = 0; j < m; j++) {
+        const double *p = e->xyz + 3 * (size_t)idx[j];
+        w[j] = exp(-d2[j] / h2);
+        ws += w[j];
+        for (int d = 0; d < 3; d++) c[d] += w[j] * p[d];
+    }
+    for (int d = 0; d < 3; d++) c[d] /= ws;
+    for (size_t j = 0; j < m; j++) {
+        const double *p = e->xyz + 3 * (size_t)idx[j];
+        double v[3] = {p[0] - c[0], p[1] - c[1], p[2] - c[2]};
+        for (int r = 0; r < 3; r++)
+            for (int t = 0; t < 3; t++) cov[3 * r + t] += w[j] * v[r] * v[t];
+    }
+    double ev[3], vec[9];
+    rs__eig3(cov, ev, vec);
+    return fabs((q[0] - c[0]) * vec[0] + (q[1] - c[1]) * vec[1] + (q[2] - c[2]) * vec[2]);
+}
+
 typedef struct dist_job {
     const rs_eval *e;
     const double *xyz;
     double *out;
+    double (*fn)(const rs_eval *e, const double q[3]);
 } dist_job;
 
 /* Parallel body: distances of the queries [begin, end). */
 static void dist_range(void *user, size_t begin, size_t end)
 {
     const dist_job *j = user;
-    for (size_t i = begin; i < end; i++) j->out[i] = project_distance(j->e, j->xyz + 3 * i);
+    for (size_t i = begin; i < end; i++) j->out[i] = j->fn(j->e, j->xyz + 3 * i);
 }
 
-int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist)
+/* out_dist[i] = fn(e, query i) on opts.threads workers. */
+static int run_queries(const rs_eval *e, const double *xyz, size_t n, double *out_dist,
+                       double (*fn)(const rs_eval *, const double *))
 {
     if (!e || (n && (!xyz || !out_dist))) return RS_EPARAM;
-    dist_job j = {e, xyz, out_dist};
+    dist_job j = {e, xyz, out_dist, fn};
     if (e->opts.threads <= 1 || n <= EVAL_GRAIN) {
         dist_range(&j, 0, n);
         return 0;
     }
     return rs__parallel_for(e->opts.threads, n, EVAL_GRAIN, dist_range, &j);
+}
+
+int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist)
+{
+    return run_queries(e, xyz, n, out_dist, project_distance);
+}
+
+int rs_eval_plane_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist)
+{
+    return run_queries(e, xyz, n, out_dist, plane_distance);
 }
 
 void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n)

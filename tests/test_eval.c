@@ -317,7 +317,7 @@ static void test_disc_distance(void)
         double x = 6 * rs_test_rand(&seed) - 3, y = 3 * rs_test_rand(&seed) - 1.5, z = rs_test_rand(&seed) - 0.5, q[3];
         for (int d = 0; d < 3; d++) q[d] = c[d] + x * u[d] + y * v[d] + z * n[d];
         double g = ellipse_brute(2.0, 0.5, fabs(x), fabs(y));
-        ASSERT_NEAR(rs_splat_disc_distance(&s, q), sqrt(g * g + z * z), 2e-5);
+        ASSERT_NEAR(rs_splat_disc_distance(&s, q), sqrt(g * g + z * z), 1e-7);
     }
 }
 

@@ -2,7 +2,9 @@
  * simplification of point-sampled surfaces", section 3 (clustering methods), plus a voxel grid.
  * Each method has one size parameter (growth radius, variation bound, cell size) which is searched for
  * until the output count meets the target; every input point lands in exactly one cluster, and each
- * cluster is replaced by its centroid and the normalised mean of its (oriented) normals. */
+ * cluster is replaced by its centroid and the normalised mean of its (oriented) normals.
+ * Two subset samplers keep input points instead, exactly target of them (issue 10): farthest-point
+ * sampling, the strongest peer on scans (a blue-noise sampling), and a seeded uniform random subset. */
 #include <stdio.h>
 #include <math.h>
 #include <stdlib.h>

@@ -12,7 +12,8 @@
 #include "core/core.h"
 
 #define COV_GRAIN 1024       /* queries per parallel chunk */
-#define ELLIPSE_ITER 100     /* bisection steps of the ellipse's closest point (stops when stable) */
+#define ELLIPSE_ITER 100     /* cap on Newton steps of the ellipse's closest point */
+#define ELLIPSE_REL 1e-14    /* Newton stops when a step is this small relative to t */
 
 typedef struct size_class {
     double *centre;          /* 3 * count, owned */
@@ -37,19 +38,21 @@ static int fail(char *err, size_t err_size, int status, const char *msg)
 
 /* Distance from (x, y), x, y >= 0, outside the ellipse x^2/a^2 + y^2/b^2 = 1 (a >= b > 0), to it: the
  * closest point is (a^2 x / (t + a^2), b^2 y / (t + b^2)) for the root t > 0 of
- * F(t) = (a x / (t + a^2))^2 + (b y / (t + b^2))^2 - 1, decreasing, F(0) > 0 >= F(sqrt(a^2 x^2 + b^2 y^2))
- * (Eberly, "Distance from a point to an ellipse"); bisection on t. */
+ * F(t) = (a x / (t + a^2))^2 + (b y / (t + b^2))^2 - 1 (Eberly, "Distance from a point to an ellipse").
+ * F is convex and decreasing, and F(t0) >= 0 at t0 = max(a x - a^2, b y - b^2) (one term is 1 there),
+ * so Newton's steps from t0 rise monotonically to the root without overshooting. */
 static double ellipse_gap(double a, double b, double x, double y)
 {
-    double lo = 0, hi = sqrt(a * a * x * x + b * b * y * y);
+    double t = RS_MAX(RS_MAX(a * x - a * a, b * y - b * b), 0.0);
     for (int it = 0; it < ELLIPSE_ITER; it++) {
-        double t = 0.5 * (lo + hi);
-        if (t <= lo || t >= hi) break;
-        double u = a * x / (t + a * a), v = b * y / (t + b * b);
-        if (u * u + v * v > 1) lo = t;
-        else hi = t;
+        double pa = t + a * a, pb = t + b * b, u = a * x / pa, v = b * y / pb;
+        double f = u * u + v * v - 1, df = -2 * (u * u / pa + v * v / pb);
+        if (!(f > 0) || !(df < 0)) break;
+        double dt = -f / df;
+        t += dt;
+        if (dt <= ELLIPSE_REL * t) break;
     }
-    double t = 0.5 * (lo + hi), px = a * a * x / (t + a * a), py = b * b * y / (t + b * b);
+    double px = a * a * x / (t + a * a), py = b * b * y / (t + b * b);
     return sqrt((x - px) * (x - px) + (y - py) * (y - py));
 }
 
@@ -67,27 +70,35 @@ static double disc_gap(double a, double b, double x, double y)
     return ellipse_gap(a, b, x, y);
 }
 
-double rs_splat_disc_distance(const rs_splat *s, const double q[3])
+/* Distance from q to the disc of s, or INFINITY as soon as a lower bound (the distance to the disc's
+ * circumscribed circle) reaches bound: most candidates of a coverage query end there. */
+static double disc_distance_below(const rs_splat *s, const double q[3], double bound)
 {
     double n[3] = {s->normal[0], s->normal[1], s->normal[2]}, u[3] = {s->major[0], s->major[1], s->major[2]};
     double d[3] = {q[0] - s->center[0], q[1] - s->center[1], q[2] - s->center[2]};
     double nl = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     if (!(nl > 0)) return sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);   /* no plane: the centre */
     for (int c = 0; c < 3; c++) n[c] /= nl;
-    double un = u[0] * n[0] + u[1] * n[1] + u[2] * n[2];   /* make u a unit tangent */
-    for (int c = 0; c < 3; c++) u[c] -= un * n[c];
-    double ul = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     double z = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
     double t[3] = {d[0] - z * n[0], d[1] - z * n[1], d[2] - z * n[2]};
-    double r2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2], gap;
+    double r = sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]), a = RS_MAX(RS_MAX(s->axis_major, s->axis_minor), 0.0f);
+    double lb = RS_MAX(r - a, 0.0);
+    if (lb * lb + z * z >= bound * bound) return INFINITY;
+    double un = u[0] * n[0] + u[1] * n[1] + u[2] * n[2];   /* make u a unit tangent */
+    for (int c = 0; c < 3; c++) u[c] -= un * n[c];
+    double ul = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]), gap;
     if (!(ul > 1e-12)) {   /* no major direction: a circle of the larger axis */
-        double a = RS_MAX(s->axis_major, s->axis_minor);
-        gap = RS_MAX(sqrt(r2) - RS_MAX(a, 0.0f), 0.0);
+        gap = lb;
     } else {
         double x = (t[0] * u[0] + t[1] * u[1] + t[2] * u[2]) / ul;
-        gap = disc_gap(s->axis_major, s->axis_minor, x, sqrt(RS_MAX(r2 - x * x, 0.0)));
+        gap = disc_gap(s->axis_major, s->axis_minor, x, sqrt(RS_MAX(r * r - x * x, 0.0)));
     }
     return sqrt(gap * gap + z * z);
+}
+
+double rs_splat_disc_distance(const rs_splat *s, const double q[3])
+{
+    return disc_distance_below(s, q, INFINITY);
 }
 
 /* Largest semi-axis of a splat (0 for a degenerate one). */
@@ -185,22 +196,25 @@ void rs_coverage_free(rs_coverage *c)
     free(c);
 }
 
-/* Nearest disc to q: an upper bound from each class's nearest centre, then every centre of each
- * class within bound + reach. hits is the caller's scratch. */
-static int coverage_one(const rs_coverage *c, const double q[3], rs__hits *hits, double *out)
+/* Nearest disc to q: an upper bound from each class's nearest centre (its distance kept in near[k]),
+ * then, in the classes whose nearest centre is within bound + reach, every centre within that.
+ * hits and near (classes entries) are the caller's scratch. */
+static int coverage_one(const rs_coverage *c, const double q[3], rs__hits *hits, double *near, double *out)
 {
     double best = INFINITY, d2;
     uint32_t j;
     for (size_t k = 0; k < c->classes; k++) {
         rs__kd_knn(c->cls[k].kd, q, 1, &j, &d2);
-        best = RS_MIN(best, rs_splat_disc_distance(&c->s[c->cls[k].splat[j]], q));
+        near[k] = sqrt(d2);
+        best = RS_MIN(best, disc_distance_below(&c->s[c->cls[k].splat[j]], q, best));
     }
     for (size_t k = 0; k < c->classes && best > 0; k++) {
         const size_class *cl = &c->cls[k];
+        if (near[k] - cl->reach >= best) continue;   /* every centre of the class is too far */
         RS_TRY(rs__kd_radius(cl->kd, q, best + cl->reach, hits));
         for (size_t h = 0; h < hits->count; h++) {
             const rs_splat *s = &c->s[cl->splat[hits->idx[h]]];
-            if (sqrt(hits->d2[h]) - splat_reach(s) < best) best = RS_MIN(best, rs_splat_disc_distance(s, q));
+            if (sqrt(hits->d2[h]) - splat_reach(s) < best) best = RS_MIN(best, disc_distance_below(s, q, best));
         }
     }
     *out = best;
@@ -218,12 +232,14 @@ static void cov_range(void *user, size_t begin, size_t end)
 {
     cov_job *j = user;
     rs__hits hits = {NULL, NULL, 0, 0};
+    double *near = rs__malloc_array(j->c->classes, sizeof *near);
     for (size_t i = begin; i < end; i++) {
-        if (coverage_one(j->c, j->xyz + 3 * i, &hits, &j->out[i]) < 0) {
+        if (!near || coverage_one(j->c, j->xyz + 3 * i, &hits, near, &j->out[i]) < 0) {
             j->status = RS_ENOMEM;
             break;
         }
     }
+    free(near);
     rs__hits_free(&hits);
 }
 

@@ -519,9 +519,10 @@ done:
 /* ---- farthest-point sampling -------------------------------------------------------------------- */
 /* Exact greedy FPS: after choosing s, only the points nearer to s than to every earlier choice change
  * their distance, and those lie within the current covering radius of s (no point is farther from the
- * chosen set than s was). A grid of buckets answers that radius query, an indexed max-heap on the
- * distances gives the next choice. The kd-tree's radius query sorts its hits, which is quadratic for
- * the first, large queries; the grid visits cells and points only. */
+ * chosen set than s was). A grid of buckets answers that radius query; each cell keeps its farthest
+ * point, rescanned when the query passes through it, and an indexed max-heap over the cells gives the
+ * next choice. The kd-tree's radius query sorts its hits, which is quadratic for the first, large
+ * queries; the grid visits cells and points only. */
 #define FPS_SAMPLE 1024      /* points whose nearest-neighbour distance estimates the input spacing */
 
 typedef struct fps_grid {
@@ -534,19 +535,13 @@ typedef struct fps_grid {
     size_t mask;
 } fps_grid;
 
-/* A heap entry: the distance the point had when it was last at the top (an upper bound of its
- * distance now, since distances only fall). */
-typedef struct fps_entry {
-    double d2;
-    uint32_t idx;
-} fps_entry;
-
 typedef struct fps_state {
     const bl_input *b;
-    double *d2;              /* n: squared distance to the chosen set */
-    fps_entry *heap;         /* lazy max-heap on (d2 desc, index asc) */
-    size_t hn;
+    double *d2;              /* n: squared distance to the chosen set; -1 once chosen */
     uint32_t *labels;        /* n: index of the nearest choice */
+    double *cmax;            /* cells: largest d2 in the cell */
+    uint32_t *carg;          /* cells: its point (the smaller index among ties) */
+    uint32_t *heap, *hpos;   /* cells: max-heap on (cmax desc, carg asc); hpos[c] = slot of c */
     fps_grid g;
 } fps_state;
 
@@ -580,8 +575,10 @@ static void grid_free(fps_grid *g)
     free(g->slot);
 }
 
-/* Cell side: twice the covering radius expected at the target on a surface, spacing * sqrt(n / target),
- * the spacing being the median nearest-neighbour distance of FPS_SAMPLE evenly spread points. */
+/* Cell side: 4 times the covering radius expected at the target on a surface, spacing * sqrt(n / target),
+ * the spacing being the median nearest-neighbour distance of FPS_SAMPLE evenly spread points. Larger
+ * cells make the early, wide queries visit fewer cells and the late ones scan more points: on the 1M
+ * bunny sampling, 1x took 6.5 s at 6%, 2x 2.9 s, 4x 1.9-3.0 s, 8x 3.4 s (a shared, noisy machine). */
 static double fps_cell_size(const bl_input *b, size_t target)
 {
     rs__kdtree *kd = NULL;
@@ -599,7 +596,7 @@ static double fps_cell_size(const bl_input *b, size_t target)
     if (got) {
         for (size_t i = 1; i < got; i++)   /* insertion sort: got <= FPS_SAMPLE */
             for (size_t j = i; j > 0 && nn[j] < nn[j - 1]; j--) { double t = nn[j]; nn[j] = nn[j - 1]; nn[j - 1] = t; }
-        cell = 2.0 * nn[got / 2] * sqrt((double)b->n / (double)target);   /* 2x: fewer empty cells early */
+        cell = 4.0 * nn[got / 2] * sqrt((double)b->n / (double)target);
     }
     free(nn);
     /* At least extent / 2e6: cell indices then fit their 21 bits without clamping. */
@@ -644,49 +641,61 @@ static int grid_build(fps_grid *g, const bl_input *b, double cell)
     return 0;
 }
 
-/* Heap order: larger d2 first, then the smaller index. */
-static int fps_above(const fps_entry *a, const fps_entry *b)
+/* Heap order of cells: the farther farthest point first, then the smaller point index. */
+static int fps_above(const fps_state *f, uint32_t a, uint32_t b)
 {
-    return a->d2 > b->d2 || (a->d2 == b->d2 && a->idx < b->idx);
+    return f->cmax[a] > f->cmax[b] || (f->cmax[a] == f->cmax[b] && f->carg[a] < f->carg[b]);
 }
 
+/* Restore the heap below slot i after its cell's key fell (keys only ever fall). */
 static void fps_sift_down(fps_state *f, size_t i)
 {
-    fps_entry e = f->heap[i];
+    size_t hn = f->g.cells;
+    uint32_t c = f->heap[i];
     for (;;) {
         size_t l = 2 * i + 1, r = l + 1, m = l;
-        if (l >= f->hn) break;
-        if (r < f->hn && fps_above(&f->heap[r], &f->heap[l])) m = r;
-        if (!fps_above(&f->heap[m], &e)) break;
+        if (l >= hn) break;
+        if (r < hn && fps_above(f, f->heap[r], f->heap[l])) m = r;
+        if (!fps_above(f, f->heap[m], c)) break;
         f->heap[i] = f->heap[m];
+        f->hpos[f->heap[i]] = (uint32_t)i;
         i = m;
     }
-    f->heap[i] = e;
+    f->heap[i] = c;
+    f->hpos[c] = (uint32_t)i;
 }
 
-/* Remove and return the point farthest from the chosen set. The entries are upper bounds, so an
- * entry at the top that is up to date is the maximum (ties included: a stale entry ties only with
- * a larger index); a stale one is refreshed and sunk. */
-static uint32_t fps_pop(fps_state *f)
+/* Farthest point of cell c into cmax/carg. */
+static void fps_cell_rescan(fps_state *f, size_t c)
 {
-    while (f->heap[0].d2 != f->d2[f->heap[0].idx]) {
-        f->heap[0].d2 = f->d2[f->heap[0].idx];
-        fps_sift_down(f, 0);
+    double mx = -INFINITY;
+    uint32_t arg = UINT32_MAX;
+    for (uint32_t t = f->g.start[c]; t < f->g.start[c + 1]; t++) {
+        uint32_t i = f->g.pts[t];
+        if (f->d2[i] > mx || (f->d2[i] == mx && i < arg)) mx = f->d2[i], arg = i;
     }
-    uint32_t top = f->heap[0].idx;
-    f->heap[0] = f->heap[--f->hn];
-    if (f->hn) fps_sift_down(f, 0);
-    return top;
+    f->cmax[c] = mx;
+    f->carg[c] = arg;
 }
 
-/* Lower the distance of point i to the new choice s (number c) if it is nearer. */
-static void fps_offer(fps_state *f, uint32_t i, const double *s, uint32_t c)
+/* Offer choice s (number num) to the points of cell c: each nearer to s than to the earlier choices
+ * takes s as its nearest; the cell's farthest point is found on the way and the heap told. */
+static void fps_offer_cell(fps_state *f, size_t c, const double *s, uint32_t num)
 {
-    const double *p = f->b->xyz + 3 * (size_t)i;
-    double d = (p[0] - s[0]) * (p[0] - s[0]) + (p[1] - s[1]) * (p[1] - s[1]) + (p[2] - s[2]) * (p[2] - s[2]);
-    if (d >= f->d2[i]) return;
-    f->d2[i] = d;
-    f->labels[i] = c;
+    double mx = -INFINITY;
+    uint32_t arg = UINT32_MAX;
+    for (uint32_t t = f->g.start[c]; t < f->g.start[c + 1]; t++) {
+        uint32_t i = f->g.pts[t];
+        const double *p = f->b->xyz + 3 * (size_t)i;
+        double d = (p[0] - s[0]) * (p[0] - s[0]) + (p[1] - s[1]) * (p[1] - s[1]) + (p[2] - s[2]) * (p[2] - s[2]);
+        if (d < f->d2[i]) f->d2[i] = d, f->labels[i] = num;
+        if (f->d2[i] > mx || (f->d2[i] == mx && i < arg)) mx = f->d2[i], arg = i;
+    }
+    if (mx != f->cmax[c] || arg != f->carg[c]) {
+        f->cmax[c] = mx;
+        f->carg[c] = arg;
+        fps_sift_down(f, f->hpos[c]);
+    }
 }
 
 /* Squared distance from p to the box of cell (i, j, k). */
@@ -699,11 +708,6 @@ static double cell_gap2(const fps_grid *g, const double *p, const int64_t ijk[3]
         s += t * t;
     }
     return s;
-}
-
-static void fps_offer_cell(fps_state *f, size_t c, const double *s, uint32_t num)
-{
-    for (uint32_t t = f->g.start[c]; t < f->g.start[c + 1]; t++) fps_offer(f, f->g.pts[t], s, num);
 }
 
 /* Offer choice s (number num) to every point within radius r of it: the cells of the box around s,
@@ -749,34 +753,37 @@ static uint32_t fps_first(const bl_input *b)
 }
 
 /* Choose target points into chosen[]; the labels into f->labels. The first choice sets every
- * distance (one pass, then heapify); each later one is offered to the points within the covering
- * radius it was chosen at. */
+ * distance (one pass, then the cells' maxima and the heap); each later one is offered to the points
+ * within the covering radius it was chosen at. */
 static void fps_run(fps_state *f, size_t target, uint32_t *chosen, double *out_radius)
 {
     const bl_input *b = f->b;
     uint32_t s = fps_first(b);
     const double *p = b->xyz + 3 * (size_t)s;
-    f->hn = 0;
     for (size_t i = 0; i < b->n; i++) {
         const double *q = b->xyz + 3 * i;
         f->d2[i] = (q[0] - p[0]) * (q[0] - p[0]) + (q[1] - p[1]) * (q[1] - p[1]) + (q[2] - p[2]) * (q[2] - p[2]);
         f->labels[i] = 0;
-        if (i != s) f->heap[f->hn].d2 = f->d2[i], f->heap[f->hn++].idx = (uint32_t)i;
     }
-    for (size_t i = f->hn / 2 + 1; i-- > 0;) fps_sift_down(f, i);   /* heapify */
-    f->d2[s] = 0;
+    f->d2[s] = -1;
     chosen[0] = s;
+    for (size_t c = 0; c < f->g.cells; c++) {
+        fps_cell_rescan(f, c);
+        f->heap[c] = (uint32_t)c;
+        f->hpos[c] = (uint32_t)c;
+    }
+    for (size_t i = f->g.cells / 2 + 1; i-- > 0;) fps_sift_down(f, i);   /* heapify */
     for (size_t c = 1; c < target; c++) {
-        s = fps_pop(f);
+        s = f->carg[f->heap[0]];
         double r = sqrt(f->d2[s]);
         chosen[c] = s;
-        f->d2[s] = 0;
+        f->d2[s] = -1;   /* never offered again: d >= 0 > -1 */
         f->labels[s] = (uint32_t)c;
-        fps_update(f, b->xyz + 3 * (size_t)s, r, (uint32_t)c);
+        fps_update(f, b->xyz + 3 * (size_t)s, r, (uint32_t)c);   /* s's own cell included: gap 0 */
     }
-    *out_radius = 0;
-    for (size_t i = 0; i < b->n; i++) *out_radius = RS_MAX(*out_radius, f->d2[i]);
-    *out_radius = sqrt(*out_radius);
+    double mx = 0;
+    for (size_t i = 0; i < b->n; i++) mx = RS_MAX(mx, f->d2[i]);
+    *out_radius = sqrt(mx);
 }
 
 /* Normals of the m chosen points into out (3m): the input's, else PCA over their BL_K nearest input
@@ -829,20 +836,28 @@ static int fps(const bl_input *b, const rs_points *in, size_t target, rs_baselin
     memset(&f, 0, sizeof f);
     f.b = b;
     f.d2 = rs__malloc_array(b->n, sizeof *f.d2);
-    f.heap = rs__malloc_array(b->n, sizeof *f.heap);
     f.labels = rs__malloc_array(b->n, sizeof *f.labels);
     uint32_t *chosen = rs__malloc_array(target, sizeof *chosen);
     int rc = RS_ENOMEM;
-    if (f.d2 && f.heap && f.labels && chosen && grid_build(&f.g, b, fps_cell_size(b, target)) == 0) {
+    if (f.d2 && f.labels && chosen && grid_build(&f.g, b, fps_cell_size(b, target)) == 0) {
+        f.cmax = rs__malloc_array(f.g.cells, sizeof *f.cmax);
+        f.carg = rs__malloc_array(f.g.cells, sizeof *f.carg);
+        f.heap = rs__malloc_array(f.g.cells, sizeof *f.heap);
+        f.hpos = rs__malloc_array(f.g.cells, sizeof *f.hpos);
+    }
+    if (f.cmax && f.carg && f.heap && f.hpos) {
         fps_run(&f, target, chosen, &out->parameter);
         out->searches = 1;
         rc = subset_result(out, in, chosen, target, f.labels);
         if (rc == 0) f.labels = NULL;   /* handed to out */
     }
     grid_free(&f.g);
+    free(f.hpos);
+    free(f.heap);
+    free(f.carg);
+    free(f.cmax);
     free(chosen);
     free(f.labels);
-    free(f.heap);
     free(f.d2);
     return rc;
 }

@@ -65,6 +65,7 @@ static void usage(FILE *f)
             "  -j N              worker threads (1)\n"
             "  -q                print nothing but errors\n"
             "  -h                this help\n"
+            "surface and contrast load ORIGINAL whole; mls, plane and coverage alone stream it.\n"
             "Output (stdout): original_points, simplified_points, splats (1 if S' holds splats), diagonal,\n"
             "then each measure's values; _norm = divided by the original's bounding-box diagonal.\n");
 }

@@ -91,7 +91,5 @@ typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
  * this call. Chunk boundaries depend only on n, threads and grain, so results written per item are
  * deterministic. Several threads may run loops on one pool at once. */
 int rs__pool_for(rs__pool *pool, unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
-/* rs__pool_for without a pool. */
-int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
 
 #endif /* RS_INTERNAL_H */

@@ -11,7 +11,7 @@
 
 #define MAX_THREADS 256
 
-typedef struct loop_job {       /* one rs__parallel_for call */
+typedef struct loop_job {       /* one rs__pool_for call */
     rs__range_fn fn;
     void *user;
     size_t n, chunk, next;      /* next: first item not handed out */
@@ -244,9 +244,4 @@ int rs__pool_for(rs__pool *p, unsigned threads, size_t n, size_t grain, rs__rang
     while (j.finished < j.chunks) uv_cond_wait(&p->finished, &p->lock);
     uv_mutex_unlock(&p->lock);
     return 0;
-}
-
-int rs__parallel_for(unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user)
-{
-    return rs__pool_for(NULL, threads, n, grain, fn, user);
 }

@@ -1,8 +1,8 @@
 /* resplat_tools.h - the API of the project's tools (resplat-gen, resplat-eval, resplat-baseline,
  * resplat-render, the tests and benchmarks), not of the product: triangle meshes, the paper's error
  * measure and the further quality measures (reconstruction, coverage, centre-on-surface, curvature
- * contrast), and the baseline simplifiers and samplers it is compared with. It may change with the tools; programs
- * that resample point clouds need resplat.h alone.
+ * contrast), and the baseline simplifiers and samplers it is compared with. It may change with the
+ * tools; programs that resample point clouds need resplat.h alone.
  *
  * The conventions of resplat.h hold here too: fallible functions return 0 or a negative RS_E* status
  * with the detail message in rs_ctx_last_error(ctx) (ctx given directly or kept by the evaluator),
@@ -71,7 +71,7 @@ RS_API rs_eval_opts rs_eval_opts_default(void);
  * evaluator), which receives the messages of its failures. ctx's parameters are not used.
  * One thread per ctx. */
 RS_API int rs_eval_create(rs_ctx *ctx, rs_eval **out, const rs_points *simplified, const rs_eval_opts *opts);
-/* Free an evaluator; accepts NULL. One thread per ctx. */
+/* Free an evaluator and stop its workers; accepts NULL. One thread per ctx. */
 RS_API void rs_eval_free(rs_eval *e);
 /* out_dist[i] = d(q_i, S') for the n points xyz (3n doubles, borrowed for the call) into the caller's
  * out_dist (n doubles), using opts.threads workers. One thread per ctx (a failure writes e's ctx). */

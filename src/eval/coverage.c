@@ -5,6 +5,7 @@
  * semi-axis within a factor 2), each class with a kd-tree over its centres; a splat of class c can be
  * nearer than the best found so far, D, only if its centre is within D + (largest axis of c). */
 #include <math.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -224,7 +225,7 @@ typedef struct cov_job {
     const rs_coverage *c;
     const double *xyz;
     double *out;
-    int status;              /* first failure of any chunk (written only on failure) */
+    atomic_int status;       /* a failure of any chunk (written only on failure, by any worker) */
 } cov_job;
 
 static void cov_range(void *user, size_t begin, size_t end)
@@ -234,7 +235,7 @@ static void cov_range(void *user, size_t begin, size_t end)
     double *near = rs__malloc_array(j->c->classes, sizeof *near);
     for (size_t i = begin; i < end; i++) {
         if (!near || coverage_one(j->c, j->xyz + 3 * i, &hits, near, &j->out[i]) < 0) {
-            j->status = RS_ENOMEM;
+            atomic_store(&j->status, RS_ENOMEM);
             break;
         }
     }
@@ -247,7 +248,8 @@ int rs_coverage_distances(const rs_coverage *c, const double *xyz, size_t n, dou
     if (!c) return RS_EPARAM;
     if (n && (!xyz || !out_dist)) return rs__ctx_fail(c->ctx, RS_EPARAM, "coverage: NULL points or distances");
     cov_job j = {c, xyz, out_dist, 0};
+    atomic_init(&j.status, 0);
     int rc = rs__pool_for(c->pool, c->threads, n, COV_GRAIN, cov_range, &j);
-    if (rc == 0) rc = j.status;
+    if (rc == 0) rc = atomic_load(&j.status);
     return rc < 0 ? rs__ctx_fail(c->ctx, rc, "coverage: %zu distances: %s", n, rs_strerror(rc)) : 0;
 }

@@ -1,7 +1,8 @@
 /* resplat_tools.h - the API of the project's tools (resplat-gen, resplat-eval, resplat-baseline,
  * resplat-render, the tests and benchmarks), not of the product: triangle meshes, the paper's error
- * measure and the baseline simplifiers it is compared with. It may change with the tools; programs
- * that resample point clouds need resplat.h alone.
+ * measure and the further quality measures (reconstruction, coverage, centre-on-surface, curvature
+ * contrast), and the baseline simplifiers and samplers it is compared with. It may change with the
+ * tools; programs that resample point clouds need resplat.h alone.
  *
  * The conventions of resplat.h hold here too: fallible functions return 0 or a negative RS_E* status
  * with the detail message in rs_ctx_last_error(ctx) (ctx given directly or kept by the evaluator),
@@ -41,7 +42,7 @@ typedef struct rs_eval_opts {
     unsigned k_bandwidth;  /* bandwidth of a point of S' = distance to its k_bandwidth-th neighbour (2) */
     unsigned max_iter;     /* projection iterations per neighbour gathering (30) */
     double tolerance;      /* a projection stops when a step is below tolerance * bandwidth (1e-6) */
-    unsigned threads;      /* worker threads (1) */
+    unsigned threads;      /* worker threads, started once by rs_eval_create (1) */
 } rs_eval_opts;
 
 typedef struct rs_eval rs_eval;
@@ -70,49 +71,133 @@ RS_API rs_eval_opts rs_eval_opts_default(void);
  * evaluator), which receives the messages of its failures. ctx's parameters are not used.
  * One thread per ctx. */
 RS_API int rs_eval_create(rs_ctx *ctx, rs_eval **out, const rs_points *simplified, const rs_eval_opts *opts);
-/* Free an evaluator; accepts NULL. One thread per ctx. */
+/* Free an evaluator and stop its workers; accepts NULL. One thread per ctx. */
 RS_API void rs_eval_free(rs_eval *e);
 /* out_dist[i] = d(q_i, S') for the n points xyz (3n doubles, borrowed for the call) into the caller's
  * out_dist (n doubles), using opts.threads workers. One thread per ctx (a failure writes e's ctx). */
 RS_API int rs_eval_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
+/* The reconstruction measure (issue 10): out_dist[i] = distance from q_i to the plane through its
+ * RS_EVAL_PLANE_K nearest points of S', a Gaussian-weighted PCA plane, weights exp(-d^2 / h^2) with d
+ * the distance of the neighbour to q_i and h the distance to the RS_EVAL_PLANE_K-th; the normals of S'
+ * and opts other than threads are not used. xyz (3n doubles) is borrowed for the call, out_dist is the
+ * caller's (n doubles). One thread per ctx (a failure writes e's ctx). */
+#define RS_EVAL_PLANE_K 8
+RS_API int rs_eval_plane_distances(const rs_eval *e, const double *xyz, size_t n, double *out_dist);
 /* Fold n points and their distances (borrowed for the call) into the caller's s. Thread-safe (on
  * distinct s). */
 RS_API void rs_eval_stats_add(rs_eval_stats *s, const double *xyz, const double *dist, size_t n);
 /* Delta_max, Delta_avg and their normalised values from s (zeros if s holds no point). Thread-safe. */
 RS_API rs_eval_summary rs_eval_stats_summary(const rs_eval_stats *s);
 
+/* ---- coverage by splat discs (src/eval/coverage.c) --------------------------------------------- */
+/* How far the input lies from the output's splats: the 3D distance from a point to a splat's filled
+ * elliptical disc (centre, normal, major direction, axis_major, axis_minor): the in-plane offset
+ * clamped to the ellipse, combined with the offset along the normal; minimised exactly over all
+ * splats. */
+typedef struct rs_coverage rs_coverage;
+/* Index the count splats (copied: borrowed for the call) for queries on threads workers (started
+ * once, here). RS_EPARAM if count is 0 or threads outside [1, 256]. *out is owned by the caller until
+ * rs_coverage_free and keeps ctx (borrowed: it must outlive the index), which receives the messages
+ * of its failures. One thread per ctx. */
+RS_API int rs_coverage_create(rs_ctx *ctx, rs_coverage **out, const rs_splat *splats, size_t count,
+                              unsigned threads);
+/* Free an index and stop its workers; accepts NULL. One thread per ctx. */
+RS_API void rs_coverage_free(rs_coverage *c);
+/* out_dist[i] = distance from point i of xyz (3n doubles, borrowed for the call) to the nearest disc,
+ * into the caller's out_dist (n doubles). One thread per ctx (a failure writes c's ctx). */
+RS_API int rs_coverage_distances(const rs_coverage *c, const double *xyz, size_t n, double *out_dist);
+/* Distance from q to the disc of s (the function rs_coverage_distances minimises); both borrowed for
+ * the call. Thread-safe. */
+RS_API double rs_splat_disc_distance(const rs_splat *s, const double q[3]);
+
+/* ---- the input's surface: centre-on-surface, curvature contrast (src/eval/surface.c) ----------- */
+/* Where output points sit on the original S: a kd-tree over S and, per point of S, its surface
+ * variation l0 / (l0 + l1 + l2) from the PCA of its RS_SURFACE_K nearest points of S (itself
+ * included; Pauly et al. 2002). */
+#define RS_SURFACE_K 16
+typedef struct rs_surface rs_surface;
+/* Build from original (copied: borrowed for the call; its normals are not used) on threads workers
+ * (started once, here). RS_EPARAM if original has fewer than RS_SURFACE_K points or threads is
+ * outside [1, 256]. *out is owned by the caller until rs_surface_free and keeps ctx (borrowed: it
+ * must outlive s), which receives the messages of its failures. One thread per ctx. */
+RS_API int rs_surface_create(rs_ctx *ctx, rs_surface **out, const rs_points *original, unsigned threads);
+/* Free s and stop its workers; accepts NULL. One thread per ctx. */
+RS_API void rs_surface_free(rs_surface *s);
+/* Centre-on-surface: out_dist[i] = distance from point i of xyz (3n doubles, borrowed for the call)
+ * to the PCA plane (centroid, smallest-eigenvalue normal) of its RS_SURFACE_K nearest points of S,
+ * into the caller's out_dist (n doubles). One thread per ctx (a failure writes s's ctx). */
+RS_API int rs_surface_distances(const rs_surface *s, const double *xyz, size_t n, double *out_dist);
+/* Surface variation of point i of S (0 if i is out of range). One thread per ctx. */
+RS_API double rs_surface_variation(const rs_surface *s, size_t i);
+
+/* Curvature contrast: each of n output points is counted at its nearest point of S (ties: the smaller
+ * index); the points of S are ranked by surface variation (ties: index), the top decile being the
+ * ceil(count/10) highest and the bottom decile the ceil(count/10) lowest. */
+typedef struct rs_contrast {
+    double rate_top;         /* output points per point of S in the top decile of curvature */
+    double rate_bottom;      /* the same in the bottom decile */
+    double contrast;         /* rate_top / rate_bottom (INFINITY if rate_bottom is 0 and rate_top not) */
+    double variation_top;    /* smallest surface variation in the top decile */
+    double variation_bottom; /* largest surface variation in the bottom decile */
+} rs_contrast;
+/* The contrast of the n points xyz (3n doubles, borrowed for the call) into the caller's *out, filled
+ * only on success. One thread per ctx (a failure writes s's ctx). */
+RS_API int rs_surface_contrast(const rs_surface *s, const double *xyz, size_t n, rs_contrast *out);
+
 /* ---- baseline simplifiers (src/eval/baseline.c) ------------------------------------------------ */
 
 /* Baselines of Pauly, Gross, Kobbelt 2002, "Efficient simplification of point-sampled surfaces",
  * each driven to a target output count: a parameter of the method is searched for until the count is
- * within 1% of the target where the method allows it (the result says what was found). */
+ * within 1% of the target where the method allows it (the result says what was found). Two samplers
+ * keep exactly target input points instead (issue 10):
+ * - fps, farthest-point sampling: first the point farthest from the input's centroid, then repeatedly
+ *   the point farthest from those chosen (ties: the smaller index), exact; the chosen points in the
+ *   order chosen. Each choice rescans only the grid cells within the covering radius (1M points to 6%
+ *   in 2-3 s).
+ * - random: a uniform subset without repeats, a function of (in->count, target, seed) alone; the
+ *   chosen points in input order.
+ * Their normals are the input's, else oriented PCA normals of 10 input neighbours; labels[i] is the
+ * chosen point nearest to point i. */
 typedef enum rs_baseline_method {
     RS_BASELINE_INCREMENTAL = 0,   /* uniform incremental clustering: region growing within a radius */
     RS_BASELINE_HIERARCHICAL,      /* binary splits by cluster size and surface variation */
-    RS_BASELINE_VOXEL              /* centroid of the points of each occupied cell of a grid */
+    RS_BASELINE_VOXEL,             /* centroid of the points of each occupied cell of a grid */
+    RS_BASELINE_FPS,               /* farthest-point sampling of exactly target input points */
+    RS_BASELINE_RANDOM             /* seeded uniform random subset of exactly target input points */
 } rs_baseline_method;
+
+/* Options of rs_baseline_run. */
+typedef struct rs_baseline_opts {
+    uint64_t seed;         /* random: the seed of the subset (1); unused by the other methods */
+} rs_baseline_opts;
 
 /* Output of a baseline; the arrays are owned by the result until rs_baseline_result_free(&r). */
 typedef struct rs_baseline_result {
     double *xyz;           /* 3*count: cluster centroids */
     float *normals;        /* 3*count: unit mean normals of the clusters */
     size_t count;
-    uint32_t *labels;      /* per input point: index of its cluster */
-    double parameter;      /* radius (incremental), variation bound (hierarchical), cell size (voxel) */
-    unsigned searches;     /* runs of the method made to meet the target */
+    uint32_t *labels;      /* per input point: index of its cluster (fps, random: nearest chosen point) */
+    double parameter;      /* radius (incremental), variation bound (hierarchical), cell size (voxel),
+                              covering radius left: largest distance from an input point to the chosen
+                              set (fps), seed (random; exact below 2^53) */
+    unsigned searches;     /* runs of the method made to meet the target (1 for fps, random) */
 } rs_baseline_result;
 
-/* "incremental", "hierarchical", "voxel" (static strings; NULL for anything else). Thread-safe. */
+/* "incremental", "hierarchical", "voxel", "fps", "random" (static strings; NULL for anything else).
+ * Thread-safe. */
 RS_API const char *rs_baseline_name(rs_baseline_method m);
 /* Method of a name (borrowed for the call) into *out, or RS_EPARAM (no message: there is no ctx).
  * Thread-safe. */
 RS_API int rs_baseline_from_name(const char *name, rs_baseline_method *out);
+/* The defaults above. Thread-safe. */
+RS_API rs_baseline_opts rs_baseline_opts_default(void);
 /* Simplify in (borrowed for the call; PCA normals are computed if in->normals is NULL) into about
- * target clusters. RS_EPARAM if target is 0 or above in->count. out is filled only on success and
- * then owned by the caller until rs_baseline_result_free(out). ctx's parameters are not used.
+ * target clusters (exactly target points for fps and random) with opts (borrowed for the call; NULL:
+ * the defaults). RS_EPARAM if target is 0 or above in->count. out is filled only on success and then
+ * owned by the caller until rs_baseline_result_free(out). ctx's parameters are not used.
  * One thread per ctx. */
 RS_API int rs_baseline_run(rs_ctx *ctx, rs_baseline_method m, const rs_points *in, size_t target,
-                           rs_baseline_result *out);
+                           const rs_baseline_opts *opts, rs_baseline_result *out);
 /* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
 RS_API void rs_baseline_result_free(rs_baseline_result *r);
 

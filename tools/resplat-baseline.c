@@ -1,9 +1,10 @@
-/* resplat-baseline.c - the comparison simplifiers of Pauly, Gross, Kobbelt 2002 on the command line.
+/* resplat-baseline.c - the comparison simplifiers on the command line.
  *
  * `resplat-baseline METHOD --target N IN -o OUT`: METHOD is incremental (uniform incremental
- * clustering), hierarchical (splits by size and surface variation) or voxel (grid centroids). Loads
- * IN whole, runs rs_baseline_run and writes the cluster centroids with their normals through
- * rs_writer as a point cloud. One summary line on stderr. */
+ * clustering), hierarchical (splits by size and surface variation) or voxel (grid centroids), the
+ * clustering methods of Pauly, Gross, Kobbelt 2002, or fps (farthest-point sampling) or random (a
+ * seeded uniform subset), which keep input points. Loads IN whole, runs rs_baseline_run and writes
+ * the points with their normals through rs_writer as a point cloud. One summary line on stderr. */
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
@@ -17,9 +18,12 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: resplat-baseline METHOD (--target N | --fraction F) [options] IN|- [-o OUT|-]\n"
-            "  METHOD          incremental | hierarchical | voxel (Pauly, Gross, Kobbelt 2002)\n"
-            "  --target N      output point count (met within 1%% where the method allows)\n"
+            "  METHOD          incremental | hierarchical | voxel (Pauly, Gross, Kobbelt 2002),\n"
+            "                  fps (farthest-point sampling) | random (uniform subset)\n"
+            "  --target N      output point count (met within 1%% where the method allows;\n"
+            "                  exactly by fps and random)\n"
             "  --fraction F    output count as a fraction of the input count, 0 < F <= 1\n"
+            "  --seed N        random: seed of the subset (1)\n"
             "  -o OUT          output point cloud with normals (default: IN.METHOD.ply)\n"
             "  --format F      ply (binary LE, default) | ply-ascii | ply-be | xyz\n"
             "  -q              no summary line\n"
@@ -58,6 +62,7 @@ static int parse_format(const char *s, rs_format *out)
 
 typedef struct cli {
     rs_baseline_method method;
+    rs_baseline_opts opts;
     const char *in, *out;
     double target, fraction;
     rs_format fmt;
@@ -74,7 +79,8 @@ static void parse_args(int argc, char **argv, cli *c)
         if (done || a[0] != '-' || a[1] == '\0') {
             if (!have_method) {
                 if (rs_baseline_from_name(a, &c->method) < 0) {
-                    fprintf(stderr, "resplat-baseline: unknown method %s (incremental, hierarchical, voxel)\n", a);
+                    fprintf(stderr, "resplat-baseline: unknown method %s (incremental, hierarchical, voxel, fps, "
+                                    "random)\n", a);
                     exit(1);
                 }
                 have_method = 1;
@@ -93,6 +99,9 @@ static void parse_args(int argc, char **argv, cli *c)
         else if (!strcmp(a, "--target") && v && (c->target = strtod(v, &end), *end == '\0') && c->target >= 1 &&
                  c->target == floor(c->target))
             i++;
+        else if (!strcmp(a, "--seed") && v && v[0] >= '0' && v[0] <= '9' &&
+                 (errno = 0, c->opts.seed = strtoull(v, &end, 10), *end == '\0' && errno == 0))
+            i++;
         else if (!strcmp(a, "--fraction") && v && (c->fraction = strtod(v, &end), *end == '\0') && c->fraction > 0 &&
                  c->fraction <= 1)
             i++;
@@ -107,9 +116,22 @@ static void parse_args(int argc, char **argv, cli *c)
     }
 }
 
+/* What the result's parameter is, for the summary line. */
+static const char *parameter_name(rs_baseline_method m)
+{
+    switch (m) {
+    case RS_BASELINE_INCREMENTAL: return "radius";
+    case RS_BASELINE_HIERARCHICAL: return "variation";
+    case RS_BASELINE_VOXEL: return "cell";
+    case RS_BASELINE_FPS: return "covering radius";
+    case RS_BASELINE_RANDOM: return "seed";
+    }
+    return "parameter";
+}
+
 int main(int argc, char **argv)
 {
-    cli c = {RS_BASELINE_INCREMENTAL, NULL, NULL, 0, 0, RS_FMT_PLY_BIN, 0};
+    cli c = {RS_BASELINE_INCREMENTAL, rs_baseline_opts_default(), NULL, NULL, 0, 0, RS_FMT_PLY_BIN, 0};
     parse_args(argc, argv, &c);
     char out_default[4096];
     if (!c.out) {
@@ -133,7 +155,7 @@ int main(int argc, char **argv)
     if (target < 1) target = 1;
     rs_points in = {cloud.xyz, cloud.normals, n};
     rs_baseline_result r;
-    int rc = rs_baseline_run(ctx, c.method, &in, target, &r);
+    int rc = rs_baseline_run(ctx, c.method, &in, target, &c.opts, &r);
     double secs = now_seconds() - t0;
     rs_cloud_free(&cloud);
     if (rc < 0) {
@@ -145,8 +167,7 @@ int main(int argc, char **argv)
     if (!bad && !c.quiet)
         fprintf(stderr, "resplat-baseline: %s: %zu points in, %zu points out (%.2f%%), %.3f s, %s %.6g (%u runs)\n",
                 rs_baseline_name(c.method), n, r.count, 100.0 * (double)r.count / (double)n, secs,
-                c.method == RS_BASELINE_INCREMENTAL ? "radius" : c.method == RS_BASELINE_VOXEL ? "cell" : "variation",
-                r.parameter, r.searches);
+                parameter_name(c.method), r.parameter, r.searches);
     rs_baseline_result_free(&r);
     rs_ctx_free(ctx);
     return bad;

@@ -1,4 +1,4 @@
-/* pool.h - the run's worker threads (pool.c): parallel loops (rs__parallel_for, declared in
+/* pool.h - the run's worker threads (pool.c): parallel loops (rs__pool_for, declared in
  * internal.h) and tasks queued by the loop thread and collected back by it. */
 #ifndef RS_POOL_H
 #define RS_POOL_H

@@ -60,9 +60,21 @@ typedef struct rs_params {
     double tolerance;      /* mean-shift stops when a step is below tolerance * bandwidth (1e-3) */
     int raw_centroid;      /* 1: splat centre = cluster centroid; 0: centroid projected on the fit (0) */
     unsigned threads;      /* worker threads, libuv thread pool (1) */
+    /* Size control. When any of the three below is set (non-zero), the clusters are made by splitting
+     * the cluster of largest weight mass (area share x curvature^0.5 with a floor, noise discounted)
+     * until the tile holds its quota, and threshold, w_pos, w_normal and max_cluster are not used;
+     * when all three are 0 the paper's rule above applies unchanged. Precedence: target_count gives
+     * the quota if set, else target_ratio (of the tile's core points), else the quota is 1; then, if
+     * max_error is set, clusters are split further until every core point is within max_error of its
+     * own splat's disc (so max_error may raise the count above the target, never lower it). */
+    uint64_t target_count; /* splats wanted (0 = off); streaming: spread over the tiles by count */
+    double target_ratio;   /* splats wanted per core point (0 = off) (0.05) */
+    double max_error;      /* bound on the distance from a point to its splat's disc (0 = off) */
+    int max_error_relative;/* 1: max_error is a fraction of the bounding-box diagonal (0) */
 } rs_params;
 
-/* The paper's defaults. */
+/* The defaults: the paper's parameters, with the size set by target_ratio = 0.05 (set target_ratio to
+ * 0 for the paper's threshold rule). */
 RS_API rs_params rs_params_default(void);
 
 /* 0 if every field is in range, else RS_EPARAM with a message naming the field in msg. */

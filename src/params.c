@@ -1,4 +1,4 @@
-/* params.c - the paper's default parameters, their range checks, and the context that holds them. */
+/* params.c - the default parameters (the paper's, with a 5% size target), their range checks, and the context that holds them. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -22,6 +22,7 @@ rs_params rs_params_default(void)
     p.tolerance = 1e-3;
     p.raw_centroid = 0;
     p.threads = 1;
+    p.target_ratio = 0.05;
     return p;
 }
 
@@ -46,6 +47,9 @@ int rs_params_check(const rs_params *p, char *msg, size_t size)
     RS_TRY(check_range(p->max_iter, 1, 1e5, "max-iter", msg, size));
     RS_TRY(check_range(p->tolerance, 1e-12, 1, "tolerance", msg, size));
     RS_TRY(check_range(p->threads, 1, 256, "threads", msg, size));
+    RS_TRY(check_range((double)p->target_count, 0, 4294967295.0, "target", msg, size));
+    RS_TRY(check_range(p->target_ratio, 0, 1, "ratio", msg, size));
+    RS_TRY(check_range(p->max_error, 0, p->max_error_relative ? 1 : 1e300, "max-error", msg, size));
     return 0;
 }
 

@@ -1,48 +1,9 @@
 /* resample.c - rs_resample: the tile copied in spatial order (order.c), its analysis (pipeline.c),
- * the hierarchical splitting of its core modes, and one splat per cluster, fitted in parallel over
- * clusters; labels are mapped back to the caller's point order. */
+ * its clusters and their splats (refine.c); labels are mapped back to the caller's point order. */
 #include <stdlib.h>
 #include <string.h>
 
-#include "pipeline.h"
-
-typedef struct fit_job {
-    const rs_ctx *ctx;
-    const rs__analysis *a;
-    const rs_tile *tile;
-    const rs_params *p;
-    const uint32_t *order, *starts;
-    rs_splat *splats;
-    int *status;           /* per chunk of clusters */
-    size_t chunk;
-} fit_job;
-
-#define FIT_GRAIN 256
-
-static void fit_range(void *user, size_t b, size_t e)
-{
-    fit_job *j = user;
-    rs__hits hits = {0};
-    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
-    for (size_t c = b; c < e && rc == 0; c++)
-        rc = rs__splat_fit(&j->splats[c], j->a->kd, j->tile->points.xyz, j->a->nrm, j->a->h,
-                           j->order + j->starts[c], j->starts[c + 1] - j->starts[c], j->p, &hits);
-    rs__hits_free(&hits);
-    if (rc < 0) j->status[b / FIT_GRAIN] = rc;
-}
-
-/* Splats for every cluster of the permuted core indices order with offsets starts. */
-static int fit_all(const rs_ctx *ctx, rs_splat *splats, const rs__analysis *a, const rs_tile *tile,
-                   const rs_params *p, const uint32_t *order, const uint32_t *starts, size_t count)
-{
-    int *status = rs__calloc_array(count / FIT_GRAIN + 1, sizeof *status);
-    if (!status) return RS_ENOMEM;
-    fit_job j = {ctx, a, tile, p, order, starts, splats, status, FIT_GRAIN};
-    int rc = rs__parallel_for(p->threads, count, FIT_GRAIN, fit_range, &j);
-    for (size_t c = 0; rc == 0 && c <= count / FIT_GRAIN; c++) rc = status[c];
-    free(status);
-    return rc;
-}
+#include "refine.h"
 
 /* Resample a tile whose points are already in a coherent order. */
 static int resample_ordered(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
@@ -59,12 +20,7 @@ static int resample_ordered(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
     r.labels = rs__malloc_array(core, sizeof *r.labels);
     if (!order || !r.labels) goto fail;
     for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
-    rc = rs__cluster(order, core, &starts, &count, a.mode_pos, a.mode_nrm, &ctx->params);
-    if (rc < 0) goto fail;
-    rc = RS_ENOMEM;
-    r.splats = rs__malloc_array(count, sizeof *r.splats);
-    if (!r.splats) goto fail;
-    rc = fit_all(ctx, r.splats, &a, tile, &ctx->params, order, starts, count);
+    rc = rs__tile_clusters(ctx, tile, &a, order, &starts, &r.splats, &count);
     if (rc < 0) goto fail;
     for (size_t c = 0; c < count; c++)
         for (uint32_t m = starts[c]; m < starts[c + 1]; m++) r.labels[order[m]] = (uint32_t)c;

@@ -10,6 +10,7 @@
 static rs_ctx *ctx_with(double threshold, double w_pos, unsigned threads)
 {
     rs_params p = rs_params_default();
+    p.target_ratio = 0;   /* the paper's rule */
     p.threshold = threshold;
     p.w_pos = w_pos;
     p.w_normal = 1.0 - w_pos;

@@ -12,6 +12,7 @@ static size_t count_at(const char *path, double t)
     char err[256];
     if (rs_cloud_load(path, &xyz, &nrm, &n, err, sizeof err) < 0) return 0;
     rs_params p = rs_params_default();
+    p.target_ratio = 0;   /* the paper's rule */
     p.threshold = t;
     p.threads = 2;
     rs_ctx *ctx;

@@ -132,6 +132,7 @@ static int same_file(const char *a, const char *b)
 static rs_ctx *make_ctx(unsigned threads)
 {
     rs_params p = rs_params_default();
+    p.target_ratio = 0;   /* the paper's rule: these tests were written for it (size control: test_refine.c) */
     p.threads = threads;
     rs_ctx *ctx = NULL;
     return rs_ctx_create(&ctx, &p) == 0 ? ctx : NULL;

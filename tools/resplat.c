@@ -38,6 +38,8 @@ typedef struct cli {
     int verbosity;
     int progress;          /* -1 auto (stderr is a terminal), 0 off, 1 on */
     int force;
+    int paper_opts, size_opts; /* --threshold/--weights/--max-cluster, --target/--ratio/--max-error seen */
+    int ratio_given;
     double last_progress;  /* wall time of the last progress line */
     double start;
 } cli;
@@ -49,7 +51,15 @@ static void usage(FILE *f)
             "Resample a point cloud into curvature-aware elliptical splats (Miao, Pajarola, Feng).\n"
             "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ text,\n"
             "and any of them zstd-compressed. '-' reads stdin / writes stdout.\n\n"
-            "method (paper defaults):\n"
+            "size (default: --ratio 5%%):\n"
+            "  --target N          N splats (streaming: spread over the tiles by their point count)\n"
+            "  --ratio F           F splats per input point: 0.05 or 5%%\n"
+            "  --max-error E       every point within E of its splat's disc; E%% = percent of the\n"
+            "                      bounding-box diagonal. With --target or --ratio, splits further\n"
+            "                      where the count alone leaves a point farther than E\n"
+            "  Any of these three replaces the paper's rule below (those options are then ignored);\n"
+            "  --target wins over --ratio. Giving only the paper's options selects the paper's rule.\n"
+            "method (the paper's rule: used when --threshold, --weights or --max-cluster is given):\n"
             "  --threshold T       split while w_pos*D_pos + w_nrm*D_nrm > T        (0.10)\n"
             "  --weights WP,WN     weights of the position and normal variation    (0.2,0.8)\n"
             "  --max-cluster N     split while a cluster holds more than N points  (30)\n"
@@ -152,10 +162,54 @@ static int parse_weights(cli *c, const char *s)
     return parse_double(c, "--weights", comma + 1, 0, 1e6, &c->params.w_normal);
 }
 
+/* "0.05" or "5%" into a fraction (5% = 0.05) within (0, hi]; *pct = 1 if given with '%'. */
+static int parse_fraction(const cli *c, const char *flag, const char *s, double hi, double *out, int *pct)
+{
+    char buf[64];
+    size_t len = s ? strlen(s) : 0;
+    *pct = len > 0 && len < sizeof buf && s[len - 1] == '%';
+    if (*pct) {
+        memcpy(buf, s, len - 1);
+        buf[len - 1] = 0;
+    }
+    double v;
+    if (parse_double(c, flag, *pct ? buf : s, 0, *pct ? 100 * hi : hi, &v)) return 1;
+    if (!(v > 0)) return fail(c, "%s: expected a positive value, got '%s'", flag, s);
+    *out = *pct ? v / 100 : v;
+    return 0;
+}
+
+/* --target, --ratio, --max-error; returns 1 on a bad value, -1 if the flag is not one of these. */
+static int parse_size_opt(cli *c, const char *f, const char *v)
+{
+    rs_params *p = &c->params;
+    int pct;
+    if (!strcmp(f, "--target")) {
+        double t;
+        if (parse_double(c, f, v, 1, 4294967295.0, &t)) return 1;
+        if (t != floor(t)) return fail(c, "%s: expected a whole number, got '%s'", f, v);
+        p->target_count = (uint64_t)t;
+    } else if (!strcmp(f, "--ratio")) {
+        if (parse_fraction(c, f, v, 1, &p->target_ratio, &pct)) return 1;
+        c->ratio_given = 1;
+    } else if (!strcmp(f, "--max-error")) {
+        if (parse_fraction(c, f, v, 1e300, &p->max_error, &pct)) return 1;
+        if (pct && p->max_error > 1) return fail(c, "%s: at most 100%%, got '%s'", f, v);
+        p->max_error_relative = pct;
+    } else {
+        return -1;
+    }
+    c->size_opts = 1;
+    return 0;
+}
+
 /* Options that take a value; returns 1 on a bad value, -1 if the flag is not one of these. */
 static int parse_valued(cli *c, const char *f, const char *v)
 {
     rs_params *p = &c->params;
+    int size = parse_size_opt(c, f, v);
+    if (size >= 0) return size;
+    if (!strcmp(f, "--threshold") || !strcmp(f, "--weights") || !strcmp(f, "--max-cluster")) c->paper_opts = 1;
     if (!strcmp(f, "--threshold")) return parse_double(c, f, v, 0, 1e6, &p->threshold);
     if (!strcmp(f, "--weights")) return parse_weights(c, v);
     if (!strcmp(f, "--max-cluster")) return parse_uint(c, f, v, 1, 1e7, &p->max_cluster);
@@ -193,6 +247,19 @@ static int parse_flag(cli *c, const char *f, int *done)
     else if (!strcmp(f, "--no-progress")) c->progress = 0;
     else return 0;
     return 1;
+}
+
+/* The size rule in force: the library's default ratio unless the user chose a rule. A size option
+ * zeroes the size settings it did not name (--max-error alone: as few splats as the bound allows);
+ * the paper's options alone select the paper's rule (no size control). */
+static void apply_size_mode(cli *c)
+{
+    rs_params *p = &c->params;
+    if (c->size_opts && !c->ratio_given) p->target_ratio = 0;
+    if (!c->size_opts && c->paper_opts) p->target_ratio = 0;
+    if (c->size_opts && c->paper_opts && c->verbosity >= 2)
+        fprintf(stderr, "resplat: --target/--ratio/--max-error given: --threshold, --weights and "
+                        "--max-cluster are ignored\n");
 }
 
 /* Parse argv into c. Returns 0 to run, 1 on bad usage, -1 when done (help/version printed). */
@@ -234,6 +301,7 @@ static int parse_args(cli *c, int argc, char **argv)
     }
     if (!c->in) return fail(c, "no input given; see --help");
     if (!c->out) c->out = "-";
+    apply_size_mode(c);
     return 0;
 }
 

@@ -131,3 +131,140 @@ done:
     free(starts);
     return rc;
 }
+
+/* ---- size-controlled splitting --------------------------------------------------------------- */
+/* A set of the quota splitting: order[b, e), its weight mass. */
+typedef struct qspan {
+    size_t b, e;
+    double mass;
+} qspan;
+
+/* 1 if span x is split before span y: larger mass, then more modes, then the smaller start. Sets that
+ * cannot be split (one mode) come last. A strict total order, so the result is deterministic. */
+static int qspan_before(const qspan *x, const qspan *y)
+{
+    int xs = x->e - x->b > 1, ys = y->e - y->b > 1;
+    if (xs != ys) return xs;
+    if (x->mass != y->mass) return x->mass > y->mass;
+    if (x->e - x->b != y->e - y->b) return x->e - x->b > y->e - y->b;
+    return x->b < y->b;
+}
+
+static void heap_push(qspan *h, size_t *n, qspan s)
+{
+    size_t i = (*n)++;
+    while (i > 0 && qspan_before(&s, &h[(i - 1) / 2])) {
+        h[i] = h[(i - 1) / 2];
+        i = (i - 1) / 2;
+    }
+    h[i] = s;
+}
+
+static qspan heap_pop(qspan *h, size_t *n)
+{
+    qspan top = h[0], last = h[--*n];
+    size_t i = 0;
+    for (;;) {
+        size_t c = 2 * i + 1;
+        if (c >= *n) break;
+        if (c + 1 < *n && qspan_before(&h[c + 1], &h[c])) c++;
+        if (!qspan_before(&h[c], &last)) break;
+        h[i] = h[c];
+        i = c;
+    }
+    if (*n) h[i] = last;
+    return top;
+}
+
+/* Priority of the set idx[0..n): its weight mass, raised by the square of its stretch where its
+ * members spread farther than STRETCH_MAX times the radius m compact points would cover (r_k
+ * sqrt(m / k), r_k the mean kNN radius; a set cutting across two sheets of the surface). */
+#define STRETCH_MAX 2.0
+static double span_priority(const uint32_t *idx, size_t n, const rs__quota_in *in)
+{
+    double s = 0;
+    for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
+    if (!in->xyz || n < 2) return s;
+    double c[3] = {0, 0, 0}, rs = 0, e2 = 0;
+    const double *o = &in->xyz[3 * (size_t)idx[0]];
+    for (size_t a = 0; a < n; a++) {
+        for (int d = 0; d < 3; d++) c[d] += (in->xyz[3 * (size_t)idx[a] + d] - o[d]) / (double)n;
+        rs += in->r[idx[a]];
+    }
+    for (size_t a = 0; a < n; a++) {
+        const double *p = &in->xyz[3 * (size_t)idx[a]];
+        double d2 = 0;
+        for (int d = 0; d < 3; d++) d2 += (p[d] - o[d] - c[d]) * (p[d] - o[d] - c[d]);
+        e2 = RS_MAX(e2, d2);
+    }
+    double expect = rs / (double)n * sqrt(RS_MAX((double)n, (double)in->k) / (double)in->k);
+    double stretch = expect > 0 ? sqrt(e2) / (STRETCH_MAX * expect) : 1;
+    return stretch > 1 ? s * stretch * stretch : s;
+}
+
+static int cmp_qspan_start(const void *x, const void *y)
+{
+    const qspan *a = x, *b = y;
+    return (a->b > b->b) - (a->b < b->b);
+}
+
+int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_starts, size_t *out_count,
+                      const double *pos, const rs__quota_in *in)
+{
+    quota = RS_MIN(RS_MAX(quota, (size_t)1), RS_MAX(n, (size_t)1));
+    uint32_t *tmp = rs__malloc_array(n, sizeof *tmp);
+    double *proj = rs__malloc_array(n, sizeof *proj);
+    qspan *heap = rs__malloc_array(quota + 1, sizeof *heap);
+    uint32_t *starts = rs__malloc_array(quota + 1, sizeof *starts);
+    int rc = RS_ENOMEM;
+    size_t count = 0;
+    if (!tmp || !proj || !heap || !starts) goto done;
+    if (n) heap_push(heap, &count, (qspan){0, n, span_priority(order, n, in)});
+    while (count < quota && heap[0].e - heap[0].b > 1) {
+        qspan s = heap_pop(heap, &count);
+        size_t m = s.e - s.b, left = split_set(order + s.b, tmp, proj, m, pos);
+        heap_push(heap, &count, (qspan){s.b, s.b + left, span_priority(order + s.b, left, in)});
+        heap_push(heap, &count, (qspan){s.b + left, s.e, span_priority(order + s.b + left, m - left, in)});
+    }
+    qsort(heap, count, sizeof *heap, cmp_qspan_start);
+    for (size_t c = 0; c < count; c++) starts[c] = (uint32_t)heap[c].b;
+    starts[count] = (uint32_t)n;
+    *out_starts = starts;
+    *out_count = count;
+    starts = NULL;
+    rc = 0;
+done:
+    free(tmp);
+    free(proj);
+    free(heap);
+    free(starts);
+    return rc;
+}
+
+int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const uint8_t *split,
+                      const double *pos)
+{
+    size_t n = (*starts)[*count], add = 0;
+    for (size_t c = 0; c < *count; c++) add += split[c] && (*starts)[c + 1] - (*starts)[c] > 1;
+    uint32_t *ns = rs__malloc_array(*count + add + 1, sizeof *ns);
+    uint32_t *tmp = rs__malloc_array(n, sizeof *tmp);
+    double *proj = rs__malloc_array(n, sizeof *proj);
+    int rc = ns && tmp && proj ? 0 : RS_ENOMEM;
+    size_t k = 0;
+    for (size_t c = 0; rc == 0 && c < *count; c++) {
+        size_t b = (*starts)[c], m = (*starts)[c + 1] - b;
+        ns[k++] = (uint32_t)b;
+        if (split[c] && m > 1) ns[k++] = (uint32_t)(b + split_set(order + b, tmp, proj, m, pos));
+    }
+    if (rc == 0) {
+        ns[k] = (uint32_t)n;
+        free(*starts);
+        *starts = ns;
+        *count = k;
+        ns = NULL;
+    }
+    free(ns);
+    free(tmp);
+    free(proj);
+    return rc;
+}

@@ -114,6 +114,37 @@ double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, s
 int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
                 const double *pos, const float *nrm, const rs_params *p);
 
+/* What the size-controlled splitting weighs: per-point weights (NULL: 1 each) and, for the stretch
+ * term, the points' positions and kNN radii (xyz NULL: no stretch term), k the kNN count of r. */
+typedef struct rs__quota_in {
+    const double *weight;
+    const double *xyz;
+    const float *r;
+    size_t k;
+} rs__quota_in;
+/* Size-controlled splitting (rs_params target_count / target_ratio / max_error): starting from the
+ * whole set order[0..n), split the set of highest priority (its weight mass, times the square of its
+ * stretch where its members spread more than twice as far as compact ones would; ties: more modes,
+ * then the smaller start) by the same plane as rs__cluster until quota sets exist or none can be
+ * split. Output as rs__cluster's (clusters in order of their first offset). Deterministic. */
+int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_starts, size_t *out_count,
+                      const double *pos, const rs__quota_in *in);
+/* Split every cluster c with split[c] != 0 and more than one mode in two (same plane); *starts is
+ * replaced (the halves are consecutive, the other clusters keep their order). 0 or RS_ENOMEM. */
+int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const uint8_t *split,
+                      const double *pos);
+
+/* ---- sampling weights (weight.c) --------------------------------------------------------------- */
+/* For the points [begin, end) of the tree's point set xyz: out_r[i] = the distance to the k-th nearest
+ * point (kNN radius), out_curv[i] = the curvedness sqrt((k1^2 + k2^2) / 2) of a quadric fitted to the
+ * k nearest, with the part due to the fit's residual noise discounted. k <= 64. Thread-safe. */
+void rs__weight_local(float *out_curv, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
+                      size_t begin, size_t end);
+/* The curvedness floor C_f of a set of n points: a fixed fraction of their area-weighted mean. */
+double rs__weight_floor(const float *curv, const float *r, size_t n);
+/* out_w[i] = r_i^2 * (curv_i^2 + floor_c^2)^(1/4): area share times sqrt of the floored curvedness. */
+void rs__weight_finish(double *out_w, const float *curv, const float *r, size_t n, double floor_c);
+
 /* ---- splat fitting (splat.c) ------------------------------------------------------------------- */
 /* One splat for the cluster members[0..m) (indices into the tile's xyz/nrm/h): centroid, PCA frame,
  * weighted least-squares quadric over the tile points within the fit radius, principal curvatures and
@@ -125,5 +156,13 @@ void rs__splat_ball(double c[3], double *rho, const double *xyz, const float *h,
 int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const float *nrm,
                   const float *h, const uint32_t *members, size_t m, const rs_params *p,
                   rs__hits *scratch);
+/* Distance from p to the splat's elliptical disc (in-plane offset outside the ellipse, moved to the
+ * ellipse radially, combined with the offset along the normal): an upper bound of the exact distance,
+ * exact inside the ellipse and on its axes. */
+double rs__splat_disc_dist(const rs_splat *s, const double p[3]);
+/* 1 if p asks for the size-controlled rules (a target or a maximum error): rs__cluster_quota, and the
+ * guarded splat fit (centres projected only where the quadric is trustworthy, axes bounded by the
+ * members' extent, one- and two-point clusters sized by the local spacing). */
+int rs__size_controlled(const rs_params *p);
 
 #endif /* RS_CORE_H */

@@ -14,6 +14,11 @@
 #define MIN_FIT 10         /* fewer points than this in the fit radius: use the MIN_FIT nearest */
 #define MAX_RATIO 4.0      /* cap of the axis ratio (a cylinder would otherwise give an infinite one) */
 #define FLAT_KR 0.02       /* |k| * fit radius below this counts as flat: circular splat */
+/* Trust of the quadric for the guarded fit (size-controlled mode) */
+#define TRUST_MIN_MEMBERS 3   /* fewer members: the centre stays on a member or their centroid */
+#define TRUST_SHIFT 0.5       /* projection at most this times the cluster's extent */
+#define TRUST_RESIDUAL 0.25   /* weighted RMS residual at most this times the extent */
+#define TRUST_BEND 2.0        /* |k| * fit radius at most this */
 
 typedef struct frame {
     double c[3];           /* origin: the members' centroid */
@@ -124,6 +129,22 @@ static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const 
     return 0;
 }
 
+/* Gaussian-weighted RMS distance (along the frame normal) of the fit set from the quadric q, in model
+ * units: the fit's residual. */
+static double quadric_residual(const double q[6], const frame *f, const rs__hits *hits, const double *xyz)
+{
+    double sw = 0, se = 0;
+    for (size_t a = 0; a < hits->count; a++) {
+        double l[3];
+        to_local(l, f, &xyz[3 * (size_t)hits->idx[a]]);
+        double x = l[0], y = l[1], rx = x / f->rho, ry = y / f->rho;
+        double w = exp(-2.0 * (rx * rx + ry * ry));
+        double e = l[2] - (q[0] * x * x + q[1] * x * y + q[2] * y * y + q[3] * x + q[4] * y + q[5]);
+        sw += w, se += w * e * e;
+    }
+    return sw > 0 ? sqrt(se / sw) : 0;
+}
+
 /* Principal curvatures kappa[2] (w.r.t. +z, kappa[0] >= kappa[1]) and parameter-space directions t[2][2]
  * of the graph of q at the origin: roots of det(II - kappa I) = 0. */
 static void shape_operator(double kappa[2], double t[2][2], const double q[6])
@@ -175,9 +196,34 @@ static void cover_axes(rs_splat *s, const double *xyz, const uint32_t *mem, size
     s->radius = (float)a;
 }
 
+/* The guarded variant of cover_axes: the major semi-axis is the members' largest distance from the
+ * centre (at least floor_a), and the axis ratio is lowered where needed so that the ellipse
+ * still holds every member in its plane: no axis exceeds the members' extent by the curvature ratio. */
+static void bounded_axes(rs_splat *s, const double *xyz, const uint32_t *mem, size_t m, const double major[3],
+                         const double minor[3], double ratio, double floor_a)
+{
+    double a = floor_a;
+    for (size_t i = 0; i < m; i++) {
+        const double *p = &xyz[3 * (size_t)mem[i]];
+        double d[3] = {p[0] - s->center[0], p[1] - s->center[1], p[2] - s->center[2]};
+        a = RS_MAX(a, sqrt(dot3(d, d)));   /* 3D: the centre is within a of every member */
+    }
+    for (size_t i = 0; i < m; i++) {
+        const double *p = &xyz[3 * (size_t)mem[i]];
+        double d[3] = {p[0] - s->center[0], p[1] - s->center[1], p[2] - s->center[2]};
+        double x = dot3(d, major), y = fabs(dot3(d, minor));
+        if (y > 0) ratio = RS_MIN(ratio, sqrt(RS_MAX(0.0, a * a - x * x)) / y);
+    }
+    ratio = RS_MAX(ratio, 1.0);
+    /* float rounding must not put a member outside: widen by a few ulps */
+    s->axis_major = (float)(a * (1 + 1e-6));
+    s->axis_minor = (float)(a / ratio * (1 + 1e-6));
+    s->radius = s->axis_major;
+}
+
 /* Write centre, normal, curvatures, axes from the frame and quadric (q NULL: planar fallback). */
 static void finish_splat(rs_splat *s, const frame *f, const double *q, const double *xyz,
-                         const uint32_t *mem, size_t m, double hbar, int raw_centroid)
+                         const uint32_t *mem, size_t m, double hbar, int raw_centroid, int guarded)
 {
     double kappa[2] = {0, 0}, t[2][2] = {{1, 0}, {0, 1}}, nrm[3], dir[2][3];
     memcpy(nrm, f->n, sizeof nrm);
@@ -213,7 +259,34 @@ static void finish_splat(rs_splat *s, const frame *f, const double *q, const dou
     s->k1 = (float)k1;
     s->k2 = (float)k2;
     s->point_count = (uint32_t)m;
-    cover_axes(s, xyz, mem, m, dmaj, dmin, ratio, 0.5 * hbar);
+    if (guarded) bounded_axes(s, xyz, mem, m, dmaj, dmin, m <= 2 ? 1.0 : ratio, 0.5 * hbar);
+    else cover_axes(s, xyz, mem, m, dmaj, dmin, ratio, 0.5 * hbar);
+}
+
+/* 1 if the quadric may place the centre: enough members, a projection short against the cluster's
+ * extent, a small residual and a bend that stays moderate over the fit radius. */
+static int trusted(const double q[6], const frame *f, const rs__hits *hits, const double *xyz, size_t m,
+                   double ext, double hbar)
+{
+    double size = RS_MAX(ext, 0.5 * hbar);
+    if (m < TRUST_MIN_MEMBERS || fabs(q[5]) > TRUST_SHIFT * size) return 0;
+    double kmax = 2 * (fabs(q[0]) + fabs(q[2])) + fabs(q[1]);   /* bound of |k| at the origin */
+    if (kmax * f->rho > TRUST_BEND) return 0;
+    return quadric_residual(q, f, hits, xyz) <= TRUST_RESIDUAL * size;
+}
+
+/* Keep the centroid c where it lies near the members (within half their mean bandwidth of one);
+ * else move it to the member nearest to it (the centroid of a curled cluster is off the surface). */
+static void on_surface_centre(double c[3], const double *xyz, const uint32_t *mem, size_t m, double hbar)
+{
+    double best = INFINITY;
+    size_t bi = 0;
+    for (size_t a = 0; a < m; a++) {
+        const double *p = &xyz[3 * (size_t)mem[a]];
+        double d2 = (p[0] - c[0]) * (p[0] - c[0]) + (p[1] - c[1]) * (p[1] - c[1]) + (p[2] - c[2]) * (p[2] - c[2]);
+        if (d2 < best) best = d2, bi = a;
+    }
+    if (m > 2 && sqrt(best) > 0.5 * hbar) memcpy(c, &xyz[3 * (size_t)mem[bi]], 3 * sizeof *c);
 }
 
 void rs__splat_ball(double c[3], double *rho, const double *xyz, const float *h, const uint32_t *mem,
@@ -237,7 +310,36 @@ int rs__splat_fit(rs_splat *out, const rs__kdtree *kd, const double *xyz, const 
     RS_TRY(gather_fit(&f, scratch, kd));
     double flatness = pca_frame(&f, scratch, xyz, nrm, members, m);
     int ok = flatness > 1e-3 && fit_quadric(q, &f, scratch, xyz) == 0;
+    int guarded = rs__size_controlled(p), raw = p->raw_centroid;
     memset(out, 0, sizeof *out);
-    finish_splat(out, &f, ok ? q : NULL, xyz, members, m, hbar, p->raw_centroid);
+    if (guarded) {
+        if (ok && !trusted(q, &f, scratch, xyz, m, ext, hbar)) ok = 0;
+        if (!ok || m <= 2) {
+            raw = 1;
+            on_surface_centre(f.c, xyz, members, m, hbar);
+        }
+    }
+    finish_splat(out, &f, ok ? q : NULL, xyz, members, m, hbar, raw, guarded);
     return 0;
+}
+
+int rs__size_controlled(const rs_params *p)
+{
+    return p->target_count > 0 || p->target_ratio > 0 || p->max_error > 0;
+}
+
+double rs__splat_disc_dist(const rs_splat *s, const double p[3])
+{
+    double n[3] = {s->normal[0], s->normal[1], s->normal[2]}, u[3] = {s->major[0], s->major[1], s->major[2]};
+    normalize3(n);
+    double pr = dot3(u, n);
+    for (int k = 0; k < 3; k++) u[k] -= pr * n[k];
+    normalize3(u);
+    double v[3] = {n[1] * u[2] - n[2] * u[1], n[2] * u[0] - n[0] * u[2], n[0] * u[1] - n[1] * u[0]};
+    double d[3] = {p[0] - s->center[0], p[1] - s->center[1], p[2] - s->center[2]};
+    double x = dot3(d, u), y = dot3(d, v), z = dot3(d, n), A = s->axis_major, B = s->axis_minor;
+    double t = A > 0 && B > 0 ? (x / A) * (x / A) + (y / B) * (y / B) : (x != 0 || y != 0 ? INFINITY : 0);
+    double in = 0;
+    if (t > 1) in = isfinite(t) ? sqrt(x * x + y * y) * (1 - 1 / sqrt(t)) : sqrt(x * x + y * y);
+    return sqrt(in * in + z * z);
 }

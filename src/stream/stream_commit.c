@@ -247,7 +247,10 @@ static int resplit_group(run *R, uint32_t t, group *g)
     support s;
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
-    RS_TRY(rs__cluster(g->order, g->n, &starts, &count, g->pos, g->nrm, &R->ctx->params));
+    if (rs__size_controlled(&R->ctx->params))   /* as many clusters as came in */
+        RS_TRY(rs__cluster_quota(g->order, g->n, g->count, &starts, &count, g->pos, &(rs__quota_in){0}));
+    else
+        RS_TRY(rs__cluster(g->order, g->n, &starts, &count, g->pos, g->nrm, &R->ctx->params));
     rs_splat *out = rs__malloc_array(count, sizeof *out);
     int rc = out ? 0 : RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < count; c++) {

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "refine.h"
 #include "stream/stream_run.h"
 
 /* ---- one tile on a worker thread ----------------------------------------------------------------- */
@@ -418,12 +419,12 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
 /* Clusters of the analysed tile: fit, classify, band, records. */
 static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
 {
-    const rs_params *p = &j->R->ctx->params;
     size_t core = r->core, count = 0;
     uint32_t *order = rs__malloc_array(core, sizeof *order), *starts = NULL;
     if (!order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
-    int rc = rs__cluster(order, core, &starts, &count, a->mode_pos, a->mode_nrm, p);
+    rs_tile tile = {{b->xyz, NULL, b->n}, core};
+    int rc = rs__tile_cluster(&j->wctx, &tile, a, order, &starts, &count);
     tile_fit f = {b, a, order, starts, count, NULL, NULL, NULL, NULL};
     if (rc == 0) {
         f.splats = rs__malloc_array(count, sizeof *f.splats);

@@ -1,0 +1,107 @@
+/* weight.c - the sampling weight of every core point, for the size-controlled clustering (cluster.c,
+ * rs__cluster_quota): w_i = a_i * g(C_i), a_i ~ r_i^2 the point's share of the surface area (r_i its
+ * kNN radius), C_i its curvedness sqrt((k1^2 + k2^2) / 2) and g(C) = (C^2 + C_f^2)^(GAMMA/2).
+ *
+ * Why: a planar piece of size s on a surface of curvature k deviates by about k s^2 / 8; at a fixed
+ * count, the mean deviation is smallest when the density of splats goes as sqrt(k) (GAMMA = 0.5). The
+ * floor C_f keeps flat regions sampled (splats of bounded size there). Splitting the cluster of
+ * largest weight mass first ends with clusters of about equal mass, so the density follows g.
+ *
+ * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
+ * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased
+ * but inflates their squares by their variance; the residual variance of the fit estimates the noise
+ * and that inflation is subtracted (so pure noise on a plane gives C near 0, not a split). */
+#include <math.h>
+#include <string.h>
+
+#include "core/core.h"
+
+#define GAMMA 0.5          /* density ~ curvedness^GAMMA (mean-error optimum: 0.5) */
+#define FLOOR_FRAC 0.5     /* C_f = FLOOR_FRAC * the area-weighted mean curvedness of the tile */
+#define FIT_K_MAX 64
+
+/* Noise-discounted curvedness (in 1 / model units) of the points nb[0..m) around their centroid,
+ * m >= 7, r > 0 the neighbourhood radius (coordinates are scaled by it). */
+static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r)
+{
+    double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
+    const double *o = &xyz[3 * (size_t)nb[0]];
+    for (size_t a = 0; a < m; a++)
+        for (int d = 0; d < 3; d++) mean[d] += (xyz[3 * (size_t)nb[a] + d] - o[d]) / (double)m;
+    double loc[FIT_K_MAX][3];
+    for (size_t a = 0; a < m; a++) {
+        double p[3];
+        for (int d = 0; d < 3; d++) p[d] = (xyz[3 * (size_t)nb[a] + d] - o[d] - mean[d]) / r;
+        memcpy(loc[a], p, sizeof p);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) cov[i * 3 + j] += p[i] * p[j];
+    }
+    rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
+    double A[36] = {0}, B[6] = {0}, phi[FIT_K_MAX][6], z[FIT_K_MAX];
+    for (size_t a = 0; a < m; a++) {
+        const double *p = loc[a];
+        double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
+        double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
+        z[a] = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
+        double f[6] = {x * x, x * y, y * y, x, y, 1.0};
+        memcpy(phi[a], f, sizeof f);
+        for (int i = 0; i < 6; i++) {
+            B[i] += f[i] * z[a];
+            for (int j = 0; j < 6; j++) A[i * 6 + j] += f[i] * f[j];
+        }
+    }
+    double q[6], inv[3][6], work[36];
+    memcpy(work, A, sizeof A);
+    if (rs__solve_spd(work, B, q, 6) < 0) return 0;
+    for (int c = 0; c < 3; c++) {   /* columns a, b, c of A^-1: the coefficients' variances */
+        double e[6] = {0};
+        e[c] = 1;
+        memcpy(work, A, sizeof A);
+        if (rs__solve_spd(work, e, inv[c], 6) < 0) return 0;
+    }
+    double rss = 0;
+    for (size_t a = 0; a < m; a++) {
+        double fit = 0;
+        for (int i = 0; i < 6; i++) fit += q[i] * phi[a][i];
+        rss += (z[a] - fit) * (z[a] - fit);
+    }
+    double s2 = rss / (double)(m - 6);
+    double h2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2];   /* |Hessian|_F^2 = k1^2 + k2^2 */
+    double noise = s2 * (4 * inv[0][0] + 2 * inv[1][1] + 4 * inv[2][2]);
+    return sqrt(RS_MAX(0.0, h2 - noise) / 2) / r;
+}
+
+void rs__weight_local(float *out_curv, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
+                      size_t begin, size_t end)
+{
+    uint32_t idx[FIT_K_MAX];
+    double d2[FIT_K_MAX];
+    k = RS_MIN(k, (size_t)FIT_K_MAX);
+    for (size_t i = begin; i < end; i++) {
+        size_t m = rs__kd_knn(kd, &xyz[3 * i], k, idx, d2);
+        double r = m ? sqrt(d2[m - 1]) : 0;
+        out_r[i] = (float)r;
+        out_curv[i] = m >= 7 && r > 0 ? (float)curvedness(xyz, idx, m, r) : 0.0f;
+    }
+}
+
+double rs__weight_floor(const float *curv, const float *r, size_t n)
+{
+    double sa = 0, sc = 0;
+    for (size_t i = 0; i < n; i++) {
+        double a = (double)r[i] * r[i];
+        sa += a;
+        sc += a * curv[i];
+    }
+    return sa > 0 ? FLOOR_FRAC * sc / sa : 0;
+}
+
+void rs__weight_finish(double *out_w, const float *curv, const float *r, size_t n, double floor_c)
+{
+    double f2 = floor_c * floor_c;
+    for (size_t i = 0; i < n; i++) {
+        double c = curv[i], a = (double)r[i] * r[i];
+        double g = f2 + c * c > 0 ? pow(f2 + c * c, 0.5 * GAMMA) : 1.0;
+        out_w[i] = a * g;
+    }
+}

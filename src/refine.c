@@ -1,0 +1,223 @@
+/* refine.c - clusters and splats of one analysed tile: the paper's splitting rule, or the size-
+ * controlled one (issue 10): the core modes are split by weight mass until the tile holds its quota,
+ * the clusters are fitted, and, under a maximum error, any cluster with a member farther than the
+ * bound from its own splat's disc is split and refitted, round after round. Every per-point and
+ * per-cluster result is written in place, so the output does not depend on the thread count. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "refine.h"
+
+#define GRAIN 2048
+#define FIT_GRAIN 256
+
+size_t rs__tile_quota(const rs_params *p, size_t core)
+{
+    double q = 1;
+    if (p->target_count > 0) q = (double)p->target_count;
+    else if (p->target_ratio > 0) q = floor(p->target_ratio * (double)core + 0.5);
+    if (q > (double)core) q = (double)core;
+    return q < 1 ? 1 : (size_t)q;
+}
+
+typedef struct weight_job {
+    const rs_ctx *ctx;
+    const rs_tile *tile;
+    const rs__analysis *a;
+    float *curv, *r;
+} weight_job;
+
+static void weight_range(void *user, size_t b, size_t e)
+{
+    weight_job *j = user;
+    if (rs__cancelled(j->ctx)) return;
+    rs__weight_local(j->curv, j->r, j->a->kd, j->tile->points.xyz, j->a->k, b, e);
+}
+
+int rs__tile_weights(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, double *out_w, float *out_r)
+{
+    size_t core = a->core;
+    weight_job j = {ctx, tile, a, rs__malloc_array(core, sizeof(float)), out_r};
+    int rc = j.curv ? 0 : RS_ENOMEM;
+    if (rc == 0 && core) rc = rs__parallel_for(ctx->params.threads, core, GRAIN, weight_range, &j);
+    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
+    if (rc == 0) rs__weight_finish(out_w, j.curv, j.r, core, rs__weight_floor(j.curv, j.r, core));
+    free(j.curv);
+    return rc;
+}
+
+typedef struct fit_job {
+    const rs_ctx *ctx;
+    const rs__analysis *a;
+    const rs_tile *tile;
+    const uint32_t *order, *starts;
+    const uint32_t *which;   /* clusters to fit (NULL: all, c = index) */
+    rs_splat *splats;
+    int *status;             /* per chunk */
+} fit_job;
+
+static void fit_range(void *user, size_t b, size_t e)
+{
+    fit_job *j = user;
+    rs__hits hits = {0};
+    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
+    for (size_t t = b; t < e && rc == 0; t++) {
+        size_t c = j->which ? j->which[t] : t;
+        rc = rs__splat_fit(&j->splats[c], j->a->kd, j->tile->points.xyz, j->a->nrm, j->a->h,
+                           j->order + j->starts[c], j->starts[c + 1] - j->starts[c], &j->ctx->params, &hits);
+    }
+    rs__hits_free(&hits);
+    if (rc < 0) j->status[b / FIT_GRAIN] = rc;
+}
+
+/* Fit the clusters which[0..n) (which NULL: clusters 0..n-1) into splats. */
+static int fit_some(const rs_ctx *ctx, const rs__analysis *a, const rs_tile *tile, const uint32_t *order,
+                    const uint32_t *starts, const uint32_t *which, size_t n, rs_splat *splats)
+{
+    int *status = rs__calloc_array(n / FIT_GRAIN + 1, sizeof *status);
+    if (!status) return RS_ENOMEM;
+    fit_job j = {ctx, a, tile, order, starts, which, splats, status};
+    int rc = rs__parallel_for(ctx->params.threads, n, FIT_GRAIN, fit_range, &j);
+    for (size_t c = 0; rc == 0 && c <= n / FIT_GRAIN; c++) rc = status[c];
+    free(status);
+    return rc;
+}
+
+/* A splat is split again when its major semi-axis exceeds STRAY_AXIS times the distance from its
+ * centre to the STRAY_K-th nearest point of the tile (it would stand out of the surface's sampling
+ * there; the issue's bound is 4 times the 16th). */
+#define STRAY_AXIS 3.5
+#define STRAY_K 16
+
+typedef struct check_job {
+    const rs_tile *tile;
+    const rs__analysis *a;
+    const uint32_t *order, *starts;
+    const rs_splat *splats;
+    double bound;            /* 0: no error bound */
+    uint8_t *over;           /* per cluster: a member is farther than bound from the disc, or stray */
+} check_job;
+
+/* 1 if splat s is too large for the sampling around its centre. */
+static int stray(const rs__kdtree *kd, const rs_splat *s)
+{
+    uint32_t idx[STRAY_K];
+    double d2[STRAY_K];
+    size_t m = rs__kd_knn(kd, s->center, STRAY_K, idx, d2);
+    return m == STRAY_K && s->axis_major > STRAY_AXIS * sqrt(d2[m - 1]);
+}
+
+static void check_range(void *user, size_t b, size_t e)
+{
+    check_job *j = user;
+    for (size_t c = b; c < e; c++) {
+        uint8_t over = 0;
+        for (uint32_t m = j->starts[c]; j->bound > 0 && !over && m < j->starts[c + 1]; m++)
+            over = rs__splat_disc_dist(&j->splats[c], &j->tile->points.xyz[3 * (size_t)j->order[m]]) > j->bound;
+        if (!over) over = (uint8_t)stray(j->a->kd, &j->splats[c]);
+        j->over[c] = over && j->starts[c + 1] - j->starts[c] > 1;
+    }
+}
+
+/* The error bound in model units: max_error, or times the diagonal of the core points' box. */
+static double error_bound(const rs_params *p, const rs_tile *tile)
+{
+    if (!p->max_error_relative) return p->max_error;
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, d2 = 0;
+    for (size_t i = 0; i < tile->core_count; i++)
+        for (int d = 0; d < 3; d++) {
+            lo[d] = RS_MIN(lo[d], tile->points.xyz[3 * i + d]);
+            hi[d] = RS_MAX(hi[d], tile->points.xyz[3 * i + d]);
+        }
+    for (int d = 0; tile->core_count && d < 3; d++) d2 += (hi[d] - lo[d]) * (hi[d] - lo[d]);
+    return p->max_error * sqrt(d2);
+}
+
+/* One round of the refinement: split the clusters with a member farther than bound from their disc
+ * (bound > 0) or a stray splat, refit their halves. *done is set when there was none. */
+static int refine_round(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
+                        uint32_t **starts, rs_splat **splats, size_t *count, double bound, int *done)
+{
+    size_t old = *count, nover = 0;
+    uint8_t *over = rs__malloc_array(old, 1);
+    if (!over) return RS_ENOMEM;
+    check_job cj = {tile, a, order, *starts, *splats, bound, over};
+    int rc = rs__parallel_for(ctx->params.threads, old, FIT_GRAIN, check_range, &cj);
+    for (size_t c = 0; c < old; c++) nover += over[c];
+    *done = nover == 0;
+    rs_splat *ns = NULL;
+    uint32_t *which = NULL;
+    if (rc == 0 && nover) rc = rs__cluster_split(order, starts, count, over, a->mode_pos);
+    if (rc == 0 && nover) {
+        ns = rs__malloc_array(*count, sizeof *ns);
+        which = rs__malloc_array(2 * nover, sizeof *which);
+        rc = ns && which ? 0 : RS_ENOMEM;
+    }
+    size_t w = 0;
+    for (size_t c = 0, k = 0; rc == 0 && nover && c < old; c++) {
+        if (!over[c]) {
+            ns[k++] = (*splats)[c];
+            continue;
+        }
+        which[w++] = (uint32_t)k++;
+        which[w++] = (uint32_t)k++;
+    }
+    if (rc == 0 && nover) rc = fit_some(ctx, a, tile, order, *starts, which, w, ns);
+    if (rc == 0 && nover) {
+        free(*splats);
+        *splats = ns;
+        ns = NULL;
+    }
+    free(ns);
+    free(which);
+    free(over);
+    return rc;
+}
+
+void rs__params_for_tiles(rs_params *p, uint64_t points, double diagonal)
+{
+    if (p->target_count > 0 && points > 0)
+        p->target_ratio = RS_MIN(1.0, (double)p->target_count / (double)points), p->target_count = 0;
+    if (p->max_error > 0 && p->max_error_relative) p->max_error *= diagonal, p->max_error_relative = 0;
+}
+
+int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
+                     uint32_t **out_starts, size_t *out_count)
+{
+    const rs_params *p = &ctx->params;
+    if (!rs__size_controlled(p)) return rs__cluster(order, a->core, out_starts, out_count, a->mode_pos, a->mode_nrm, p);
+    double *w = rs__malloc_array(a->core, sizeof *w);
+    float *r = rs__malloc_array(a->core, sizeof *r);
+    int rc = w && r ? rs__tile_weights(ctx, tile, a, w, r) : RS_ENOMEM;
+    rs__quota_in in = {w, tile->points.xyz, r, a->k};
+    if (rc == 0)
+        rc = rs__cluster_quota(order, a->core, rs__tile_quota(p, a->core), out_starts, out_count, a->mode_pos, &in);
+    free(w);
+    free(r);
+    return rc;
+}
+
+int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
+                      uint32_t **out_starts, rs_splat **out_splats, size_t *out_count)
+{
+    const rs_params *p = &ctx->params;
+    size_t count = 0;
+    uint32_t *starts = NULL;
+    rs_splat *splats = NULL;
+    int rc = rs__tile_cluster(ctx, tile, a, order, &starts, &count);
+    if (rc == 0) rc = (splats = rs__malloc_array(count, sizeof *splats)) ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = fit_some(ctx, a, tile, order, starts, NULL, count, splats);
+    double bound = p->max_error > 0 ? error_bound(p, tile) : 0;
+    for (int done = !rs__size_controlled(p); rc == 0 && !done;)
+        rc = refine_round(ctx, tile, a, order, &starts, &splats, &count, bound, &done);
+    if (rc < 0) {
+        free(starts);
+        free(splats);
+        return rc;
+    }
+    *out_starts = starts;
+    *out_splats = splats;
+    *out_count = count;
+    return 0;
+}

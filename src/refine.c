@@ -4,6 +4,7 @@
  * bound from its own splat's disc is split and refitted, round after round. Every per-point and
  * per-cluster result is written in place, so the output does not depend on the thread count. */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -25,24 +26,44 @@ typedef struct weight_job {
     const rs_ctx *ctx;
     const rs_tile *tile;
     const rs__analysis *a;
-    float *curv, *r;
+    const uint32_t *list;    /* the active points (core first), in index order */
+    float *c2, *r, *curv;    /* c2, r: n (set for the listed points); curv: core */
 } weight_job;
 
-static void weight_range(void *user, size_t b, size_t e)
+static void local_range(void *user, size_t b, size_t e)
 {
     weight_job *j = user;
     if (rs__cancelled(j->ctx)) return;
-    rs__weight_local(j->curv, j->r, j->a->kd, j->tile->points.xyz, j->a->k, b, e);
+    for (size_t t = b; t < e; t++)
+        rs__weight_local(j->c2, j->r, j->a->kd, j->tile->points.xyz, j->a->k, j->list[t], j->list[t] + 1);
+}
+
+static void smooth_range(void *user, size_t b, size_t e)
+{
+    weight_job *j = user;
+    if (rs__cancelled(j->ctx)) return;
+    rs__weight_smooth(j->curv, j->c2, j->a->kd, j->tile->points.xyz, j->a->k, b, e);
 }
 
 int rs__tile_weights(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, double *out_w, float *out_r)
 {
-    size_t core = a->core;
-    weight_job j = {ctx, tile, a, rs__malloc_array(core, sizeof(float)), out_r};
-    int rc = j.curv ? 0 : RS_ENOMEM;
-    if (rc == 0 && core) rc = rs__parallel_for(ctx->params.threads, core, GRAIN, weight_range, &j);
+    size_t core = a->core, n = a->n, listed = 0;
+    weight_job j = {ctx, tile, a, rs__malloc_array(n, sizeof(uint32_t)), rs__calloc_array(n, sizeof(float)),
+                    rs__calloc_array(n, sizeof(float)), rs__malloc_array(core, sizeof(float))};
+    int rc = j.list && j.c2 && j.r && j.curv ? 0 : RS_ENOMEM;
+    /* the k nearest of core points are active (tile_knn): their squared curvedness is averaged in */
+    for (size_t i = 0; rc == 0 && i < n; i++)
+        if (i < core || a->active[i]) ((uint32_t *)j.list)[listed++] = (uint32_t)i;
+    if (rc == 0 && listed) rc = rs__parallel_for(ctx->params.threads, listed, GRAIN, local_range, &j);
+    if (rc == 0 && core) rc = rs__parallel_for(ctx->params.threads, core, GRAIN, smooth_range, &j);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
-    if (rc == 0) rs__weight_finish(out_w, j.curv, j.r, core, rs__weight_floor(j.curv, j.r, core));
+    if (rc == 0) {
+        memcpy(out_r, j.r, core * sizeof *out_r);
+        rs__weight_finish(out_w, j.curv, j.r, core, rs__weight_floor(j.curv, j.r, core));
+    }
+    free((void *)j.list);
+    free(j.c2);
+    free(j.r);
     free(j.curv);
     return rc;
 }
@@ -87,8 +108,9 @@ static int fit_some(const rs_ctx *ctx, const rs__analysis *a, const rs_tile *til
 /* A splat is split again when its major semi-axis exceeds STRAY_AXIS times the distance from its
  * centre to the STRAY_K-th nearest point of the tile (it would stand out of the surface's sampling
  * there; the issue's bound is 4 times the 16th). */
-#define STRAY_AXIS 3.5
+#define STRAY_AXIS 3.9
 #define STRAY_K 16
+#define STRAY_BUDGET 100   /* with a target: at most count / STRAY_BUDGET such splits */
 
 typedef struct check_job {
     const rs_tile *tile;
@@ -96,7 +118,8 @@ typedef struct check_job {
     const uint32_t *order, *starts;
     const rs_splat *splats;
     double bound;            /* 0: no error bound */
-    uint8_t *over;           /* per cluster: a member is farther than bound from the disc, or stray */
+    const uint8_t *fresh;    /* per cluster: fitted since the last check (the others passed it) */
+    uint8_t *over;           /* per cluster: 1 a member is farther than bound from the disc, 2 stray */
 } check_job;
 
 /* 1 if splat s is too large for the sampling around its centre. */
@@ -113,10 +136,14 @@ static void check_range(void *user, size_t b, size_t e)
     check_job *j = user;
     for (size_t c = b; c < e; c++) {
         uint8_t over = 0;
+        if (!j->fresh[c]) {
+            j->over[c] = 0;
+            continue;
+        }
         for (uint32_t m = j->starts[c]; j->bound > 0 && !over && m < j->starts[c + 1]; m++)
             over = rs__splat_disc_dist(&j->splats[c], &j->tile->points.xyz[3 * (size_t)j->order[m]]) > j->bound;
-        if (!over) over = (uint8_t)stray(j->a->kd, &j->splats[c]);
-        j->over[c] = over && j->starts[c + 1] - j->starts[c] > 1;
+        if (!over && stray(j->a->kd, &j->splats[c])) over = 2;
+        j->over[c] = j->starts[c + 1] - j->starts[c] > 1 ? over : 0;
     }
 }
 
@@ -137,22 +164,28 @@ static double error_bound(const rs_params *p, const rs_tile *tile)
 /* One round of the refinement: split the clusters with a member farther than bound from their disc
  * (bound > 0) or a stray splat, refit their halves. *done is set when there was none. */
 static int refine_round(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
-                        uint32_t **starts, rs_splat **splats, size_t *count, double bound, int *done)
+                        uint32_t **starts, rs_splat **splats, size_t *count, double bound, size_t *stray_budget,
+                        uint8_t **fresh, int *done)
 {
     size_t old = *count, nover = 0;
-    uint8_t *over = rs__malloc_array(old, 1);
+    uint8_t *over = rs__malloc_array(old, 1), *nf = NULL;
     if (!over) return RS_ENOMEM;
-    check_job cj = {tile, a, order, *starts, *splats, bound, over};
+    check_job cj = {tile, a, order, *starts, *splats, bound, *fresh, over};
     int rc = rs__parallel_for(ctx->params.threads, old, FIT_GRAIN, check_range, &cj);
-    for (size_t c = 0; c < old; c++) nover += over[c];
+    for (size_t c = 0; c < old; c++) {
+        if (over[c] == 2 && *stray_budget == 0) over[c] = 0;
+        else if (over[c] == 2) --*stray_budget;
+        nover += over[c] != 0;
+    }
     *done = nover == 0;
     rs_splat *ns = NULL;
     uint32_t *which = NULL;
     if (rc == 0 && nover) rc = rs__cluster_split(order, starts, count, over, a->mode_pos);
     if (rc == 0 && nover) {
         ns = rs__malloc_array(*count, sizeof *ns);
+        nf = rs__calloc_array(*count, 1);
         which = rs__malloc_array(2 * nover, sizeof *which);
-        rc = ns && which ? 0 : RS_ENOMEM;
+        rc = ns && nf && which ? 0 : RS_ENOMEM;
     }
     size_t w = 0;
     for (size_t c = 0, k = 0; rc == 0 && nover && c < old; c++) {
@@ -160,6 +193,7 @@ static int refine_round(const rs_ctx *ctx, const rs_tile *tile, const rs__analys
             ns[k++] = (*splats)[c];
             continue;
         }
+        nf[k] = nf[k + 1] = 1;
         which[w++] = (uint32_t)k++;
         which[w++] = (uint32_t)k++;
     }
@@ -168,8 +202,12 @@ static int refine_round(const rs_ctx *ctx, const rs_tile *tile, const rs__analys
         free(*splats);
         *splats = ns;
         ns = NULL;
+        free(*fresh);
+        *fresh = nf;
+        nf = NULL;
     }
     free(ns);
+    free(nf);
     free(which);
     free(over);
     return rc;
@@ -209,8 +247,16 @@ int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis
     if (rc == 0) rc = (splats = rs__malloc_array(count, sizeof *splats)) ? 0 : RS_ENOMEM;
     if (rc == 0) rc = fit_some(ctx, a, tile, order, starts, NULL, count, splats);
     double bound = p->max_error > 0 ? error_bound(p, tile) : 0;
-    for (int done = !rs__size_controlled(p); rc == 0 && !done;)
-        rc = refine_round(ctx, tile, a, order, &starts, &splats, &count, bound, &done);
+    /* Stray splats left by the quota (rare: oversize sets are split first) are split again within 1%
+     * of the count, so a target still holds; under a maximum error alone, all of them. */
+    size_t stray_budget = p->target_count > 0 || p->target_ratio > 0 ? count / STRAY_BUDGET : SIZE_MAX;
+    uint8_t *fresh = NULL;
+    int done = !rs__size_controlled(p);
+    if (rc == 0 && !done) rc = (fresh = rs__malloc_array(count, 1)) ? 0 : RS_ENOMEM;
+    if (fresh) memset(fresh, 1, count);
+    while (rc == 0 && !done)
+        rc = refine_round(ctx, tile, a, order, &starts, &splats, &count, bound, &stray_budget, &fresh, &done);
+    free(fresh);
     if (rc < 0) {
         free(starts);
         free(splats);

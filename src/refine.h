@@ -27,8 +27,8 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
  * (count + 1 offsets) and *out_splats (count) are malloc'd and owned by the caller.
  * Paper mode (rs__size_controlled false): rs__cluster's rule, byte-identical to it. Size-controlled:
  * rs__cluster_quota with rs__tile_quota(p, core) and the weights above; then every cluster whose
- * splat's major semi-axis exceeds 3.5 times the distance from its centre to the 16th nearest tile
- * point, and, if p->max_error > 0, every cluster with a member farther than the bound (absolute, or
+ * splat's major semi-axis exceeds 3.9 times the distance from its centre to the 16th nearest tile
+ * point (with a target or ratio: at most 1% of the count of them, in cluster order), and, if p->max_error > 0, every cluster with a member farther than the bound (absolute, or
  * times the core points' bounding box diagonal if max_error_relative) from its splat's disc, is split
  * and refitted until none is.
  * Deterministic and independent of the thread count. */

@@ -137,14 +137,17 @@ done:
 typedef struct qspan {
     size_t b, e;
     double mass;
+    int oversize;          /* members farther than SIZE_CAP kNN radii from their centroid */
 } qspan;
 
-/* 1 if span x is split before span y: larger mass, then more modes, then the smaller start. Sets that
- * cannot be split (one mode) come last. A strict total order, so the result is deterministic. */
+/* 1 if span x is split before span y: oversize sets first, then larger mass, then more modes, then
+ * the smaller start. Sets that cannot be split (one mode) come last. A strict total order, so the
+ * result is deterministic. */
 static int qspan_before(const qspan *x, const qspan *y)
 {
     int xs = x->e - x->b > 1, ys = y->e - y->b > 1;
     if (xs != ys) return xs;
+    if (x->oversize != y->oversize) return x->oversize;
     if (x->mass != y->mass) return x->mass > y->mass;
     if (x->e - x->b != y->e - y->b) return x->e - x->b > y->e - y->b;
     return x->b < y->b;
@@ -176,15 +179,19 @@ static qspan heap_pop(qspan *h, size_t *n)
     return top;
 }
 
-/* Priority of the set idx[0..n): its weight mass, raised by the square of its stretch where its
- * members spread farther than STRETCH_MAX times the radius m compact points would cover (r_k
- * sqrt(m / k), r_k the mean kNN radius; a set cutting across two sheets of the surface). */
+/* Priority of the set idx[0..n) = order[b, b + n): its weight mass, raised by the square of its
+ * stretch where its members spread farther than STRETCH_MAX times the radius m compact points would
+ * cover (r_k sqrt(m / k), r_k the mean kNN radius; a set cutting across two sheets of the surface);
+ * oversize if a member is farther than SIZE_CAP r_k from the centroid (its splat would stand out of
+ * the sampling: such sets are split first, which bounds the splat size in flat regions). */
 #define STRETCH_MAX 2.0
-static double span_priority(const uint32_t *idx, size_t n, const rs__quota_in *in)
+#define SIZE_CAP 2.75
+static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__quota_in *in)
 {
     double s = 0;
     for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
-    if (!in->xyz || n < 2) return s;
+    qspan out = {b, b + n, s, 0};
+    if (!in->xyz || n < 2) return out;
     double c[3] = {0, 0, 0}, rs = 0, e2 = 0;
     const double *o = &in->xyz[3 * (size_t)idx[0]];
     for (size_t a = 0; a < n; a++) {
@@ -199,7 +206,9 @@ static double span_priority(const uint32_t *idx, size_t n, const rs__quota_in *i
     }
     double expect = rs / (double)n * sqrt(RS_MAX((double)n, (double)in->k) / (double)in->k);
     double stretch = expect > 0 ? sqrt(e2) / (STRETCH_MAX * expect) : 1;
-    return stretch > 1 ? s * stretch * stretch : s;
+    if (stretch > 1) out.mass *= stretch * stretch;
+    out.oversize = sqrt(e2) > SIZE_CAP * rs / (double)n;
+    return out;
 }
 
 static int cmp_qspan_start(const void *x, const void *y)
@@ -219,12 +228,12 @@ int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_st
     int rc = RS_ENOMEM;
     size_t count = 0;
     if (!tmp || !proj || !heap || !starts) goto done;
-    if (n) heap_push(heap, &count, (qspan){0, n, span_priority(order, n, in)});
+    if (n) heap_push(heap, &count, span_priority(order, 0, n, in));
     while (count < quota && heap[0].e - heap[0].b > 1) {
         qspan s = heap_pop(heap, &count);
         size_t m = s.e - s.b, left = split_set(order + s.b, tmp, proj, m, pos);
-        heap_push(heap, &count, (qspan){s.b, s.b + left, span_priority(order + s.b, left, in)});
-        heap_push(heap, &count, (qspan){s.b + left, s.e, span_priority(order + s.b + left, m - left, in)});
+        heap_push(heap, &count, span_priority(order + s.b, s.b, left, in));
+        heap_push(heap, &count, span_priority(order + s.b + left, s.b + left, m - left, in));
     }
     qsort(heap, count, sizeof *heap, cmp_qspan_start);
     for (size_t c = 0; c < count; c++) starts[c] = (uint32_t)heap[c].b;

@@ -123,9 +123,10 @@ typedef struct rs__quota_in {
     size_t k;
 } rs__quota_in;
 /* Size-controlled splitting (rs_params target_count / target_ratio / max_error): starting from the
- * whole set order[0..n), split the set of highest priority (its weight mass, times the square of its
- * stretch where its members spread more than twice as far as compact ones would; ties: more modes,
- * then the smaller start) by the same plane as rs__cluster until quota sets exist or none can be
+ * whole set order[0..n), split the set of highest priority (first the sets with a member farther
+ * than 2.75 mean kNN radii from their centroid, then by weight mass, times the square of the stretch
+ * where the members spread more than twice as far as compact ones would; ties: more modes, then the
+ * smaller start) by the same plane as rs__cluster until quota sets exist or none can be
  * split. Output as rs__cluster's (clusters in order of their first offset). Deterministic. */
 int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_starts, size_t *out_count,
                       const double *pos, const rs__quota_in *in);
@@ -136,10 +137,15 @@ int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const u
 
 /* ---- sampling weights (weight.c) --------------------------------------------------------------- */
 /* For the points [begin, end) of the tree's point set xyz: out_r[i] = the distance to the k-th nearest
- * point (kNN radius), out_curv[i] = the curvedness sqrt((k1^2 + k2^2) / 2) of a quadric fitted to the
- * k nearest, with the part due to the fit's residual noise discounted. k <= 64. Thread-safe. */
-void rs__weight_local(float *out_curv, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
+ * point (kNN radius), out_c2[i] = the squared curvedness (k1^2 + k2^2) / 2 of a quadric fitted to the
+ * k nearest, less its expected inflation by the fit's residual noise (may be negative). k <= 64.
+ * Thread-safe. */
+void rs__weight_local(float *out_c2, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
                       size_t begin, size_t end);
+/* For the points [begin, end): out_curv[i] = sqrt(max(0, median of c2 over the k nearest points of
+ * i)), the curvedness with the noise discounted (c2 must be set for those neighbours). */
+void rs__weight_smooth(float *out_curv, const float *c2, const rs__kdtree *kd, const double *xyz, size_t k,
+                       size_t begin, size_t end);
 /* The curvedness floor C_f of a set of n points: a fixed fraction of their area-weighted mean. */
 double rs__weight_floor(const float *curv, const float *r, size_t n);
 /* out_w[i] = r_i^2 * (curv_i^2 + floor_c^2)^(1/4): area share times sqrt of the floored curvedness. */

@@ -492,8 +492,31 @@ static void radius_node(radius_state *s, size_t ni)
 }
 
 /* Insertion sort of hits by (d2, idx): hit lists are short (tens of points). */
+typedef struct hit {
+    double d2;
+    uint32_t idx;
+} hit;
+
+static int cmp_hit(const void *x, const void *y)
+{
+    const hit *a = x, *b = y;
+    if (a->d2 != b->d2) return a->d2 < b->d2 ? -1 : 1;
+    return (a->idx > b->idx) - (a->idx < b->idx);
+}
+
+/* Sort the hits by (squared distance, index): a strict total order, so any sort gives the same
+ * result. Insertion sort for short lists; qsort for long ones (a fit set of a large cluster holds
+ * tens of thousands), falling back to insertion if its scratch cannot be had. */
 static void sort_hits(rs__hits *h)
 {
+    hit *t = h->count > 64 ? malloc(h->count * sizeof *t) : NULL;
+    if (t) {
+        for (size_t i = 0; i < h->count; i++) t[i] = (hit){h->d2[i], h->idx[i]};
+        qsort(t, h->count, sizeof *t, cmp_hit);
+        for (size_t i = 0; i < h->count; i++) h->d2[i] = t[i].d2, h->idx[i] = t[i].idx;
+        free(t);
+        return;
+    }
     for (size_t i = 1; i < h->count; i++) {
         double d = h->d2[i];
         uint32_t id = h->idx[i];

@@ -10,7 +10,10 @@
  * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased
  * but inflates their squares by their variance; the residual variance of the fit estimates the noise
- * and that inflation is subtracted (so pure noise on a plane gives C near 0, not a split). */
+ * and that inflation is subtracted. The difference is about unbiased but scattered with a heavy upper
+ * tail (10 degrees of freedom), so the median over the point's k nearest is taken before the square
+ * root: pure noise on a plane then gives C near 0 (the median of the difference is negative), not a
+ * split, while a real bend keeps the median positive. */
 #include <math.h>
 #include <string.h>
 
@@ -19,9 +22,14 @@
 #define GAMMA 0.5          /* density ~ curvedness^GAMMA (mean-error optimum: 0.5) */
 #define FLOOR_FRAC 0.5     /* C_f = FLOOR_FRAC * the area-weighted mean curvedness of the tile */
 #define FIT_K_MAX 64
+/* Multiple of the expected noise inflation subtracted from the squared curvedness: 1 would be the
+ * unbiased discount; 3 keeps the heavy upper tail of pure noise from reading as curvature (a plane
+ * with noise of half the point spacing: 1.18 times the splats of a clean one, 1.9 times with 1). */
+#define NOISE_DISCOUNT 3.0
 
-/* Noise-discounted curvedness (in 1 / model units) of the points nb[0..m) around their centroid,
- * m >= 7, r > 0 the neighbourhood radius (coordinates are scaled by it). */
+/* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
+ * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
+ * radius (coordinates are scaled by it). */
 static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r)
 {
     double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
@@ -68,10 +76,10 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     double s2 = rss / (double)(m - 6);
     double h2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2];   /* |Hessian|_F^2 = k1^2 + k2^2 */
     double noise = s2 * (4 * inv[0][0] + 2 * inv[1][1] + 4 * inv[2][2]);
-    return sqrt(RS_MAX(0.0, h2 - noise) / 2) / r;
+    return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
-void rs__weight_local(float *out_curv, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
+void rs__weight_local(float *out_c2, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
                       size_t begin, size_t end)
 {
     uint32_t idx[FIT_K_MAX];
@@ -81,7 +89,28 @@ void rs__weight_local(float *out_curv, float *out_r, const rs__kdtree *kd, const
         size_t m = rs__kd_knn(kd, &xyz[3 * i], k, idx, d2);
         double r = m ? sqrt(d2[m - 1]) : 0;
         out_r[i] = (float)r;
-        out_curv[i] = m >= 7 && r > 0 ? (float)curvedness(xyz, idx, m, r) : 0.0f;
+        out_c2[i] = m >= 7 && r > 0 ? (float)curvedness(xyz, idx, m, r) : 0.0f;
+    }
+}
+
+void rs__weight_smooth(float *out_curv, const float *c2, const rs__kdtree *kd, const double *xyz, size_t k,
+                       size_t begin, size_t end)
+{
+    uint32_t idx[FIT_K_MAX];
+    double d2[FIT_K_MAX];
+    k = RS_MIN(k, (size_t)FIT_K_MAX);
+    for (size_t i = begin; i < end; i++) {
+        size_t m = rs__kd_knn(kd, &xyz[3 * i], k, idx, d2);
+        float v[FIT_K_MAX];
+        for (size_t a = 0; a < m; a++) v[a] = c2[idx[a]];
+        for (size_t a = 1; a < m; a++)   /* insertion sort: m <= 64 */
+            for (size_t b = a; b > 0 && v[b - 1] > v[b]; b--) {
+                float t = v[b];
+                v[b] = v[b - 1];
+                v[b - 1] = t;
+            }
+        double med = m ? 0.5 * ((double)v[(m - 1) / 2] + (double)v[m / 2]) : 0;
+        out_curv[i] = (float)sqrt(RS_MAX(0.0, med));
     }
 }
 

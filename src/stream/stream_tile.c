@@ -269,6 +269,7 @@ typedef struct tile_fit {
     uint8_t *border;           /* per cluster */
     uint32_t *band_of;         /* per core point: band index or UINT32_MAX */
     float *rk;                 /* per core point: kNN radius */
+    int fitted;                /* splats already fitted (size control: rs__tile_clusters) */
 } tile_fit;
 
 /* kNN radius of every core point: the farthest entry of its kNN row (the adaptive cut only reorders
@@ -312,8 +313,9 @@ static void fit_range(void *user, size_t b, size_t e)
     for (size_t c = b; c < e && fj->status[chunk] == 0; c++) {
         const uint32_t *mem = f->order + f->starts[c];
         size_t m = f->starts[c + 1] - f->starts[c];
-        fj->status[chunk] = rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
-                                          &R->ctx->params, &hits);
+        if (!f->fitted)
+            fj->status[chunk] = rs__splat_fit(&f->splats[c], f->a->kd, f->b->xyz, f->a->nrm, f->a->h, mem, m,
+                                              &R->ctx->params, &hits);
         if (r->adj_count == 0) continue;
         double ctr[3], rho, rk = 0;
         rs__splat_ball(ctr, &rho, f->b->xyz, f->a->h, mem, m);
@@ -424,10 +426,13 @@ static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
     if (!order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) order[i] = (uint32_t)i;
     rs_tile tile = {{b->xyz, NULL, b->n}, core};
-    int rc = rs__tile_cluster(&j->wctx, &tile, a, order, &starts, &count);
-    tile_fit f = {b, a, order, starts, count, NULL, NULL, NULL, NULL};
+    rs_splat *fitted = NULL;
+    int sized = rs__size_controlled(&j->wctx.params);
+    int rc = sized ? rs__tile_clusters(&j->wctx, &tile, a, order, &starts, &fitted, &count)
+                   : rs__tile_cluster(&j->wctx, &tile, a, order, &starts, &count);
+    tile_fit f = {b, a, order, starts, count, fitted, NULL, NULL, NULL, sized};
     if (rc == 0) {
-        f.splats = rs__malloc_array(count, sizeof *f.splats);
+        if (!sized) f.splats = rs__malloc_array(count, sizeof *f.splats);
         f.border = rs__calloc_array(count, 1);
         f.band_of = rs__malloc_array(core, sizeof *f.band_of);
         f.rk = rs__malloc_array(core, sizeof *f.rk);

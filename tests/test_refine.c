@@ -1,0 +1,454 @@
+/* test_refine.c - size control (issue 10): quotas met exactly, the maximum-error guarantee checked
+ * point by point, curvature still right, thread-count independence, noise not turned into splits,
+ * no stray splats on the shared models at the defaults, and the streaming engine's per-tile ratio. */
+#include <unistd.h>
+
+#include "core/core.h"
+#include "shapes.h"
+#include "test.h"
+
+#define PI 3.14159265358979323846
+
+/* ---- helpers ----------------------------------------------------------------------------------- */
+
+/* Size-controlled parameters: the defaults with the size fields replaced. */
+static rs_params sized(uint64_t target, double ratio, double max_error, int relative, unsigned threads)
+{
+    rs_params p = rs_params_default();
+    p.target_count = target;
+    p.target_ratio = ratio;
+    p.max_error = max_error;
+    p.max_error_relative = relative;
+    p.threads = threads;
+    return p;
+}
+
+static int run(const rs_params *p, const double *xyz, const float *nrm, size_t n, size_t core, rs_result *r)
+{
+    rs_ctx *ctx = NULL;
+    int rc = rs_ctx_create(&ctx, p);
+    rs_tile t = {{xyz, nrm, n}, core};
+    if (rc == 0) rc = rs_resample(ctx, &t, r);
+    rs_ctx_free(ctx);
+    return rc;
+}
+
+/* Every core point in exactly one splat: labels in range, counts agree, sum = core. */
+static int partition_ok(const rs_result *r, size_t core)
+{
+    uint32_t *count = calloc(r->splat_count + 1, sizeof *count);
+    int ok = count != NULL;
+    for (size_t i = 0; ok && i < core; i++) {
+        ok = r->labels[i] < r->splat_count;
+        if (ok) count[r->labels[i]]++;
+    }
+    for (size_t c = 0; ok && c < r->splat_count; c++) ok = count[c] == r->splats[c].point_count && count[c] > 0;
+    free(count);
+    return ok;
+}
+
+/* Distance from p to the splat's elliptical disc, written independently of the library: the in-plane
+ * offset to the nearest of 4096 points of the ellipse's rim (and the radial one) when p lies outside
+ * it, combined with the offset along the normal. */
+static double disc_distance(const rs_splat *s, const double *p)
+{
+    double n[3] = {s->normal[0], s->normal[1], s->normal[2]}, u[3] = {s->major[0], s->major[1], s->major[2]};
+    double ln = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    for (int k = 0; k < 3; k++) n[k] /= ln;
+    double un = u[0] * n[0] + u[1] * n[1] + u[2] * n[2];
+    for (int k = 0; k < 3; k++) u[k] -= un * n[k];
+    double lu = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    for (int k = 0; k < 3; k++) u[k] /= lu;
+    double v[3] = {n[1] * u[2] - n[2] * u[1], n[2] * u[0] - n[0] * u[2], n[0] * u[1] - n[1] * u[0]};
+    double d[3] = {p[0] - s->center[0], p[1] - s->center[1], p[2] - s->center[2]};
+    double x = d[0] * u[0] + d[1] * u[1] + d[2] * u[2], y = d[0] * v[0] + d[1] * v[1] + d[2] * v[2];
+    double z = d[0] * n[0] + d[1] * n[1] + d[2] * n[2], A = s->axis_major, B = s->axis_minor;
+    double t = (x / A) * (x / A) + (y / B) * (y / B), in = 0;
+    if (t > 1) {
+        double sc = 1 / sqrt(t);
+        in = hypot(x - x * sc, y - y * sc);
+        for (int k = 0; k < 4096; k++) {
+            double a = 2 * PI * k / 4096.0;
+            in = fmin(in, hypot(x - A * cos(a), y - B * sin(a)));
+        }
+    }
+    return hypot(in, z);
+}
+
+/* Largest distance from a core point to its own splat's disc. */
+static double worst_own_disc(const rs_result *r, const double *xyz, size_t core)
+{
+    double worst = 0;
+    for (size_t i = 0; i < core; i++) worst = fmax(worst, disc_distance(&r->splats[r->labels[i]], &xyz[3 * i]));
+    return worst;
+}
+
+static double diagonal(const double *xyz, size_t n)
+{
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++) lo[d] = fmin(lo[d], xyz[3 * i + d]), hi[d] = fmax(hi[d], xyz[3 * i + d]);
+    return sqrt(pow(hi[0] - lo[0], 2) + pow(hi[1] - lo[1], 2) + pow(hi[2] - lo[2], 2));
+}
+
+/* ---- quotas ------------------------------------------------------------------------------------ */
+
+/* The quota splitting gives exactly the quota (clamped to [1, n]), every set contiguous and non-empty,
+ * with weights, stretch terms and without them. */
+static void test_quota_split_exact(void)
+{
+    size_t n = 20000;
+    double *xyz = shape_alloc(n), *w = malloc(n * sizeof *w);
+    float *r = malloc(n * sizeof *r);
+    uint32_t *order = malloc(n * sizeof *order);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 17);
+    for (size_t i = 0; i < n; i++) {
+        w[i] = 1 + 10 * xyz[3 * i] * xyz[3 * i];   /* ten times the weight at one end */
+        r[i] = 0.01f;
+    }
+    rs__quota_in ins[3] = {{NULL, NULL, NULL, 16}, {w, NULL, NULL, 16}, {w, xyz, r, 16}};
+    size_t quotas[6] = {0, 1, 2, 777, n, n + 5}, want[6] = {1, 1, 2, 777, n, n};
+    for (int v = 0; v < 3; v++)
+        for (int q = 0; q < 6; q++) {
+            for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
+            uint32_t *starts = NULL;
+            size_t count = 0;
+            ASSERT_EQ(rs__cluster_quota(order, n, quotas[q], &starts, &count, xyz, &ins[v]), 0);
+            ASSERT_EQ(count, want[q]);
+            int ok = starts && starts[0] == 0 && starts[count] == n;
+            for (size_t c = 0; ok && c < count; c++) ok = starts[c + 1] > starts[c];
+            ASSERT_TRUE(ok);
+            free(starts);
+        }
+    /* the heavier end gets the smaller sets */
+    for (size_t i = 0; i < n; i++) order[i] = (uint32_t)i;
+    uint32_t *starts = NULL;
+    size_t count = 0;
+    ASSERT_EQ(rs__cluster_quota(order, n, 500, &starts, &count, xyz, &ins[1]), 0);
+    size_t sets[2] = {0, 0}, pts[2] = {0, 0};
+    for (size_t c = 0; c < count; c++) {
+        double x = xyz[3 * (size_t)order[starts[c]]];
+        int side = x > 0.8 ? 1 : x < 0.2 ? 0 : -1;
+        if (side < 0) continue;
+        sets[side]++;
+        pts[side] += starts[c + 1] - starts[c];
+    }
+    ASSERT_TRUE(sets[0] > 0 && sets[1] > 0);
+    ASSERT_TRUE((double)pts[1] / (double)sets[1] < 0.5 * (double)pts[0] / (double)sets[0]);
+    free(starts);
+    free(order);
+    free(r);
+    free(w);
+    free(xyz);
+}
+
+/* A target or a ratio gives that many splats, with a halo and without, on a wavy sheet and on
+ * spheres beside a plane (strongly varying weights): exactly, or up to 1% more where splats too large
+ * for the sampling around them were split again. */
+static void test_quota_exact(void)
+{
+    size_t n = 30000, core = 21000;
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 13);
+    size_t targets[3] = {1, 777, 4321};
+    for (int k = 0; k < 3; k++) {
+        rs_params p = sized(targets[k], 0, 0, 0, 2);
+        rs_result r;
+        ASSERT_EQ(run(&p, xyz, NULL, n, core, &r), 0);
+        ASSERT_TRUE(r.splat_count >= targets[k] && r.splat_count <= targets[k] + targets[k] / 100);
+        ASSERT_TRUE(partition_ok(&r, core));
+        rs_result_free(&r);
+    }
+    /* waves of the point spacing's size: the quadric is not trusted there */
+    shape_wavy(xyz, n, 1.0, 0.02, 0.08, 13);
+    rs_params pw = sized(777, 0, 0, 0, 2);
+    rs_result rw;
+    ASSERT_EQ(run(&pw, xyz, NULL, n, core, &rw), 0);
+    ASSERT_TRUE(rw.splat_count >= 777 && rw.splat_count <= 777 + 7);
+    ASSERT_TRUE(partition_ok(&rw, core));
+    rs_result_free(&rw);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 13);
+    rs_params p = sized(0, 0.03, 0, 0, 1);
+    rs_result r;
+    ASSERT_EQ(run(&p, xyz, NULL, n, n, &r), 0);
+    ASSERT_TRUE(r.splat_count >= 900 && r.splat_count <= 909);
+    ASSERT_TRUE(partition_ok(&r, n));
+    rs_result_free(&r);
+    /* a plane with four small spheres above it */
+    size_t np = 20000, ns = 2500, m = np + 4 * ns;
+    double *mix = shape_alloc(m);
+    shape_plane(mix, np, 1.0, 5);
+    for (size_t s = 0; s < 4; s++) {
+        double c[3] = {0.25 + 0.5 * (double)(s % 2), 0.25 + 0.5 * (double)(s / 2), 1.0};
+        shape_sphere(mix + 3 * (np + s * ns), ns, 0.05, c, 50 + s);
+    }
+    p = sized(1500, 0.5, 0, 0, 2);   /* the target wins over the ratio */
+    ASSERT_EQ(run(&p, mix, NULL, m, m, &r), 0);
+    ASSERT_TRUE(r.splat_count >= 1500 && r.splat_count <= 1515);
+    ASSERT_TRUE(partition_ok(&r, m));
+    /* curvature-aware: per unit area, the spheres get more than 3 times the splats of the plane
+     * (the sqrt(k) density over the floor predicts about 4) */
+    size_t on_spheres = 0;
+    for (size_t i = 0; i < r.splat_count; i++) on_spheres += r.splats[i].center[2] > 0.5;
+    double sphere_area = 4 * 4 * PI * 0.05 * 0.05;
+    ASSERT_TRUE((double)on_spheres / sphere_area > 3.0 * (double)(r.splat_count - on_spheres) / 1.0);
+    rs_result_free(&r);
+    free(mix);
+    free(xyz);
+}
+
+/* The output does not depend on the thread count, with a target and with a maximum error. */
+static void test_threads_identical_sized(void)
+{
+    size_t n = 20000;
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.02, 0.08, 21);
+    for (int mode = 0; mode < 2; mode++) {
+        rs_params p1 = mode ? sized(0, 0, 0.002, 0, 1) : sized(0, 0.04, 0, 0, 1), p2 = p1;
+        p2.threads = 2;
+        rs_result a, b;
+        ASSERT_EQ(run(&p1, xyz, NULL, n, n, &a), 0);
+        ASSERT_EQ(run(&p2, xyz, NULL, n, n, &b), 0);
+        ASSERT_EQ(a.splat_count, b.splat_count);
+        ASSERT_TRUE(memcmp(a.splats, b.splats, a.splat_count * sizeof *a.splats) == 0);
+        ASSERT_TRUE(memcmp(a.labels, b.labels, n * sizeof *a.labels) == 0);
+        rs_result_free(&a);
+        rs_result_free(&b);
+    }
+    free(xyz);
+}
+
+/* ---- maximum error ----------------------------------------------------------------------------- */
+
+/* Every point within E of its own splat's disc, for two E; the larger E gives fewer splats. */
+static void check_max_error(const double *xyz, const float *nrm, size_t n, double e_small, double e_large,
+                            int relative)
+{
+    size_t counts[2];
+    double scale = relative ? diagonal(xyz, n) : 1;
+    for (int k = 0; k < 2; k++) {
+        double e = k ? e_large : e_small;
+        rs_params p = sized(0, 0, e, relative, 2);
+        rs_result r;
+        ASSERT_EQ(run(&p, xyz, nrm, n, n, &r), 0);
+        ASSERT_TRUE(partition_ok(&r, n));
+        ASSERT_TRUE(worst_own_disc(&r, xyz, n) <= e * scale);
+        counts[k] = r.splat_count;
+        rs_result_free(&r);
+    }
+    ASSERT_TRUE(counts[1] < counts[0]);
+}
+
+static void test_max_error_shapes(void)
+{
+    size_t n = 30000;
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 3);
+    check_max_error(xyz, NULL, n, 0.001, 0.004, 0);
+    double c[3] = {0, 0, 0};
+    shape_sphere(xyz, n, 1.0, c, 4);
+    check_max_error(xyz, NULL, n, 0.002, 0.01, 1);
+    free(xyz);
+}
+
+static void test_max_error_shared(void)
+{
+    const char *models[] = {"bunny/reconstruction/bun_zipper.ply", "horse/horse.ply", "armadillo/armadillo.obj"};
+    for (size_t m = 0; m < 3; m++) {
+        const char *path = rs_test_data(models[m]);
+        if (!path) {
+            fprintf(stderr, "test_max_error_shared: %s missing, skipped\n", models[m]);
+            continue;
+        }
+        double *xyz = NULL;
+        float *nrm = NULL;
+        size_t n = 0;
+        char err[256];
+        ASSERT_EQ(rs_cloud_load(path, &xyz, &nrm, &n, err, sizeof err), 0);
+        check_max_error(xyz, NULL, n, 0.002, 0.005, 1);
+        free(xyz);
+        free(nrm);
+    }
+}
+
+/* ---- geometry ---------------------------------------------------------------------------------- */
+
+/* A sphere of radius R at 5%: every splat's curvatures within 5% of 1/R, centres on the sphere. */
+static void test_sphere_curvature_sized(void)
+{
+    size_t n = 60000;
+    double R = 2.0, c[3] = {10, -5, 3};
+    double *xyz = shape_alloc(n);
+    shape_sphere(xyz, n, R, c, 42);
+    rs_params p = sized(0, 0.05, 0, 0, 2);
+    rs_result r;
+    ASSERT_EQ(run(&p, xyz, NULL, n, n, &r), 0);
+    ASSERT_TRUE(r.splat_count >= 3000 && r.splat_count <= 3030);   /* stray splits: at most 1% more */
+    double worst_k = 0, worst_off = 0;
+    for (size_t i = 0; i < r.splat_count; i++) {
+        const rs_splat *sp = &r.splats[i];
+        double l = sqrt(pow(sp->center[0] - c[0], 2) + pow(sp->center[1] - c[1], 2) + pow(sp->center[2] - c[2], 2));
+        worst_k = fmax(worst_k, fmax(fabs(sp->k1 * R - 1), fabs(sp->k2 * R - 1)));
+        worst_off = fmax(worst_off, fabs(l - R));
+    }
+    ASSERT_TRUE(worst_k < 0.05);
+    ASSERT_TRUE(worst_off < 1e-3 * R);
+    rs_result_free(&r);
+    free(xyz);
+}
+
+/* Scanner noise is not curvature: a plane whose left half carries Gaussian noise of half the point
+ * spacing along its normal gets about the same splat density on both halves. */
+static void test_noise_not_split(void)
+{
+    size_t n = 40000;
+    double *xyz = shape_alloc(n);
+    shape_plane(xyz, n, 1.0, 8);
+    unsigned long long seed = 99;
+    double spacing = 1.0 / sqrt((double)n);
+    for (size_t i = 0; i < n; i++)
+        if (xyz[3 * i] < 0.5) xyz[3 * i + 2] += 0.5 * spacing * rs_test_gauss(&seed);
+    rs_params p = sized(0, 0.05, 0, 0, 2);
+    rs_result r;
+    ASSERT_EQ(run(&p, xyz, NULL, n, n, &r), 0);
+    size_t noisy = 0, clean = 0;
+    for (size_t i = 0; i < r.splat_count; i++) {
+        double x = r.splats[i].center[0];
+        if (x > 0.05 && x < 0.45) noisy++;
+        if (x > 0.55 && x < 0.95) clean++;
+    }
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "noise: %zu splats on the noisy half, %zu on the clean\n", noisy, clean);
+    ASSERT_TRUE(clean > 0);
+    ASSERT_TRUE((double)noisy < 1.25 * (double)clean);
+    rs_result_free(&r);
+    free(xyz);
+}
+
+/* ---- the shared models at the defaults --------------------------------------------------------- */
+
+/* Defaults: 3-10% of the input, fewer than 10% single-point splats, every centre within its own major
+ * semi-axis of an input point, no major semi-axis over 4 times the distance from the centre to its
+ * 16th nearest input point. */
+static void test_defaults_shared(void)
+{
+    const char *models[] = {"bunny/reconstruction/bun_zipper.ply", "bunny/scans/bun000.ply.zst", "horse/horse.ply",
+                            "igea/igea.ply", "armadillo/armadillo.obj", "lidar/autzen_trim.las"};
+    for (size_t m = 0; m < sizeof models / sizeof *models; m++) {
+        const char *path = rs_test_data(models[m]);
+        if (!path) {
+            fprintf(stderr, "test_defaults_shared: %s missing, skipped\n", models[m]);
+            continue;
+        }
+        double *xyz = NULL;
+        float *nrm = NULL;
+        size_t n = 0;
+        char err[256];
+        ASSERT_EQ(rs_cloud_load(path, &xyz, &nrm, &n, err, sizeof err), 0);
+        rs_params p = rs_params_default();
+        p.threads = 2;
+        rs_result r;
+        ASSERT_EQ(run(&p, xyz, NULL, n, n, &r), 0);
+        ASSERT_TRUE(partition_ok(&r, n));
+        ASSERT_TRUE(r.splat_count >= n * 3 / 100 && r.splat_count <= n / 10);
+        rs__kdtree *kd = NULL;
+        ASSERT_EQ(rs__kd_build(&kd, xyz, n), 0);
+        size_t single = 0, far_centre = 0, large = 0;
+        for (size_t i = 0; kd && i < r.splat_count; i++) {
+            const rs_splat *s = &r.splats[i];
+            uint32_t idx[16];
+            double d2[16];
+            ASSERT_EQ(rs__kd_knn(kd, s->center, 16, idx, d2), 16);
+            single += s->point_count == 1;
+            far_centre += sqrt(d2[0]) > s->axis_major;
+            large += s->axis_major > 4 * sqrt(d2[15]);
+        }
+        if (far_centre || large) fprintf(stderr, "%s: %zu centres off, %zu large splats\n", models[m], far_centre, large);
+        ASSERT_EQ(far_centre, 0);
+        ASSERT_EQ(large, 0);
+        ASSERT_TRUE(single * 10 < r.splat_count);
+        rs__kd_free(kd);
+        rs_result_free(&r);
+        free(xyz);
+        free(nrm);
+    }
+}
+
+/* ---- streaming --------------------------------------------------------------------------------- */
+
+/* The engine meets a ratio and a target within 3% with one tile and with many; -j1 and -j2 write the
+ * same bytes. */
+static int stream_once(const char *in, const char *out, const rs_params *p, double tile_points, uint64_t *splats)
+{
+    rs_ctx *ctx = NULL;
+    int rc = rs_ctx_create(&ctx, p);
+    rs_stream_opts o = rs_stream_opts_default();
+    o.tile_points = tile_points;
+    rs_stream_stats st;
+    if (rc == 0) rc = rs_stream_run(ctx, in, out, &o, &st);
+    if (rc == 0) *splats = st.splats_out;
+    rs_ctx_free(ctx);
+    return rc;
+}
+
+static int same_file(const char *a, const char *b)
+{
+    FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
+    int same = fa && fb, ca, cb;
+    while (same && (ca = fgetc(fa), cb = fgetc(fb), ca == cb) && ca != EOF) {}
+    if (same) same = ca == cb;
+    if (fa) fclose(fa);
+    if (fb) fclose(fb);
+    return same;
+}
+
+static void test_stream_sized(void)
+{
+    const char *base = getenv("TMPDIR");
+    char dir[256], in[300], o1[300], o2[300];
+    snprintf(dir, sizeof dir, "%s/rs-test-refine-XXXXXX", base && *base ? base : "/tmp");
+    ASSERT_TRUE(mkdtemp(dir) != NULL);
+    snprintf(in, sizeof in, "%s/in.ply", dir);
+    snprintf(o1, sizeof o1, "%s/o1.ply", dir);
+    snprintf(o2, sizeof o2, "%s/o2.ply", dir);
+    size_t n = 60000;
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 1.0, 0.05, 0.25, 7);
+    rs_writer *w = NULL;
+    ASSERT_EQ(rs_writer_open(&w, in, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, n, dir, NULL, 0), 0);
+    rs_writer_set_normals(w, 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, n), 0);
+    ASSERT_EQ(rs_writer_finish(w, NULL, 0), 0);
+    rs_params pr = sized(0, 0.05, 0, 0, 1), pt = sized(1200, 0, 0, 0, 2);
+    double tps[2] = {200000, 900};
+    for (int k = 0; k < 2; k++) {
+        uint64_t a = 0, b = 0, c = 0;
+        ASSERT_EQ(stream_once(in, o1, &pr, tps[k], &a), 0);
+        pr.threads = 2;
+        ASSERT_EQ(stream_once(in, o2, &pr, tps[k], &b), 0);
+        pr.threads = 1;
+        ASSERT_EQ(a, b);
+        ASSERT_TRUE(same_file(o1, o2));
+        ASSERT_TRUE(fabs((double)a - 3000) <= 0.03 * 3000);
+        ASSERT_EQ(stream_once(in, o1, &pt, tps[k], &c), 0);
+        ASSERT_TRUE(fabs((double)c - 1200) <= 0.03 * 1200);
+    }
+    unlink(in);
+    unlink(o1);
+    unlink(o2);
+    rmdir(dir);
+    free(xyz);
+}
+
+int main(int argc, char **argv)
+{
+    RUN_TEST(test_quota_split_exact);
+    RUN_TEST(test_quota_exact);
+    RUN_TEST(test_threads_identical_sized);
+    RUN_TEST(test_max_error_shapes);
+    RUN_TEST(test_max_error_shared);
+    RUN_TEST(test_sphere_curvature_sized);
+    RUN_TEST(test_noise_not_split);
+    RUN_TEST(test_defaults_shared);
+    RUN_TEST(test_stream_sized);
+    return rs_test_finish(argv[0]);
+}

@@ -136,16 +136,14 @@ int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const u
                       const double *pos);
 
 /* ---- sampling weights (weight.c) --------------------------------------------------------------- */
-/* For the points [begin, end) of the tree's point set xyz: out_r[i] = the distance to the k-th nearest
- * point (kNN radius), out_c2[i] = the squared curvedness (k1^2 + k2^2) / 2 of a quadric fitted to the
- * k nearest, less its expected inflation by the fit's residual noise (may be negative). k <= 64.
- * Thread-safe. */
-void rs__weight_local(float *out_c2, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
-                      size_t begin, size_t end);
-/* For the points [begin, end): out_curv[i] = sqrt(max(0, median of c2 over the k nearest points of
- * i)), the curvedness with the noise discounted (c2 must be set for those neighbours). */
-void rs__weight_smooth(float *out_curv, const float *c2, const rs__kdtree *kd, const double *xyz, size_t k,
-                       size_t begin, size_t end);
+/* For count points given by their kNN rows (row t: k indices into pts, nearest first, the point
+ * itself first): out_r[t] = the distance from the point to its k-th nearest (kNN radius), out_c2[t] =
+ * the squared curvedness (k1^2 + k2^2) / 2 of a quadric fitted to the k, less 3 times its expected
+ * inflation by the fit's residual noise (may be negative). Thread-safe. */
+void rs__weight_c2(float *out_c2, float *out_r, const double *pts, const uint32_t *rows, size_t k, size_t count);
+/* out_curv[t] = sqrt(max(0, median of c2 over row t)) for count rows of k indices into c2: the
+ * curvedness with the noise discounted. */
+void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, size_t k, size_t count);
 /* The curvedness floor C_f of a set of n points: a fixed fraction of their area-weighted mean. */
 double rs__weight_floor(const float *curv, const float *r, size_t n);
 /* out_w[i] = r_i^2 * (curv_i^2 + floor_c^2)^(1/4): area share times sqrt of the floored curvedness. */

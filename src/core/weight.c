@@ -79,38 +79,34 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
-void rs__weight_local(float *out_c2, float *out_r, const rs__kdtree *kd, const double *xyz, size_t k,
-                      size_t begin, size_t end)
+void rs__weight_c2(float *out_c2, float *out_r, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
-    uint32_t idx[FIT_K_MAX];
-    double d2[FIT_K_MAX];
-    k = RS_MIN(k, (size_t)FIT_K_MAX);
-    for (size_t i = begin; i < end; i++) {
-        size_t m = rs__kd_knn(kd, &xyz[3 * i], k, idx, d2);
-        double r = m ? sqrt(d2[m - 1]) : 0;
-        out_r[i] = (float)r;
-        out_c2[i] = m >= 7 && r > 0 ? (float)curvedness(xyz, idx, m, r) : 0.0f;
+    uint32_t nb[FIT_K_MAX];
+    size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
+    for (size_t t = 0; t < count; t++) {
+        const uint32_t *row = &rows[t * k];
+        const double *p = &pts[3 * (size_t)row[0]], *q = &pts[3 * (size_t)row[k - 1]];
+        double r = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+        for (size_t a = 0; a < m; a++) nb[a] = row[a];
+        out_r[t] = (float)r;
+        out_c2[t] = m >= 7 && r > 0 ? (float)curvedness(pts, nb, m, r) : 0.0f;
     }
 }
 
-void rs__weight_smooth(float *out_curv, const float *c2, const rs__kdtree *kd, const double *xyz, size_t k,
-                       size_t begin, size_t end)
+void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, size_t k, size_t count)
 {
-    uint32_t idx[FIT_K_MAX];
-    double d2[FIT_K_MAX];
-    k = RS_MIN(k, (size_t)FIT_K_MAX);
-    for (size_t i = begin; i < end; i++) {
-        size_t m = rs__kd_knn(kd, &xyz[3 * i], k, idx, d2);
-        float v[FIT_K_MAX];
-        for (size_t a = 0; a < m; a++) v[a] = c2[idx[a]];
+    float v[FIT_K_MAX];
+    size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
+    for (size_t t = 0; t < count; t++) {
+        for (size_t a = 0; a < m; a++) v[a] = c2[rows[t * k + a]];
         for (size_t a = 1; a < m; a++)   /* insertion sort: m <= 64 */
             for (size_t b = a; b > 0 && v[b - 1] > v[b]; b--) {
-                float t = v[b];
+                float x = v[b];
                 v[b] = v[b - 1];
-                v[b - 1] = t;
+                v[b - 1] = x;
             }
         double med = m ? 0.5 * ((double)v[(m - 1) / 2] + (double)v[m / 2]) : 0;
-        out_curv[i] = (float)sqrt(RS_MAX(0.0, med));
+        out_curv[t] = (float)sqrt(RS_MAX(0.0, med));
     }
 }
 

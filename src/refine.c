@@ -100,9 +100,8 @@ static int weight_pass(weight_job *j, uint32_t *leaves, int median)
     return rc;
 }
 
-int rs__tile_weights(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, double *out_w, float *out_r)
+int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, float *out_r)
 {
-    (void)tile;
     size_t core = a->core, n = a->n;
     if (!core) return 0;
     uint32_t *leaves = rs__malloc_array(rs__kd_leaf_count(a->kd), sizeof *leaves);
@@ -282,7 +281,7 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
     if (!rs__size_controlled(p)) return rs__cluster(order, a->core, out_starts, out_count, a->mode_pos, a->mode_nrm, p);
     double *w = rs__malloc_array(a->core, sizeof *w);
     float *r = rs__malloc_array(a->core, sizeof *r);
-    int rc = w && r ? rs__tile_weights(ctx, tile, a, w, r) : RS_ENOMEM;
+    int rc = w && r ? rs__tile_weights(ctx, a, w, r) : RS_ENOMEM;
     rs__quota_in in = {w, tile->points.xyz, r, a->k};
     if (rc == 0)
         rc = rs__cluster_quota(order, a->core, rs__tile_quota(p, a->core), out_starts, out_count, a->mode_pos, &in);

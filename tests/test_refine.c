@@ -439,6 +439,27 @@ static void test_stream_sized(void)
     free(xyz);
 }
 
+/* Tiny and degenerate inputs under every size rule: every point in one splat, the disc bound holds. */
+static void test_tiny_sized(void)
+{
+    double xyz[3 * 60];
+    for (size_t i = 0; i < 60; i++) {   /* 0..3: a triangle; then 56 copies of one point */
+        xyz[3 * i] = i == 1 ? 1 : 0.5;
+        xyz[3 * i + 1] = i == 2 ? 1 : 0.5;
+        xyz[3 * i + 2] = i == 3 ? 1 : 0;
+    }
+    rs_params ps[3] = {sized(5, 0, 0, 0, 2), sized(0, 0.5, 0, 0, 1), sized(0, 0, 0.01, 0, 2)};
+    size_t ns[6] = {0, 1, 2, 3, 4, 60};
+    for (int k = 0; k < 3; k++)
+        for (int c = 0; c < 6; c++) {
+            rs_result r;
+            ASSERT_EQ(run(&ps[k], xyz, NULL, ns[c], ns[c], &r), 0);
+            ASSERT_TRUE(partition_ok(&r, ns[c]));
+            if (k == 2) ASSERT_TRUE(worst_own_disc(&r, xyz, ns[c]) <= 0.01);
+            rs_result_free(&r);
+        }
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_quota_split_exact);
@@ -450,5 +471,6 @@ int main(int argc, char **argv)
     RUN_TEST(test_noise_not_split);
     RUN_TEST(test_defaults_shared);
     RUN_TEST(test_stream_sized);
+    RUN_TEST(test_tiny_sized);
     return rs_test_finish(argv[0]);
 }

@@ -229,7 +229,7 @@ int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_st
     size_t count = 0;
     if (!tmp || !proj || !heap || !starts) goto done;
     if (n) heap_push(heap, &count, span_priority(order, 0, n, in));
-    while (count < quota && heap[0].e - heap[0].b > 1) {
+    while (count > 0 && count < quota && heap[0].e - heap[0].b > 1) {
         qspan s = heap_pop(heap, &count);
         size_t m = s.e - s.b, left = split_set(order + s.b, tmp, proj, m, pos);
         heap_push(heap, &count, span_priority(order + s.b, s.b, left, in));

@@ -1,4 +1,4 @@
-/* params.c - the paper's default parameters, their range checks, and the context that holds them. */
+/* params.c - the default parameters (the paper's, with a 5% size target), their range checks, and the context that holds them. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -21,6 +21,7 @@ rs_params rs_params_default(void)
     p.tolerance = 1e-3;
     p.raw_centroid = 0;
     p.threads = 1;
+    p.target_ratio = 0.05;
     return p;
 }
 
@@ -45,6 +46,9 @@ static int check_params(rs_ctx *ctx, const rs_params *p)
     RS_TRY(check_range(ctx, p->max_iter, 1, 1e5, "max-iter"));
     RS_TRY(check_range(ctx, p->tolerance, 1e-12, 1, "tolerance"));
     RS_TRY(check_range(ctx, p->threads, 1, 256, "threads"));
+    RS_TRY(check_range(ctx, (double)p->target_count, 0, 4294967295.0, "target"));
+    RS_TRY(check_range(ctx, p->target_ratio, 0, 1, "ratio"));
+    RS_TRY(check_range(ctx, p->max_error, 0, p->max_error_relative ? 1 : 1e300, "max-error"));
     return 0;
 }
 

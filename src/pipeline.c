@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "pipeline.h"
+#include "refine.h"
 
 #define GRAIN 2048
 #define LEAF_GRAIN 256   /* kd leaves (about 8 points each) per chunk of the kNN stage */
@@ -248,8 +248,6 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
 }
 
 /* ---- the whole tile: sorted copy, analysis, clustering, fit ------------------------------------ */
-#define FIT_GRAIN 256   /* clusters per chunk of the fit */
-
 /* t's copy of in with its core and its halo each in Morton order (order.c): the stages' neighbour
  * reads then hit the cache whatever order the points came in. */
 static int sorted_copy(rs__tile_out *t, const rs_tile *in)
@@ -274,59 +272,42 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in)
 }
 
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
-                    uint32_t **out_starts, size_t *out_count)
+                    size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count)
 {
-    return rs__cluster(order, n, out_starts, out_count, pos, nrm, p);
+    if (!rs__size_controlled(p)) return rs__cluster(order, n, out_starts, out_count, pos, nrm, p);
+    return rs__cluster_quota(order, n, quota, out_starts, out_count, pos, qin);
 }
 
-/* The core modes split into clusters: t->order, t->starts, t->count. */
-static int tile_cluster(const rs_ctx *ctx, rs__tile_out *t)
+/* The core modes split into clusters and their splats (refine.c): t->order, t->starts, t->count,
+ * t->splats; then the caller's hook on every cluster, in parallel. */
+typedef struct hook_job {
+    rs__tile_out *t;
+    const rs__tile_opts *opts;
+} hook_job;
+
+static void hook_range(void *user, size_t b, size_t e)
+{
+    hook_job *j = user;
+    rs__tile_out *t = j->t;
+    for (size_t c = b; c < e; c++)
+        t->flags[c] = j->opts->fitted(j->opts->user, t, c, t->order + t->starts[c], t->starts[c + 1] - t->starts[c],
+                                      &t->splats[c]);
+}
+
+#define HOOK_GRAIN 256   /* clusters per chunk of the hook */
+
+static int tile_clusters(rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts)
 {
     size_t core = t->tile.core_count;
     t->order = rs__arena_array(t->arena, core, sizeof *t->order);
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
-    return rs__split_modes(t->order, core, t->a.mode_pos, t->a.mode_nrm, &ctx->params, &t->starts, &t->count);
-}
-
-typedef struct fit_job {
-    const rs_ctx *ctx;
-    rs__tile_out *t;
-    const rs__tile_opts *opts;
-    int *status;                /* per chunk of clusters */
-} fit_job;
-
-/* Splats of the clusters [b, e), each handed to the hook; the first failure ends the chunk. */
-static void fit_range(void *user, size_t b, size_t e)
-{
-    fit_job *j = user;
-    rs__tile_out *t = j->t;
-    rs__hits hits = {0};
-    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
-    for (size_t c = b; c < e && rc == 0; c++) {
-        const uint32_t *mem = t->order + t->starts[c];
-        size_t m = t->starts[c + 1] - t->starts[c];
-        rc = rs__splat_fit(&t->splats[c], t->a.kd, t->xyz, t->a.nrm, t->a.h, mem, m, &j->ctx->params, &hits);
-        if (rc == 0 && j->opts && j->opts->fitted)
-            t->flags[c] = j->opts->fitted(j->opts->user, t, c, mem, m, &t->splats[c]);
-    }
-    rs__hits_free(&hits);
-    if (rc < 0) j->status[b / FIT_GRAIN] = rc;
-}
-
-/* One splat a cluster, in parallel over chunks of clusters (each with its own scratch). */
-static int tile_fit(const rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts)
-{
-    size_t chunks = t->count / FIT_GRAIN + 1;
-    int *status = rs__calloc_array(chunks, sizeof *status);
-    t->splats = rs__arena_array(t->arena, t->count, sizeof *t->splats);
+    RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->order, &t->starts, &t->splats, &t->count));
     t->flags = rs__arena_calloc(t->arena, t->count, 1);
-    fit_job j = {ctx, t, opts, status};
-    int rc = status && t->splats && t->flags ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__pool_for(ctx->pool, ctx->params.threads, t->count, FIT_GRAIN, fit_range, &j);
-    for (size_t c = 0; rc == 0 && c < chunks; c++) rc = status[c];
-    free(status);
-    return rc;
+    if (!t->flags) return RS_ENOMEM;
+    if (!opts || !opts->fitted) return 0;
+    hook_job j = {t, opts};
+    return rs__pool_for(ctx->pool, ctx->params.threads, t->count, HOOK_GRAIN, hook_range, &j);
 }
 
 int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts, rs__tile_out *out,
@@ -350,8 +331,7 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
     }
     double t0 = rs__now();
     rc = opts && opts->analysed ? opts->analysed(opts->user, out) : 0;
-    if (rc == 0) rc = tile_cluster(ctx, out);
-    if (rc == 0) rc = tile_fit(ctx, out, opts);
+    if (rc == 0) rc = tile_clusters(ctx, out, opts);
     if (times) times->clustering += rs__now() - t0;
     if (rc < 0) {
         rs__tile_out_free(out);
@@ -367,6 +347,6 @@ void rs__tile_out_free(rs__tile_out *t)
     rs__arena_release(ar, t->xyz), rs__arena_release(ar, t->nrm), rs__arena_release(ar, t->perm);
     rs__analysis_free(&t->a);
     rs__arena_release(ar, t->order), free(t->starts);
-    rs__arena_release(ar, t->splats), rs__arena_release(ar, t->flags);
+    free(t->splats), rs__arena_release(ar, t->flags);
     memset(t, 0, sizeof *t);
 }

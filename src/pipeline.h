@@ -31,7 +31,7 @@ void rs__analysis_free(rs__analysis *a);
  * re-split of the clusters at a tile border, so both split alike. order is permuted, *out_starts
  * (malloc'd) holds *out_count + 1 offsets. */
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
-                    uint32_t **out_starts, size_t *out_count);
+                    size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count);
 
 /* A tile after every stage; all arrays owned by it until rs__tile_out_free. */
 typedef struct rs__tile_out {

@@ -15,6 +15,7 @@ static size_t count_at(const char *path, double t)
         return 0;
     }
     rs_params p = rs_params_default();
+    p.target_ratio = 0;   /* the paper's rule */
     p.threshold = t;
     p.threads = 2;
     rs_result r;

@@ -15,6 +15,7 @@
 #include <string.h>
 #include <uv.h>
 
+#include "refine.h"
 #include "stream/pool.h"
 #include "stream/stream_run.h"
 
@@ -245,9 +246,13 @@ static int run_tiles(stream_run *S)
     if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel, tile_scratch_bytes(R)) < 0 ||
         rs__commit_init(&R->commit, tiles) < 0 || rs__park_init(&R->park, tiles) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    double d2 = 0;
+    for (int d = 0; d < 3; d++) d2 += (R->part.bbox.hi[d] - R->part.bbox.lo[d]) * (R->part.bbox.hi[d] - R->part.bbox.lo[d]);
     for (unsigned i = 0; i < R->threads; i++) {
         S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
         R->tiles.workers[i].wctx.pool = R->pool;
+        /* A target count as a ratio of the input's, a relative error bound as input units. */
+        rs__params_for_tiles(&R->tiles.workers[i].wctx.params, R->part.points, sqrt(d2));
     }
     rs__run_progress(R, 1);
     for (;;) {

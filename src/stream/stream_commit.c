@@ -249,7 +249,9 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     support s;
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
-    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, &starts, &count));
+    /* Size control: the union re-split into as many clusters as came in. */
+    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &(rs__quota_in){0},
+                           &starts, &count));
     rs_splat *out = rs__malloc_array(count, sizeof *out);
     int rc = out ? 0 : RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < count; c++) {

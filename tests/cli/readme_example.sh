@@ -44,8 +44,8 @@ n=$(vertex_count "$T/out.ply")
 [ -n "$n" ] || fail "output has no PLY header: $(head -c 200 "$T/out.ply" | od -c | head -n 4)"
 [ "$n" -gt 0 ] || fail "output holds no splat"
 grep -qx "30000 points in, $n splats out" "$T/err" || fail "summary line: $(cat "$T/err")"
-"$BIN/resplat" -q "$T/in.ply" -o "$T/cli.ply" --threshold 0.05 -j2 --memory 256M || fail "CLI run"
-cmp -s "$T/out.ply" "$T/cli.ply" || fail "example and CLI (--threshold 0.05 -j2 --memory 256M) outputs differ"
+"$BIN/resplat" -q "$T/in.ply" -o "$T/cli.ply" --ratio 3% -j2 --memory 256M || fail "CLI run"
+cmp -s "$T/out.ply" "$T/cli.ply" || fail "example and CLI (--ratio 3% -j2 --memory 256M) outputs differ"
 
 # streaming from stdin ("-") gives the same bytes
 "$Q" - "$T/stdin.ply" <"$T/in.ply" 2>"$T/err" || fail "example on stdin exits $?: $(cat "$T/err")"

@@ -23,6 +23,7 @@ typedef struct stage_job {
     uint64_t *chunk_iters;      /* mean-shift iterations per chunk (no shared counter) */
     double *kth_d2;             /* n: squared distance to the k-th neighbour, during the kNN stage */
     uint32_t *leaves;           /* kd leaves whose points get kNN rows, during the kNN stage */
+    float *c2;                  /* n: squared curvedness of the active points, during the weight stage */
 } stage_job;
 
 /* kNN rows and k-th squared distances for the points of kd leaves [b, e); where the input has no
@@ -123,6 +124,47 @@ static int tile_knn(stage_job *j, unsigned threads)
     return rc;
 }
 
+/* The squared curvedness of the active points [b, e) among them (c2), and the kNN radius of the core
+ * ones, from their full kNN rows (rs__weight_c2, on the input-order coordinates). */
+static void c2_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__analysis *a = j->a;
+    if (rs__cancelled(j->ctx)) return;
+    const double *xyz = j->tile->points.xyz;
+    for (size_t i = b; i < e; i++) {
+        float r;
+        if (a->active[i]) rs__weight_c2(&j->c2[i], i < a->core ? &a->radius[i] : &r, xyz, &a->nbr[i * a->k], a->k, 1);
+    }
+}
+
+/* The curvedness of the core points [b, e): the median of c2 over each one's kNN row (all active). */
+static void median_range(void *user, size_t b, size_t e)
+{
+    stage_job *j = user;
+    rs__analysis *a = j->a;
+    if (rs__cancelled(j->ctx)) return;
+    rs__weight_median(&a->curv[b], j->c2, &a->nbr[b * a->k], a->k, e - b);
+}
+
+/* The weights' inputs (a->curv, a->radius) from the kNN rows, before nbhd_range cuts them. c2 is set
+ * for active points only: the core rows hold no other. */
+static int tile_curvedness(stage_job *j, unsigned threads)
+{
+    rs__analysis *a = j->a;
+    a->curv = rs__arena_array(a->arena, a->core, sizeof *a->curv);
+    a->radius = rs__arena_array(a->arena, a->core, sizeof *a->radius);
+    j->c2 = rs__arena_array(a->arena, a->n, sizeof *j->c2);
+    int rc = a->curv && a->radius && j->c2 ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->n, GRAIN, c2_range, j);
+    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
+    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->core, GRAIN, median_range, j);
+    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
+    rs__arena_release(a->arena, j->c2);
+    j->c2 = NULL;
+    return rc;
+}
+
 static void nbhd_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
@@ -169,6 +211,7 @@ void rs__analysis_free(rs__analysis *a)
     rs__arena_release(ar, a->nrm), rs__arena_release(ar, a->nbr), rs__arena_release(ar, a->nbr_count);
     rs__arena_release(ar, a->h), rs__arena_release(ar, a->active);
     rs__arena_release(ar, a->mode_pos), rs__arena_release(ar, a->mode_nrm);
+    rs__arena_release(ar, a->curv), rs__arena_release(ar, a->radius);
     memset(a, 0, sizeof *a);
 }
 
@@ -220,13 +263,14 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL};
+    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k, ctx->arena);
     if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena);
     if (rc == 0 && n) rc = core_order(&j, n, core);
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0 && n) rc = tile_normals(&j);
+    if (rc == 0 && core && rs__size_controlled(p)) rc = tile_curvedness(&j, p->threads);
     if (rc == 0 && core) rc = rs__pool_for(ctx->pool, p->threads, core, GRAIN, nbhd_range, &j);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows incomplete */
     double t1 = rs__now();

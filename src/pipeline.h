@@ -19,10 +19,14 @@ typedef struct rs__analysis {
                           * points of some core point's row (with the rest of their kd leaves) */
     double *mode_pos;    /* 3*core */
     float *mode_nrm;     /* 3*core */
+    float *curv;         /* core: noise-discounted curvedness (weight.c), size-controlled runs only */
+    float *radius;       /* core: kNN radius of the weights, size-controlled runs only (else NULL) */
     uint64_t iterations; /* mean-shift iterations summed */
     rs__arena *arena;    /* of the arrays above and the kd-tree (the ctx's; NULL: the heap) */
 } rs__analysis;
-/* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points. */
+/* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points;
+ * under rs__size_controlled, the weights' curvedness and radius of the core points from the full kNN
+ * rows. */
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
 void rs__analysis_free(rs__analysis *a);
 

@@ -10,7 +10,6 @@
 
 #include "refine.h"
 
-#define GRAIN 2048
 #define FIT_GRAIN 256
 
 size_t rs__tile_quota(const rs_params *p, size_t core)
@@ -22,104 +21,13 @@ size_t rs__tile_quota(const rs_params *p, size_t core)
     return q < 1 ? 1 : (size_t)q;
 }
 
-/* The weight stage runs over kd leaves with the batched kNN (rs__kd_knn_leaves, rows as tree
- * positions): first the squared curvedness of every point of a leaf that holds an active point,
- * then, for the leaves holding core points, its median over each core point's k nearest. */
-#define LEAF_GRAIN 256
-
-typedef struct weight_job {
-    const rs_ctx *ctx;
-    const rs__analysis *a;
-    const uint32_t *leaves;  /* leaves of the pass */
-    float *c2t;              /* n, by tree position */
-    float *r, *curv;         /* n, by point index */
-    double *kth;             /* n: the leaf kNN's k-th distances (unused) */
-    int median;              /* 0: c2 pass, 1: median pass */
-    int *status;             /* per chunk */
-} weight_job;
-
-static void weight_range(void *user, size_t b, size_t e)
+int rs__tile_weights(const rs__analysis *a, double *out_w, float *out_r)
 {
-    weight_job *j = user;
-    const rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
-    const uint32_t *order = rs__kd_order(a->kd);
-    const double *pts = rs__kd_points(a->kd);
-    while (b < e) {   /* runs of consecutive leaves */
-        size_t l = b + 1;
-        while (l < e && j->leaves[l] == j->leaves[l - 1] + 1) l++;
-        size_t lb = j->leaves[b], le = j->leaves[l - 1] + 1;
-        size_t first = rs__kd_leaf_first(a->kd, lb), m = rs__kd_leaf_first(a->kd, le) - first;
-        uint32_t *rows = rs__malloc_array(m, a->k * sizeof *rows);
-        float *o1 = rs__malloc_array(m, sizeof *o1), *o2 = rs__malloc_array(m, sizeof *o2);
-        if (!rows || !o1 || !o2) {
-            j->status[b / LEAF_GRAIN] = RS_ENOMEM;
-        } else {
-            rs__kd_knn_leaves(a->kd, a->k, lb, le, NULL, j->kth, rows);
-            if (!j->median) {
-                rs__weight_c2(o1, o2, pts, rows, a->k, m);
-                for (size_t t = 0; t < m; t++) j->c2t[first + t] = o1[t], j->r[order[first + t]] = o2[t];
-            } else {
-                rs__weight_median(o1, j->c2t, rows, a->k, m);
-                for (size_t t = 0; t < m; t++)
-                    if (order[first + t] < a->core) j->curv[order[first + t]] = o1[t];
-            }
-        }
-        free(rows);
-        free(o1);
-        free(o2);
-        b = l;
-    }
-}
-
-/* The ascending list of leaves holding a point i with want(i): active (pass 0) or core (pass 1). */
-static size_t pass_leaves(uint32_t *out, const rs__analysis *a, int core_only)
-{
-    const uint32_t *order = rs__kd_order(a->kd);
-    size_t count = 0, leaves = rs__kd_leaf_count(a->kd);
-    for (size_t l = 0; l < leaves; l++) {
-        size_t t = rs__kd_leaf_first(a->kd, l), e = rs__kd_leaf_first(a->kd, l + 1);
-        for (; t < e; t++)
-            if (core_only ? order[t] < a->core : order[t] < a->core || a->active[order[t]]) break;
-        if (t < e) out[count++] = (uint32_t)l;
-    }
-    return count;
-}
-
-static int weight_pass(weight_job *j, uint32_t *leaves, int median)
-{
-    size_t count = pass_leaves(leaves, j->a, median);
-    j->leaves = leaves;
-    j->median = median;
-    j->status = rs__calloc_array(count / LEAF_GRAIN + 1, sizeof *j->status);
-    int rc = j->status ? 0 : RS_ENOMEM;
-    if (rc == 0 && count) rc = rs__pool_for(j->ctx->pool, j->ctx->params.threads, count, LEAF_GRAIN, weight_range, j);
-    for (size_t c = 0; rc == 0 && c <= count / LEAF_GRAIN; c++) rc = j->status[c];
-    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
-    free(j->status);
-    return rc;
-}
-
-int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, float *out_r)
-{
-    size_t core = a->core, n = a->n;
-    if (!core) return 0;
-    uint32_t *leaves = rs__malloc_array(rs__kd_leaf_count(a->kd), sizeof *leaves);
-    weight_job j = {ctx, a, NULL, rs__calloc_array(n, sizeof(float)), rs__calloc_array(n, sizeof(float)),
-                    rs__malloc_array(core, sizeof(float)), rs__malloc_array(n, sizeof(double)), 0, NULL};
-    int rc = leaves && j.c2t && j.r && j.curv && j.kth ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = weight_pass(&j, leaves, 0);
-    if (rc == 0) rc = weight_pass(&j, leaves, 1);
-    if (rc == 0) {
-        memcpy(out_r, j.r, core * sizeof *out_r);
-        rs__weight_finish(out_w, j.curv, j.r, core, rs__weight_floor(j.curv, j.r, core));
-    }
-    free(leaves);
-    free(j.c2t);
-    free(j.r);
-    free(j.curv);
-    free(j.kth);
-    return rc;
+    if (!a->core) return 0;
+    if (!a->curv || !a->radius) return RS_EPARAM;   /* analysed without the size control */
+    memcpy(out_r, a->radius, a->core * sizeof *out_r);
+    rs__weight_finish(out_w, a->curv, a->radius, a->core, rs__weight_floor(a->curv, a->radius, a->core));
+    return 0;
 }
 
 typedef struct fit_job {
@@ -282,7 +190,7 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
         return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0, NULL, out_starts, out_count);
     double *w = rs__malloc_array(a->core, sizeof *w);
     float *r = rs__malloc_array(a->core, sizeof *r);
-    int rc = w && r ? rs__tile_weights(ctx, a, w, r) : RS_ENOMEM;
+    int rc = w && r ? rs__tile_weights(a, w, r) : RS_ENOMEM;
     rs__quota_in in = {w, tile->points.xyz, r, a->k};
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,

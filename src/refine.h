@@ -10,8 +10,9 @@
 size_t rs__tile_quota(const rs_params *p, size_t core);
 
 /* Per core point sampling weight (weight.c: area share x sqrt of the floored curvedness) into
- * out_w[0..a->core) and kNN radius into out_r[0..a->core), computed on ctx's threads. */
-int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, float *out_r);
+ * out_w[0..a->core) and kNN radius into out_r[0..a->core), from the curvedness and radius rs__analyze
+ * kept (a size-controlled run's analysis; else RS_EPARAM). */
+int rs__tile_weights(const rs__analysis *a, double *out_w, float *out_r);
 
 /* The streaming engine's per-tile parameters: a target count becomes the ratio target / points (the
  * input's count, known after the partition pass), a relative max_error the absolute bound for the

@@ -27,6 +27,48 @@
  * with noise of half the point spacing: 1.18 times the splats of a clean one, 1.9 times with 1). */
 #define NOISE_DISCOUNT 3.0
 
+/* The Cholesky factor of the 6x6 SPD matrix a in its lower triangle, in place, with the ridge of
+ * rs__solve_spd (linalg.c) and its arithmetic, so solving with it (chol_solve) gives rs__solve_spd's
+ * results bit for bit: -1 if a is not positive definite. One factor serves the fit and the three
+ * variance columns. */
+static int chol_factor(double *a)
+{
+    const int n = 6;
+    double ridge = 0;
+    for (int i = 0; i < n; i++) ridge += a[i * n + i];
+    ridge = ridge * 1e-12 / n;
+    for (int j = 0; j < n; j++) {
+        double d = a[j * n + j] + ridge;
+        for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
+        if (!(d > 0)) return -1;
+        d = sqrt(d);
+        a[j * n + j] = d;
+        for (int i = j + 1; i < n; i++) {
+            double s = a[i * n + j];
+            for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
+            a[i * n + j] = s / d;
+        }
+    }
+    return 0;
+}
+
+/* x = A^-1 b from the factor l of chol_factor. */
+static void chol_solve(const double *l, const double *b, double *x)
+{
+    const int n = 6;
+    double y[6];
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= l[i * n + k] * y[k];
+        y[i] = s / l[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
+        x[i] = s / l[i * n + i];
+    }
+}
+
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
  * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
  * radius (coordinates are scaled by it). */
@@ -53,19 +95,18 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
         z[a] = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
         double f[6] = {x * x, x * y, y * y, x, y, 1.0};
         memcpy(phi[a], f, sizeof f);
-        for (int i = 0; i < 6; i++) {
+        for (int i = 0; i < 6; i++) {   /* the lower triangle: the factor reads no other */
             B[i] += f[i] * z[a];
-            for (int j = 0; j < 6; j++) A[i * 6 + j] += f[i] * f[j];
+            for (int j = 0; j <= i; j++) A[i * 6 + j] += f[i] * f[j];
         }
     }
-    double q[6], inv[3][6], work[36];
-    memcpy(work, A, sizeof A);
-    if (rs__solve_spd(work, B, q, 6) < 0) return 0;
+    double q[6], inv[3][6];
+    if (chol_factor(A) < 0) return 0;
+    chol_solve(A, B, q);
     for (int c = 0; c < 3; c++) {   /* columns a, b, c of A^-1: the coefficients' variances */
         double e[6] = {0};
         e[c] = 1;
-        memcpy(work, A, sizeof A);
-        if (rs__solve_spd(work, e, inv[c], 6) < 0) return 0;
+        chol_solve(A, e, inv[c]);
     }
     double rss = 0;
     for (size_t a = 0; a < m; a++) {

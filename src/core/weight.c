@@ -69,6 +69,27 @@ static void chol_solve(const double *l, const double *b, double *x)
     }
 }
 
+/* (A^-1)_cc from the factor l of chol_factor: chol_solve's x[c] for b = e_c, bit for bit. Its
+ * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
+ * sums start at c; the backward pass stops at c, which x[c] alone needs. */
+static double inv_diag(const double *l, int c)
+{
+    const int n = 6;
+    double y[6], x[6];
+    y[c] = 1 / l[c * n + c];
+    for (int i = c + 1; i < n; i++) {
+        double s = 0;
+        for (int k = c; k < i; k++) s -= l[i * n + k] * y[k];
+        y[i] = s / l[i * n + i];
+    }
+    for (int i = n - 1; i >= c; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
+        x[i] = s / l[i * n + i];
+    }
+    return x[c];
+}
+
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
  * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
  * radius (coordinates are scaled by it). */
@@ -78,36 +99,31 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     const double *o = &xyz[3 * (size_t)nb[0]];
     for (size_t a = 0; a < m; a++)
         for (int d = 0; d < 3; d++) mean[d] += (xyz[3 * (size_t)nb[a] + d] - o[d]) / (double)m;
-    double loc[FIT_K_MAX][3];
+    double loc[FIT_K_MAX][3];   /* written in place, not through a copy: no store-forwarding stalls */
     for (size_t a = 0; a < m; a++) {
-        double p[3];
+        double *p = loc[a];
         for (int d = 0; d < 3; d++) p[d] = (xyz[3 * (size_t)nb[a] + d] - o[d] - mean[d]) / r;
-        memcpy(loc[a], p, sizeof p);
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) cov[i * 3 + j] += p[i] * p[j];
+        for (int i = 0; i < 3; i++)   /* the upper triangle, mirrored below */
+            for (int j = i; j < 3; j++) cov[i * 3 + j] += p[i] * p[j];
     }
+    cov[3] = cov[1], cov[6] = cov[2], cov[7] = cov[5];
     rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
     double A[36] = {0}, B[6] = {0}, phi[FIT_K_MAX][6], z[FIT_K_MAX];
     for (size_t a = 0; a < m; a++) {
         const double *p = loc[a];
         double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
         double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
+        double *f = phi[a];
         z[a] = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
-        double f[6] = {x * x, x * y, y * y, x, y, 1.0};
-        memcpy(phi[a], f, sizeof f);
+        f[0] = x * x, f[1] = x * y, f[2] = y * y, f[3] = x, f[4] = y, f[5] = 1.0;
         for (int i = 0; i < 6; i++) {   /* the lower triangle: the factor reads no other */
             B[i] += f[i] * z[a];
             for (int j = 0; j <= i; j++) A[i * 6 + j] += f[i] * f[j];
         }
     }
-    double q[6], inv[3][6];
+    double q[6];
     if (chol_factor(A) < 0) return 0;
     chol_solve(A, B, q);
-    for (int c = 0; c < 3; c++) {   /* columns a, b, c of A^-1: the coefficients' variances */
-        double e[6] = {0};
-        e[c] = 1;
-        chol_solve(A, e, inv[c]);
-    }
     double rss = 0;
     for (size_t a = 0; a < m; a++) {
         double fit = 0;
@@ -116,7 +132,7 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     }
     double s2 = rss / (double)(m - 6);
     double h2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2];   /* |Hessian|_F^2 = k1^2 + k2^2 */
-    double noise = s2 * (4 * inv[0][0] + 2 * inv[1][1] + 4 * inv[2][2]);
+    double noise = s2 * (4 * inv_diag(A, 0) + 2 * inv_diag(A, 1) + 4 * inv_diag(A, 2));   /* the variances */
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 

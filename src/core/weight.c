@@ -156,12 +156,12 @@ void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, s
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
         for (size_t a = 0; a < m; a++) v[a] = c2[rows[t * k + a]];
-        for (size_t a = 1; a < m; a++)   /* insertion sort: m <= 64 */
-            for (size_t b = a; b > 0 && v[b - 1] > v[b]; b--) {
-                float x = v[b];
-                v[b] = v[b - 1];
-                v[b - 1] = x;
-            }
+        for (size_t a = 1; a < m; a++) {   /* insertion sort (m <= 64), shifting rather than swapping */
+            float x = v[a];
+            size_t b = a;
+            for (; b > 0 && v[b - 1] > x; b--) v[b] = v[b - 1];
+            v[b] = x;
+        }
         double med = m ? 0.5 * ((double)v[(m - 1) / 2] + (double)v[m / 2]) : 0;
         out_curv[t] = (float)sqrt(RS_MAX(0.0, med));
     }

@@ -48,9 +48,9 @@ static int partition_ok(const rs_result *r, size_t core)
 }
 
 /* Distance from p to the splat's elliptical disc, written independently of the library: the in-plane
- * offset to the nearest of 4096 points of the ellipse's rim (and the radial one) when p lies outside
- * it, combined with the offset along the normal. */
-static double disc_distance(const rs_splat *s, const double *p)
+ * offset to the nearest of rim_samples points of the ellipse's rim (and the radial one) when p lies
+ * outside it, combined with the offset along the normal. */
+static double disc_distance_rim(const rs_splat *s, const double *p, int rim_samples)
 {
     double n[3] = {s->normal[0], s->normal[1], s->normal[2]}, u[3] = {s->major[0], s->major[1], s->major[2]};
     double ln = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
@@ -67,13 +67,15 @@ static double disc_distance(const rs_splat *s, const double *p)
     if (t > 1) {
         double sc = 1 / sqrt(t);
         in = hypot(x - x * sc, y - y * sc);
-        for (int k = 0; k < 4096; k++) {
-            double a = 2 * PI * k / 4096.0;
+        for (int k = 0; k < rim_samples; k++) {
+            double a = 2 * PI * k / (double)rim_samples;
             in = fmin(in, hypot(x - A * cos(a), y - B * sin(a)));
         }
     }
     return hypot(in, z);
 }
+
+static double disc_distance(const rs_splat *s, const double *p) { return disc_distance_rim(s, p, 4096); }
 
 /* Largest distance from a core point to its own splat's disc. */
 static double worst_own_disc(const rs_result *r, const double *xyz, size_t core)
@@ -401,6 +403,57 @@ static int same_file(const char *a, const char *b)
     return same;
 }
 
+/* Splats of a binary PLY written by rs_writer (72-byte records); the count or -1, *out malloc'd. */
+static long read_splats(const char *path, rs_splat **out)
+{
+    FILE *f = fopen(path, "rb");
+    char line[256];
+    long n = -1;
+    while (f && fgets(line, sizeof line, f)) {
+        sscanf(line, "element vertex %ld", &n);
+        if (strcmp(line, "end_header\n") == 0) break;
+    }
+    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
+    for (long i = 0; s && i < n; i++) {
+        unsigned char r[72];
+        float v[11];
+        if (fread(r, 1, sizeof r, f) != sizeof r) {
+            free(s);
+            s = NULL;
+            break;
+        }
+        memcpy(s[i].center, r, 24);
+        memcpy(v, r + 24, 44);
+        memcpy(s[i].normal, v, 12);
+        memcpy(s[i].major, v + 4, 12);
+        s[i].axis_major = v[7], s[i].axis_minor = v[8];
+    }
+    if (f) fclose(f);
+    if (!s) return -1;
+    *out = s;
+    return n;
+}
+
+/* Largest distance from a point to the nearest disc among the splats of its 64 nearest centres (the
+ * radial offset to the rim: an upper bound of the exact distance, enough to show a bound holds). */
+static double coverage(const double *xyz, size_t n, const rs_splat *s, long m)
+{
+    double *c = malloc((size_t)m * 3 * sizeof *c), worst = 0;
+    for (long i = 0; i < m; i++) memcpy(&c[3 * i], s[i].center, sizeof s[i].center);
+    rs__kdtree *kd = NULL;
+    if (!c || rs__kd_build(&kd, c, (size_t)m) < 0) worst = INFINITY;
+    for (size_t i = 0; kd && i < n; i++) {
+        uint32_t idx[64];
+        double d2[64], best = INFINITY;
+        size_t k = rs__kd_knn(kd, &xyz[3 * i], 64, idx, d2);
+        for (size_t a = 0; a < k; a++) best = fmin(best, disc_distance_rim(&s[idx[a]], &xyz[3 * i], 0));
+        worst = fmax(worst, best);
+    }
+    rs__kd_free(kd);
+    free(c);
+    return worst;
+}
+
 static void test_stream_sized(void)
 {
     const char *base = getenv("TMPDIR");
@@ -431,6 +484,14 @@ static void test_stream_sized(void)
         ASSERT_TRUE(fabs((double)a - 3000) <= 0.03 * 3000);
         ASSERT_EQ(stream_once(in, o1, &pt, tps[k], &c), 0);
         ASSERT_TRUE(fabs((double)c - 1200) <= 0.03 * 1200);
+        /* the maximum error holds across tile borders: every point within E of some disc */
+        rs_params pe = sized(0, 0, 0.002, 0, 2);
+        rs_splat *sp = NULL;
+        ASSERT_EQ(stream_once(in, o1, &pe, tps[k], &c), 0);
+        long ns = read_splats(o1, &sp);
+        ASSERT_EQ(ns, (long)c);
+        if (ns > 0) ASSERT_TRUE(coverage(xyz, n, sp, ns) <= 0.002);
+        free(sp);
     }
     unlink(in);
     unlink(o1);

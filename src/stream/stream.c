@@ -180,8 +180,7 @@ static void schedule(run *R)
     }
 }
 
-/* Diagonal of the input's bounding box. */
-static double run_diagonal(const run *R)
+double rs__run_diagonal(const run *R)
 {
     double d2 = 0;
     for (int d = 0; R->points && d < 3; d++) d2 += (R->bbox.hi[d] - R->bbox.lo[d]) * (R->bbox.hi[d] - R->bbox.lo[d]);
@@ -204,7 +203,7 @@ static int run_tiles(run *R)
         j->R = R;
         j->wctx = *R->ctx;
         j->wctx.params.threads = R->tile_threads;
-        rs__params_for_tiles(&j->wctx.params, R->points, run_diagonal(R));
+        rs__params_for_tiles(&j->wctx.params, R->points, rs__run_diagonal(R));
         j->wctx.cancel = R->o.cancel;
         j->tmp_xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
         j->tmp_nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "refine.h"
 #include "stream/stream_run.h"
 
 /* ---- commit: border merge and output, in tile order on the loop thread --------------------------- */
@@ -239,6 +240,48 @@ static int settle_cluster(run *R, uint32_t t, group *g, const uint32_t *mem, uin
     return rc;
 }
 
+/* Under a maximum error (size control): split again every final cluster of the re-split with a
+ * member farther than the bound from the disc it will get (its tile's splat if unchanged, else the
+ * merged fit), until none is; the tiles bounded their own clusters the same way (refine.c). */
+static int bound_group(run *R, uint32_t t, group *g, uint32_t **starts, size_t *count, support *s)
+{
+    rs_params p = R->ctx->params;
+    rs__params_for_tiles(&p, R->points, rs__run_diagonal(R));
+    for (int over_any = p.max_error > 0; over_any;) {
+        uint8_t *over = rs__calloc_array(*count, 1);
+        if (!over) return RS_ENOMEM;
+        over_any = 0;
+        for (size_t c = 0; c < *count; c++) {
+            const uint32_t *mem = g->order + (*starts)[c];
+            uint32_t m = (*starts)[c + 1] - (*starts)[c], tn = 0, o = g->origin[mem[0]];
+            int same = m == g->src[o].n && g->src[o].has_tentative, rc = 0;
+            for (uint32_t a = 0; a < m; a++) {
+                same = same && g->origin[mem[a]] == o;
+                add_touches(R, t, g->tile[mem[a]], g->bidx[mem[a]], g->touch, &tn);
+            }
+            if (tn || m < 2) continue;   /* pending: bounded when it is final */
+            rs_splat sp = g->src[o].tentative;
+            uint32_t *mt = rs__malloc_array(m, sizeof *mt), *mb = rs__malloc_array(m, sizeof *mb);
+            rc = mt && mb ? 0 : RS_ENOMEM;
+            for (uint32_t a = 0; rc == 0 && a < m; a++) mt[a] = g->tile[mem[a]], mb[a] = g->bidx[mem[a]];
+            if (rc == 0 && !same) rc = fit_merged(R, s, mt, mb, m, &sp);
+            for (uint32_t a = 0; rc == 0 && a < m && !over[c]; a++)
+                over[c] = rs__splat_disc_dist(&sp, &R->res[mt[a]].bxyz[3 * (size_t)mb[a]]) > p.max_error;
+            over_any |= over[c];
+            free(mt);
+            free(mb);
+            if (rc < 0) {
+                free(over);
+                return rc;
+            }
+        }
+        int rc = over_any ? rs__cluster_split(g->order, starts, count, over, g->pos) : 0;
+        free(over);
+        RS_TRY(rc);
+    }
+    return 0;
+}
+
 /* Re-split the group with the core's splitting criteria; write the clusters that are final. */
 static int resplit_group(run *R, uint32_t t, group *g)
 {
@@ -247,9 +290,17 @@ static int resplit_group(run *R, uint32_t t, group *g)
     support s;
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
-    if (rs__size_controlled(&R->ctx->params))   /* as many clusters as came in */
+    if (rs__size_controlled(&R->ctx->params)) {   /* as many clusters as came in */
         RS_TRY(rs__cluster_quota(g->order, g->n, g->count, &starts, &count, g->pos, &(rs__quota_in){0}));
-    else
+        int rc = bound_group(R, t, g, &starts, &count, &s);
+        if (rc < 0) {
+            free(starts);
+            rs__pbuf_free(&s.p);
+            free(s.h);
+            free(s.iota);
+            return rc;
+        }
+    } else
         RS_TRY(rs__cluster(g->order, g->n, &starts, &count, g->pos, g->nrm, &R->ctx->params));
     rs_splat *out = rs__malloc_array(count, sizeof *out);
     int rc = out ? 0 : RS_ENOMEM;

@@ -140,6 +140,8 @@ int rs__run_fail(run *R, int status, const char *msg);
 int rs__run_cancelled(run *R);
 /* Report progress at most every PROGRESS_SECONDS of stream.c (always if force). */
 void rs__run_progress(run *R, int force);
+/* Diagonal of the input's bounding box (known after the partition pass). */
+double rs__run_diagonal(const run *R);
 /* ---- stream_part.c: the partition pass --------------------------------------------------------- */
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
 int rs__spool_input(run *R, const char *in_path);

@@ -463,7 +463,7 @@ static void test_stream_sized(void)
     snprintf(in, sizeof in, "%s/in.ply", dir);
     snprintf(o1, sizeof o1, "%s/o1.ply", dir);
     snprintf(o2, sizeof o2, "%s/o2.ply", dir);
-    size_t n = 60000;
+    size_t n = 30000;
     double *xyz = shape_alloc(n);
     shape_wavy(xyz, n, 1.0, 0.05, 0.25, 7);
     rs_writer *w = NULL;
@@ -471,8 +471,8 @@ static void test_stream_sized(void)
     rs_writer_set_normals(w, 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, n), 0);
     ASSERT_EQ(rs_writer_finish(w, NULL, 0), 0);
-    rs_params pr = sized(0, 0.05, 0, 0, 1), pt = sized(1200, 0, 0, 0, 2);
-    double tps[2] = {200000, 900};
+    rs_params pr = sized(0, 0.05, 0, 0, 1), pt = sized(600, 0, 0, 0, 2);
+    double tps[2] = {200000, 450};
     for (int k = 0; k < 2; k++) {
         uint64_t a = 0, b = 0, c = 0;
         ASSERT_EQ(stream_once(in, o1, &pr, tps[k], &a), 0);
@@ -481,9 +481,9 @@ static void test_stream_sized(void)
         pr.threads = 1;
         ASSERT_EQ(a, b);
         ASSERT_TRUE(same_file(o1, o2));
-        ASSERT_TRUE(fabs((double)a - 3000) <= 0.03 * 3000);
+        ASSERT_TRUE(fabs((double)a - 1500) <= 0.03 * 1500);
         ASSERT_EQ(stream_once(in, o1, &pt, tps[k], &c), 0);
-        ASSERT_TRUE(fabs((double)c - 1200) <= 0.03 * 1200);
+        ASSERT_TRUE(fabs((double)c - 600) <= 0.03 * 600);
         /* the maximum error holds across tile borders: every point within E of some disc */
         rs_params pe = sized(0, 0, 0.002, 0, 2);
         rs_splat *sp = NULL;

@@ -418,6 +418,16 @@ static int split_results(tjob *j, tres *r, tile_fit *f)
     return 0;
 }
 
+/* Quota of tile t under a splat ratio: the rounded cumulative count over the tiles up to t less that
+ * up to t - 1, so the quotas add up to round(ratio * points) whatever the tile count. */
+static uint64_t tile_quota(const run *R, uint32_t t, double ratio)
+{
+    uint64_t before = 0;
+    for (uint32_t u = 0; u < t; u++) before += R->streams[2 * u].points + R->streams[2 * u + 1].points;
+    uint64_t upto = before + R->streams[2 * t].points + R->streams[2 * t + 1].points;
+    return (uint64_t)floor(ratio * (double)upto + 0.5) - (uint64_t)floor(ratio * (double)before + 0.5);
+}
+
 /* Clusters of the analysed tile: fit, classify, band, records. */
 static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
 {
@@ -428,6 +438,8 @@ static int finish_tile(tjob *j, tres *r, const pbuf *b, const rs__analysis *a)
     rs_tile tile = {{b->xyz, NULL, b->n}, core};
     rs_splat *fitted = NULL;
     int sized = rs__size_controlled(&j->wctx.params);
+    if (j->wctx.params.target_ratio > 0)
+        j->wctx.params.target_count = RS_MAX(1, tile_quota(j->R, j->tile, j->wctx.params.target_ratio));
     int rc = sized ? rs__tile_clusters(&j->wctx, &tile, a, order, &starts, &fitted, &count)
                    : rs__tile_cluster(&j->wctx, &tile, a, order, &starts, &count);
     tile_fit f = {b, a, order, starts, count, fitted, NULL, NULL, NULL, sized};

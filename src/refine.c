@@ -112,7 +112,9 @@ int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, fl
     if (rc == 0) rc = weight_pass(&j, leaves, 1);
     if (rc == 0) {
         memcpy(out_r, j.r, core * sizeof *out_r);
-        rs__weight_finish(out_w, j.curv, j.r, core, rs__weight_floor(j.curv, j.r, core));
+        /* A streaming run's tiles share the floor estimated from its sample; one tile alone uses its own. */
+        double floor_c = ctx->weight_floor > 0 ? ctx->weight_floor : rs__weight_floor(j.curv, j.r, core);
+        rs__weight_finish(out_w, j.curv, j.r, core, floor_c);
     }
     free(leaves);
     free(j.c2t);

@@ -74,6 +74,7 @@ void rs__part_free(rs__part *p)
     rs__spill_close(p->tiles_spill);
     for (size_t t = 0; p->smaps && t < p->grid.tile_count; t++) rs__rmap_free(&p->smaps[t]);
     free(p->smaps);
+    free(p->tile_mass);
     rs__grid_free(&p->grid);
     memset(p, 0, sizeof *p);
 }
@@ -302,6 +303,71 @@ static int sample_radii(rs__run *R)
     return rc;
 }
 
+/* ---- the sample's sampling weights: how the splats of a size target are spread over the tiles ---- */
+/* Size control spreads a target over the tiles in proportion to their weight mass (refine.c: a
+ * tile's clusters end at equal weight mass when its quota is proportional to its mass), estimated
+ * from the sample before any tile runs: at most WEIGHTS_CAP evenly strided sample points, their kNN
+ * (k), the same noise-discounted curvedness and floored weight as the tiles' (core/weight.c), each
+ * sample point's weight summed into the tile holding it. The sample's curvedness floor is the one
+ * every tile then uses, so the tiles weigh their points alike. */
+#define WEIGHTS_CAP ((size_t)1 << 16)
+
+typedef struct weights_job {    /* the sample's kNN rows (tree positions) and squared curvedness */
+    const rs__kdtree *kd;
+    size_t k;
+    uint32_t *rows;
+    double *d2;
+    float *c2, *r, *curv;
+    int median;
+} weights_job;
+
+static void weights_range(void *user, size_t b, size_t e)
+{
+    const weights_job *j = user;
+    size_t first = rs__kd_leaf_first(j->kd, b), m = rs__kd_leaf_first(j->kd, e) - first;
+    if (!j->median) {
+        rs__kd_knn_leaves(j->kd, j->k, b, e, NULL, j->d2, j->rows + first * j->k);
+        rs__weight_c2(j->c2 + first, j->r + first, rs__kd_points(j->kd), j->rows + first * j->k, j->k, m);
+    } else {
+        rs__weight_median(j->curv + first, j->c2, j->rows + first * j->k, j->k, m);
+    }
+}
+
+/* part.tile_mass[t] = the weight mass of tile t estimated from the sample (by tree position of the
+ * strided sample), part.weight_floor the sample's curvedness floor. */
+static int sample_weights(rs__run *R)
+{
+    rs__part_work *W = R->part.work;
+    size_t n = W->sample.count, tiles = R->part.grid.tile_count, k = R->ctx->params.k;
+    R->part.tile_mass = rs__calloc_array(tiles, sizeof *R->part.tile_mass);
+    if (!R->part.tile_mass) return RS_ENOMEM;
+    size_t stride = (n + WEIGHTS_CAP - 1) / WEIGHTS_CAP;
+    size_t ns = stride ? (n + stride - 1) / stride : 0;
+    if (ns <= k) return 0;   /* too few: the tiles are weighed by their point counts */
+    double *sub = rs__malloc_array(ns, 3 * sizeof *sub);
+    rs__kdtree *kd = NULL;
+    weights_job j = {NULL, k, rs__malloc_array(ns, k * sizeof(uint32_t)), rs__malloc_array(ns, sizeof(double)),
+                     rs__malloc_array(ns, sizeof(float)), rs__malloc_array(ns, sizeof(float)),
+                     rs__malloc_array(ns, sizeof(float)), 0};
+    double *w = rs__malloc_array(ns, sizeof *w);
+    int rc = sub && j.rows && j.d2 && j.c2 && j.r && j.curv && w ? 0 : RS_ENOMEM;
+    for (size_t i = 0; rc == 0 && i < ns; i++) memcpy(&sub[3 * i], &W->sample.xyz[3 * i * stride], 3 * sizeof *sub);
+    if (rc == 0) rc = rs__kd_build(&kd, sub, ns);
+    j.kd = kd;
+    if (rc == 0) rc = rs__pool_for(R->pool, R->threads, rs__kd_leaf_count(kd), 64, weights_range, &j);
+    j.median = 1;
+    if (rc == 0) rc = rs__pool_for(R->pool, R->threads, rs__kd_leaf_count(kd), 64, weights_range, &j);
+    if (rc == 0) {
+        R->part.weight_floor = rs__weight_floor(j.curv, j.r, ns);
+        rs__weight_finish(w, j.curv, j.r, ns, R->part.weight_floor);
+        const double *pts = rs__kd_points(kd);
+        for (size_t t = 0; t < ns; t++) R->part.tile_mass[rs__grid_locate(&R->part.grid, &pts[3 * t])] += w[t];
+    }
+    rs__kd_free(kd);
+    free(sub), free(j.rows), free(j.d2), free(j.c2), free(j.r), free(j.curv), free(w);
+    return rc;
+}
+
 /* How far inside tile t a neighbour's halo may reach for the point q: read_stream takes q only within
  * the halo width of twice its sample radius (with a hair of margin for the rounding of box
  * distances), or, where the sample has no radius, within the reading tile's own halo width, which
@@ -366,6 +432,8 @@ int rs__part_bin(rs__run *R)
                ? rs__run_fail(R, RS_ENOMEM, "out of memory")
                : 0);
     RS_TRY(sample_radii(R) < 0 ? rs__run_fail(R, RS_ENOMEM, "out of memory") : 0);
+    if (rs__size_controlled(&R->ctx->params))
+        RS_TRY(sample_weights(R) < 0 ? rs__run_fail(R, RS_ENOMEM, "out of memory") : 0);
     rs__sample_free(&W->sample);
     size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = W->spool_stream.chunk_count;
     R->part.streams = rs__calloc_array(ns, sizeof *R->part.streams);

@@ -74,6 +74,7 @@ struct rs_ctx {
     volatile const int *cancel;   /* borrowed: the run stops with RS_EINTERRUPTED once *cancel != 0 */
     rs__pool *pool;               /* borrowed: the run's workers that help its loops (NULL: none) */
     rs__arena *arena;             /* borrowed: a worker's scratch for one tile (NULL: the heap) */
+    double weight_floor;          /* > 0: the curvedness floor the tiles of a run share (refine.c) */
 };
 
 /* 1 if ctx's run was asked to stop. */

@@ -21,12 +21,15 @@ size_t rs__tile_quota(const rs_params *p, size_t core)
     return q < 1 ? 1 : (size_t)q;
 }
 
-int rs__tile_weights(const rs__analysis *a, double *out_w, float *out_r)
+int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, float *out_r)
 {
-    if (!a->core) return 0;
+    size_t core = a->core;
+    if (!core) return 0;
     if (!a->curv || !a->radius) return RS_EPARAM;   /* analysed without the size control */
-    memcpy(out_r, a->radius, a->core * sizeof *out_r);
-    rs__weight_finish(out_w, a->curv, a->radius, a->core, rs__weight_floor(a->curv, a->radius, a->core));
+    memcpy(out_r, a->radius, core * sizeof *out_r);
+    /* A streaming run's tiles share the floor estimated from its sample; one tile alone uses its own. */
+    double floor_c = ctx->weight_floor > 0 ? ctx->weight_floor : rs__weight_floor(a->curv, a->radius, core);
+    rs__weight_finish(out_w, a->curv, a->radius, core, floor_c);
     return 0;
 }
 
@@ -190,7 +193,7 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
         return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0, NULL, out_starts, out_count);
     double *w = rs__malloc_array(a->core, sizeof *w);
     float *r = rs__malloc_array(a->core, sizeof *r);
-    int rc = w && r ? rs__tile_weights(a, w, r) : RS_ENOMEM;
+    int rc = w && r ? rs__tile_weights(ctx, a, w, r) : RS_ENOMEM;
     rs__quota_in in = {w, tile->points.xyz, r, a->k};
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,

@@ -233,6 +233,36 @@ static void schedule(stream_run *S)
     }
 }
 
+/* A size target spread over the tiles: tile t's share in proportion to its weight mass estimated
+ * from the sample (a tile the sample missed, or a run whose sample was too small, by its point
+ * count at the mean mass per point), rounded on the cumulative mass in tile order so that the
+ * shares add up to the target. No quota (NULL) without a target or ratio. */
+static int plan_quotas(rs__run *R, const rs_params *tile_params)
+{
+    size_t tiles = R->part.grid.tile_count;
+    if (!rs__size_controlled(tile_params) || tile_params->target_ratio <= 0) return 0;
+    R->tiles.quota = rs__calloc_array(tiles, sizeof *R->tiles.quota);
+    if (!R->tiles.quota) return RS_ENOMEM;
+    double mass = 0, target = floor(tile_params->target_ratio * (double)R->part.points + 0.5);
+    for (size_t t = 0; t < tiles; t++) mass += R->part.tile_mass ? R->part.tile_mass[t] : 0;
+    double per_point = mass > 0 ? mass / (double)R->part.points : 1, cum = 0, total = 0;
+    double *m = rs__malloc_array(tiles, sizeof *m);
+    if (!m) return RS_ENOMEM;
+    for (size_t t = 0; t < tiles; t++) {
+        uint64_t core = R->part.streams[2 * t].points + R->part.streams[2 * t + 1].points;
+        double mt = R->part.tile_mass && mass > 0 ? R->part.tile_mass[t] : 0;
+        m[t] = core == 0 ? 0 : mt > 0 ? mt : per_point * (double)core;
+        total += m[t];
+    }
+    for (size_t t = 0; t < tiles && total > 0; t++) {
+        double before = floor(target * cum / total + 0.5);
+        cum += m[t];
+        R->tiles.quota[t] = (uint64_t)(floor(target * cum / total + 0.5) - before);
+    }
+    free(m);
+    return 0;
+}
+
 /* Pass 3: every tile through the core on the thread pool, committed in order. */
 static int run_tiles(stream_run *S)
 {
@@ -248,12 +278,16 @@ static int run_tiles(stream_run *S)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     double d2 = 0;
     for (int d = 0; d < 3; d++) d2 += (R->part.bbox.hi[d] - R->part.bbox.lo[d]) * (R->part.bbox.hi[d] - R->part.bbox.lo[d]);
+    R->diagonal = sqrt(d2);
     for (unsigned i = 0; i < R->threads; i++) {
         S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
         R->tiles.workers[i].wctx.pool = R->pool;
-        /* A target count as a ratio of the input's, a relative error bound as input units. */
-        rs__params_for_tiles(&R->tiles.workers[i].wctx.params, R->part.points, sqrt(d2));
+        /* A target count as a ratio of the input's, a relative error bound as input units; the
+         * sample's curvedness floor for every tile. */
+        rs__params_for_tiles(&R->tiles.workers[i].wctx.params, R->part.points, R->diagonal);
+        R->tiles.workers[i].wctx.weight_floor = R->part.weight_floor;
     }
+    if (R->threads && plan_quotas(R, &R->tiles.workers[0].wctx.params) < 0) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     rs__run_progress(R, 1);
     for (;;) {
         schedule(S);

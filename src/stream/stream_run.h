@@ -32,6 +32,8 @@ typedef struct rs__part {      /* what the partition passes leave for the tiles 
     rs__box bbox;              /* of the input */
     rs__grid grid;             /* the tiles */
     rs__rmap *smaps;           /* per tile: kNN radii estimated from the sample */
+    double *tile_mass;         /* per tile: its weight mass estimated from the sample (size control) */
+    double weight_floor;       /* the sample's curvedness floor, shared by the tiles (size control) */
     double shell_width;        /* points this near an inner face are in their tile's shell stream */
     rs__spill *tiles_spill;    /* the tile streams' file; parking appends to it */
     rs__pstream *streams;      /* 2 per tile: interior, shell */
@@ -109,6 +111,7 @@ typedef struct rs__tile_worker {   /* what one tile job keeps between tiles */
 
 typedef struct rs__tiles {
     rs__tile_result *res;      /* per tile */
+    uint64_t *quota;           /* per tile: its share of a size target (NULL: none) */
     size_t tile_count;
     rs__tile_worker *workers;
     unsigned worker_count;
@@ -181,6 +184,7 @@ struct rs__run {
     rs_writer *w;              /* the output */
     unsigned threads;          /* tiles in memory at once */
     double tile_points;        /* target core points per tile */
+    double diagonal;           /* of the input's bounding box (after the partition) */
     rs__part part;
     rs__tiles tiles;
     rs__commit commit;

@@ -422,6 +422,7 @@ static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     uint32_t *band_of = NULL;
+    if (R->tiles.quota) j->w->wctx.params.target_count = RS_MAX(1, R->tiles.quota[j->tile]);
     int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
     double t0 = rs__now();
     if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
@@ -485,6 +486,7 @@ void rs__tiles_free(rs__tiles *T)
 {
     for (size_t t = 0; T->res && t < T->tile_count; t++) rs__tile_result_free(&T->res[t]);
     free(T->res);
+    free(T->quota);
     for (unsigned i = 0; T->workers && i < T->worker_count; i++) {
         rs__coder_free(&T->workers[i].coder);
         free(T->workers[i].tmp_xyz), free(T->workers[i].tmp_nrm);

@@ -270,7 +270,9 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0 && n) rc = tile_normals(&j);
+    double tw = rs__now();   /* the weights' curvedness counts as clustering, where they are used */
     if (rc == 0 && core && rs__size_controlled(p)) rc = tile_curvedness(&j, p->threads);
+    tw = rs__now() - tw;
     if (rc == 0 && core) rc = rs__pool_for(ctx->pool, p->threads, core, GRAIN, nbhd_range, &j);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows incomplete */
     double t1 = rs__now();
@@ -283,7 +285,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     rs__arena_release(ctx->arena, j.core_order);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
     double t2 = rs__now();
-    if (times) times->differential += t1 - t0, times->iteration += t2 - t1;
+    if (times) times->differential += t1 - t0 - tw, times->iteration += t2 - t1, times->clustering += tw;
     if (rc < 0) {
         rs__analysis_free(a);
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));

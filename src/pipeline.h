@@ -26,7 +26,7 @@ typedef struct rs__analysis {
 } rs__analysis;
 /* Stages 1-2 for a tile: kNN, normals, adaptive neighbourhoods, mean-shift modes of the core points;
  * under rs__size_controlled, the weights' curvedness and radius of the core points from the full kNN
- * rows. */
+ * rows (its seconds go to times->clustering, the rest to differential and iteration). */
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *out, rs_stage_times *times);
 void rs__analysis_free(rs__analysis *a);
 

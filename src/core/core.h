@@ -5,6 +5,8 @@
 #ifndef RS_CORE_H
 #define RS_CORE_H
 
+#include <math.h>
+
 #include "internal.h"
 
 /* ---- linear algebra (linalg.c) ----------------------------------------------------------------- */
@@ -18,6 +20,43 @@ int rs__eig3_min(const double a[9], double vec[3]);
 /* Solve the n x n symmetric positive system a x = b (a row-major n*n, destroyed) by Cholesky with a
  * tiny ridge. Returns 0, or -1 if a is not positive definite (x untouched). n <= 10. */
 int rs__solve_spd(double *a, double *b, double *x, int n);
+/* The factor of rs__solve_spd: a's lower triangle (row-major n*n, the upper one is not read) becomes
+ * L with a + ridge I = L L^T, the ridge 1e-12 of the mean diagonal. 0, or -1 if a is not positive
+ * definite. Inline so that a caller with a constant n gets it unrolled (core/weight.c, n = 6). */
+static inline int rs__chol_factor(double *a, int n)
+{
+    double ridge = 0;
+    for (int i = 0; i < n; i++) ridge += a[i * n + i];
+    ridge = ridge * 1e-12 / n;
+    for (int j = 0; j < n; j++) {
+        double d = a[j * n + j] + ridge;
+        for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
+        if (!(d > 0)) return -1;
+        d = sqrt(d);
+        a[j * n + j] = d;
+        for (int i = j + 1; i < n; i++) {
+            double s = a[i * n + j];
+            for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
+            a[i * n + j] = s / d;
+        }
+    }
+    return 0;
+}
+/* x = (L L^T)^-1 b for the factor l of rs__chol_factor; n <= 16. */
+static inline void rs__chol_solve(const double *l, const double *b, double *x, int n)
+{
+    double y[16];
+    for (int i = 0; i < n; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= l[i * n + k] * y[k];
+        y[i] = s / l[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
+        x[i] = s / l[i * n + i];
+    }
+}
 
 /* ---- spatial order (order.c) ------------------------------------------------------------------- */
 /* perm[0..e-b) = the indices b..e-1 of xyz sorted along a Morton curve over their bounding box (ties

@@ -58,32 +58,8 @@ void rs__eig3(const double m[9], double w[3], double vout[9])
 
 int rs__solve_spd(double *a, double *b, double *x, int n)
 {
-    double ridge = 0;
-    for (int i = 0; i < n; i++) ridge += a[i * n + i];
-    ridge = ridge * 1e-12 / n;
-    for (int j = 0; j < n; j++) {
-        double d = a[j * n + j] + ridge;
-        for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
-        if (!(d > 0)) return -1;
-        d = sqrt(d);
-        a[j * n + j] = d;
-        for (int i = j + 1; i < n; i++) {
-            double s = a[i * n + j];
-            for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
-            a[i * n + j] = s / d;
-        }
-    }
-    double y[16];
-    for (int i = 0; i < n; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= a[i * n + k] * y[k];
-        y[i] = s / a[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = y[i];
-        for (int k = i + 1; k < n; k++) s -= a[k * n + i] * x[k];
-        x[i] = s / a[i * n + i];
-    }
+    if (rs__chol_factor(a, n) < 0) return -1;
+    rs__chol_solve(a, b, x, n);
     return 0;
 }
 

@@ -27,49 +27,7 @@
  * with noise of half the point spacing: 1.18 times the splats of a clean one, 1.9 times with 1). */
 #define NOISE_DISCOUNT 3.0
 
-/* The Cholesky factor of the 6x6 SPD matrix a in its lower triangle, in place, with the ridge of
- * rs__solve_spd (linalg.c) and its arithmetic, so solving with it (chol_solve) gives rs__solve_spd's
- * results bit for bit: -1 if a is not positive definite. One factor serves the fit and the three
- * variance columns. */
-static int chol_factor(double *a)
-{
-    const int n = 6;
-    double ridge = 0;
-    for (int i = 0; i < n; i++) ridge += a[i * n + i];
-    ridge = ridge * 1e-12 / n;
-    for (int j = 0; j < n; j++) {
-        double d = a[j * n + j] + ridge;
-        for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
-        if (!(d > 0)) return -1;
-        d = sqrt(d);
-        a[j * n + j] = d;
-        for (int i = j + 1; i < n; i++) {
-            double s = a[i * n + j];
-            for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
-            a[i * n + j] = s / d;
-        }
-    }
-    return 0;
-}
-
-/* x = A^-1 b from the factor l of chol_factor. */
-static void chol_solve(const double *l, const double *b, double *x)
-{
-    const int n = 6;
-    double y[6];
-    for (int i = 0; i < n; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= l[i * n + k] * y[k];
-        y[i] = s / l[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = y[i];
-        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
-        x[i] = s / l[i * n + i];
-    }
-}
-
-/* (A^-1)_cc from the factor l of chol_factor: chol_solve's x[c] for b = e_c, bit for bit. Its
+/* (A^-1)_cc from the factor l of rs__chol_factor: rs__chol_solve's x[c] for b = e_c, bit for bit. Its
  * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
  * sums start at c; the backward pass stops at c, which x[c] alone needs. */
 static double inv_diag(const double *l, int c)
@@ -122,8 +80,8 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
         }
     }
     double q[6];
-    if (chol_factor(A) < 0) return 0;
-    chol_solve(A, B, q);
+    if (rs__chol_factor(A, 6) < 0) return 0;
+    rs__chol_solve(A, B, q, 6);
     double rss = 0;
     for (size_t a = 0; a < m; a++) {
         double fit = 0;

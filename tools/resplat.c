@@ -338,7 +338,9 @@ static void summary(const cli *c, const rs_stream_stats *st)
                 st->partition_seconds);
 }
 
-/* Install the SIGINT/SIGTERM handlers that ask the library to stop and clean up. */
+/* Install the SIGINT/SIGTERM handlers that ask the library to stop and clean up. SIGPIPE is ignored:
+ * a reader that closes the output pipe early (`resplat IN -o - | head`) makes the write fail with
+ * EPIPE, which the library reports and cleans up after, instead of killing the process mid-run. */
 static void install_signals(void)
 {
     struct sigaction sa;
@@ -347,6 +349,8 @@ static void install_signals(void)
     sigemptyset(&sa.sa_mask);
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
+    sa.sa_handler = SIG_IGN;
+    sigaction(SIGPIPE, &sa, NULL);
 }
 
 int main(int argc, char **argv)

@@ -13,6 +13,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <uv.h>
 
 #include "refine.h"
@@ -387,10 +388,23 @@ static void close_run(stream_run *S)
 }
 
 /* Spool, bin, tiles, output; R->status holds the first failure. */
+/* 1 if out_path names the file in_path names (the output would replace its own input). */
+static int same_file(const char *in_path, const char *out_path)
+{
+    struct stat a, b;
+    if (!strcmp(in_path, "-") || !strcmp(out_path, "-")) return 0;
+    return stat(in_path, &a) == 0 && stat(out_path, &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino;
+}
+
 static int run_passes(stream_run *S, const char *in_path, const char *out_path)
 {
     rs__run *R = &S->R;
     double t0 = rs__now();
+    if (same_file(in_path, out_path)) {
+        char msg[600];
+        snprintf(msg, sizeof msg, "%.500s: the output is the input file (give another -o)", out_path);
+        return rs__run_fail(R, RS_EPARAM, msg);
+    }
     int rc = rs_writer_open(R->ctx, &R->w, out_path, R->o.format, RS_CONTENT_SPLATS, 0, R->o.tmp_dir);
     if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     RS_TRY(rs__part_spool(R, in_path));

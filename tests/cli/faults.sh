@@ -1,0 +1,30 @@
+#!/bin/sh
+# CLI tests of faults around the run: a reader that closes the output pipe early gets exit 1, one
+# line naming the broken pipe, and nothing left in the temporary directory (before: SIGPIPE killed
+# resplat and left an empty resplat-XXXXXX directory); an output path naming the input is refused
+# with one line and the input stays intact. Run from the repository root.
+BIN=${BIN:-bin}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+"$BIN/resplat-gen" scene -n 200000 --seed 3 -o "$T/in.ply" || fail "gen"
+mkdir "$T/tmp" || fail "mkdir"
+
+# closed output pipe
+{ TMPDIR="$T/tmp" "$BIN/resplat" "$T/in.ply" -o - 2>"$T/err"; echo $? >"$T/status"; } | head -c 100 >/dev/null
+[ "$(cat "$T/status")" -eq 1 ] || fail "closed pipe: exit $(cat "$T/status") (want 1): $(cat "$T/err")"
+grep -q "Broken pipe" "$T/err" || fail "closed pipe: message does not say so: $(cat "$T/err")"
+[ "$(wc -l <"$T/err")" -eq 1 ] || fail "closed pipe: not one line: $(cat "$T/err")"
+[ -z "$(ls -A "$T/tmp")" ] || fail "closed pipe: left in the temporary directory: $(ls -A "$T/tmp")"
+
+# output = input
+cp "$T/in.ply" "$T/keep.ply" || fail "cp"
+"$BIN/resplat" "$T/in.ply" -o "$T/in.ply" 2>"$T/err"; st=$?
+[ "$st" -eq 1 ] || fail "output = input: exit $st (want 1)"
+grep -q "in.ply: the output is the input file" "$T/err" || fail "output = input: message: $(cat "$T/err")"
+cmp -s "$T/in.ply" "$T/keep.ply" || fail "output = input: the input was changed"
+ln "$T/in.ply" "$T/link.ply" 2>/dev/null && {
+    "$BIN/resplat" "$T/in.ply" -o "$T/link.ply" 2>"$T/err" && fail "output = input through a hard link accepted"
+    cmp -s "$T/in.ply" "$T/keep.ply" || fail "hard link: the input was changed"
+}
+echo "faults: ok"

@@ -11,7 +11,9 @@ fail() { echo "FAIL: $*"; exit 1; }
 mkdir "$T/tmp" || fail "mkdir"
 
 # closed output pipe
-{ TMPDIR="$T/tmp" "$BIN/resplat" "$T/in.ply" -o - 2>"$T/err"; echo $? >"$T/status"; } | head -c 100 >/dev/null
+# 50% of 200k points is about 7 MB of splats, more than any pipe buffer holds (1 MiB), so the write
+# fails whatever the timing
+{ TMPDIR="$T/tmp" "$BIN/resplat" "$T/in.ply" --ratio 50% -o - 2>"$T/err"; echo $? >"$T/status"; } | head -c 100 >/dev/null
 [ "$(cat "$T/status")" -eq 1 ] || fail "closed pipe: exit $(cat "$T/status") (want 1): $(cat "$T/err")"
 grep -q "Broken pipe" "$T/err" || fail "closed pipe: message does not say so: $(cat "$T/err")"
 [ "$(wc -l <"$T/err")" -eq 1 ] || fail "closed pipe: not one line: $(cat "$T/err")"

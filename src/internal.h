@@ -16,6 +16,10 @@
         if (rs__rc < 0) return rs__rc; \
     } while (0)
 
+/* Largest coordinate magnitude taken: squared distances of any two points stay finite in double and
+ * their distances (bandwidths, splat axes) in float. */
+#define RS_COORD_MAX 1e18
+
 #define RS_MIN(a, b) ((a) < (b) ? (a) : (b))
 #define RS_MAX(a, b) ((a) > (b) ? (a) : (b))
 

@@ -532,9 +532,32 @@ static void test_tiny_inputs(void)
     }
 }
 
+/* Coordinates beyond 1e18 in magnitude, or not finite, are refused with RS_ERANGE and a message
+ * naming the point (a sphere scaled by 1e300 gave NaN splats before). */
+static void test_coordinate_range(void)
+{
+    double xyz[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0};
+    rs_ctx *ctx = NULL;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    rs_tile t = {{xyz, NULL, 4}, 4};
+    rs_result r;
+    const double bad[3] = {1e300, -2e18, NAN};
+    for (int b = 0; b < 3; b++) {
+        xyz[7] = bad[b];
+        int rc = rs_resample(ctx, &t, &r);
+        ASSERT_EQ(rc, RS_ERANGE);
+        ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "point 2") != NULL);
+    }
+    xyz[7] = 9e17;   /* within the range */
+    ASSERT_EQ(rs_resample(ctx, &t, &r), 0);
+    rs_result_free(&r);
+    rs_ctx_free(ctx);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_knn_random);
+    RUN_TEST(test_coordinate_range);
     RUN_TEST(test_knn_degenerate);
     RUN_TEST(test_sphere_normals_curvature);
     RUN_TEST(test_raw_centroid_inside);

@@ -205,10 +205,11 @@ int rs__part_spool(rs__run *R, const char *in_path)
         }
         if (n == 0) break;
         for (size_t i = 0; i < 3 * n; i++)
-            if (!isfinite(xyz[i])) {
-                snprintf(err, sizeof err, "%s: point %llu: coordinate is not finite", in_path,
-                         (unsigned long long)(R->part.points + i / 3));
-                rc = rs__run_fail(R, RS_EFORMAT, err);
+            if (!(fabs(xyz[i]) <= RS_COORD_MAX)) {   /* NaN too */
+                snprintf(err, sizeof err, "%.300s: point %llu: coordinate %g is %s", in_path,
+                         (unsigned long long)(R->part.points + i / 3), xyz[i],
+                         isfinite(xyz[i]) ? "out of range (at most 1e18 in magnitude)" : "not finite");
+                rc = rs__run_fail(R, isfinite(xyz[i]) ? RS_ERANGE : RS_EFORMAT, err);
                 break;
             }
         for (size_t i = 0; rc == 0 && i < n; i++)

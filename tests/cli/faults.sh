@@ -29,4 +29,16 @@ ln "$T/in.ply" "$T/link.ply" 2>/dev/null && {
     "$BIN/resplat" "$T/in.ply" -o "$T/link.ply" 2>"$T/err" && fail "output = input through a hard link accepted"
     cmp -s "$T/in.ply" "$T/keep.ply" || fail "hard link: the input was changed"
 }
+# coordinates beyond the range: one line naming the file and the point, nothing written (before: a
+# span beyond the double range crashed the grid with SIGSEGV; a sphere scaled by 1e300 gave NaN splats)
+printf '1e308 0 0\n-1e308 1 1\n' >"$T/huge.xyz"
+awk 'BEGIN { srand(1); for (i = 0; i < 500; i++) { z = 2 * rand() - 1; t = 6.2831853 * rand(); r = sqrt(1 - z * z);
+             printf "%.17g %.17g %.17g\n", 1e300 * r * cos(t), 1e300 * r * sin(t), 1e300 * z } }' >"$T/big.xyz"
+for f in huge big; do
+    TMPDIR="$T/tmp" "$BIN/resplat" "$T/$f.xyz" -o "$T/$f.ply" 2>"$T/err"; st=$?
+    [ "$st" -eq 1 ] || fail "$f.xyz: exit $st (want 1)"
+    grep -q "$f.xyz: point 0: coordinate .* out of range" "$T/err" || fail "$f.xyz: message: $(cat "$T/err")"
+    [ ! -e "$T/$f.ply" ] || fail "$f.xyz: output written"
+    [ -z "$(ls -A "$T/tmp")" ] || fail "$f.xyz: left in the temporary directory"
+done
 echo "faults: ok"

@@ -1,7 +1,7 @@
 /* stream.h - internal interfaces of the out-of-core engine: zstd spill files (spill.c), the adaptive
  * tile grid, point sample and halo geometry (grid.c), and the diagnostics of a streaming run (stream.c).
  * Only the stream*.c files chain them (each stage's state is in stream_run.h); spill.c is the only
- * file here with <zstd.h>, and <uv.h> is in pool.c, spill.c, stream.c and stream_part.c alone. */
+ * file here with <zstd.h>, and <uv.h> is in pool.c, spill.c and stream.c alone. */
 #ifndef RS_STREAM_H
 #define RS_STREAM_H
 

@@ -21,38 +21,6 @@ static int write_xyz(const char *path, const double *xyz, size_t n)
     return fclose(f) == 0 ? 0 : -1;
 }
 
-/* Splats of a binary PLY written by resplat (72-byte records: centre, normal, radius, major, axes,
- * curvatures, count; the fields used here are centre and radius). The count or -1; *out malloc'd. */
-static long read_splats(const char *path, rs_splat **out)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return -1;
-    char line[256];
-    long n = -1;
-    while (fgets(line, sizeof line, f)) {
-        sscanf(line, "element vertex %ld", &n);
-        if (strcmp(line, "end_header\n") == 0) break;
-    }
-    rs_splat *s = n > 0 ? calloc((size_t)n, sizeof *s) : NULL;
-    for (long i = 0; s && i < n; i++) {
-        unsigned char r[72];
-        float v[4];
-        if (fread(r, 1, sizeof r, f) != sizeof r) {
-            free(s);
-            s = NULL;
-            break;
-        }
-        memcpy(s[i].center, r, 24);
-        memcpy(v, r + 24, 16);
-        memcpy(s[i].normal, v, 12);
-        s[i].radius = v[3];
-    }
-    fclose(f);
-    if (!s) return -1;
-    *out = s;
-    return n;
-}
-
 /* Distance from p to the nearest face of b that is shared with another tile. */
 static double face_dist(const rs__box *b, const rs__box *bbox, const double p[3])
 {
@@ -200,8 +168,8 @@ static int measure(const char *in, double tile_points, const char *tmp)
     double all = np > 200000 ? (double)np : 200000;   /* one tile holds every point */
     if (run_stream(in, one, all, tmp, &s1, &d1) < 0 || run_stream(in, many, tile_points, tmp, &s2, &d2) < 0)
         goto done;
-    na = read_splats(one, &a);
-    nb = read_splats(many, &b);
+    na = rs_test_read_splats(one, &a);
+    nb = rs_test_read_splats(many, &b);
     if (na <= 0 || nb <= 0 || d1.tiles != 1) {
         fprintf(stderr, "seams: no splats read back, or the one-tile run took %llu tiles\n",
                 (unsigned long long)d1.tiles);

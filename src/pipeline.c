@@ -363,10 +363,6 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
     memset(out, 0, sizeof *out);
     out->arena = ctx->arena;
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
-    for (size_t i = 0; i < 3 * n; i++)
-        if (!(fabs(in->points.xyz[i]) <= RS_COORD_MAX))   /* NaN too */
-            return rs__ctx_fail(ctx, RS_ERANGE, "tile: point %zu: coordinate %g is not finite or beyond 1e18", i / 3,
-                                in->points.xyz[i]);
     int rc = sorted_copy(out, in);
     if (rc < 0) {
         rs__tile_out_free(out);

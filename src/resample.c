@@ -1,5 +1,6 @@
 /* resample.c - rs_resample, the public API of one tile: the tile through rs__tile_resample
  * (pipeline.c), its splats, and each core point's cluster label in the caller's point order. */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -24,6 +25,12 @@ int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
     rs__tile_out t;
     rs_result r;
     memset(&r, 0, sizeof r);
+    /* The caller's coordinates are checked where they enter, as the streaming partition checks its
+     * input's: beyond the range, distances overflow and the splats come out NaN. */
+    for (size_t i = 0; i < 3 * tile->points.count; i++)
+        if (!(fabs(tile->points.xyz[i]) <= RS_COORD_MAX))   /* NaN too */
+            return rs__ctx_fail(ctx, RS_ERANGE, "tile: point %zu: coordinate %g is not finite or beyond 1e18",
+                                i / 3, tile->points.xyz[i]);
     RS_TRY(resample_pooled(ctx, tile, &t, &r.times));
     r.labels = rs__malloc_array(tile->core_count, sizeof *r.labels);
     if (!r.labels) {

@@ -9,6 +9,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "resplat.h"
+
 extern int rs_test_failures;
 extern int rs_test_checks;
 
@@ -63,6 +65,9 @@ int rs_test_finish(const char *prog);
 
 /* Path of a file under ../shared/data (RS_SHARED_DATA overrides), or NULL if it is not there. */
 const char *rs_test_data(const char *rel);
+/* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
+ * curvatures, count). Returns the count or -1; *out malloc'd (the caller frees it). */
+long rs_test_read_splats(const char *path, rs_splat **out);
 /* Deterministic uniform [0,1) and normal(0,1) generators (xorshift). */
 double rs_test_rand(unsigned long long *state);
 double rs_test_gauss(unsigned long long *state);

@@ -418,37 +418,6 @@ static int same_file(const char *a, const char *b)
     return same;
 }
 
-/* Splats of a binary PLY written by rs_writer (72-byte records); the count or -1, *out malloc'd. */
-static long read_splats(const char *path, rs_splat **out)
-{
-    FILE *f = fopen(path, "rb");
-    char line[256];
-    long n = -1;
-    while (f && fgets(line, sizeof line, f)) {
-        sscanf(line, "element vertex %ld", &n);
-        if (strcmp(line, "end_header\n") == 0) break;
-    }
-    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
-    for (long i = 0; s && i < n; i++) {
-        unsigned char r[72];
-        float v[11];
-        if (fread(r, 1, sizeof r, f) != sizeof r) {
-            free(s);
-            s = NULL;
-            break;
-        }
-        memcpy(s[i].center, r, 24);
-        memcpy(v, r + 24, 44);
-        memcpy(s[i].normal, v, 12);
-        memcpy(s[i].major, v + 4, 12);
-        s[i].axis_major = v[7], s[i].axis_minor = v[8];
-    }
-    if (f) fclose(f);
-    if (!s) return -1;
-    *out = s;
-    return n;
-}
-
 /* Largest distance from a point to the nearest disc among the splats of its 64 nearest centres (the
  * radial offset to the rim: an upper bound of the exact distance, enough to show a bound holds). */
 static double coverage(const double *xyz, size_t n, const rs_splat *s, long m)
@@ -506,7 +475,7 @@ static void test_stream_sized(void)
         rs_params pe = sized(0, 0, 0.002, 0, 2);
         rs_splat *sp = NULL;
         ASSERT_EQ(stream_once(in, o1, &pe, tps[k], &c), 0);
-        long ns = read_splats(o1, &sp);
+        long ns = rs_test_read_splats(o1, &sp);
         ASSERT_EQ(ns, (long)c);
         if (ns > 0) ASSERT_TRUE(coverage(xyz, n, sp, ns) <= 0.002);
         free(sp);

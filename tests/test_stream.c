@@ -75,41 +75,6 @@ static int write_points(const char *path, const double *xyz, const float *nrm, s
     return rc;
 }
 
-/* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
- * curvatures, count). Returns the count or -1; *out malloc'd. */
-static long read_splats(const char *path, rs_splat **out)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return -1;
-    char line[256];
-    long n = -1;
-    while (fgets(line, sizeof line, f)) {
-        sscanf(line, "element vertex %ld", &n);
-        if (strcmp(line, "end_header\n") == 0) break;
-    }
-    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
-    for (long i = 0; s && i < n; i++) {
-        unsigned char r[72];
-        float v[11];
-        if (fread(r, 1, sizeof r, f) != sizeof r) {
-            free(s);
-            s = NULL;
-            break;
-        }
-        memcpy(s[i].center, r, 24);
-        memcpy(v, r + 24, 44);
-        memcpy(s[i].normal, v, 12);
-        s[i].radius = v[3];
-        memcpy(s[i].major, v + 4, 12);
-        s[i].axis_major = v[7], s[i].axis_minor = v[8], s[i].k1 = v[9], s[i].k2 = v[10];
-        memcpy(&s[i].point_count, r + 68, 4);
-    }
-    fclose(f);
-    if (!s) return -1;
-    *out = s;
-    return n;
-}
-
 static uint64_t count_sum(const rs_splat *s, long n)
 {
     uint64_t t = 0;
@@ -447,7 +412,7 @@ static void test_counts_sum(void)
         rs__stream_diag dg;
         ASSERT_EQ(run_stream(in, path_in("sum.ply"), tps[k], 1, &st, &dg), 0);
         rs_splat *s = NULL;
-        long n = read_splats(path_in("sum.ply"), &s);
+        long n = rs_test_read_splats(path_in("sum.ply"), &s);
         ASSERT_EQ(n, (long)st.splats_out);
         ASSERT_EQ(count_sum(s, n), 100000);
         ASSERT_EQ(st.points_in, 100000);
@@ -474,7 +439,7 @@ static void test_seams(void)
     ASSERT_EQ(s1.tiles, 1);
     ASSERT_TRUE(s2.tiles >= 64);
     rs_splat *a = NULL, *b = NULL;
-    long na = read_splats(path_in("one.ply"), &a), nb = read_splats(path_in("many.ply"), &b);
+    long na = rs_test_read_splats(path_in("one.ply"), &a), nb = rs_test_read_splats(path_in("many.ply"), &b);
     ASSERT_TRUE(na > 1000 && nb > 1000);
     ASSERT_TRUE(fabs((double)nb - (double)na) <= 0.02 * (double)na);
     double *xyz = shape_alloc(n);
@@ -515,7 +480,7 @@ static void test_with_normals(void)
     rs_stream_stats st;
     ASSERT_EQ(run_stream(path_in("nsphere.ply"), path_in("nout.ply"), 1000, 2, &st, NULL), 0);
     rs_splat *s = NULL;
-    long ns = read_splats(path_in("nout.ply"), &s);
+    long ns = rs_test_read_splats(path_in("nout.ply"), &s);
     ASSERT_EQ(count_sum(s, ns), n);
     for (long i = 0; i < ns; i++) {   /* outward like the given normals, in every tile */
         const double *p = s[i].center;
@@ -538,7 +503,7 @@ static void test_orientation_consistent(void)
     ASSERT_EQ(run_stream(path_in("sphere.ply"), path_in("sout.ply"), 700, 2, &st, NULL), 0);
     ASSERT_TRUE(st.tiles >= 32);
     rs_splat *s = NULL;
-    long ns = read_splats(path_in("sout.ply"), &s), out = 0;
+    long ns = rs_test_read_splats(path_in("sout.ply"), &s), out = 0;
     for (long i = 0; i < ns; i++) {
         double d = 0;
         for (int a = 0; a < 3; a++) d += (s[i].center[a] - c[a]) * s[i].normal[a];

@@ -68,3 +68,38 @@ double rs_test_gauss(unsigned long long *s)
     if (u < 1e-300) u = 1e-300;
     return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v);
 }
+
+/* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
+ * curvatures, count). Returns the count or -1; *out malloc'd. */
+long rs_test_read_splats(const char *path, rs_splat **out)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return -1;
+    char line[256];
+    long n = -1;
+    while (fgets(line, sizeof line, f)) {
+        sscanf(line, "element vertex %ld", &n);
+        if (strcmp(line, "end_header\n") == 0) break;
+    }
+    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
+    for (long i = 0; s && i < n; i++) {
+        unsigned char r[72];
+        float v[11];
+        if (fread(r, 1, sizeof r, f) != sizeof r) {
+            free(s);
+            s = NULL;
+            break;
+        }
+        memcpy(s[i].center, r, 24);
+        memcpy(v, r + 24, 44);
+        memcpy(s[i].normal, v, 12);
+        s[i].radius = v[3];
+        memcpy(s[i].major, v + 4, 12);
+        s[i].axis_major = v[7], s[i].axis_minor = v[8], s[i].k1 = v[9], s[i].k2 = v[10];
+        memcpy(&s[i].point_count, r + 68, 4);
+    }
+    fclose(f);
+    if (!s) return -1;
+    *out = s;
+    return n;
+}

@@ -24,6 +24,7 @@ typedef struct stage_job {
     double *kth_d2;             /* n: squared distance to the k-th neighbour, during the kNN stage */
     uint32_t *leaves;           /* kd leaves whose points get kNN rows, during the kNN stage */
     float *c2;                  /* n: squared curvedness of the active points, during the weight stage */
+    float *s2;                  /* n: residual variance of their fits, likewise */
 } stage_job;
 
 /* kNN rows and k-th squared distances for the points of kd leaves [b, e); where the input has no
@@ -134,7 +135,7 @@ static void c2_range(void *user, size_t b, size_t e)
     const double *xyz = j->tile->points.xyz;
     for (size_t i = b; i < e; i++) {
         float r;
-        if (a->active[i]) rs__weight_c2(&j->c2[i], i < a->core ? &a->radius[i] : &r, xyz, &a->nbr[i * a->k], a->k, 1);
+        if (a->active[i]) rs__weight_c2(&j->c2[i], i < a->core ? &a->radius[i] : &r, &j->s2[i], xyz, &a->nbr[i * a->k], a->k, 1);
     }
 }
 
@@ -145,6 +146,8 @@ static void median_range(void *user, size_t b, size_t e)
     rs__analysis *a = j->a;
     if (rs__cancelled(j->ctx)) return;
     rs__weight_median(&a->curv[b], j->c2, &a->nbr[b * a->k], a->k, e - b);
+    rs__weight_median(&a->noise[b], j->s2, &a->nbr[b * a->k], a->k, e - b);
+    for (size_t i = b; i < e; i++) a->noise[i] *= a->noise[i];   /* the median of s2, squared back */
 }
 
 /* The weights' inputs (a->curv, a->radius) from the kNN rows, before nbhd_range cuts them. c2 is set
@@ -154,14 +157,17 @@ static int tile_curvedness(stage_job *j, unsigned threads)
     rs__analysis *a = j->a;
     a->curv = rs__arena_array(a->arena, a->core, sizeof *a->curv);
     a->radius = rs__arena_array(a->arena, a->core, sizeof *a->radius);
+    a->noise = rs__arena_array(a->arena, a->core, sizeof *a->noise);
     j->c2 = rs__arena_array(a->arena, a->n, sizeof *j->c2);
-    int rc = a->curv && a->radius && j->c2 ? 0 : RS_ENOMEM;
+    j->s2 = rs__arena_array(a->arena, a->n, sizeof *j->s2);
+    int rc = a->curv && a->radius && a->noise && j->c2 && j->s2 ? 0 : RS_ENOMEM;
     if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->n, GRAIN, c2_range, j);
     if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
     if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->core, GRAIN, median_range, j);
     if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
+    rs__arena_release(a->arena, j->s2);
     rs__arena_release(a->arena, j->c2);
-    j->c2 = NULL;
+    j->c2 = NULL, j->s2 = NULL;
     return rc;
 }
 
@@ -211,7 +217,7 @@ void rs__analysis_free(rs__analysis *a)
     rs__arena_release(ar, a->nrm), rs__arena_release(ar, a->nbr), rs__arena_release(ar, a->nbr_count);
     rs__arena_release(ar, a->h), rs__arena_release(ar, a->active);
     rs__arena_release(ar, a->mode_pos), rs__arena_release(ar, a->mode_nrm);
-    rs__arena_release(ar, a->curv), rs__arena_release(ar, a->radius);
+    rs__arena_release(ar, a->curv), rs__arena_release(ar, a->radius), rs__arena_release(ar, a->noise);
     memset(a, 0, sizeof *a);
 }
 
@@ -263,7 +269,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL, NULL};
+    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k, ctx->arena);
     if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena);
     if (rc == 0 && n) rc = core_order(&j, n, core);

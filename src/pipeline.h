@@ -21,6 +21,7 @@ typedef struct rs__analysis {
     float *mode_nrm;     /* 3*core */
     float *curv;         /* core: noise-discounted curvedness (weight.c), size-controlled runs only */
     float *radius;       /* core: kNN radius of the weights, size-controlled runs only (else NULL) */
+    float *noise;        /* core: residual variance of the curvedness fits (median), likewise */
     uint64_t iterations; /* mean-shift iterations summed */
     rs__arena *arena;    /* of the arrays above and the kd-tree (the ctx's; NULL: the heap) */
 } rs__analysis;

@@ -21,6 +21,14 @@ size_t rs__tile_quota(const rs_params *p, size_t core)
     return q < 1 ? 1 : (size_t)q;
 }
 
+/* The target ratio the weights' noise term assumes: the run's (a streaming tile's params keep it beside
+ * the tile's own count), else the target count's share of the tile; 0 without a target. */
+static double noise_ratio(const rs_params *p, size_t core)
+{
+    if (p->target_ratio > 0) return p->target_ratio;
+    return p->target_count > 0 ? RS_MIN(1.0, (double)p->target_count / (double)core) : 0;
+}
+
 int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, float *out_r)
 {
     size_t core = a->core;
@@ -29,7 +37,7 @@ int rs__tile_weights(const rs_ctx *ctx, const rs__analysis *a, double *out_w, fl
     memcpy(out_r, a->radius, core * sizeof *out_r);
     /* A streaming run's tiles share the floor estimated from its sample; one tile alone uses its own. */
     double floor_c = ctx->weight_floor > 0 ? ctx->weight_floor : rs__weight_floor(a->curv, a->radius, core);
-    rs__weight_finish(out_w, a->curv, a->radius, core, floor_c);
+    rs__weight_finish(out_w, a->curv, a->radius, a->noise, core, floor_c, noise_ratio(&ctx->params, core), a->k);
     return 0;
 }
 
@@ -185,6 +193,46 @@ void rs__params_for_tiles(rs_params *p, uint64_t points, double diagonal)
     if (p->max_error > 0 && p->max_error_relative) p->max_error *= diagonal, p->max_error_relative = 0;
 }
 
+#define RELAX_GRAIN 4096
+#define RELAX_ROUNDS 4   /* bench/history.md: 2 rounds keep a larger Delta*max, 0 even more */
+
+static void relax_range(void *user, size_t b, size_t e) { rs__relax_assign(user, b, e); }
+
+/* Relax the clusters order/starts (count) of the core points in place (relax.c). */
+static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const float *r,
+                          uint32_t *order, uint32_t *starts, size_t count)
+{
+    if (count < 2) return 0;
+    size_t core = a->core;
+    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
+    R.label = rs__malloc_array(core, sizeof *R.label);
+    R.next = rs__malloc_array(core, sizeof *R.next);
+    R.centre = rs__malloc_array(3 * count, sizeof *R.centre);
+    R.cnrm = rs__malloc_array(3 * count, sizeof *R.cnrm);
+    R.size2 = rs__malloc_array(count, sizeof *R.size2);
+    R.mass = rs__malloc_array(count, sizeof *R.mass);
+    R.anchor = rs__malloc_array(count, sizeof *R.anchor);
+    int rc = R.label && R.next && R.centre && R.cnrm && R.size2 && R.mass && R.anchor ? 0 : RS_ENOMEM;
+    if (rc == 0) rs__relax_init(&R, order, starts);
+    for (int t = 0; rc == 0 && t < RELAX_ROUNDS; t++) {
+        rs__relax_centres(&R);
+        rc = rs__pool_for(ctx->pool, ctx->params.threads, core, RELAX_GRAIN, relax_range, &R);
+        rs__relax_keep(&R);
+        uint32_t *swap = R.label;
+        R.label = R.next, R.next = swap;
+        if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
+    }
+    if (rc == 0) rs__relax_order(&R, order, starts);
+    free(R.label);
+    free(R.next);
+    free(R.centre);
+    free(R.cnrm);
+    free(R.size2);
+    free(R.mass);
+    free(R.anchor);
+    return rc;
+}
+
 int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
                      uint32_t **out_starts, size_t *out_count)
 {
@@ -198,6 +246,7 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,
                              out_starts, out_count);
+    if (rc == 0) rc = relax_clusters(ctx, tile, a, r, order, *out_starts, *out_count);
     free(w);
     free(r);
     return rc;

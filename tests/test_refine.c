@@ -310,15 +310,19 @@ static void test_sphere_curvature_sized(void)
         worst_k = fmax(worst_k, fmax(fabs(sp->k1 * R - 1), fabs(sp->k2 * R - 1)));
         worst_off = fmax(worst_off, fabs(l - R));
     }
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "sphere: worst k %.4f off %.2e\n", worst_k, worst_off);
     ASSERT_TRUE(worst_k < 0.05);
     ASSERT_TRUE(worst_off < 1e-3 * R);
     rs_result_free(&r);
     free(xyz);
 }
 
-/* Scanner noise is not curvature: a plane whose left half carries Gaussian noise of half the point
- * spacing along its normal gets about the same splat density on both halves. */
-static void test_noise_not_split(void)
+/* Noise moves splats, it does not strand the rest: a plane whose left half carries Gaussian noise of
+ * half the point spacing along its normal keeps the target count, gives the rough half more splats
+ * than the clean one (weight.c's noise term), and every splat on the clean half stays within the
+ * stray bound (major semi-axis at most 4 times the distance from its centre to its 16th nearest
+ * input point) with its centre on the plane. */
+static void test_noise_moves_splats(void)
 {
     size_t n = 40000;
     double *xyz = shape_alloc(n);
@@ -330,15 +334,28 @@ static void test_noise_not_split(void)
     rs_params p = sized(0, 0.05, 0, 0, 2);
     rs_result r;
     ASSERT_EQ(run(&p, xyz, NULL, n, n, &r), 0);
-    size_t noisy = 0, clean = 0;
-    for (size_t i = 0; i < r.splat_count; i++) {
-        double x = r.splats[i].center[0];
+    ASSERT_TRUE(r.splat_count >= 2000 && r.splat_count <= 2020);
+    rs__kdtree *kd = NULL;
+    ASSERT_EQ(rs__kd_build(&kd, xyz, n), 0);
+    size_t noisy = 0, clean = 0, large = 0, off = 0;
+    for (size_t i = 0; kd && i < r.splat_count; i++) {
+        const rs_splat *s = &r.splats[i];
+        double x = s->center[0];
         if (x > 0.05 && x < 0.45) noisy++;
-        if (x > 0.55 && x < 0.95) clean++;
+        if (x <= 0.55) continue;
+        uint32_t idx[16];
+        double d2[16];
+        ASSERT_EQ(rs__kd_knn(kd, s->center, 16, idx, d2), 16);
+        clean += x < 0.95;
+        large += s->axis_major > 4 * sqrt(d2[15]);
+        off += fabs(s->center[2]) > 1e-9;
     }
-    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "noise: %zu splats on the noisy half, %zu on the clean\n", noisy, clean);
-    ASSERT_TRUE(clean > 0);
-    ASSERT_TRUE((double)noisy < 1.25 * (double)clean);
+    if (getenv("RS_TEST_VERBOSE"))
+        fprintf(stderr, "noise: %zu splats on the noisy half, %zu on the clean, %zu large\n", noisy, clean, large);
+    ASSERT_TRUE(clean > 0 && noisy > clean);
+    ASSERT_EQ(large, 0);
+    ASSERT_EQ(off, 0);
+    rs__kd_free(kd);
     rs_result_free(&r);
     free(xyz);
 }
@@ -516,7 +533,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_max_error_shapes);
     RUN_TEST(test_max_error_shared);
     RUN_TEST(test_sphere_curvature_sized);
-    RUN_TEST(test_noise_not_split);
+    RUN_TEST(test_noise_moves_splats);
     RUN_TEST(test_defaults_shared);
     RUN_TEST(test_stream_sized);
     RUN_TEST(test_tiny_sized);

@@ -185,7 +185,7 @@ static qspan heap_pop(qspan *h, size_t *n)
  * oversize if a member is farther than SIZE_CAP r_k from the centroid (its splat would stand out of
  * the sampling: such sets are split first, which bounds the splat size in flat regions). */
 #define STRETCH_MAX 2.0
-#define SIZE_CAP 2.75
+#define SIZE_CAP 3.5
 static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__quota_in *in)
 {
     double s = 0;

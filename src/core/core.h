@@ -176,19 +176,51 @@ int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_st
 int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const uint8_t *split,
                       const double *pos);
 
+/* ---- compact clusters (relax.c) ----------------------------------------------------------------- */
+/* The state of the local, size-normalised Lloyd rounds over the clusters of a tile's core points;
+ * the caller owns every array (count or core entries as noted). */
+typedef struct rs__relax {
+    size_t core, k, count;
+    const double *xyz;       /* the tile's points (core first) */
+    const float *nrm;        /* their unit normals, or NULL (no normal term) */
+    const uint32_t *nbr;     /* core * k kNN rows (halo indices >= core are skipped) */
+    const float *r;          /* core: kNN radius */
+    uint32_t *label, *next;  /* core: cluster of each point, this round's and the next */
+    double *centre;          /* 3 * count */
+    float *cnrm;             /* 3 * count: mean normals */
+    double *size2;           /* count: S_c, fixed by rs__relax_init */
+    double *mass;            /* count: scratch */
+    uint32_t *anchor;        /* count: the member that stays */
+} rs__relax;
+/* Labels and sizes S_c from the clusters order[starts[c], starts[c + 1]). */
+void rs__relax_init(rs__relax *R, const uint32_t *order, const uint32_t *starts);
+/* Centres, mean normals and anchors of the current labels. */
+void rs__relax_centres(rs__relax *R);
+/* next[i] for the points b..e-1: the cheapest cluster among its own and its row's. */
+void rs__relax_assign(const rs__relax *R, size_t b, size_t e);
+/* Undo this round's moves out of every cluster they would leave with fewer than 4 members (or fewer
+ * than it had); the anchors are overwritten. */
+void rs__relax_keep(rs__relax *R);
+/* order and starts (count + 1) from the labels: ascending point index within each cluster. */
+void rs__relax_order(const rs__relax *R, uint32_t *order, uint32_t *starts);
+
 /* ---- sampling weights (weight.c) --------------------------------------------------------------- */
 /* For count points given by their kNN rows (row t: k indices into pts, nearest first, the point
  * itself first): out_r[t] = the distance from the point to its k-th nearest (kNN radius), out_c2[t] =
  * the squared curvedness (k1^2 + k2^2) / 2 of a quadric fitted to the k, less 3 times its expected
- * inflation by the fit's residual noise (may be negative). Thread-safe. */
-void rs__weight_c2(float *out_c2, float *out_r, const double *pts, const uint32_t *rows, size_t k, size_t count);
+ * inflation by the fit's residual noise (may be negative), and (out_s2 non-NULL) that residual variance
+ * in model units^2. Thread-safe. */
+void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count);
 /* out_curv[t] = sqrt(max(0, median of c2 over row t)) for count rows of k indices into c2: the
  * curvedness with the noise discounted. */
 void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, size_t k, size_t count);
 /* The curvedness floor C_f of a set of n points: a fixed fraction of their area-weighted mean. */
 double rs__weight_floor(const float *curv, const float *r, size_t n);
-/* out_w[i] = r_i^2 * (curv_i^2 + floor_c^2)^(1/4): area share times sqrt of the floored curvedness. */
-void rs__weight_finish(double *out_w, const float *curv, const float *r, size_t n, double floor_c);
+/* out_w[i] = r_i^2 * (curv_i^2 + floor_c^2 + N_i^2)^(GAMMA/2): area share times the floored curvedness,
+ * N_i the noise term of noise2[i] (residual variance; NULL or ratio 0: none) for splats at the target
+ * ratio of a cloud with k-nearest rows. */
+void rs__weight_finish(double *out_w, const float *curv, const float *r, const float *noise2, size_t n,
+                       double floor_c, double ratio, size_t k);
 
 /* ---- splat fitting (splat.c) ------------------------------------------------------------------- */
 /* One splat for the cluster members[0..m) (indices into the tile's xyz/nrm/h): centroid, PCA frame,

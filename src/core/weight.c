@@ -1,26 +1,36 @@
 /* weight.c - the sampling weight of every core point, for the size-controlled clustering (cluster.c,
- * rs__cluster_quota): w_i = a_i * g(C_i), a_i ~ r_i^2 the point's share of the surface area (r_i its
- * kNN radius), C_i its curvedness sqrt((k1^2 + k2^2) / 2) and g(C) = (C^2 + C_f^2)^(GAMMA/2).
+ * rs__cluster_quota): w_i = a_i * g_i, a_i ~ r_i^2 the point's share of the surface area (r_i its
+ * kNN radius) and g_i = (C_i^2 + C_f^2 + N_i^2)^(GAMMA/2), with C_i its curvedness
+ * sqrt((k1^2 + k2^2) / 2), C_f a floor and N_i the curvedness that its noise is worth.
  *
  * Why: a planar piece of size s on a surface of curvature k deviates by about k s^2 / 8; at a fixed
- * count, the mean deviation is smallest when the density of splats goes as sqrt(k) (GAMMA = 0.5). The
- * floor C_f keeps flat regions sampled (splats of bounded size there). Splitting the cluster of
+ * count, the mean deviation is smallest when the density of splats goes as sqrt(k) (GAMMA = 0.5) and
+ * the maximum when it goes as k. GAMMA = 0.75 between the two measured best on the plane and MLS
+ * measures (bench/history.md: 0.5 and 1.0 lost 1-3% on the meshes). The floor C_f keeps flat regions
+ * sampled (splats of bounded size there). Where the surface is noisy, the local error of a splat of
+ * size s is the noise sigma as much as the bend: N_i = NOISE_TERM * 8 sigma_i / s^2 is the curvature
+ * that would deviate as much, s^2 = pi r_i^2 / (k ratio) the area of a splat at the target ratio
+ * (no term without a target). It moves splats from flat clean ground to rough parts (vegetation,
+ * misregistered overlaps), where the reconstruction error is large: 16-18% lower error on the LiDAR
+ * tile, 3-7% on the merged scans, the meshes unchanged (bench/history.md). Splitting the cluster of
  * largest weight mass first ends with clusters of about equal mass, so the density follows g.
  *
  * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased
  * but inflates their squares by their variance; the residual variance of the fit estimates the noise
- * and that inflation is subtracted. The difference is about unbiased but scattered with a heavy upper
- * tail (10 degrees of freedom), so the median over the point's k nearest is taken before the square
- * root: pure noise on a plane then gives C near 0 (the median of the difference is negative), not a
- * split, while a real bend keeps the median positive. */
+ * (sigma^2) and that inflation is subtracted. The difference is about unbiased but scattered with a
+ * heavy upper tail (10 degrees of freedom), so the median over the point's k nearest is taken before
+ * the square root: pure noise on a plane then gives C near 0 (the median of the difference is
+ * negative), not a split, while a real bend keeps the median positive. sigma^2 is the median of the
+ * residual variances over the same points. */
 #include <math.h>
 #include <string.h>
 
 #include "core/core.h"
 
-#define GAMMA 0.5          /* density ~ curvedness^GAMMA (mean-error optimum: 0.5) */
+#define GAMMA 0.75         /* density ~ curvedness^GAMMA (mean-error optimum 0.5, maximum-error 1) */
 #define FLOOR_FRAC 0.5     /* C_f = FLOOR_FRAC * the area-weighted mean curvedness of the tile */
+#define NOISE_TERM 0.5     /* N_i in units of 8 sigma / s^2 (1 and 2: 1-2% more error on scans) */
 #define FIT_K_MAX 64
 /* Multiple of the expected noise inflation subtracted from the squared curvedness: 1 would be the
  * unbiased discount; 3 keeps the heavy upper tail of pure noise from reading as curvature (a plane
@@ -51,7 +61,7 @@ static double inv_diag(const double *l, int c)
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
  * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
  * radius (coordinates are scaled by it). */
-static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r)
+static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r, double *out_s2)
 {
     double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
     const double *o = &xyz[3 * (size_t)nb[0]];
@@ -80,6 +90,7 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
         }
     }
     double q[6];
+    *out_s2 = 0;
     if (rs__chol_factor(A, 6) < 0) return 0;
     rs__chol_solve(A, B, q, 6);
     double rss = 0;
@@ -89,12 +100,13 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
         rss += (z[a] - fit) * (z[a] - fit);
     }
     double s2 = rss / (double)(m - 6);
+    *out_s2 = s2 * r * r;
     double h2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2];   /* |Hessian|_F^2 = k1^2 + k2^2 */
     double noise = s2 * (4 * inv_diag(A, 0) + 2 * inv_diag(A, 1) + 4 * inv_diag(A, 2));   /* the variances */
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
-void rs__weight_c2(float *out_c2, float *out_r, const double *pts, const uint32_t *rows, size_t k, size_t count)
+void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
     uint32_t nb[FIT_K_MAX];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
@@ -104,7 +116,9 @@ void rs__weight_c2(float *out_c2, float *out_r, const double *pts, const uint32_
         double r = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
         for (size_t a = 0; a < m; a++) nb[a] = row[a];
         out_r[t] = (float)r;
-        out_c2[t] = m >= 7 && r > 0 ? (float)curvedness(pts, nb, m, r) : 0.0f;
+        double s2 = 0;
+        out_c2[t] = m >= 7 && r > 0 ? (float)curvedness(pts, nb, m, r, &s2) : 0.0f;
+        if (out_s2) out_s2[t] = (float)s2;
     }
 }
 
@@ -136,12 +150,18 @@ double rs__weight_floor(const float *curv, const float *r, size_t n)
     return sa > 0 ? FLOOR_FRAC * sc / sa : 0;
 }
 
-void rs__weight_finish(double *out_w, const float *curv, const float *r, size_t n, double floor_c)
+void rs__weight_finish(double *out_w, const float *curv, const float *r, const float *noise2, size_t n,
+                       double floor_c, double ratio, size_t k)
 {
     double f2 = floor_c * floor_c;
     for (size_t i = 0; i < n; i++) {
         double c = curv[i], a = (double)r[i] * r[i];
-        double g = f2 + c * c > 0 ? pow(f2 + c * c, 0.5 * GAMMA) : 1.0;
+        double cn2 = 0;
+        if (noise2 && ratio > 0 && a > 0) {   /* 8 sigma / s^2, s^2 = pi r^2 / (k ratio) the splat's area */
+            double cn = NOISE_TERM * 8 * sqrt((double)noise2[i]) * (double)k * ratio / (3.14159265358979 * a);
+            cn2 = cn * cn;
+        }
+        double g = f2 + cn2 + c * c > 0 ? pow(f2 + cn2 + c * c, 0.5 * GAMMA) : 1.0;
         out_w[i] = a * g;
     }
 }

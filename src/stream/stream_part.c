@@ -318,7 +318,7 @@ typedef struct weights_job {    /* the sample's kNN rows (tree positions) and sq
     size_t k;
     uint32_t *rows;
     double *d2;
-    float *c2, *r, *curv;
+    float *c2, *r, *curv, *s2, *noise;
     int median;
 } weights_job;
 
@@ -328,9 +328,11 @@ static void weights_range(void *user, size_t b, size_t e)
     size_t first = rs__kd_leaf_first(j->kd, b), m = rs__kd_leaf_first(j->kd, e) - first;
     if (!j->median) {
         rs__kd_knn_leaves(j->kd, j->k, b, e, NULL, j->d2, j->rows + first * j->k);
-        rs__weight_c2(j->c2 + first, j->r + first, rs__kd_points(j->kd), j->rows + first * j->k, j->k, m);
+        rs__weight_c2(j->c2 + first, j->r + first, j->s2 + first, rs__kd_points(j->kd), j->rows + first * j->k, j->k, m);
     } else {
         rs__weight_median(j->curv + first, j->c2, j->rows + first * j->k, j->k, m);
+        rs__weight_median(j->noise + first, j->s2, j->rows + first * j->k, j->k, m);
+        for (size_t t = first; t < first + m; t++) j->noise[t] *= j->noise[t];   /* as the tiles' (pipeline.c) */
     }
 }
 
@@ -349,9 +351,10 @@ static int sample_weights(rs__run *R)
     rs__kdtree *kd = NULL;
     weights_job j = {NULL, k, rs__malloc_array(ns, k * sizeof(uint32_t)), rs__malloc_array(ns, sizeof(double)),
                      rs__malloc_array(ns, sizeof(float)), rs__malloc_array(ns, sizeof(float)),
+                     rs__malloc_array(ns, sizeof(float)), rs__malloc_array(ns, sizeof(float)),
                      rs__malloc_array(ns, sizeof(float)), 0};
     double *w = rs__malloc_array(ns, sizeof *w);
-    int rc = sub && j.rows && j.d2 && j.c2 && j.r && j.curv && w ? 0 : RS_ENOMEM;
+    int rc = sub && j.rows && j.d2 && j.c2 && j.r && j.curv && j.s2 && j.noise && w ? 0 : RS_ENOMEM;
     for (size_t i = 0; rc == 0 && i < ns; i++) memcpy(&sub[3 * i], &W->sample.xyz[3 * i * stride], 3 * sizeof *sub);
     if (rc == 0) rc = rs__kd_build(&kd, sub, ns);
     j.kd = kd;
@@ -360,12 +363,16 @@ static int sample_weights(rs__run *R)
     if (rc == 0) rc = rs__pool_for(R->pool, R->threads, rs__kd_leaf_count(kd), 64, weights_range, &j);
     if (rc == 0) {
         R->part.weight_floor = rs__weight_floor(j.curv, j.r, ns);
-        rs__weight_finish(w, j.curv, j.r, ns, R->part.weight_floor);
+        /* the sample's kNN radii are sqrt(stride) times the cloud's: its ratio is stride times the run's */
+        const rs_params *p = &R->ctx->params;
+        double ratio = p->target_count > 0 && R->part.points > 0 ? RS_MIN(1.0, (double)p->target_count / (double)R->part.points)
+                                                                 : p->target_ratio;
+        rs__weight_finish(w, j.curv, j.r, j.noise, ns, R->part.weight_floor, ratio * (double)stride, j.k);
         const double *pts = rs__kd_points(kd);
         for (size_t t = 0; t < ns; t++) R->part.tile_mass[rs__grid_locate(&R->part.grid, &pts[3 * t])] += w[t];
     }
     rs__kd_free(kd);
-    free(sub), free(j.rows), free(j.d2), free(j.c2), free(j.r), free(j.curv), free(w);
+    free(sub), free(j.rows), free(j.d2), free(j.c2), free(j.r), free(j.curv), free(j.s2), free(j.noise), free(w);
     return rc;
 }
 

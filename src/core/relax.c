@@ -1,0 +1,132 @@
+/* relax.c - compact clusters (issue 10, item 3): a few rounds of a local, size-normalised Lloyd
+ * relaxation of the size-controlled clusters of a tile's core points.
+ *
+ * Binary plane cuts leave slivers: a cluster's members can lie far from its centre while a point of
+ * the next cluster is nearer. Each round moves every point to the cluster, among its own and those of
+ * its kNN row, whose centre is nearest in
+ *     D(i, j) = |x_i - c_j|^2 / S_j + MU_NORMAL * (1 - n_i . m_j)
+ * with c_j the area-weighted centroid of cluster j, m_j its mean normal (unit), and S_j the cluster's
+ * area / pi as the quota split left it (sum of r_i^2 / k over its first members, r_i the kNN radius):
+ * fixed through the rounds, so every cluster keeps the size the weights gave it (a plain Lloyd round
+ * would even the sizes out and the density would follow the input's) while its shape turns round.
+ * The normal term keeps cells from reaching across a crease. The member nearest to its own centre
+ * (the anchor) never moves, so no cluster empties and the count is kept.
+ * A cluster that would fall below MIN_KEEP members keeps all of them this round (a 2-point cluster
+ * has no fit of its own). Rounds are Jacobi sweeps (new labels from the old ones only): the result does not depend on how the
+ * points are divided between threads. */
+#include <math.h>
+#include <string.h>
+
+#include "core/core.h"
+
+#define MU_NORMAL 1.0
+#define MIN_KEEP 4   /* a cluster keeps at least this many members (or all it has) */
+
+void rs__relax_init(rs__relax *R, const uint32_t *order, const uint32_t *starts)
+{
+    memset(R->size2, 0, R->count * sizeof *R->size2);
+    for (size_t c = 0; c < R->count; c++)
+        for (uint32_t m = starts[c]; m < starts[c + 1]; m++) {
+            uint32_t i = order[m];
+            R->label[i] = (uint32_t)c;
+            R->size2[c] += (double)R->r[i] * R->r[i] / (double)R->k;
+        }
+}
+
+/* D(i, c) of point i and cluster c (centres set). */
+static double cost(const rs__relax *R, uint32_t i, uint32_t c)
+{
+    const double *x = &R->xyz[3 * (size_t)i], *o = &R->centre[3 * (size_t)c];
+    double d2 = (x[0] - o[0]) * (x[0] - o[0]) + (x[1] - o[1]) * (x[1] - o[1]) + (x[2] - o[2]) * (x[2] - o[2]);
+    double s = R->size2[c] > 0 ? d2 / R->size2[c] : d2 > 0 ? INFINITY : 0;
+    if (R->nrm) {
+        const float *n = &R->nrm[3 * (size_t)i], *m = &R->cnrm[3 * (size_t)c];
+        s += MU_NORMAL * (1.0 - ((double)n[0] * m[0] + (double)n[1] * m[1] + (double)n[2] * m[2]));
+    }
+    return s;
+}
+
+void rs__relax_centres(rs__relax *R)
+{
+    size_t nc = R->count;
+    memset(R->centre, 0, 3 * nc * sizeof *R->centre);
+    memset(R->cnrm, 0, 3 * nc * sizeof *R->cnrm);
+    memset(R->mass, 0, nc * sizeof *R->mass);
+    for (size_t c = 0; c < nc; c++) R->anchor[c] = UINT32_MAX;
+    /* Sums relative to the cluster's first point seen, for precision far from the origin. */
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        if (R->anchor[c] == UINT32_MAX) R->anchor[c] = (uint32_t)i;
+        const double *o = &R->xyz[3 * (size_t)R->anchor[c]], *x = &R->xyz[3 * i];
+        double a = (double)R->r[i] * R->r[i];
+        a = a > 0 ? a : 1e-300;
+        for (int d = 0; d < 3; d++) R->centre[3 * c + d] += a * (x[d] - o[d]);
+        R->mass[c] += a;
+        if (R->nrm)
+            for (int d = 0; d < 3; d++) R->cnrm[3 * c + d] += R->nrm[3 * i + d];
+    }
+    for (size_t c = 0; c < nc; c++) {
+        if (R->anchor[c] == UINT32_MAX) continue;
+        const double *o = &R->xyz[3 * (size_t)R->anchor[c]];
+        for (int d = 0; d < 3; d++) R->centre[3 * c + d] = o[d] + R->centre[3 * c + d] / R->mass[c];
+        float *m = &R->cnrm[3 * c];
+        double len = sqrt((double)m[0] * m[0] + (double)m[1] * m[1] + (double)m[2] * m[2]);
+        for (int d = 0; d < 3 && len > 0; d++) m[d] = (float)(m[d] / len);
+    }
+    /* The anchors: each cluster's member of least cost (ties: the lower index). */
+    for (size_t c = 0; c < nc; c++) R->mass[c] = INFINITY;
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        double s = cost(R, (uint32_t)i, c);
+        if (s < R->mass[c]) R->mass[c] = s, R->anchor[c] = (uint32_t)i;
+    }
+}
+
+void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
+{
+    for (size_t i = b; i < e; i++) {
+        uint32_t own = R->label[i], best = own;
+        if (R->anchor[own] == i) {
+            R->next[i] = own;
+            continue;
+        }
+        double bc = cost(R, (uint32_t)i, own);
+        const uint32_t *row = &R->nbr[i * R->k];
+        for (size_t a = 1; a < R->k; a++) {
+            uint32_t j = row[a];
+            if (j >= R->core) continue;   /* a halo point: in no cluster of this tile */
+            uint32_t c = R->label[j];
+            if (c == best) continue;
+            double s = cost(R, (uint32_t)i, c);
+            if (s < bc || (s == bc && c < best)) bc = s, best = c;
+        }
+        R->next[i] = best;
+    }
+}
+
+void rs__relax_order(const rs__relax *R, uint32_t *order, uint32_t *starts)
+{
+    memset(starts, 0, (R->count + 1) * sizeof *starts);
+    for (size_t i = 0; i < R->core; i++) starts[R->label[i] + 1]++;
+    for (size_t c = 0; c < R->count; c++) starts[c + 1] += starts[c];
+    /* order[] as a scatter by label, ascending point index within a cluster; starts[c] is used as the
+     * cursor and restored after. */
+    for (size_t i = 0; i < R->core; i++) order[starts[R->label[i]]++] = (uint32_t)i;
+    for (size_t c = R->count; c > 0; c--) starts[c] = starts[c - 1];
+    starts[0] = 0;
+}
+
+void rs__relax_keep(rs__relax *R)
+{
+    uint32_t *stay = (uint32_t *)R->anchor;   /* reused: count entries, the anchors are spent */
+    memset(stay, 0, R->count * sizeof *stay);
+    memset(R->mass, 0, R->count * sizeof *R->mass);
+    for (size_t i = 0; i < R->core; i++) {
+        R->mass[R->label[i]] += 1;                        /* members */
+        if (R->next[i] == R->label[i]) stay[R->label[i]]++;
+    }
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        if (stay[c] < RS_MIN((double)MIN_KEEP, R->mass[c])) R->next[i] = c;
+    }
+}

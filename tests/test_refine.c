@@ -360,6 +360,86 @@ static void test_noise_moves_splats(void)
     free(xyz);
 }
 
+/* ---- compact clusters (relax.c) ---------------------------------------------------------------- */
+
+/* Largest member distance from its cluster's centroid, averaged over the clusters order/starts. */
+static double mean_reach(const double *xyz, const uint32_t *order, const uint32_t *starts, size_t count)
+{
+    double sum = 0;
+    for (size_t c = 0; c < count; c++) {
+        double m[3] = {0, 0, 0}, far = 0;
+        size_t b = starts[c], e = starts[c + 1];
+        for (size_t a = b; a < e; a++)
+            for (int d = 0; d < 3; d++) m[d] += xyz[3 * (size_t)order[a] + d] / (double)(e - b);
+        for (size_t a = b; a < e; a++) {
+            const double *p = &xyz[3 * (size_t)order[a]];
+            far = fmax(far, sqrt(pow(p[0] - m[0], 2) + pow(p[1] - m[1], 2) + pow(p[2] - m[2], 2)));
+        }
+        sum += far;
+    }
+    return sum / (double)count;
+}
+
+/* Slivers turn round: a 48x48 grid cut into 24 stripes of 2 x 48 points. Four rounds keep every point
+ * in exactly one of the 24 clusters, each with at least 4 members, cut the mean reach by a fifth or
+ * more (23.5 to 17.2: a point moves one cluster a round), and give the
+ * same labels whether a round's points are assigned in one range or in two. */
+static void test_relax_compact(void)
+{
+    enum { G = 48, N = G * G, K = 16, C = G / 2 };
+    double *xyz = malloc(3 * N * sizeof *xyz);
+    float *r = malloc(N * sizeof *r), *nrm = malloc(3 * N * sizeof *nrm);
+    uint32_t *nbr = malloc((size_t)N * K * sizeof *nbr), *order = malloc(N * sizeof *order);
+    uint32_t starts[C + 1], label[N], next[N], next2[N], anchor[C];
+    double centre[3 * C], size2[C], mass[C], d2[K];
+    float cnrm[3 * C];
+    ASSERT_TRUE(xyz && r && nrm && nbr && order);
+    for (int i = 0; i < N; i++) {
+        xyz[3 * i] = i % G, xyz[3 * i + 1] = i / G, xyz[3 * i + 2] = 0;
+        nrm[3 * i] = 0, nrm[3 * i + 1] = 0, nrm[3 * i + 2] = 1;
+    }
+    rs__kdtree *kd = NULL;
+    ASSERT_EQ(rs__kd_build(&kd, xyz, N), 0);
+    for (int i = 0; kd && i < N; i++) {
+        ASSERT_EQ(rs__kd_knn(kd, &xyz[3 * i], K, &nbr[(size_t)i * K], d2), K);
+        r[i] = (float)sqrt(d2[K - 1]);
+    }
+    for (int c = 0, m = 0; c < C; c++) {   /* stripe c: columns 2c, 2c + 1 */
+        starts[c] = (uint32_t)m;
+        for (int i = 0; i < N; i++)
+            if ((i % G) / 2 == c) order[m++] = (uint32_t)i;
+    }
+    starts[C] = N;
+    double before = mean_reach(xyz, order, starts, C);
+    rs__relax R = {N, K, C, xyz, nrm, nbr, r, label, next, centre, cnrm, size2, mass, anchor};
+    rs__relax_init(&R, order, starts);
+    for (int t = 0; t < 4; t++) {
+        rs__relax_centres(&R);
+        rs__relax_assign(&R, 0, N);
+        memcpy(next2, next, sizeof next);
+        rs__relax_assign(&R, 0, N / 3), rs__relax_assign(&R, N / 3, N);
+        ASSERT_TRUE(memcmp(next, next2, sizeof next) == 0);
+        rs__relax_keep(&R);
+        memcpy(label, next, sizeof next);
+    }
+    rs__relax_order(&R, order, starts);
+    uint8_t seen[N] = {0};
+    for (int c = 0; c < C; c++) {
+        ASSERT_TRUE(starts[c + 1] - starts[c] >= 4);
+        for (uint32_t a = starts[c]; a < starts[c + 1]; a++) {
+            ASSERT_EQ(label[order[a]], (uint32_t)c);
+            seen[order[a]]++;
+        }
+    }
+    ASSERT_EQ(starts[C], N);
+    for (int i = 0; i < N; i++) ASSERT_EQ(seen[i], 1);
+    double after = mean_reach(xyz, order, starts, C);
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "relax: mean reach %.2f -> %.2f\n", before, after);
+    ASSERT_TRUE(after < 0.8 * before);
+    rs__kd_free(kd);
+    free(xyz), free(r), free(nrm), free(nbr), free(order);
+}
+
 /* ---- the shared models at the defaults --------------------------------------------------------- */
 
 /* Defaults: 3-10% of the input, fewer than 10% single-point splats, every centre within its own major
@@ -532,6 +612,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_threads_identical_sized);
     RUN_TEST(test_max_error_shapes);
     RUN_TEST(test_max_error_shared);
+    RUN_TEST(test_relax_compact);
     RUN_TEST(test_sphere_curvature_sized);
     RUN_TEST(test_noise_moves_splats);
     RUN_TEST(test_defaults_shared);

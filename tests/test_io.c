@@ -196,7 +196,7 @@ static void splats_round_trip(rs_format fmt)
     ASSERT_TRUE(text != NULL);
     if (fmt != RS_FMT_XYZ) {
         ASSERT_TRUE(strstr(text, "property double x\n") && strstr(text, "property float radius\n"));
-        ASSERT_TRUE(strstr(text, "property float scalar_k2\n") && strstr(text, "property uint scalar_count\n"));
+        ASSERT_TRUE(strstr(text, "property float scalar_k2\n") && strstr(text, "property int scalar_count\n"));
         ASSERT_TRUE(strstr(text, "element vertex 500\n") != NULL);
     }
     if (fmt == RS_FMT_PLY_ASCII) ASSERT_TRUE(strstr(text, " 499001497\n") != NULL); /* last count */

@@ -104,10 +104,12 @@ static void hput(char *out, size_t *len, const char *s)
 static size_t make_header(const rs_writer *w, uint64_t count, int pad, char *out)
 {
     static const char *const fmts[] = {"binary_little_endian", "ascii", "binary_big_endian"};
+    /* scalar_count is `int`, not `uint`: Open3D's tensor reader skips uint properties (a cluster never
+     * nears 2^31 points: a tile that large exceeds any memory budget). */
     static const char *const splat_props[] = {
         "double x", "double y", "double z", "float nx", "float ny", "float nz", "float radius",
         "float scalar_major_x", "float scalar_major_y", "float scalar_major_z", "float scalar_axis_major",
-        "float scalar_axis_minor", "float scalar_k1", "float scalar_k2", "uint scalar_count"};
+        "float scalar_axis_minor", "float scalar_k1", "float scalar_k2", "int scalar_count"};
     char line[128];
     size_t len = 0;
     snprintf(line, sizeof line, "ply\nformat %s 1.0\ncomment resplat %s\n", fmts[w->fmt], RS_VERSION_STRING);

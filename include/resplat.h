@@ -246,6 +246,11 @@ typedef struct rs_stream_opts {
     volatile const int *cancel;    /* if not NULL and *cancel != 0, the run stops with RS_EINTERRUPTED */
     void (*progress)(void *user, uint64_t points_read, uint64_t tiles_done, uint64_t tiles_total);
     void *progress_user;
+    /* If not NULL: called once for each warning of the input's reader (rs_reader_warning: "file:
+     * place: what"; borrowed for the call), on the calling thread, when the input has been read (also
+     * when the run then fails); past the reader's first 100, one message gives how many more. */
+    void (*warning)(void *user, const char *message);
+    void *warning_user;
 } rs_stream_opts;
 
 typedef struct rs_stream_stats {
@@ -255,6 +260,10 @@ typedef struct rs_stream_stats {
     rs_stage_times times;          /* summed over tiles (CPU seconds of the workers) */
     double partition_seconds;      /* wall seconds of the partition pass */
     double total_seconds;          /* wall seconds of the whole run */
+    const char *input_format;      /* rs_reader_format of the input (static string) */
+    int input_normals;             /* 1 if the input carried normals */
+    uint64_t warnings;             /* the reader's warnings, all counted (see rs_stream_opts.warning) */
+    double tile_points;            /* target core points per tile in force (given or derived) */
 } rs_stream_stats;
 
 /* The defaults above. Thread-safe. */

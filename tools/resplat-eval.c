@@ -10,6 +10,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <time.h>
 
 #include "resplat_tools.h"
 
@@ -61,7 +63,8 @@ static void usage(FILE *f)
             "              curvature (surface variation, 16 neighbours) over the bottom decile\n"
             "  --measure LIST    comma-separated subset of mls,plane,coverage,surface,contrast or all\n"
             "                    (default: all that apply)\n"
-            "  --json            one JSON object instead of `name value` lines\n"
+            "  --json            one JSON object instead of `name value` lines, with the inputs, the\n"
+            "                    settings, wall and CPU seconds and peak memory (peak_rss_bytes)\n"
             "  --per-point FILE  write the mls d(q, S') of every original point, one a line, in input order\n"
             "  -k N              mls: simplified points weighted per projection (10)\n"
             "  --bandwidth-k N   mls: bandwidth = distance to the N-th neighbour in S' (2)\n"
@@ -369,7 +372,7 @@ static int put_surface(printer *p, const measures *m, const double *sxyz, size_t
     return 0;
 }
 
-/* Everything measured, as lines or one JSON object. */
+/* Everything measured, as lines or the measures of the JSON object (json_tail closes it). */
 static int print_all(const measures *m, int json, const double *sxyz, size_t sn, int splats)
 {
     printer p = {json, 1};
@@ -384,9 +387,7 @@ static int print_all(const measures *m, int json, const double *sxyz, size_t sn,
     if (m->which & M_MLS) put_stats(&p, &m->st_mls, b.diagonal, "delta_max", "delta_avg");
     if (m->which & M_PLANE) put_stats(&p, &m->st_plane, b.diagonal, "plane_delta_max", "plane_delta_avg");
     if (m->which & M_COVERAGE) put_stats(&p, &m->st_cov, b.diagonal, "coverage_max", "coverage_mean");
-    int bad = put_surface(&p, m, sxyz, sn, b.diagonal);
-    if (json) printf("}\n");
-    return bad;
+    return put_surface(&p, m, sxyz, sn, b.diagonal);
 }
 
 /* ---- main -------------------------------------------------------------------------------------- */
@@ -395,7 +396,48 @@ typedef struct cli {
     const char *orig, *simp, *per_point;
     unsigned which;          /* 0: all that apply */
     int quiet, json;
+    double start;            /* wall clock at start, seconds */
 } cli;
+
+static double now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* s as a JSON string (quotes, backslashes and control characters escaped). */
+static void json_str(const char *s)
+{
+    putchar('"');
+    for (const unsigned char *q = (const unsigned char *)s; *q; q++) {
+        if (*q == '"' || *q == '\\') printf("\\%c", *q);
+        else if (*q < 0x20) printf("\\u%04x", *q);
+        else putchar(*q);
+    }
+    putchar('"');
+}
+
+/* The rest of the JSON object: the inputs, the settings in force, wall and CPU seconds, peak memory. */
+static void json_tail(const cli *c, unsigned which)
+{
+    static const char *names[] = {"mls", "plane", "coverage", "surface", "contrast"};
+    struct rusage ru;
+    memset(&ru, 0, sizeof ru);
+    getrusage(RUSAGE_SELF, &ru);
+    double cpu = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec + (double)ru.ru_stime.tv_sec +
+                 1e-6 * (double)ru.ru_stime.tv_usec;
+    printf(", \"original\": ");
+    json_str(c->orig);
+    printf(", \"simplified\": ");
+    json_str(c->simp);
+    printf(", \"parameters\": {\"measures\": [");
+    for (unsigned i = 0, n = 0; i < 5; i++)
+        if (which & (1u << i)) printf("%s\"%s\"", n++ ? ", " : "", names[i]);
+    printf("], \"k\": %u, \"bandwidth_k\": %u, \"threads\": %u}", c->o.k, c->o.k_bandwidth, c->o.threads);
+    printf(", \"wall_seconds\": %.6f, \"cpu_seconds\": %.6f, \"peak_rss_bytes\": %llu}\n", now_seconds() - c->start,
+           cpu, (unsigned long long)ru.ru_maxrss * 1024ull);
+}
 
 static void parse_args(int argc, char **argv, cli *c)
 {
@@ -528,6 +570,7 @@ static int run(measures *m, const cli *c)
     }
     rs_points sp = simplified_points(&s);
     if (!bad && !c->quiet) bad = print_all(m, c->json, sp.xyz, sp.count, s.splats != NULL);
+    if (!bad && !c->quiet && c->json) json_tail(c, m->which);
     rs_cloud_free(&orig);
     simplified_free(&s);
     return bad;
@@ -538,6 +581,7 @@ int main(int argc, char **argv)
     cli c;
     memset(&c, 0, sizeof c);
     c.o = rs_eval_opts_default();
+    c.start = now_seconds();
     parse_args(argc, argv, &c);
     measures m;
     memset(&m, 0, sizeof m);

@@ -12,6 +12,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -37,6 +39,11 @@ typedef struct cli {
     int ratio_given;
     double last_progress;  /* wall time of the last progress line */
     double start;
+    const char *stats_path;     /* --stats: FILE or "-" (NULL: none) */
+    char *stats_tmp;            /* its temporary name beside it, until renamed into place */
+    FILE *stats;                /* open on stats_tmp (or stdout, or a non-regular file) */
+    char **warnings;            /* every warning shown (or that -q kept quiet), for --stats */
+    size_t warning_count, warning_cap;
 } cli;
 
 static void usage(FILE *f)
@@ -74,6 +81,7 @@ static void usage(FILE *f)
             "output:\n"
             "  -o OUT              output file, '-' for stdout                     (-)\n"
             "  --format F          ply (binary LE), ply-ascii, ply-be, xyz         (ply)\n"
+            "  --stats FILE        the run's summary as JSON to FILE ('-': stdout, with -o FILE)\n"
             "  -f                  write binary output to a terminal anyway\n"
             "  -q, -v              less / more messages; --[no-]progress forces the progress line\n"
             "  -h, --help          this help;  -V, --version  the version\n");
@@ -91,6 +99,30 @@ static int fail(const cli *c, const char *fmt, ...)
         va_end(ap);
     }
     return 1;
+}
+
+/* Record a warning for --stats and print "resplat: warning: message" at level >= 2, once: a message
+ * already recorded is neither printed nor kept again. */
+static void warn(cli *c, const char *msg)
+{
+    for (size_t i = 0; i < c->warning_count; i++)
+        if (!strcmp(c->warnings[i], msg)) return;
+    if (c->verbosity >= 2) fprintf(stderr, "resplat: warning: %s\n", msg);
+    if (c->warning_count == c->warning_cap) {
+        size_t cap = c->warning_cap ? 2 * c->warning_cap : 16;
+        char **w = realloc(c->warnings, cap * sizeof *w);
+        if (!w) return;
+        c->warnings = w;
+        c->warning_cap = cap;
+    }
+    char *copy = malloc(strlen(msg) + 1);
+    if (copy) c->warnings[c->warning_count++] = strcpy(copy, msg);
+}
+
+/* The library's warning callback (rs_stream_opts.warning): the reader's warnings. */
+static void on_warning(void *user, const char *msg)
+{
+    warn(user, msg);
 }
 
 /* Parse a double option value within [lo, hi]. */
@@ -226,6 +258,7 @@ static int parse_valued(cli *c, const char *f, const char *v)
     }
     if (!strcmp(f, "--format")) return parse_format(c, v, &c->stream.format);
     if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
+    if (!strcmp(f, "--stats")) return (c->stats_path = v) ? 0 : fail(c, "--stats: missing file ('-' for stdout)");
     return -1;
 }
 
@@ -252,9 +285,8 @@ static void apply_size_mode(cli *c)
     rs_params *p = &c->params;
     if (c->size_opts && !c->ratio_given) p->target_ratio = 0;
     if (!c->size_opts && c->paper_opts) p->target_ratio = 0;
-    if (c->size_opts && c->paper_opts && c->verbosity >= 2)
-        fprintf(stderr, "resplat: --target/--ratio/--max-error given: --threshold, --weights and "
-                        "--max-cluster are ignored\n");
+    if (c->size_opts && c->paper_opts)
+        warn(c, "--target/--ratio/--max-error given: --threshold, --weights and --max-cluster are ignored");
 }
 
 /* Parse argv into c. Returns 0 to run, 1 on bad usage, -1 when done (help/version printed). */
@@ -296,6 +328,8 @@ static int parse_args(cli *c, int argc, char **argv)
     }
     if (!c->in) return fail(c, "no input given; see --help");
     if (!c->out) c->out = "-";
+    if (c->stats_path && !strcmp(c->stats_path, "-") && !strcmp(c->out, "-"))
+        return fail(c, "--stats -: the splats go to stdout too; give -o FILE or --stats FILE");
     apply_size_mode(c);
     return 0;
 }
@@ -325,17 +359,160 @@ static void on_progress(void *user, uint64_t points, uint64_t tiles_done, uint64
     }
 }
 
+/* The human summary on stderr: wall seconds of the run, then the stages' CPU seconds (summed over the
+ * workers, so with -j N they may add up to more than the wall time). */
 static void summary(const cli *c, const rs_stream_stats *st)
 {
     double pct = st->points_in ? 100.0 * (double)st->splats_out / (double)st->points_in : 0;
     fprintf(stderr,
-            "resplat: %llu points in, %llu splats out (%.2f%%), %.3f s: differential %.3f s, "
-            "mean-shift iteration %.3f s, mean-shift clustering %.3f s\n",
+            "resplat: %llu points in, %llu splats out (%.2f%%) in %.3f s: differential %.3f s CPU, "
+            "mean-shift iteration %.3f s CPU, mean-shift clustering %.3f s CPU\n",
             (unsigned long long)st->points_in, (unsigned long long)st->splats_out, pct, st->total_seconds,
             st->times.differential, st->times.iteration, st->times.clustering);
     if (c->verbosity >= 4)
         fprintf(stderr, "resplat: %llu tiles, partition %.3f s\n", (unsigned long long)st->tiles,
                 st->partition_seconds);
+}
+
+/* ---- --stats: the run's summary as JSON ---------------------------------------------------------- */
+
+/* Length of the well-formed UTF-8 sequence at s (1-4), or 0 if there is none there. */
+static size_t utf8_len(const unsigned char *s)
+{
+    size_t n = s[0] < 0x80 ? 1 : (s[0] & 0xe0) == 0xc0 ? 2 : (s[0] & 0xf0) == 0xe0 ? 3 : (s[0] & 0xf8) == 0xf0 ? 4 : 0;
+    if (n == 2 && s[0] < 0xc2) return 0;   /* overlong */
+    for (size_t i = 1; i < n; i++)
+        if ((s[i] & 0xc0) != 0x80) return 0;
+    return n;
+}
+
+/* s as a JSON string: quotes, backslashes and control characters escaped, a byte that is not UTF-8
+ * (a path can hold any) written as U+FFFD. */
+static void json_str(FILE *f, const char *s)
+{
+    fputc('"', f);
+    for (const unsigned char *p = (const unsigned char *)s; *p;) {
+        size_t n = utf8_len(p);
+        if (*p == '"' || *p == '\\') fprintf(f, "\\%c", *p);
+        else if (*p < 0x20) fprintf(f, "\\u%04x", *p);
+        else if (n == 0) fputs("\\ufffd", f);
+        else fwrite(p, 1, n, f);
+        p += n ? n : 1;
+    }
+    fputc('"', f);
+}
+
+/* Open the --stats output before the run (an unwritable place fails before the work): stdout for "-",
+ * a non-regular file (a pipe, /dev/stderr) directly, else a temporary ".NAME.tmp.XXXXXX" beside it. */
+static int stats_open(cli *c)
+{
+    struct stat old;
+    int exists = stat(c->stats_path, &old) == 0;
+    if (!strcmp(c->stats_path, "-")) c->stats = stdout;
+    else if (exists && !S_ISREG(old.st_mode)) c->stats = fopen(c->stats_path, "w");
+    else {
+        const char *slash = strrchr(c->stats_path, '/');
+        size_t dir_len = slash ? (size_t)(slash - c->stats_path) + 1 : 0, n = strlen(c->stats_path) + 16;
+        int fd = (c->stats_tmp = malloc(n)) ? 0 : -1;
+        if (c->stats_tmp) {
+            snprintf(c->stats_tmp, n, "%.*s.%s.tmp.XXXXXX", (int)dir_len, c->stats_path, c->stats_path + dir_len);
+            fd = mkstemp(c->stats_tmp);
+        }
+        if (fd >= 0) fchmod(fd, exists ? (old.st_mode & 07777) : 0644);
+        if (fd >= 0 && !(c->stats = fdopen(fd, "w"))) close(fd);
+        if (fd < 0 || !c->stats) free(c->stats_tmp), c->stats_tmp = NULL;
+    }
+    return c->stats ? 0 : fail(c, "--stats: %s: %s", c->stats_path, strerror(errno));
+}
+
+/* Close the --stats output: renamed into place if ok, else removed. 0 or 1 after a message. */
+static int stats_close(cli *c, int ok)
+{
+    if (!c->stats) return 0;
+    int bad = ferror(c->stats) != 0;
+    bad |= c->stats == stdout ? fflush(c->stats) != 0 : fclose(c->stats) != 0;
+    c->stats = NULL;
+    if (c->stats_tmp && (!ok || bad || rename(c->stats_tmp, c->stats_path) != 0)) {
+        bad |= ok;
+        unlink(c->stats_tmp);
+    }
+    free(c->stats_tmp);
+    c->stats_tmp = NULL;
+    return ok && bad ? fail(c, "--stats: %s: write failed", c->stats_path) : 0;
+}
+
+static const char *format_name(rs_format f)
+{
+    switch (f) {
+    case RS_FMT_PLY_BIN: return "ply";
+    case RS_FMT_PLY_ASCII: return "ply-ascii";
+    case RS_FMT_PLY_BE: return "ply-be";
+    case RS_FMT_XYZ: return "xyz";
+    }
+    return "unknown";
+}
+
+/* Which size rule the parameters select (rs_params, "Size control"). */
+static const char *size_rule(const rs_params *p)
+{
+    if (p->target_count) return p->max_error > 0 ? "target+max-error" : "target";
+    if (p->target_ratio > 0) return p->max_error > 0 ? "ratio+max-error" : "ratio";
+    return p->max_error > 0 ? "max-error" : "paper";
+}
+
+/* "parameters": every setting in force (the ctx's, after checking, and the engine's). */
+static void stats_params(const cli *c, FILE *f, const rs_params *p, const rs_stream_stats *st)
+{
+    const char *tmp = c->stream.tmp_dir ? c->stream.tmp_dir : getenv("TMPDIR");
+    fprintf(f, "  \"parameters\": {\n    \"size_rule\": \"%s\",\n    \"target\": %llu,\n    \"ratio\": %.17g,\n",
+            size_rule(p), (unsigned long long)p->target_count, p->target_ratio);
+    fprintf(f, "    \"max_error\": %.17g,\n    \"max_error_relative\": %s,\n", p->max_error,
+            p->max_error_relative ? "true" : "false");
+    fprintf(f, "    \"threshold\": %.17g,\n    \"weights\": [%.17g, %.17g],\n    \"max_cluster\": %u,\n",
+            p->threshold, p->w_pos, p->w_normal, p->max_cluster);
+    fprintf(f, "    \"k\": %u,\n    \"cone_deg\": %.17g,\n    \"sigma_pos\": %.17g,\n    \"sigma_normal\": %.17g,\n",
+            p->k, p->cone_deg, p->sigma_pos, p->sigma_normal);
+    fprintf(f, "    \"max_iter\": %u,\n    \"tolerance\": %.17g,\n    \"raw_centroid\": %s,\n    \"threads\": %u,\n",
+            p->max_iter, p->tolerance, p->raw_centroid ? "true" : "false", p->threads);
+    fprintf(f, "    \"memory_bytes\": %llu,\n    \"tile_points\": %.17g,\n    \"tile_points_given\": %s,\n",
+            (unsigned long long)c->stream.memory_bytes, st->tile_points, c->stream.tile_points > 0 ? "true" : "false");
+    fprintf(f, "    \"zstd_level\": %d,\n    \"tmp_dir\": ", c->stream.zstd_level);
+    json_str(f, tmp && tmp[0] ? tmp : "/tmp");
+    fputs("\n  },\n", f);
+}
+
+/* The whole JSON document of a finished run. */
+static void stats_write(const cli *c, const rs_params *p, const rs_stream_stats *st)
+{
+    FILE *f = c->stats;
+    struct rusage ru;
+    memset(&ru, 0, sizeof ru);
+    getrusage(RUSAGE_SELF, &ru);
+    double cpu = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec + (double)ru.ru_stime.tv_sec +
+                 1e-6 * (double)ru.ru_stime.tv_usec;
+    fprintf(f, "{\n  \"program\": \"resplat\",\n  \"version\": \"%s\",\n  \"input\": {\n    \"path\": ", RS_VERSION_STRING);
+    json_str(f, c->in);
+    fputs(",\n    \"format\": ", f);
+    json_str(f, st->input_format ? st->input_format : "");
+    fprintf(f, ",\n    \"points\": %llu,\n    \"attributes\": [\"position\"%s]\n  },\n",
+            (unsigned long long)st->points_in, st->input_normals ? ", \"normal\"" : "");
+    fputs("  \"output\": {\n    \"path\": ", f);
+    json_str(f, c->out);
+    fprintf(f, ",\n    \"format\": \"%s\",\n    \"splats\": %llu,\n    \"ratio\": %.17g\n  },\n",
+            format_name(c->stream.format), (unsigned long long)st->splats_out,
+            st->points_in ? (double)st->splats_out / (double)st->points_in : 0.0);
+    stats_params(c, f, p, st);
+    fprintf(f, "  \"tiles\": %llu,\n", (unsigned long long)st->tiles);
+    fprintf(f, "  \"wall_seconds\": {\"partition\": %.6f, \"tiles_and_output\": %.6f, \"total\": %.6f},\n",
+            st->partition_seconds, st->total_seconds - st->partition_seconds, st->total_seconds);
+    fprintf(f, "  \"cpu_seconds\": {\"differential\": %.6f, \"iteration\": %.6f, \"clustering\": %.6f, "
+               "\"process\": %.6f},\n", st->times.differential, st->times.iteration, st->times.clustering, cpu);
+    fprintf(f, "  \"peak_rss_bytes\": %llu,\n  \"warnings\": [", (unsigned long long)ru.ru_maxrss * 1024ull);
+    for (size_t i = 0; i < c->warning_count; i++) {
+        fputs(i ? ",\n    " : "\n    ", f);
+        json_str(f, c->warnings[i]);
+    }
+    fputs(c->warning_count ? "\n  ]\n}\n" : "]\n}\n", f);
 }
 
 /* Install the SIGINT/SIGTERM handlers that ask the library to stop and clean up. SIGPIPE is ignored:
@@ -353,6 +530,50 @@ static void install_signals(void)
     sigaction(SIGPIPE, &sa, NULL);
 }
 
+/* Free what the CLI holds. */
+static void cli_free(cli *c)
+{
+    for (size_t i = 0; i < c->warning_count; i++) free(c->warnings[i]);
+    free(c->warnings);
+}
+
+/* Check the ctx's parameters, the terminal and the budget, then run; the exit status. */
+static int run(cli *c, rs_ctx *ctx)
+{
+    if (rs_ctx_set_params(ctx, &c->params) < 0) return fail(c, "%s", rs_ctx_last_error(ctx));
+    if (c->stream.format != RS_FMT_XYZ && c->stream.format != RS_FMT_PLY_ASCII && !c->force &&
+        !strcmp(c->out, "-") && isatty(STDOUT_FILENO))
+        return fail(c, "refusing to write binary output to a terminal (use -o FILE, or -f)");
+    uint64_t min_memory = rs_estimate_memory(ctx);
+    if (c->stream.memory_bytes < min_memory)
+        return fail(c, "--memory: at least %lluM is needed", (unsigned long long)((min_memory + (1 << 20) - 1) >> 20));
+    if (c->stats_path && stats_open(c)) return 1;
+    int show_progress = c->progress == 1 || (c->progress == -1 && c->verbosity >= 2 && isatty(STDERR_FILENO));
+    if (c->verbosity < 1) show_progress = 0;
+    c->start = now_seconds();
+    c->stream.cancel = &g_cancel;
+    if (show_progress) c->stream.progress = on_progress, c->stream.progress_user = c;
+    c->stream.warning = on_warning, c->stream.warning_user = c;
+    install_signals();
+    rs_stream_stats st;
+    memset(&st, 0, sizeof st);
+    int rc = rs_stream_run(ctx, c->in, c->out, &c->stream, &st);
+    if (show_progress) fputc('\n', stderr);
+    int status = 0;
+    if (rc == RS_EINTERRUPTED || g_cancel) {
+        if (c->verbosity >= 1) fprintf(stderr, "resplat: interrupted; partial output removed\n");
+        status = 2;
+    } else if (rc < 0) {
+        const char *detail = rs_ctx_last_error(ctx);
+        status = fail(c, "%s", detail[0] ? detail : rs_strerror(rc));
+    } else {
+        if (c->verbosity >= 2) summary(c, &st);
+        if (c->stats) stats_write(c, rs_ctx_params(ctx), &st);
+    }
+    int srs = stats_close(c, status == 0);
+    return status ? status : srs;
+}
+
 int main(int argc, char **argv)
 {
     cli c;
@@ -362,44 +583,13 @@ int main(int argc, char **argv)
     c.verbosity = 2;
     c.progress = -1;
     int prc = parse_args(&c, argc, argv);
-    if (prc) return prc < 0 ? 0 : 1;
-    rs_ctx *ctx;
-    if (rs_ctx_create(&ctx) < 0) return fail(&c, "out of memory");
-    if (rs_ctx_set_params(ctx, &c.params) < 0) {
-        int st = fail(&c, "%s", rs_ctx_last_error(ctx));
-        rs_ctx_free(ctx);
-        return st;
+    if (prc) {
+        cli_free(&c);
+        return prc < 0 ? 0 : 1;
     }
-    if (c.stream.format != RS_FMT_XYZ && c.stream.format != RS_FMT_PLY_ASCII && !c.force &&
-        !strcmp(c.out, "-") && isatty(STDOUT_FILENO)) {
-        rs_ctx_free(ctx);
-        return fail(&c, "refusing to write binary output to a terminal (use -o FILE, or -f)");
-    }
-    uint64_t min_memory = rs_estimate_memory(ctx);
-    if (c.stream.memory_bytes < min_memory) {
-        rs_ctx_free(ctx);
-        return fail(&c, "--memory: at least %lluM is needed", (unsigned long long)((min_memory + (1 << 20) - 1) >> 20));
-    }
-    int show_progress = c.progress == 1 || (c.progress == -1 && c.verbosity >= 2 && isatty(STDERR_FILENO));
-    if (c.verbosity < 1) show_progress = 0;
-    c.start = now_seconds();
-    c.stream.cancel = &g_cancel;
-    if (show_progress) c.stream.progress = on_progress, c.stream.progress_user = &c;
-    install_signals();
-    rs_stream_stats st;
-    memset(&st, 0, sizeof st);
-    int rc = rs_stream_run(ctx, c.in, c.out, &c.stream, &st);
-    if (show_progress) fputc('\n', stderr);
-    int status = 0;
-    if (rc == RS_EINTERRUPTED || g_cancel) {
-        if (c.verbosity >= 1) fprintf(stderr, "resplat: interrupted; partial output removed\n");
-        status = 2;
-    } else if (rc < 0) {
-        const char *detail = rs_ctx_last_error(ctx);
-        status = fail(&c, "%s", detail[0] ? detail : rs_strerror(rc));
-    } else if (c.verbosity >= 2) {
-        summary(&c, &st);
-    }
+    rs_ctx *ctx = NULL;
+    int status = rs_ctx_create(&ctx) < 0 ? fail(&c, "out of memory") : run(&c, ctx);
     rs_ctx_free(ctx);
+    cli_free(&c);
     return status;
 }

@@ -426,6 +426,7 @@ static void collect_stats(rs__run *R, int with_boxes)
     R->dg.spill_bytes = R->part.tiles_spill ? rs__spill_size(R->part.tiles_spill) : 0;
     R->st.points_in = R->part.points;
     R->st.tiles = R->part.grid.tile_count;
+    R->st.tile_points = R->tile_points;
     R->dg.bbox = R->part.bbox;
     if (with_boxes && (R->dg.boxes = rs__malloc_array(R->part.grid.tile_count, sizeof(rs__box))))
         for (size_t t = 0; t < R->part.grid.tile_count; t++) R->dg.boxes[t] = *rs__grid_box(&R->part.grid, (uint32_t)t);

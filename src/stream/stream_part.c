@@ -180,6 +180,20 @@ static void pstream_free(rs__pstream *st)
     memset(st, 0, sizeof *st);
 }
 
+/* Hand the reader's warnings to the caller's callback (each once), count them into the stats. */
+static void pass_warnings(rs__run *R, const rs_reader *rd)
+{
+    size_t n = rs_reader_warning_count(rd), kept = 0;
+    R->st.warnings = n;
+    for (; R->o.warning && kept < n && rs_reader_warning(rd, kept)[0]; kept++)
+        R->o.warning(R->o.warning_user, rs_reader_warning(rd, kept));
+    if (R->o.warning && kept < n) {
+        char msg[96];
+        snprintf(msg, sizeof msg, "%llu more warnings not shown", (unsigned long long)(n - kept));
+        R->o.warning(R->o.warning_user, msg);
+    }
+}
+
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
 int rs__part_spool(rs__run *R, const char *in_path)
 {
@@ -189,6 +203,8 @@ int rs__part_spool(rs__run *R, const char *in_path)
     int rc = rs_reader_open(R->ctx, &rd, in_path);
     if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     R->part.with_normals = rs_reader_has_normals(rd);
+    R->st.input_format = rs_reader_format(rd);
+    R->st.input_normals = R->part.with_normals;
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
     rc = xyz && nrm ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
@@ -224,6 +240,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     }
     if (rc == 0) rc = flush_stream(R, W->spool, &W->spool_stream);
     int wrc = flush_wait(R);
+    pass_warnings(R, rd);
     rs_reader_free(rd);
     free(xyz);
     free(nrm);

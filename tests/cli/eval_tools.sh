@@ -75,7 +75,7 @@ expect_error "$EV" "$T/does-not-exist.ply" "$T/fps.ply"
 [ -n "$(value coverage_mean "$T/es")" ] && [ -n "$(value delta_max "$T/es")" ] || fail "mls or coverage missing"
 [ -n "$(value plane_delta_max "$T/es")" ] && fail "--measure mls,coverage printed the plane measure"
 "$EV" --json --measure coverage "$T/in.ply" "$T/s.ply" >"$T/ej" || fail "resplat-eval --json"
-[ "$(wc -l <"$T/ej")" -eq 1 ] && grep -q '^{"original_points": 6000, .*"coverage_max_norm": [0-9.e-]*, "coverage_mean_norm": [0-9.e-]*}$' "$T/ej" ||
+[ "$(wc -l <"$T/ej")" -eq 1 ] && grep -q '^{"original_points": 6000, .*"coverage_max_norm": [0-9.e-]*, "coverage_mean_norm": [0-9.e-]*, .*"peak_rss_bytes": [0-9]*}$' "$T/ej" ||
     fail "--json output: $(cat "$T/ej")"
 
 [ "$fails" -eq 0 ] || { echo "eval_tools.sh: $fails failures"; exit 1; }

@@ -33,10 +33,10 @@ grep -q "trunc.ply" "$T/err" || fail "truncated file not named: $(cat "$T/err")"
 printf '1 2 3\n4 5 nan\n' >"$T/nan.xyz"
 expect_exit 1 "$R" "$T/nan.xyz" -o "$T/o.ply"; grep -q "nan.xyz: line 2" "$T/err" || fail "nan not located: $(cat "$T/err")"
 
-# a run: summary line with the paper's Table 1 stages; every point in exactly one splat
+# a run: summary line with the paper's Table 1 stages (CPU seconds, labelled so); every point in exactly one splat
 "$G" bump -n 40000 -o "$T/b.ply" || fail "gen bump"
 expect_exit 0 "$R" "$T/b.ply" -o "$T/o.ply" -j2
-grep -Eq "^resplat: 40000 points in, [0-9]+ splats out \([0-9.]+%\), [0-9.]+ s: differential [0-9.]+ s, mean-shift iteration [0-9.]+ s, mean-shift clustering [0-9.]+ s$" "$T/err" || fail "summary line: $(cat "$T/err")"
+grep -Eq "^resplat: 40000 points in, [0-9]+ splats out \([0-9.]+%\) in [0-9.]+ s: differential [0-9.]+ s CPU, mean-shift iteration [0-9.]+ s CPU, mean-shift clustering [0-9.]+ s CPU$" "$T/err" || fail "summary line: $(cat "$T/err")"
 expect_exit 0 "$R" -q "$T/b.ply" -o "$T/q.ply"; [ ! -s "$T/err" ] || fail "-q is not quiet"
 cmp -s "$T/o.ply" "$T/q.ply" || fail "-j1 and -j2 outputs differ"
 

@@ -1,10 +1,10 @@
 # resplat: plain Makefile, pkg-config is the only probe.
-#   make            library, bin/resplat and the tools (config=release)
+#   make            libraries (static, shared), bin/resplat and the tools (config=release)
 #   make test       unit tests + CLI tests (what CI runs)
 #   make asan       the same tests under AddressSanitizer + UBSan
 #   make bench      benchmarks on ../shared/data and generated clouds (writes bench/results.md)
 #   make demo       install missing packages (as root), build, run resplat on a generated cloud
-#   make install PREFIX=/usr/local
+#   make install PREFIX=/usr/local   (DESTDIR= too); make uninstall PREFIX=... removes what it put
 
 config ?= release
 BUILD  ?= build/$(config)
@@ -53,7 +53,7 @@ TEST_SUPPORT_OBJ := $(TEST_SUPPORT:%.c=$(BUILD)/%.o)
 # that they follow the API, `make bench` runs them.
 BENCH_PROGS := $(BUILD)/bench/seams $(BUILD)/bench/api_stream
 
-.PHONY: all test asan bench demo deps clean install check-header check-deps
+.PHONY: all test asan bench demo deps clean install uninstall check-header check-deps
 all: $(TOOLS)
 
 # Keep objects and test programs between builds (they are intermediate files of pattern rules).
@@ -115,11 +115,54 @@ demo: deps
 	$(Q)$(MAKE) --no-print-directory all
 	$(Q)BIN=$(BIN) sh tools/demo.sh
 
-install: $(TOOLS) $(LIB)
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/lib $(DESTDIR)$(PREFIX)/include
-	install -m 755 $(TOOLS) $(DESTDIR)$(PREFIX)/bin/
-	install -m 644 $(LIB) $(DESTDIR)$(PREFIX)/lib/
-	install -m 644 include/resplat.h $(DESTDIR)$(PREFIX)/include/
+# ---- packaging: shared library, pkg-config file, install / uninstall ----------------------------
+# libresplat.so.MAJOR.MINOR (soname libresplat.so.MAJOR; the version is RS_VERSION_STRING of
+# resplat.h) from the same objects as libresplat.a, which are built -fPIC for it; it records its own
+# zstd and libuv dependencies, so `-lresplat` alone links. resplat.pc is made from resplat.pc.in.
+VERSION    := $(shell sed -n 's/^\#define RS_VERSION_STRING "\([0-9.]*\)"/\1/p' include/resplat.h)
+SOMAJOR    := $(word 1,$(subst ., ,$(VERSION)))
+SONAME     := libresplat.so.$(SOMAJOR)
+SHLIB_NAME := $(SONAME).$(word 2,$(subst ., ,$(VERSION)))
+SHLIB      := $(BUILD)/$(SHLIB_NAME)
+PC         := $(BUILD)/resplat.pc
+BINDIR     ?= $(PREFIX)/bin
+LIBDIR     ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
+MANDIR     ?= $(PREFIX)/share/man
+MAN_PAGES  := man/resplat.1 man/resplat-eval.1 man/resplat-baseline.1
+HEADERS    := include/resplat.h include/resplat_tools.h
+
+$(LIB_OBJ): CFLAGS += -fPIC
+all: $(SHLIB)
+
+$(SHLIB): $(LIB_OBJ)
+	$(Q)$(CC) -shared -Wl,-soname,$(SONAME) $(LDFLAGS) $^ $(LIB_LIBS) $(LDLIBS) -o $@
+
+$(PC): resplat.pc.in include/resplat.h
+	@mkdir -p $(dir $@)
+	$(Q)sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@LIBDIR@|$(LIBDIR)|' -e 's|@INCLUDEDIR@|$(INCLUDEDIR)|' \
+	        -e 's|@VERSION@|$(VERSION)|' resplat.pc.in > $@
+
+# The .pc names the install paths: remade for each install (a PREFIX may differ from the last one).
+.PHONY: $(PC)
+
+install: $(TOOLS) $(LIB) $(SHLIB) $(PC)
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(LIBDIR)/pkgconfig $(DESTDIR)$(INCLUDEDIR) $(DESTDIR)$(MANDIR)/man1
+	install -m 755 $(TOOLS) $(DESTDIR)$(BINDIR)/
+	install -m 644 $(LIB) $(DESTDIR)$(LIBDIR)/
+	install -m 755 $(SHLIB) $(DESTDIR)$(LIBDIR)/
+	ln -sf $(SHLIB_NAME) $(DESTDIR)$(LIBDIR)/$(SONAME)
+	ln -sf $(SONAME) $(DESTDIR)$(LIBDIR)/libresplat.so
+	install -m 644 $(PC) $(DESTDIR)$(LIBDIR)/pkgconfig/
+	install -m 644 $(HEADERS) $(DESTDIR)$(INCLUDEDIR)/
+	install -m 644 $(MAN_PAGES) $(DESTDIR)$(MANDIR)/man1/
+
+# Removes exactly the files install puts (the directories stay: they may hold other packages' files).
+uninstall:
+	rm -f $(TOOLS:$(BIN)/%=$(DESTDIR)$(BINDIR)/%)
+	rm -f $(DESTDIR)$(LIBDIR)/libresplat.a $(DESTDIR)$(LIBDIR)/$(SHLIB_NAME) $(DESTDIR)$(LIBDIR)/$(SONAME) \
+	      $(DESTDIR)$(LIBDIR)/libresplat.so $(DESTDIR)$(LIBDIR)/pkgconfig/resplat.pc
+	rm -f $(HEADERS:include/%=$(DESTDIR)$(INCLUDEDIR)/%) $(MAN_PAGES:man/%=$(DESTDIR)$(MANDIR)/man1/%)
 
 clean:
 	rm -rf build bin

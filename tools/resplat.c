@@ -34,6 +34,7 @@ typedef struct cli {
     const char *in, *out;
     int verbosity;
     int progress;          /* -1 auto (stderr is a terminal), 0 off, 1 on */
+    int progress_shown;    /* a progress line may be open on stderr (a warning starts a new line) */
     int force;
     int paper_opts, size_opts; /* --threshold/--weights/--max-cluster, --target/--ratio/--max-error seen */
     int ratio_given;
@@ -107,7 +108,7 @@ static void warn(cli *c, const char *msg)
 {
     for (size_t i = 0; i < c->warning_count; i++)
         if (!strcmp(c->warnings[i], msg)) return;
-    if (c->verbosity >= 2) fprintf(stderr, "resplat: warning: %s\n", msg);
+    if (c->verbosity >= 2) fprintf(stderr, "%sresplat: warning: %s\n", c->progress_shown ? "\n" : "", msg);
     if (c->warning_count == c->warning_cap) {
         size_t cap = c->warning_cap ? 2 * c->warning_cap : 16;
         char **w = realloc(c->warnings, cap * sizeof *w);
@@ -330,6 +331,8 @@ static int parse_args(cli *c, int argc, char **argv)
     if (!c->out) c->out = "-";
     if (c->stats_path && !strcmp(c->stats_path, "-") && !strcmp(c->out, "-"))
         return fail(c, "--stats -: the splats go to stdout too; give -o FILE or --stats FILE");
+    if (c->stats_path && strcmp(c->stats_path, "-") && (!strcmp(c->stats_path, c->out) || !strcmp(c->stats_path, c->in)))
+        return fail(c, "--stats %s: the same file as the %s", c->stats_path, strcmp(c->stats_path, c->in) ? "output" : "input");
     apply_size_mode(c);
     return 0;
 }
@@ -552,7 +555,7 @@ static int run(cli *c, rs_ctx *ctx)
     if (c->verbosity < 1) show_progress = 0;
     c->start = now_seconds();
     c->stream.cancel = &g_cancel;
-    if (show_progress) c->stream.progress = on_progress, c->stream.progress_user = c;
+    if (show_progress) c->stream.progress = on_progress, c->stream.progress_user = c, c->progress_shown = 1;
     c->stream.warning = on_warning, c->stream.warning_user = c;
     install_signals();
     rs_stream_stats st;

@@ -93,6 +93,8 @@ awk -v p="$(jget "$T/s.json" wall_seconds.partition)" -v t="$(jget "$T/s.json" w
 grep -q -- "--stats" "$T/err" && [ ! -s "$T/o" ] || fail "--stats - refusal: $(cat "$T/err")"
 "$R" "$T/in.ply" -o "$T/o3.ply" --stats "$T/nodir/s.json" 2>"$T/err" && fail "unwritable --stats accepted"
 grep -q "nodir/s.json" "$T/err" && [ ! -e "$T/o3.ply" ] || fail "unwritable --stats: $(cat "$T/err")"
+"$R" "$T/in.ply" -o "$T/o5.ply" --stats "$T/o5.ply" 2>"$T/err" && fail "--stats onto the output accepted"
+grep -q "same file as the output" "$T/err" && [ ! -e "$T/o5.ply" ] || fail "--stats onto the output: $(cat "$T/err")"
 # a failed run leaves no stats file
 printf '1 2 3\n4 5 nan\n' >"$T/nan.xyz"
 "$R" "$T/nan.xyz" -o "$T/o4.ply" --stats "$T/s4.json" 2>/dev/null && fail "nan input accepted"

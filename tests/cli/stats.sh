@@ -113,6 +113,12 @@ case "$(jget "$T/b.json" warnings.0)" in *"unknown keyword 'bye'"*) ;; *) fail "
 [ ! -s "$T/err" ] || fail "-q printed: $(cat "$T/err")"
 case "$(jget "$T/b.json" warnings.0)" in *"unknown keyword 'bye'"*) ;; *) fail "-q dropped the warning from --stats" ;; esac
 
+# past the reader's first 100 warnings, one line says how many more
+awk 'NR == 2 { for (i = 1; i <= 105; i++) print "bye" i } { print }' "$T/a.ply" >"$T/bye105.ply"
+"$R" "$T/bye105.ply" -o "$T/b.ply" 2>"$T/err" || fail "bye105.ply: $(cat "$T/err")"
+[ "$(grep -c "^resplat: warning: .*unknown keyword 'bye[0-9]*' skipped$" "$T/err")" -eq 100 ] &&
+    grep -q "^resplat: warning: 5 more warnings not shown$" "$T/err" || fail "105 warnings: $(tail -n 3 "$T/err")"
+
 # resplat-eval --json: one document with the inputs, the settings, the measures and the costs
 "$BIN/resplat-eval" --json -j 2 --measure mls,coverage "$T/in.ply" "$T/out.ply" >"$T/e.json" 2>"$T/err" ||
     fail "resplat-eval --json: $(cat "$T/err")"

@@ -88,7 +88,10 @@ libs=$(pkg-config --static --libs resplat | sed 's/-lresplat\b/-l:libresplat.a/'
 readelf -d "$T/static" | grep -q 'NEEDED.*libresplat' && fail "the static program needs libresplat.so"
 [ "$("$T/static")" = "$out" ] || fail "static and shared programs differ: $("$T/static") / $out"
 
-# man pages
+# man pages: of this version, rendered without a warning
+for m in resplat resplat-eval resplat-baseline; do
+    grep -q "^\.TH .* \"resplat $ver\" " "man/$m.1" || fail "man/$m.1: .TH does not give resplat $ver"
+done
 if command -v man >/dev/null 2>&1; then
     for m in resplat resplat-eval resplat-baseline; do
         MANWIDTH=80 man -l "$P/share/man/man1/$m.1" >"$T/man.txt" 2>"$T/man.err" || fail "man -l $m.1: $(cat "$T/man.err")"

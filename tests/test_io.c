@@ -105,6 +105,24 @@ static long load_count(const char *path)
     return n;
 }
 
+/* Load n bytes of data from stdin through a pipe (n below the pipe's 64 kB buffer: the input's size
+ * is then unknown to the reader); the status in *rc and, on failure, the message in err. */
+static void load_piped(const void *data, size_t n, int *rc, char *err, size_t size)
+{
+    int fds[2];
+    if (pipe(fds) != 0 || write(fds[1], data, n) != (ssize_t)n) abort();
+    close(fds[1]);
+    int saved = dup(0);
+    dup2(fds[0], 0);
+    close(fds[0]);
+    rs_cloud c;
+    *rc = rs_cloud_load(test_ctx(), "-", &c);
+    if (*rc == 0) rs_cloud_free(&c);
+    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    dup2(saved, 0);
+    close(saved);
+}
+
 /* Load path; the status in *rc and, on failure, the message of the context in err. */
 static void load_err(const char *path, int *rc, char *err, size_t size)
 {
@@ -303,19 +321,25 @@ static void test_truncation_binary(void)
     truncation_sweep(buf, binary_ply(buf));
 }
 
-/* A truncated binary vertex row is reported with the file and the vertex. */
+/* A truncated binary file is refused at its header when its size is known (a file), and reported at
+ * the vertex where the data end when it is not (a pipe). */
 static void test_truncated_message(void)
 {
     unsigned char buf[512];
     size_t n = binary_ply(buf);
     const char *path = tmp_path("short.ply");
-    write_bytes(path, buf, n - 13 - 12 + 5); /* cut inside vertex 2 */
+    size_t cut = n - 13 - 12 + 5; /* inside vertex 2 */
+    write_bytes(path, buf, cut);
     int rc;
     char err[512], want[600];
     load_err(path, &rc, err, sizeof err);
     ASSERT_EQ(rc, RS_ETRUNCATED);
-    snprintf(want, sizeof want, "%s: vertex 2: row truncated", path);
+    snprintf(want, sizeof want, "%s: header line 3: element vertex declares 3 rows of at least 12 bytes, more "
+             "than the 29 bytes after the header (file truncated?)", path);
     ASSERT_TRUE(strcmp(err, want) == 0);
+    load_piped(buf, cut, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    ASSERT_TRUE(strcmp(err, "<stdin>: vertex 2: row truncated") == 0);
     unlink(path);
 }
 
@@ -336,10 +360,16 @@ static long load_text(const char *text, char *err, size_t size)
 static void test_lying_header(void)
 {
     char err[512];
-    /* more vertices declared than present */
-    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-                        "property float z\nend_header\n1 2 3\n4 5 6\n", err, sizeof err), RS_ETRUNCATED);
-    ASSERT_TRUE(strstr(err, "vertex 2") != NULL);
+    /* more vertices declared than present: at the header (a file) or at the first missing row (a pipe) */
+    const char *four = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                       "property float z\nend_header\n1 2 3\n4 5 6\n";
+    ASSERT_EQ(load_text(four, err, sizeof err), RS_ETRUNCATED);
+    ASSERT_TRUE(strstr(err, "header line 3: element vertex declares 4 rows of at least 6 bytes, more than the "
+                            "12 bytes after the header") != NULL);
+    int rc;
+    load_piped(four, strlen(four), &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    ASSERT_TRUE(strstr(err, "<stdin>: vertex 2 (line 10): row truncated") != NULL);
     /* a huge count must not allocate or loop */
     ASSERT_EQ(load_text("ply\nformat binary_little_endian 1.0\nelement vertex 281474976710656\n"
                         "property float x\nproperty float y\nproperty float z\nend_header\n0123456789ab",
@@ -348,7 +378,7 @@ static void test_lying_header(void)
                         "end_header\n", err, sizeof err), RS_EFORMAT);
     /* fewer values in a row than properties, and more */
     ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-                        "property float z\nend_header\n1 2\n", err, sizeof err), RS_EFORMAT);
+                        "property float z\nend_header\n1 2    \n", err, sizeof err), RS_EFORMAT);
     ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
                         "property float z\nend_header\n1 2 3 4\n", err, sizeof err), RS_EFORMAT);
     /* a list longer than the row */
@@ -840,8 +870,9 @@ static void test_ctx_messages(void)
     ASSERT_EQ(rs_ctx_create(&a), 0);
     ASSERT_EQ(rs_ctx_create(&b), 0);
     const char *path = tmp_path("short.ply");
+    /* (a row long enough for two: the header's count passes the size check) */
     const char *text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
-                       "property float z\nend_header\n1 2 3\n";
+                       "property float z\nend_header\n1.000 2.000 3.000\n";
     write_bytes(path, text, strlen(text));
     rs_reader *r;
     ASSERT_EQ(rs_reader_open(a, &r, path), 0);
@@ -867,6 +898,184 @@ static void test_ctx_messages(void)
     rs_mesh_free(NULL);
     rs_ctx_free(a);
     rs_ctx_free(b);
+    unlink(path);
+}
+
+/* ---- hostile headers and values (issue 12) ---------------------------------------------------- */
+
+/* A binary element without properties: a few rows are skipped at no cost, 2^48 of them are refused
+ * at the header (they were walked one by one: six days, deaf to signals). */
+static void test_empty_element(void)
+{
+    static const char *const counts[] = {"5", "281474976710656"};
+    char text[512], err[512];
+    for (int i = 0; i < 2; i++) {
+        int n = snprintf(text, sizeof text, "ply\nformat binary_little_endian 1.0\nelement junk %s\n"
+                         "element vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
+                         "end_header\n", counts[i]);
+        memset(text + n, 0, 12);
+        const char *path = tmp_path("empty.ply");
+        write_bytes(path, text, (size_t)n + 12);
+        int rc;
+        load_err(path, &rc, err, sizeof err);
+        if (i == 0) {
+            ASSERT_EQ(rc, 0);
+        } else {
+            ASSERT_EQ(rc, RS_EFORMAT);
+            ASSERT_TRUE(strstr(err, "empty.ply: header line 3: element junk has no properties but "
+                                    "281474976710656 rows") != NULL);
+        }
+    }
+    /* ascii: one empty line a row */
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement junk 2\nelement vertex 1\nproperty float x\n"
+                        "property float y\nproperty float z\nend_header\n\n\n1 2 3\n", err, sizeof err), 1);
+}
+
+/* A reader stops with RS_EINTERRUPTED once its ctx's cancel flag is set (polled on every refill of
+ * the input buffer, so every loop whose length depends on the input sees it). */
+static void test_reader_cancel(void)
+{
+    enum { N = 200000 };   /* 4.8 MB: more than the 1 MiB buffer */
+    static double xyz[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 5);
+    const char *path = tmp_path("cancel.ply");
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    rs_ctx *ctx;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    volatile int stop = 1;
+    ctx->cancel = &stop;
+    rs_reader *r;
+    ASSERT_EQ(rs_reader_open(ctx, &r, path), 0);
+    size_t n = 0;
+    int rc = rs_reader_read(r, xyz, nrm, N, &n);
+    ASSERT_EQ(rc, RS_EINTERRUPTED);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), "cancel.ply: vertex ") != NULL);
+    ASSERT_TRUE(strstr(rs_ctx_last_error(ctx), ": interrupted") != NULL);
+    rs_reader_free(r);
+    rs_ctx_free(ctx);
+    unlink(path);
+}
+
+/* Normals beyond the float range (double in the file) are refused with the vertex, in ascii, in
+ * binary and through the generic row decoder (before: they became inf in the caller's floats). */
+static void test_normal_overflow(void)
+{
+    char err[512];
+    const char *h = "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\n"
+                    "property double z\nproperty double nx\nproperty double ny\nproperty double nz\nend_header\n";
+    char text[1024];
+    snprintf(text, sizeof text, "%s0 0 0 0 0 1\n1 1 1 0 1e300 0\n", h);
+    ASSERT_EQ(load_text(text, err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "vertex 1 (line 12): normal component 1e+300 beyond the float range") != NULL);
+    unsigned char buf[512];
+    int n = snprintf((char *)buf, sizeof buf, "ply\nformat binary_big_endian 1.0\nelement vertex 2\n"
+                     "property double x\nproperty double y\nproperty double z\nproperty double nx\n"
+                     "property double ny\nproperty double nz\nend_header\n");
+    for (int i = 0; i < 12; i++) {
+        double v = i == 11 ? -1e300 : 0.5;
+        unsigned char *d = buf + n + 8 * i;
+        uint64_t u;
+        memcpy(&u, &v, 8);
+        for (int b = 0; b < 8; b++) d[b] = (unsigned char)(u >> (56 - 8 * b));
+    }
+    const char *path = tmp_path("nrm.ply");
+    write_bytes(path, buf, (size_t)n + 96);
+    int rc;
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "nrm.ply: vertex 1: normal component -1e+300 beyond the float range") != NULL);
+    /* a finite large normal that fits a float is taken */
+    snprintf(text, sizeof text, "%s0 0 0 0 0 1\n1 1 1 0 1e38 0\n", h);
+    ASSERT_EQ(load_text(text, err, sizeof err), 2);
+}
+
+/* Duplicate properties and a second element of a name are refused (before: accepted, the last x won,
+ * and a second vertex element was read as another element). */
+static void test_duplicates(void)
+{
+    char err[512];
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float x\nproperty float z\nend_header\n1 2 3 4\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "header line 6: property 'x' of element vertex declared twice") != NULL);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float z\nelement vertex 1\nproperty float x\nproperty float y\n"
+                        "property float z\nend_header\n1 2 3\n4 5 6\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "header line 7: a second element 'vertex' (the first at line 3)") != NULL);
+}
+
+/* Input bytes quoted in messages are escaped (control characters and non-ASCII as \xNN) and capped. */
+static void test_quoted_bytes(void)
+{
+    char err[512], text[1024];
+    snprintf(text, sizeof text, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+             "property float z\nend_header\n1 2 \x1b[2J\xc3\xa9%s\n", "0123456789012345678901234567890123456789");
+    ASSERT_EQ(load_text(text, err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "bad number '\\x1b[2J\\xc3\\xa90123456789012345678901234567890123...'") != NULL);
+    for (const char *c = err; *c; c++) ASSERT_TRUE(*c >= 0x20 && *c < 0x7F);
+    ASSERT_EQ(load_text("ply\nformat ascii 1.0\nelement vert\x07x 1\nend_header\n", err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "header line 3: element name 'vert\\x07x' is not printable ASCII") != NULL);
+    char q[64];
+    ASSERT_TRUE(strcmp(rs__quote(q, sizeof q, "a\\b\n", 4), "a\\x5cb\\x0a") == 0);
+}
+
+/* LAS scale factors and offsets must keep every coordinate a 32-bit integer can give finite and within
+ * 1e18 (before: a scale of 1e300 gave infinite coordinates from rs_reader_read); a count that cannot
+ * fit the file is refused at the header. */
+static void test_las_scale(void)
+{
+    unsigned char b[600];
+    size_t n = make_las(b);
+    const char *path = tmp_path("s.las");
+    int rc;
+    char err[512];
+    putd(b + 139, 1e300);   /* Y scale factor */
+    write_bytes(path, b, n);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ERANGE);
+    ASSERT_TRUE(strstr(err, "s.las: header: Y scale factor 1e+300 (byte 139) and Y offset 1000 (byte 163) give "
+                            "coordinates beyond 1e18") != NULL);
+    putd(b + 139, 0.002);
+    putd(b + 171, 2e18);    /* Z offset */
+    write_bytes(path, b, n);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ERANGE);
+    ASSERT_TRUE(strstr(err, "Z offset 2e+18 (byte 171)") != NULL);
+    putd(b + 171, 2000.0);
+    putd(b + 131, NAN);
+    write_bytes(path, b, n);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "header: X scale factor (byte 131) is nan") != NULL);
+    putd(b + 131, 0.001);
+    b[247] = 200;           /* 200 points in a file of 3 */
+    write_bytes(path, b, n);
+    load_err(path, &rc, err, sizeof err);
+    ASSERT_EQ(rc, RS_ETRUNCATED);
+    ASSERT_TRUE(strstr(err, "header: 200 points of 32 bytes from byte 385 do not fit") != NULL);
+    unlink(path);
+}
+
+/* A leading zstd skippable frame (magic 0x184D2A50-5F, RFC 8878 3.1.2) is recognised and stepped over
+ * (before: the input was taken for XYZ text). */
+static void test_zstd_skippable(void)
+{
+    size_t len = strlen(ascii_ply), cap = 64 + ZSTD_compressBound(len);
+    unsigned char *z = malloc(cap);
+    const unsigned char skip[12] = {0x5A, 0x2A, 0x4D, 0x18, 4, 0, 0, 0, 'j', 'u', 'n', 'k'};
+    memcpy(z, skip, sizeof skip);
+    size_t zn = ZSTD_compress(z + sizeof skip, cap - sizeof skip, ascii_ply, len, 3);
+    ASSERT_TRUE(!ZSTD_isError(zn));
+    const char *path = tmp_path("skip.ply.zst");
+    write_bytes(path, z, sizeof skip + zn);
+    rs_cloud c;
+    ASSERT_EQ(load(path, &c), 3);
+    ASSERT_TRUE(c.xyz[0] == 0.5 && c.xyz[8] == 6.5);
+    rs_cloud_free(&c);
+    free(z);
     unlink(path);
 }
 
@@ -962,6 +1171,13 @@ int main(int argc, char **argv)
     RUN_TEST(test_trailing_and_missing);
     RUN_TEST(test_stdin_message);
     RUN_TEST(test_ctx_messages);
+    RUN_TEST(test_empty_element);
+    RUN_TEST(test_reader_cancel);
+    RUN_TEST(test_normal_overflow);
+    RUN_TEST(test_duplicates);
+    RUN_TEST(test_quoted_bytes);
+    RUN_TEST(test_las_scale);
+    RUN_TEST(test_zstd_skippable);
     RUN_TEST(test_shared_clouds);
     RUN_TEST(test_shared_meshes);
     rs_ctx_free(test_ctx());

@@ -22,10 +22,13 @@ typedef struct rs__in {
     int eof;                   /* no decoded byte will come after buf[len) */
     uint64_t offset;           /* stream offset of buf[0] */
     int unterminated;          /* the last line returned by rs__in_line had no '\n' */
+    uint64_t size;             /* decoded bytes in all (a regular file read as is), 0 if unknown */
+    volatile const int *cancel; /* borrowed (the ctx's, per read): filling fails with RS_EINTERRUPTED once set */
     const char *why;           /* detail of the last failure */
 } rs__in;
 
-/* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0. */
+/* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0
+ * (RS_EINTERRUPTED once *cancel is set: every loop whose length depends on the input reads it). */
 int rs__in_fill(rs__in *in);
 /* Raise the buffer of the pipe fd (if it is one) to 1 MiB where the system allows (Linux): a
  * pipeline of large clouds then takes far fewer wake-ups. Best effort, silent. */
@@ -85,6 +88,13 @@ int rs__ply_open(rs_reader *r);
 int rs__las_open(rs_reader *r);
 int rs__xyz_open(rs_reader *r);
 int rs__obj_open(rs_reader *r);
+
+/* Quote n bytes of input at s into buf (size >= 8) for a message: printable ASCII as is, '\\' and
+ * anything else (control characters, bytes >= 0x80) as \xNN, at most 40 input bytes, "..." after a
+ * cut. Returns buf. */
+const char *rs__quote(char *buf, size_t size, const char *s, size_t n);
+/* The same for a NUL-terminated string. */
+const char *rs__quote_str(char *buf, size_t size, const char *s);
 
 /* Parse a finite decimal number at *s (optional sign, digits, '.', exponent; no "nan", "inf" or hex).
  * Advances *s past it. 0, or -1 (*s untouched) if there is no valid finite number there. Correctly

@@ -48,8 +48,9 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
         int rc = rs__in_need(&r->in, rl);
         if (rc < 0) return rs__reader_fail(r, rc, "point %llu: %s", (unsigned long long)l->done, r->in.why);
         if (rc == 0)
-            return rs__reader_fail(r, RS_ETRUNCATED, "point %llu: record truncated (header declares %llu)",
-                                   (unsigned long long)l->done, (unsigned long long)l->count);
+            return rs__reader_fail(r, RS_ETRUNCATED, "point %llu (byte %llu): record truncated (header declares %llu)",
+                                   (unsigned long long)l->done, (unsigned long long)rs__in_tell(&r->in),
+                                   (unsigned long long)l->count);
         size_t rows = RS_MIN((r->in.len - r->in.pos) / rl, cap - n);
         if ((uint64_t)rows > l->count - l->done) rows = (size_t)(l->count - l->done);
         const unsigned char *s = r->in.buf + r->in.pos;
@@ -61,6 +62,25 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
         n += rows;
     }
     *out = n;
+    return 0;
+}
+
+/* Scale factor and offset of axis k (header bytes 131 + 8k, 155 + 8k): every coordinate X * scale +
+ * offset that a 32-bit X can give must be finite and within RS_COORD_MAX (a scale of 1e300 once gave
+ * infinite coordinates). */
+static int las_axis(rs_reader *r, las *l, const unsigned char *s, int k)
+{
+    const char axis = (char)('X' + k);
+    double sc = led(s + 131 + 8 * k), off = led(s + 155 + 8 * k);
+    if (!isfinite(sc) || sc == 0)
+        return rs__reader_fail(r, RS_EFORMAT, "header: %c scale factor (byte %d) is %g", axis, 131 + 8 * k, sc);
+    if (!isfinite(off))
+        return rs__reader_fail(r, RS_EFORMAT, "header: %c offset (byte %d) is %g", axis, 155 + 8 * k, off);
+    if (fabs(sc) * 2147483648.0 + fabs(off) > RS_COORD_MAX)
+        return rs__reader_fail(r, RS_ERANGE, "header: %c scale factor %g (byte %d) and %c offset %g (byte %d) give "
+                               "coordinates beyond 1e18 in magnitude", axis, sc, 131 + 8 * k, axis, off, 155 + 8 * k);
+    l->scale[k] = sc;
+    l->offset[k] = off;
     return 0;
 }
 
@@ -78,17 +98,12 @@ static int las_parse(rs_reader *r, las *l, const unsigned char *s, size_t *heade
     l->record_length = le16(s + 105);
     l->count = le32(s + 107);
     if (*header_size < LAS_HEADER_MIN || *data_at < *header_size)
-        return rs__reader_fail(r, RS_EFORMAT, "header: bad header size %zu or point data offset %llu",
-                               *header_size, (unsigned long long)*data_at);
+        return rs__reader_fail(r, RS_EFORMAT, "header: header size %zu (byte 94) or point data offset %llu "
+                               "(byte 96) is bad", *header_size, (unsigned long long)*data_at);
     if (l->record_length < min_len[fmt])
-        return rs__reader_fail(r, RS_EFORMAT, "header: record length %zu too short for point format %u",
-                               l->record_length, fmt);
-    for (int k = 0; k < 3; k++) {
-        l->scale[k] = led(s + 131 + 8 * k);
-        l->offset[k] = led(s + 155 + 8 * k);
-        if (!isfinite(l->scale[k]) || l->scale[k] == 0 || !isfinite(l->offset[k]))
-            return rs__reader_fail(r, RS_EFORMAT, "header: bad scale or offset");
-    }
+        return rs__reader_fail(r, RS_EFORMAT, "header: point record length %zu (byte 105) too short for point "
+                               "format %u", l->record_length, fmt);
+    for (int k = 0; k < 3; k++) RS_TRY(las_axis(r, l, s, k));
     return 0;
 }
 
@@ -97,7 +112,9 @@ static int las_count14(rs_reader *r, las *l, size_t header_size)
 {
     if (header_size < 255) return 0;
     int rc = rs__in_need(&r->in, 255);
-    if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header truncated");
+    if (rc <= 0)
+        return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header: truncated at byte %llu (255 bytes needed)",
+                               (unsigned long long)(r->in.len - r->in.pos));
     uint64_t c = le64(r->in.buf + r->in.pos + 247);
     if (c) l->count = c;
     return 0;
@@ -112,14 +129,25 @@ int rs__las_open(rs_reader *r)
     r->read = las_read;
     r->format = "las";
     int rc = rs__in_need(&r->in, LAS_HEADER_MIN);
-    if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header truncated");
+    if (rc <= 0)
+        return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header: truncated at byte %llu (%d bytes needed)",
+                               (unsigned long long)(r->in.len - r->in.pos), LAS_HEADER_MIN);
     size_t header_size = 0;
     uint64_t data_at = 0;
     RS_TRY(las_parse(r, l, r->in.buf + r->in.pos, &header_size, &data_at));
     if (r->in.buf[r->in.pos + 25] >= 4) RS_TRY(las_count14(r, l, header_size));
-    if (l->count > ((uint64_t)1 << 48)) return rs__reader_fail(r, RS_EFORMAT, "header: bad point count");
+    if (l->count > ((uint64_t)1 << 48))
+        return rs__reader_fail(r, RS_EFORMAT, "header: point count %llu (byte %d) is more than 2^48",
+                               (unsigned long long)l->count, l->count > UINT32_MAX ? 247 : 107);
+    if (r->in.size && (data_at > r->in.size || l->count > (r->in.size - data_at) / l->record_length))
+        return rs__reader_fail(r, RS_ETRUNCATED, "header: %llu points of %zu bytes from byte %llu do not fit in the "
+                               "file's %llu bytes (file truncated?)", (unsigned long long)l->count,
+                               l->record_length, (unsigned long long)data_at, (unsigned long long)r->in.size);
     rc = rs__in_skip(&r->in, data_at - rs__in_tell(&r->in));
-    if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "truncated before the point data");
+    if (rc <= 0)
+        return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header: truncated at byte %llu, before the point "
+                               "data at byte %llu", (unsigned long long)rs__in_tell(&r->in),
+                               (unsigned long long)data_at);
     r->count_hint = l->count;
     return 0;
 }

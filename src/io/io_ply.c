@@ -4,6 +4,7 @@
  * elements or, for rs_mesh_load, fan-triangulate `face` lists and unroll `tristrips` (-1 restarts).
  * Every element after the vertex element is also read through, so a file truncated anywhere fails. */
 #include <stdio.h>
+#include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,10 +20,14 @@ enum { ROLE_NONE = -1, ROLE_INDEX = 6 };
 #define MAX_PROPS 256
 #define MAX_LIST 100000000u
 #define SCRATCH_ROWS 4096
+/* Rows of an element without properties carry nothing and are skipped at no cost, but so many of
+ * them say the header is corrupt (the 2^48 such rows of a hostile file were once walked one by one). */
+#define MAX_EMPTY_ROWS ((uint64_t)1 << 20)
 
 static const size_t type_size[T_COUNT] = {1, 1, 2, 2, 4, 4, 4, 8};
 
 typedef struct ply_prop {
+    char name[64];             /* truncated: names that agree in 63 bytes count as duplicates */
     int type, count_type;      /* count_type < 0: scalar */
     int role;                  /* 0..5: x y z nx ny nz, ROLE_INDEX, ROLE_NONE */
     size_t offset;             /* byte offset in a fixed-size binary row */
@@ -31,6 +36,7 @@ typedef struct ply_prop {
 typedef struct ply_elem {
     char name[64];
     uint64_t count;
+    uint64_t line;             /* header line of its 'element' keyword */
     int kind;
     ply_prop *props;
     size_t prop_count;
@@ -112,6 +118,14 @@ static int parse_count(const char *s, uint64_t *out)
     return 0;
 }
 
+/* 1 if s is printable ASCII throughout (a name that messages may show as it is). */
+static int printable(const char *s)
+{
+    for (; *s; s++)
+        if (*s < 0x21 || *s > 0x7E) return 0;
+    return 1;
+}
+
 static int header_element(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
 {
     if (n != 3) return rs__reader_fail(r, RS_EFORMAT, "header line %llu: expected 'element NAME COUNT'",
@@ -120,10 +134,20 @@ static int header_element(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: more than %d elements",
                                (unsigned long long)ln, MAX_ELEMS);
     ply_elem *e = &p->elems[p->elem_count];
+    char q[192];
     if (parse_count(w[2], &e->count) < 0)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: bad element count '%s'",
-                               (unsigned long long)ln, w[2]);
+                               (unsigned long long)ln, rs__quote_str(q, sizeof q, w[2]));
+    if (!printable(w[1]))
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: element name '%s' is not printable ASCII",
+                               (unsigned long long)ln, rs__quote_str(q, sizeof q, w[1]));
     snprintf(e->name, sizeof e->name, "%s", w[1]);
+    for (size_t i = 0; i < p->elem_count; i++)
+        if (strcmp(p->elems[i].name, e->name) == 0)
+            return rs__reader_fail(r, RS_EFORMAT, "header line %llu: a second element '%s' (the first at line %llu)",
+                                   (unsigned long long)ln, rs__quote_str(q, sizeof q, e->name),
+                                   (unsigned long long)p->elems[i].line);
+    e->line = ln;
     e->kind = strcmp(e->name, "face") == 0 ? K_FACE : strcmp(e->name, "tristrips") == 0 ? K_STRIP : K_OTHER;
     e->props = calloc(MAX_PROPS, sizeof *e->props);
     if (!e->props) return rs__reader_fail(r, RS_ENOMEM, "out of memory");
@@ -145,14 +169,20 @@ static int header_property(rs_reader *r, ply *p, char **w, int n, uint64_t ln)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: expected 'property %sTYPE NAME'", l,
                                list ? "list TYPE " : "");
     const char *tname = list ? w[3] : w[1], *cname = list ? w[2] : NULL, *name = list ? w[4] : w[2];
+    char qb[192];
     q->type = type_from_name(tname);
     q->count_type = list ? type_from_name(cname) : -1;
     if (q->type < 0 || (list && q->count_type < 0))
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: unknown property type '%s'", l,
-                               q->type < 0 ? tname : cname);
+                               rs__quote_str(qb, sizeof qb, q->type < 0 ? tname : cname));
     if (list && q->count_type >= T_F32)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: list count type '%s' is not an integer",
                                l, cname);
+    snprintf(q->name, sizeof q->name, "%s", name);
+    for (size_t j = 0; j < e->prop_count; j++)
+        if (strcmp(e->props[j].name, q->name) == 0)
+            return rs__reader_fail(r, RS_EFORMAT, "header line %llu: property '%s' of element %s declared twice",
+                                   l, rs__quote_str(qb, sizeof qb, name), e->name);
     int index = strcmp(name, "vertex_indices") == 0 || strcmp(name, "vertex_index") == 0;
     q->role = list ? (index && e->kind != K_OTHER ? ROLE_INDEX : ROLE_NONE) : role_from_name(name);
     e->prop_count++;
@@ -183,7 +213,44 @@ static int header_line(rs_reader *r, ply *p, char *line, uint64_t ln, int *have_
     }
     if (strcmp(w[0], "element") == 0) return header_element(r, p, w, n, ln);
     if (strcmp(w[0], "property") == 0) return header_property(r, p, w, n, ln);
-    rs__reader_warn(r, "header line %llu: unknown keyword '%.64s' skipped", (unsigned long long)ln, w[0]);
+    char q[192];
+    rs__reader_warn(r, "header line %llu: unknown keyword '%s' skipped", (unsigned long long)ln,
+                    rs__quote_str(q, sizeof q, w[0]));
+    return 0;
+}
+
+/* Fewest bytes a row of e can take: binary, its scalars and list counts; ascii, one character and a
+ * separator (or the end of line) per property, or the end of line alone. */
+static uint64_t min_row_bytes(const ply *p, const ply_elem *e)
+{
+    if (p->fmt == F_ASCII) return e->prop_count ? 2 * (uint64_t)e->prop_count : 1;
+    uint64_t b = 0;
+    for (size_t j = 0; j < e->prop_count; j++) {
+        const ply_prop *q = &e->props[j];
+        b += type_size[q->count_type >= 0 ? q->count_type : q->type];
+    }
+    return b;
+}
+
+/* Refuse element counts that cannot be: rows without properties beyond MAX_EMPTY_ROWS, and (when the
+ * input's size is known) rows that cannot fit in the bytes after the header. */
+static int check_counts(rs_reader *r, const ply *p)
+{
+    uint64_t left = r->in.size ? r->in.size - RS_MIN(r->in.size, rs__in_tell(&r->in)) : 0, need = 0;
+    for (size_t i = 0; i < p->elem_count; i++) {
+        const ply_elem *e = &p->elems[i];
+        if (e->prop_count == 0 && e->count > MAX_EMPTY_ROWS)
+            return rs__reader_fail(r, RS_EFORMAT, "header line %llu: element %s has no properties but %llu rows "
+                                   "(at most %llu)", (unsigned long long)e->line, e->name,
+                                   (unsigned long long)e->count, (unsigned long long)MAX_EMPTY_ROWS);
+        uint64_t b = min_row_bytes(p, e);   /* <= 2048: the product stays below 2^60 */
+        need += e->count * b;
+        if (r->in.size && need > left)
+            return rs__reader_fail(r, RS_ETRUNCATED, "header line %llu: element %s declares %llu rows of at least "
+                                   "%llu bytes, more than the %llu bytes after the header (file truncated?)",
+                                   (unsigned long long)e->line, e->name, (unsigned long long)e->count,
+                                   (unsigned long long)b, (unsigned long long)left);
+    }
     return 0;
 }
 
@@ -202,18 +269,20 @@ static int header_finish(rs_reader *r, ply *p)
         e->row_size = off == SIZE_MAX ? 0 : off;
         if (strcmp(e->name, "vertex") == 0 && p->vertex == p->elem_count) p->vertex = i;
     }
-    if (p->vertex == p->elem_count) return rs__reader_fail(r, RS_EFORMAT, "header: no vertex element");
+    if (p->vertex == p->elem_count)
+        return rs__reader_fail(r, RS_EFORMAT, "header (lines 1-%llu): no vertex element", (unsigned long long)p->line);
     const ply_elem *v = &p->elems[p->vertex];
     for (int k = 0; k < 6; k++) p->role_prop[k] = -1;
     for (size_t j = 0; j < v->prop_count; j++)
         if (v->props[j].role >= 0 && v->props[j].role < 6 && v->props[j].count_type < 0)
             p->role_prop[v->props[j].role] = (int)j;
     if (p->role_prop[0] < 0 || p->role_prop[1] < 0 || p->role_prop[2] < 0)
-        return rs__reader_fail(r, RS_EFORMAT, "header: element vertex has no x y z properties");
+        return rs__reader_fail(r, RS_EFORMAT, "header line %llu: element vertex has no x y z properties",
+                               (unsigned long long)v->line);
     r->has_normals = p->role_prop[3] >= 0 && p->role_prop[4] >= 0 && p->role_prop[5] >= 0;
     p->vertex_count = v->count;
     r->count_hint = v->count;
-    return 0;
+    return check_counts(r, p);
 }
 
 static void ply_free(void *state)
@@ -233,16 +302,18 @@ static int read_header(rs_reader *r, ply *p)
         int rc = rs__in_line(&r->in, &line, &len);
         if (rc < 0) return rs__reader_fail(r, rc, "header line %llu: %s", (unsigned long long)ln, r->in.why);
         if (rc == 0 || (r->in.unterminated && r->in.eof))
-            return rs__reader_fail(r, RS_ETRUNCATED, "header: no end_header (file truncated?)");
+            return rs__reader_fail(r, RS_ETRUNCATED, "header line %llu (byte %llu): no end_header (file truncated?)",
+                                   (unsigned long long)ln, (unsigned long long)rs__in_tell(&r->in));
         if (rs__in_tell(&r->in) > RS__HEADER_CAP)
-            return rs__reader_fail(r, RS_EFORMAT, "header longer than 1 MiB");
+            return rs__reader_fail(r, RS_EFORMAT, "header line %llu: header longer than 1 MiB", (unsigned long long)ln);
         if (ln == 1) continue; /* "ply", checked by detection */
         rc = header_line(r, p, line, ln, &have_format);
         p->line = ln;
         if (rc < 0) return rc;
         if (rc == 1) break;
     }
-    if (!have_format) return rs__reader_fail(r, RS_EFORMAT, "header: no format line");
+    if (!have_format)
+        return rs__reader_fail(r, RS_EFORMAT, "header (lines 1-%llu): no format line", (unsigned long long)p->line);
     return 0;
 }
 
@@ -306,9 +377,8 @@ static int ascii_value(rs_reader *r, ply *p, const char **s, double *v)
     if (!*q) return row_fail(r, p, RS_EFORMAT, "too few values");
     const char *start = q;
     if (rs__parse_double(&q, v) < 0 || (*q && *q != ' ' && *q != '\t')) {
-        char what[96];
-        size_t n = strcspn(start, " \t");
-        snprintf(what, sizeof what, "bad number '%.*s'", (int)RS_MIN(n, 40), start);
+        char what[256], quoted[192];
+        snprintf(what, sizeof what, "bad number '%s'", rs__quote(quoted, sizeof quoted, start, strcspn(start, " \t")));
         return row_fail(r, p, RS_EFORMAT, what);
     }
     *s = q;
@@ -417,10 +487,14 @@ static int elem_pass(rs_reader *r, ply *p)
 {
     const ply_elem *e = &p->elems[p->cur];
     int collect = r->mesh && e->kind != K_OTHER;
-    if (p->fmt != F_ASCII && e->row_size && !collect) {
+    if (p->fmt != F_ASCII && (e->row_size || e->prop_count == 0) && !collect) {
+        uint64_t at = rs__in_tell(&r->in);
         int rc = rs__in_skip(&r->in, e->count * e->row_size);
         if (rc < 0) return row_fail(r, p, rc, r->in.why);
-        if (rc == 0) return rs__reader_fail(r, RS_ETRUNCATED, "element %s: truncated", e->name);
+        if (rc == 0)
+            return rs__reader_fail(r, RS_ETRUNCATED, "element %s: %llu rows of %zu bytes from byte %llu: truncated "
+                                   "at byte %llu", e->name, (unsigned long long)e->count, e->row_size,
+                                   (unsigned long long)at, (unsigned long long)rs__in_tell(&r->in));
         p->row = e->count;
         return 0;
     }
@@ -431,10 +505,20 @@ static int elem_pass(rs_reader *r, ply *p)
 
 /* ---- vertices --------------------------------------------------------------------------------- */
 
+/* The message for a value that is not finite, or a normal component beyond the float range (which
+ * would become infinite in the caller's float array). */
+static int bad_value(rs_reader *r, ply *p, double v, int is_normal)
+{
+    char what[128];
+    if (!isfinite(v)) snprintf(what, sizeof what, "non-finite %s", is_normal ? "normal" : "coordinate");
+    else snprintf(what, sizeof what, "normal component %g beyond the float range", v);
+    return row_fail(r, p, RS_EFORMAT, what);
+}
+
 static int check_finite(rs_reader *r, ply *p, const double *v, int n)
 {
     for (int k = 0; k < n; k++)
-        if (!isfinite(v[k])) return row_fail(r, p, RS_EFORMAT, "non-finite coordinate or normal");
+        if (!(fabs(v[k]) <= (k < 3 ? DBL_MAX : FLT_MAX))) return bad_value(r, p, v[k], k >= 3);
     return 0;
 }
 
@@ -478,14 +562,14 @@ static void column(double *dst, const unsigned char *src, size_t rows, size_t ro
     }
 }
 
-/* Index of the first non-finite value among n, or n. */
-static size_t first_nonfinite(const double *v, size_t n)
+/* Index of the first value among n that is not finite or exceeds lim in magnitude, or n. */
+static size_t first_beyond(const double *v, size_t n, double lim)
 {
     size_t bad = 0;
-    for (size_t i = 0; i < n; i++) bad |= !isfinite(v[i]);
+    for (size_t i = 0; i < n; i++) bad |= !(fabs(v[i]) <= lim);
     if (!bad) return n;
     for (size_t i = 0;; i++)
-        if (!isfinite(v[i])) return i;
+        if (!(fabs(v[i]) <= lim)) return i;
 }
 
 /* Decode rows whole rows at src into xyz / nrm (from point 0 of each); nscratch holds 3*rows. */
@@ -496,19 +580,21 @@ static int decode_rows(rs_reader *r, ply *p, const unsigned char *src, size_t ro
         const ply_prop *q = &e->props[p->role_prop[k]];
         column(xyz + k, src + q->offset, rows, e->row_size, q->type, p->swap);
     }
-    size_t bad = first_nonfinite(xyz, 3 * rows);
+    size_t bad = first_beyond(xyz, 3 * rows, DBL_MAX), bad_n = 3 * rows;
     if (r->has_normals) {
         for (int k = 0; k < 3; k++) {
             const ply_prop *q = &e->props[p->role_prop[3 + k]];
             column(p->scratch + k, src + q->offset, rows, e->row_size, q->type, p->swap);
         }
-        bad = RS_MIN(bad, first_nonfinite(p->scratch, 3 * rows));
-        if (nrm)
+        bad_n = first_beyond(p->scratch, 3 * rows, FLT_MAX);
+        if (nrm && bad_n == 3 * rows)
             for (size_t i = 0; i < 3 * rows; i++) nrm[i] = (float)p->scratch[i];
     }
-    if (bad < 3 * rows) {
-        p->row += bad / 3;
-        return row_fail(r, p, RS_EFORMAT, "non-finite coordinate or normal");
+    if (bad < 3 * rows || bad_n < 3 * rows) {
+        int normal = bad_n / 3 < bad / 3;   /* the first bad row; its coordinate before its normal */
+        size_t at = normal ? bad_n : bad;
+        p->row += at / 3;
+        return bad_value(r, p, normal ? p->scratch[at] : xyz[at], normal);
     }
     return 0;
 }

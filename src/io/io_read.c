@@ -82,6 +82,10 @@ static int fill_zstd(rs__in *in)
 
 int rs__in_fill(rs__in *in)
 {
+    if (in->cancel && *in->cancel) {
+        in->why = "interrupted";
+        return RS_EINTERRUPTED;
+    }
     if (in->eof) return 0;
     if (in->pos > 0) {
         memmove(in->buf, in->buf + in->pos, in->len - in->pos);
@@ -166,6 +170,23 @@ void rs__pipe_widen(int fd)
 #endif
 }
 
+/* 1 if s (4 bytes) starts a zstd frame: a compressed frame or a skippable one (magic 0x184D2A5?,
+ * little endian; RFC 8878 section 3.1.2), which ZSTD_decompressStream steps over. */
+static int zstd_magic(const unsigned char *s)
+{
+    static const unsigned char zmagic[4] = {0x28, 0xB5, 0x2F, 0xFD};
+    return memcmp(s, zmagic, 4) == 0 || ((s[0] & 0xF0) == 0x50 && s[1] == 0x2A && s[2] == 0x4D && s[3] == 0x18);
+}
+
+/* The bytes left to read from fd if it is a regular file, else 0 (pipe, terminal, device). */
+static uint64_t bytes_left(int fd)
+{
+    struct stat st;
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) return 0;
+    off_t at = lseek(fd, 0, SEEK_CUR);   /* stdin may be a file opened further on */
+    return at >= 0 && at <= st.st_size ? (uint64_t)(st.st_size - at) : 0;
+}
+
 /* Open the descriptor and buffers; if the data start with a zstd frame, switch to decoding. */
 static int in_open(rs__in *in, const char *path)
 {
@@ -184,10 +205,11 @@ static int in_open(rs__in *in, const char *path)
         in->own_fd = 1;
     }
     rs__pipe_widen(in->fd);
+    uint64_t size = bytes_left(in->fd);
     while (in->len < 4 && !in->raw_eof) RS_TRY(fill_raw(in));
-    static const unsigned char zmagic[4] = {0x28, 0xB5, 0x2F, 0xFD};
-    if (in->len < 4 || memcmp(in->buf, zmagic, 4) != 0) {
+    if (in->len < 4 || !zstd_magic(in->buf)) {
         in->eof = in->raw_eof && in->len == 0;
+        in->size = size;
         return 0;
     }
     in->zbuf = malloc(RS_MAX(ZBUF_CAP, in->len));   /* the first read may have been longer */
@@ -305,6 +327,7 @@ int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t
     if (!r) return RS_EPARAM;
     if (!xyz || !out_count) return rs__ctx_fail(r->ctx, RS_EPARAM, "rs_reader_read: NULL argument");
     if (r->status < 0) return r->status;
+    r->in.cancel = r->ctx->cancel;
     size_t n = 0;
     int rc = cap ? r->read(r, xyz, normals, cap, &n) : 0;
     if (rc < 0) {
@@ -354,6 +377,28 @@ void rs_reader_free(rs_reader *r)
 }
 
 /* ---- shared helpers --------------------------------------------------------------------------- */
+
+const char *rs__quote(char *buf, size_t size, const char *s, size_t n)
+{
+    static const char hex[] = "0123456789abcdef";
+    size_t k = 0, i = 0;
+    for (; i < n && i < 40 && k + 8 < size; i++) {
+        unsigned char c = (unsigned char)s[i];
+        if (c >= 0x20 && c < 0x7F && c != '\\') {
+            buf[k++] = (char)c;
+        } else {
+            buf[k++] = '\\', buf[k++] = 'x', buf[k++] = hex[c >> 4], buf[k++] = hex[c & 15];
+        }
+    }
+    if (i < n) buf[k++] = '.', buf[k++] = '.', buf[k++] = '.';
+    buf[k] = '\0';
+    return buf;
+}
+
+const char *rs__quote_str(char *buf, size_t size, const char *s)
+{
+    return rs__quote(buf, size, s, strlen(s));
+}
 
 int rs__sink_tri(rs__mesh_sink *s, uint32_t a, uint32_t b, uint32_t c)
 {

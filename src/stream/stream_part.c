@@ -186,8 +186,13 @@ int rs__part_spool(rs__run *R, const char *in_path)
     rs__part_work *W = R->part.work;
     char err[512] = "";
     rs_reader *rd = NULL;
+    volatile const int *cancel = R->ctx->cancel;
+    R->ctx->cancel = R->o.cancel;   /* the reader polls it inside a read (issue 12: a loop over input) */
     int rc = rs_reader_open(R->ctx, &rd, in_path);
-    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    if (rc < 0) {
+        R->ctx->cancel = cancel;
+        return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    }
     R->part.with_normals = rs_reader_has_normals(rd);
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
@@ -225,6 +230,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     if (rc == 0) rc = flush_stream(R, W->spool, &W->spool_stream);
     int wrc = flush_wait(R);
     rs_reader_free(rd);
+    R->ctx->cancel = cancel;
     free(xyz);
     free(nrm);
     return rc < 0 ? rc : wrc;

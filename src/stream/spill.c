@@ -19,6 +19,9 @@ struct rs__spill {
     uv_file fd;
     int level, with_normals;
     atomic_uint_fast64_t end;  /* bytes reserved so far */
+    atomic_int failed;         /* set by the first failed read or write, which then writes error */
+    char path[4096];           /* for messages (unlinked once open) */
+    char error[512];           /* "PATH (temporary, unlinked): write of N bytes at byte M: reason" */
 };
 
 /* Raw (unshuffled, unpacked) bytes of count points. */
@@ -105,6 +108,8 @@ int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *nam
     uv_fs_req_cleanup(&req);
     s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0;
     atomic_init(&s->end, 0);
+    atomic_init(&s->failed, 0);
+    memcpy(s->path, path, sizeof path);
     *out = s;
     return 0;
 }
@@ -122,6 +127,23 @@ int rs__spill_has_normals(const rs__spill *s) { return s->with_normals; }
 
 uint64_t rs__spill_size(const rs__spill *s) { return atomic_load(&((rs__spill *)s)->end); }
 
+const char *rs__spill_error(rs__spill *s)
+{
+    if (!atomic_load(&s->failed))
+        snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): I/O error", s->path);
+    return s->error;
+}
+
+/* Record the first failure of a transfer of len bytes at off (r: libuv's result, 0 = end of file). */
+static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
+{
+    if (atomic_exchange(&s->failed, 1)) return RS_EIO;
+    snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): %s of %zu bytes at byte %llu: %.100s", s->path,
+             writing ? "write" : "read", len, (unsigned long long)off,
+             r < 0 ? uv_strerror(r) : writing ? "nothing written" : "unexpected end of file");
+    return RS_EIO;
+}
+
 /* pwrite/pread of exactly len bytes at off through libuv (synchronous calls). */
 static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint64_t off)
 {
@@ -131,7 +153,7 @@ static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint
         int r = writing ? uv_fs_write(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL)
                         : uv_fs_read(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL);
         uv_fs_req_cleanup(&req);
-        if (r <= 0) return RS_EIO;
+        if (r <= 0) return io_fail(s, writing, len, off, r);
         p += r, len -= (size_t)r, off += (uint64_t)r;
     }
     return 0;

@@ -40,6 +40,10 @@ void rs__spill_close(rs__spill *s);
 int rs__spill_has_normals(const rs__spill *s);
 /* Bytes written so far. */
 uint64_t rs__spill_size(const rs__spill *s);
+/* The message of the first failed read or write: the file's path, the transfer and the system's
+ * reason ("DIR/spool.zst (temporary, unlinked): write of N bytes at byte M: no space left on device");
+ * a generic one naming the path if none failed. Owned by s; call once the transfers have ended. */
+const char *rs__spill_error(rs__spill *s);
 /* Compress count (1..RS__CHUNK_MAX) points and append them at a reserved offset; *out describes the
  * chunk. nrm is ignored (may be NULL) if the spill has no normals. Thread-safe with one coder each. */
 int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, size_t count,

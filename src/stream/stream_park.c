@@ -18,6 +18,7 @@
 static int park_fail(rs__run *R, int rc, int writing)
 {
     return rs__run_fail(R, rc, rc == RS_ENOMEM ? "out of memory"
+                           : rc == RS_EIO  ? rs__spill_error(R->part.tiles_spill)
                            : writing       ? "cannot write the temporary tile file"
                                            : "cannot read back the temporary tile file");
 }

@@ -93,7 +93,7 @@ static void flush_done(rs__task *t)
     s->busy = 0;
     R->part.work->slots_busy--;
     if (s->status < 0) {
-        rs__run_fail(R, s->status, "cannot write the temporary spill file");
+        rs__run_fail(R, s->status, s->status == RS_EIO ? rs__spill_error(s->spill) : "cannot write the temporary spill file");
         return;
     }
     s->dest->chunks[s->chunk_index] = s->chunk;
@@ -462,7 +462,8 @@ int rs__part_bin(rs__run *R)
     for (size_t c = 0; rc == 0 && c < chunks; c++) {
         bslot *b = &bs[c % BIN_SLOTS];
         while (b->busy) rs__run_wait(R);
-        if (b->status < 0) rc = rs__run_fail(R, b->status, "cannot read back the temporary spool");
+        if (b->status < 0)
+            rc = rs__run_fail(R, b->status, b->status == RS_EIO ? rs__spill_error(W->spool) : "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < W->spool_stream.chunks[c].count; i++)
             rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
         if (rc == 0 && rs__run_cancelled(R)) rc = R->status;

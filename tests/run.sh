@@ -61,7 +61,9 @@ for s in tests/cli/*.sh; do
     out=$(under_timeout sh "$s" 2>&1)
     rc=$?
     if [ "$rc" -eq 0 ]; then
-        pass=$((pass + 1)); echo "$s: ok"
+        # a script that counts cases of its own ends with a line saying "N passed": shown
+        counts=$(printf '%s\n' "$out" | tail -n 1 | grep -E '[0-9]+ passed')
+        pass=$((pass + 1)); echo "$s: ok${counts:+ ($counts)}"
     elif [ "$rc" -eq 77 ]; then
         skip=$((skip + 1)); echo "SKIP $s: $(printf '%s\n' "$out" | tail -n 1)"
     elif timed_out "$rc"; then

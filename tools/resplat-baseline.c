@@ -70,6 +70,13 @@ typedef struct cli {
 } cli;
 
 /* Parse argv into c; exits on bad usage or -h. */
+/* 1 if s is not NULL and spelled with decimal characters only (strtod alone also takes spaces, hex,
+ * "inf" and "nan"); strtod then checks the syntax. */
+static int decimal(const char *s)
+{
+    return s && s[0] && s[strspn(s, "0123456789.eE+-")] == '\0';
+}
+
 static void parse_args(int argc, char **argv, cli *c)
 {
     int have_method = 0, done = 0;
@@ -96,13 +103,13 @@ static void parse_args(int argc, char **argv, cli *c)
         else if (!strcmp(a, "-q")) c->quiet = 1;
         else if (!strcmp(a, "-o") && v) c->out = v, i++;
         else if (!strcmp(a, "--format") && parse_format(v, &c->fmt) == 0) i++;
-        else if (!strcmp(a, "--target") && v && (c->target = strtod(v, &end), *end == '\0') && c->target >= 1 &&
+        else if (!strcmp(a, "--target") && decimal(v) && (c->target = strtod(v, &end), *end == '\0') && c->target >= 1 &&
                  c->target == floor(c->target))
             i++;
         else if (!strcmp(a, "--seed") && v && v[0] >= '0' && v[0] <= '9' &&
                  (errno = 0, c->opts.seed = strtoull(v, &end, 10), *end == '\0' && errno == 0))
             i++;
-        else if (!strcmp(a, "--fraction") && v && (c->fraction = strtod(v, &end), *end == '\0') && c->fraction > 0 &&
+        else if (!strcmp(a, "--fraction") && decimal(v) && (c->fraction = strtod(v, &end), *end == '\0') && c->fraction > 0 &&
                  c->fraction <= 1)
             i++;
         else {

@@ -79,7 +79,7 @@ static unsigned parse_uint(const char *flag, const char *s, unsigned lo, unsigne
     char *end;
     errno = 0;
     unsigned long v = s ? strtoul(s, &end, 10) : 0;
-    if (!s || errno || *end || end == s || v < lo || v > hi) {
+    if (!s || s[0] < '0' || s[0] > '9' || errno || *end || end == s || v < lo || v > hi) {   /* no sign, no space */
         fprintf(stderr, "resplat-eval: %s needs an integer in [%u, %u]\n", flag, lo, hi);
         exit(1);
     }

@@ -573,8 +573,11 @@ static int parse_value(opts *o, const char *flag, const char *val, char *err, si
     } else if (strcmp(flag, "--seed") == 0) {
         if (parse_seed(val, &o->seed) == 0) return 0;
     } else if (strcmp(flag, "--noise") == 0) {
+        /* decimal only: strtod alone also takes spaces, hex, "inf" and "nan" */
         o->noise = strtod(val, &end);
-        if (end != val && !*end && isfinite(o->noise) && o->noise >= 0.0) return 0;
+        if (end != val && !*end && val[strspn(val, "0123456789.eE+-")] == '\0' && isfinite(o->noise) &&
+            o->noise >= 0.0)
+            return 0;
     } else if (strcmp(flag, "--format") == 0) {
         if (parse_format(val, &o->fmt) == 0) return 0;
     } else if (strcmp(flag, "-o") == 0) {

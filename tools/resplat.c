@@ -93,23 +93,49 @@ static int fail(const cli *c, const char *fmt, ...)
     return 1;
 }
 
+/* Length of the plain decimal number at the start of s (optional sign, digits with at most one '.',
+ * optional exponent), 0 if there is none. strtod alone would also take spaces, hex, "inf" and "nan". */
+static size_t decimal_prefix(const char *s)
+{
+    size_t i = (s[0] == '+' || s[0] == '-'), digits = 0;
+    for (; s[i] >= '0' && s[i] <= '9'; i++) digits++;
+    if (s[i] == '.')
+        for (i++; s[i] >= '0' && s[i] <= '9'; i++) digits++;
+    if (!digits) return 0;
+    if (s[i] == 'e' || s[i] == 'E') {
+        size_t j = i + 1 + (s[i + 1] == '+' || s[i + 1] == '-');
+        if (s[j] >= '0' && s[j] <= '9') {
+            while (s[j] >= '0' && s[j] <= '9') j++;
+            i = j;
+        }
+    }
+    return i;
+}
+
 /* Parse a double option value within [lo, hi]. */
 static int parse_double(const cli *c, const char *flag, const char *s, double lo, double hi, double *out)
 {
-    char *end;
+    size_t n = s ? decimal_prefix(s) : 0;
     errno = 0;
-    double v = s ? strtod(s, &end) : 0;
-    if (!s || errno || end == s || *end || !isfinite(v) || v < lo || v > hi)
-        return fail(c, "%s: expected a number in [%g, %g], got '%s'", flag, lo, hi, s ? s : "");
+    double v = n ? strtod(s, NULL) : 0;
+    if (!n || s[n] || errno || !isfinite(v) || v < lo || v > hi)
+        return fail(c, "%s: expected a decimal number in [%g, %g], got '%s'", flag, lo, hi, s ? s : "");
     *out = v;
+    return 0;
+}
+
+/* Parse a whole-number option value within [lo, hi] ("1.5" is refused, not truncated). */
+static int parse_whole(const cli *c, const char *flag, const char *s, double lo, double hi, double *out)
+{
+    if (parse_double(c, flag, s, lo, hi, out)) return 1;
+    if (*out != floor(*out)) return fail(c, "%s: expected a whole number, got '%s'", flag, s);
     return 0;
 }
 
 static int parse_uint(const cli *c, const char *flag, const char *s, double lo, double hi, unsigned *out)
 {
     double v;
-    if (parse_double(c, flag, s, lo, hi, &v)) return 1;
-    if (v != floor(v)) return fail(c, "%s: expected a whole number, got '%s'", flag, s);
+    if (parse_whole(c, flag, s, lo, hi, &v)) return 1;
     *out = (unsigned)v;
     return 0;
 }
@@ -117,10 +143,11 @@ static int parse_uint(const cli *c, const char *flag, const char *s, double lo, 
 /* "256M", "2G", "1048576", "64k": bytes, binary multiples. */
 static int parse_size(const cli *c, const char *flag, const char *s, uint64_t *out)
 {
-    char *end;
+    size_t n = s && s[0] != '+' && s[0] != '-' ? decimal_prefix(s) : 0;
+    const char *end = s ? s + n : NULL;
     errno = 0;
-    double v = s ? strtod(s, &end) : 0;
-    if (!s || errno || end == s || !(v > 0)) return fail(c, "%s: expected a size like 256M, got '%s'", flag, s ? s : "");
+    double v = n ? strtod(s, NULL) : 0;
+    if (!n || errno || !(v > 0)) return fail(c, "%s: expected a size like 256M, got '%s'", flag, s ? s : "");
     double mul = 1;
     switch (*end) {
     case 'k': case 'K': mul = 1024.0; end++; break;
@@ -181,8 +208,7 @@ static int parse_size_opt(cli *c, const char *f, const char *v)
     int pct;
     if (!strcmp(f, "--target")) {
         double t;
-        if (parse_double(c, f, v, 1, 4294967295.0, &t)) return 1;
-        if (t != floor(t)) return fail(c, "%s: expected a whole number, got '%s'", f, v);
+        if (parse_whole(c, f, v, 1, 4294967295.0, &t)) return 1;
         p->target_count = (uint64_t)t;
     } else if (!strcmp(f, "--ratio")) {
         if (parse_fraction(c, f, v, 1, &p->target_ratio, &pct)) return 1;
@@ -220,7 +246,7 @@ static int parse_valued(cli *c, const char *f, const char *v)
     if (!strcmp(f, "--tile-points")) return parse_double(c, f, v, 16, 1e12, &c->stream.tile_points);
     if (!strcmp(f, "--zstd-level")) {
         double lvl;
-        if (parse_double(c, f, v, -7, 22, &lvl)) return 1;
+        if (parse_whole(c, f, v, -7, 22, &lvl)) return 1;
         c->stream.zstd_level = (int)lvl;
         return 0;
     }

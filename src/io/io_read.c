@@ -260,7 +260,9 @@ static int detect(rs_reader *r)
 {
     rs__in *in = &r->in;
     int rc = rs__in_need(in, 65536);
-    if (rc < 0) return rs__reader_fail(r, rc, "%s", in->why);
+    if (rc < 0)
+        return rs__reader_fail(r, rc, "byte %llu%s: %s", (unsigned long long)(in->offset + in->len),
+                               in->zds ? " of the decompressed data" : "", in->why);
     const unsigned char *s = in->buf + in->pos;
     size_t n = in->len - in->pos;
     if (n >= 3 && memcmp(s, "ply", 3) == 0 && (n == 3 || s[3] == '\n' || s[3] == '\r'))

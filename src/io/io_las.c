@@ -46,7 +46,9 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
     size_t n = 0, rl = l->record_length;
     while (n < cap && l->done < l->count) {
         int rc = rs__in_need(&r->in, rl);
-        if (rc < 0) return rs__reader_fail(r, rc, "point %llu: %s", (unsigned long long)l->done, r->in.why);
+        if (rc < 0)
+            return rs__reader_fail(r, rc, "point %llu (byte %llu): %s", (unsigned long long)l->done,
+                                   (unsigned long long)rs__in_tell(&r->in), r->in.why);
         if (rc == 0)
             return rs__reader_fail(r, RS_ETRUNCATED, "point %llu (byte %llu): record truncated (header declares %llu)",
                                    (unsigned long long)l->done, (unsigned long long)rs__in_tell(&r->in),
@@ -90,9 +92,12 @@ static int las_parse(rs_reader *r, las *l, const unsigned char *s, size_t *heade
     static const size_t min_len[11] = {20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67};
     unsigned major = s[24], minor = s[25], fmt = s[104];
     if (major != 1 || minor > 4)
-        return rs__reader_fail(r, RS_EUNSUPPORTED, "header: LAS version %u.%u not supported", major, minor);
-    if (fmt & 0xC0) return rs__reader_fail(r, RS_EUNSUPPORTED, "header: compressed (LAZ) points not supported");
-    if (fmt > 10) return rs__reader_fail(r, RS_EUNSUPPORTED, "header: point data format %u not supported", fmt);
+        return rs__reader_fail(r, RS_EUNSUPPORTED, "header: LAS version %u.%u (byte 24) not supported", major, minor);
+    if (fmt & 0xC0)
+        return rs__reader_fail(r, RS_EUNSUPPORTED, "header: point data format %u (byte 104): compressed (LAZ) points "
+                               "not supported", fmt);
+    if (fmt > 10)
+        return rs__reader_fail(r, RS_EUNSUPPORTED, "header: point data format %u (byte 104) not supported", fmt);
     *header_size = le16(s + 94);
     *data_at = le32(s + 96);
     l->record_length = le16(s + 105);

@@ -439,7 +439,7 @@ static int feed_index(rs_reader *r, ply *p, int kind, tri_feed *f, double v)
         f->a = f->b;
         f->b = i;
     }
-    return rc < 0 ? rs__reader_fail(r, rc, "out of memory") : 0;
+    return rc < 0 ? row_fail(r, p, rc, "out of memory") : 0;
 }
 
 /* One list property: count, then items (fed to the mesh sink if collect, else skipped). */

@@ -313,6 +313,7 @@ int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
     r->ctx = ctx;
     r->warnings = warnings;
     snprintf(r->name, sizeof r->name, "%s", strcmp(path, "-") == 0 ? "<stdin>" : path);
+    r->in.cancel = ctx->cancel;   /* a header may skip gigabytes (LAS point data offset) */
     int rc = in_open(&r->in, path);
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
@@ -333,7 +334,7 @@ int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t
     size_t n = 0;
     int rc = cap ? r->read(r, xyz, normals, cap, &n) : 0;
     if (rc < 0) {
-        if (r->status == 0) rs__reader_fail(r, rc, "%s", rs_strerror(rc));
+        if (r->status == 0) rs__reader_fail(r, rc, "point %llu: %s", (unsigned long long)r->delivered, rs_strerror(rc));
         return rc;
     }
     if (normals && !r->has_normals) memset(normals, 0, 3 * n * sizeof *normals);

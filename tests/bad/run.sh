@@ -296,11 +296,11 @@ done
 cut_to "$D/l12.las" $((227 + 28 * 25 + 3)) "$D/l12_cutp.las"
 expect_stdin las12_cut_stdin 1 "point 25 \(byte 927\): record truncated \(header declares 50\)" "$D/l12_cutp.las"
 cp "$D/l12.las" "$D/l_v2.las"; poke "$D/l_v2.las" 24 '\002\000'
-expect las_version_2.0 1 "header: LAS version 2.0 not supported" "$D/l_v2.las"
+expect las_version_2.0 1 "header: LAS version 2.0 \(byte 24\) not supported" "$D/l_v2.las"
 cp "$D/l12.las" "$D/l_laz.las"; poke "$D/l_laz.las" 104 '\201'
-expect las_laz 1 "header: compressed \(LAZ\) points not supported" "$D/l_laz.las"
+expect las_laz 1 "header: point data format 129 \(byte 104\): compressed \(LAZ\) points not supported" "$D/l_laz.las"
 cp "$D/l12.las" "$D/l_f11.las"; poke "$D/l_f11.las" 104 '\013'
-expect las_format_11 1 "header: point data format 11 not supported" "$D/l_f11.las"
+expect las_format_11 1 "header: point data format 11 \(byte 104\) not supported" "$D/l_f11.las"
 cp "$D/l12.las" "$D/l_hs.las"; poke "$D/l_hs.las" 94 "$(le16 100)"
 expect las_header_size 1 "header: header size 100 \(byte 94\) or point data offset 227 \(byte 96\) is bad" "$D/l_hs.las"
 cp "$D/l12.las" "$D/l_at.las"; poke "$D/l_at.las" 96 "$(le32 4000000000)"

@@ -194,9 +194,11 @@ static int parse_fraction(const cli *c, const char *flag, const char *s, double 
         memcpy(buf, s, len - 1);
         buf[len - 1] = 0;
     }
-    double v;
-    if (parse_double(c, flag, *pct ? buf : s, 0, *pct ? 100 * hi : hi, &v)) return 1;
-    if (!(v > 0)) return fail(c, "%s: expected a positive value, got '%s'", flag, s);
+    const char *num = *pct ? buf : s;
+    size_t n = num ? decimal_prefix(num) : 0;
+    double v = n && !num[n] ? strtod(num, NULL) : 0, top = *pct ? 100 * hi : hi;
+    if (!(v > 0 && v <= top))   /* the message quotes the argument as given, '%' and all */
+        return fail(c, "%s: expected a decimal number in (0, %g] or a percentage, got '%s'", flag, hi, s ? s : "");
     *out = *pct ? v / 100 : v;
     return 0;
 }

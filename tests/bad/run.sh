@@ -414,7 +414,8 @@ expect_opt opt_j_garbage "-j: expected a decimal number in \[1, 256\], got '2abc
 expect_opt opt_target_fraction "--target: expected a whole number, got '1.5'" --target 1.5
 expect_opt opt_memory_hex "--memory: expected a size like 256M, got '0x10M'" --memory 0x10M
 expect_opt opt_memory_suffix "--memory: expected a size like 256M, got '12Q'" --memory 12Q
-expect_opt opt_max_error_exponent "--max-error: expected a decimal number in \[0, 1e\+300\], got '1.5e'" --max-error 1.5e
+expect_opt opt_max_error_exponent "--max-error: expected a decimal number in \(0, 1e\+300\] or a percentage, got '1.5e'" --max-error 1.5e
+expect_opt opt_ratio_hex_percent "--ratio: expected a decimal number in \(0, 1\] or a percentage, got '0x1%'" --ratio 0x1%
 
 # ---- degenerate geometry: must succeed -----------------------------------------------------------
 txt g1.xyz '1 2 3\n'

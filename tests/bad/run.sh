@@ -28,23 +28,49 @@ bad() {
     [ -s "$W/err" ] && head -n 3 "$W/err" | sed 's/^/    /'
     return 0
 }
+# entries DIR: e = the names in DIR (hidden ones too), found without starting a process or a
+# subshell (the suite runs about 140 cases: processes are most of its time).
+entries() {
+    e=
+    for f in "$1"/* "$1"/.[!.]* "$1"/..?*; do
+        if [ -e "$f" ] || [ -L "$f" ]; then e="$e ${f##*/}"; fi
+    done
+    e=${e# }
+}
 # leftovers WANT_OUTPUT: 0 if TMPDIR is empty and the output directory holds o.ply alone (WANT_OUTPUT
 # 1) or nothing (0).
 leftovers() {
-    [ -z "$(ls -A "$TD")" ] || { bad "left in TMPDIR: $(ls -A "$TD")"; return 1; }
+    entries "$TD"
+    [ -z "$e" ] || { bad "left in TMPDIR: $e"; return 1; }
+    entries "$O"
     if [ "$1" -eq 1 ]; then
-        [ "$(ls -A "$O")" = o.ply ] || { bad "output directory holds '$(ls -A "$O" | tr '\n' ' ')', not o.ply alone"; return 1; }
+        [ "$e" = o.ply ] || { bad "output directory holds '$e', not o.ply alone"; return 1; }
     else
-        [ -z "$(ls -A "$O")" ] || { bad "left in the output directory: $(ls -A "$O")"; return 1; }
+        [ -z "$e" ] || { bad "left in the output directory: $e"; return 1; }
     fi
     return 0
 }
-# run ARGS...: resplat ARGS in a fresh output directory and TMPDIR; st, $W/err.
-run() {
+# fresh: an empty output directory and TMPDIR (made again only if a case left something).
+fresh() {
+    if [ -d "$O" ] && [ -d "$TD" ]; then
+        entries "$O"
+        o=$e
+        entries "$TD"
+        [ -z "$o$e" ] && return 0
+    fi
     rm -rf "$O" "$TD"
     mkdir "$O" "$TD"
+}
+# run ARGS...: resplat ARGS in an empty output directory and TMPDIR; st, $W/err.
+run() {
+    fresh
     TMPDIR=$TD timeout -k 2 "$LIMIT" "$R" "$@" >"$W/stdout" 2>"$W/err"
     st=$?
+}
+# lines FILE: k = its number of lines, counted by the shell.
+lines() {
+    k=0
+    while IFS= read -r l || [ -n "$l" ]; do k=$((k + 1)); done <"$1"
 }
 # judge WANT PREFIX PATTERN: the status, then a failure's one line "resplat: PREFIX: PATTERN" (ERE)
 # or a success's summary line "resplat: PATTERN" and its output file.
@@ -55,8 +81,10 @@ judge() {
         grep -Eq -- "^resplat: $pat" "$W/err" || { bad "summary does not match '$pat'"; return; }
         [ -s "$O/o.ply" ] || { bad "no output"; return; }
         leftovers 1 || return
+        rm -f "$O/o.ply"
     else
-        [ "$(wc -l <"$W/err")" -eq 1 ] || { bad "message is not one line"; return; }
+        lines "$W/err"
+        [ "$k" -eq 1 ] || { bad "message is not one line"; return; }
         grep -Eq -- "^resplat: $prefix$pat\$" "$W/err" || { bad "message does not match '$prefix$pat'"; return; }
         LC_ALL=C grep -q '[^ -~]' "$W/err" && { bad "message holds unprintable bytes"; return; }
         leftovers 0 || return
@@ -82,8 +110,7 @@ expect() {
 expect_stdin() {
     name=$1
     selected "$name" || return 0
-    rm -rf "$O" "$TD"
-    mkdir "$O" "$TD"
+    fresh
     q=-q
     [ "$2" -eq 0 ] && q=
     cat "$4" | TMPDIR=$TD timeout -k 2 "$LIMIT" "$R" $q -o "$O/o.ply" - >"$W/stdout" 2>"$W/err"
@@ -374,8 +401,8 @@ if command -v zstd >/dev/null 2>&1; then
         zstd -q -c "$D/rows" >"$D/rows.zst"
         i=0; while [ $i -lt 10 ]; do cat "$D/rows.zst" "$D/rows.zst" >"$D/rows2"; mv "$D/rows2" "$D/rows.zst"; i=$((i + 1)); done
         cat "$D/rows.zst" >>"$D/bomb.zst"
-        rm -rf "$O" "$TD" "$D/rows" "$D/rows.zst"
-        mkdir "$O" "$TD"
+        rm -f "$D/rows" "$D/rows.zst"
+        fresh
         TMPDIR=$TD "$R" -o "$O/o.ply" "$D/bomb.zst" >"$W/stdout" 2>"$W/err" &
         pid=$!
         sleep 1

@@ -469,6 +469,16 @@ static void bad_value(const char *flag)
     exit(1);
 }
 
+/* v as a plain decimal number (strtod alone, like atof, also takes hex, "inf", "nan" and trailing
+ * garbage); exits naming flag if it is not one. */
+static double decimal_value(const char *flag, const char *v)
+{
+    char *end;
+    double d = strtod(v, &end);
+    if (end == v || *end || v[strspn(v, "0123456789.eE+-")] != '\0' || !isfinite(d)) bad_value(flag);
+    return d;
+}
+
 /* Parse argv into o; exits on bad usage or -h. */
 static void parse_args(int argc, char **argv, opts *o)
 {
@@ -499,11 +509,13 @@ static void parse_args(int argc, char **argv, opts *o)
             else bad_value(a);
         } else if (!strcmp(a, "--error")) o->error_path = v;
         else if (!strcmp(a, "--error-max")) {
-            if ((o->error_max = atof(v)) <= 0) bad_value(a);
+            if ((o->error_max = decimal_value(a, v)) <= 0) bad_value(a);
         } else if (!strcmp(a, "--radius")) {
-            if ((o->radius = atof(v)) <= 0) bad_value(a);
+            if ((o->radius = decimal_value(a, v)) <= 0) bad_value(a);
         } else if (!strcmp(a, "--ss")) {
-            if ((o->ss = atoi(v)) < 1 || o->ss > 4) bad_value(a);
+            double ss = decimal_value(a, v);
+            if (ss != floor(ss) || ss < 1 || ss > 4) bad_value(a);
+            o->ss = (int)ss;
         } else bad_value(a);
     }
     if (!o->in || !o->out || (o->colour == COLOUR_ERROR && !o->error_path)) {

@@ -4,8 +4,9 @@
 # the output directory or in TMPDIR. The cases: every reader (PLY ascii, binary LE and BE, LAS 1.2
 # and 1.4, XYZ, OBJ, zstd-compressed and stdin), every header field that sizes an allocation or a
 # loop, truncation at many offsets, compression bombs, non-finite and extreme values, numeric
-# options, and degenerate geometry (1, 2, 3 points, collinear, coplanar, identical, huge and tiny
-# spans), which must succeed. Prints "bad inputs: N passed, N failed, N skipped"; exits 1 if any failed.
+# options (of resplat and of the other tools), and degenerate geometry (1, 2, 3 points, collinear,
+# coplanar, identical, huge and tiny spans), which must succeed. Prints "bad inputs: N passed, N
+# failed, N skipped"; exits 1 if any failed.
 # Usage (from the repository root): BIN=bin sh tests/bad/run.sh [NAME_PATTERN]  (a grep -E pattern
 # selecting cases by name). Run by make test through tests/cli/bad_inputs.sh.
 BIN=${BIN:-bin}
@@ -18,6 +19,7 @@ trap 'rm -rf "$W"' EXIT
 D=$W/in O=$W/out TD=$W/tmp
 mkdir "$D" || exit 2
 pass=0 fail=0 skip=0
+who=resplat   # the program whose messages judge reads
 
 # ---- the checks --------------------------------------------------------------------------------
 
@@ -85,7 +87,7 @@ judge() {
     else
         lines "$W/err"
         [ "$k" -eq 1 ] || { bad "message is not one line"; return; }
-        grep -Eq -- "^resplat: $prefix$pat\$" "$W/err" || { bad "message does not match '$prefix$pat'"; return; }
+        grep -Eq -- "^$who: $prefix$pat\$" "$W/err" || { bad "message does not match '$who: $prefix$pat'"; return; }
         LC_ALL=C grep -q '[^ -~]' "$W/err" && { bad "message holds unprintable bytes"; return; }
         leftovers 0 || return
     fi
@@ -124,6 +126,19 @@ expect_opt() {
     shift 2
     run -q "$@" -o "$O/o.ply" "$D/ok3.xyz"
     judge 1 "" "$pat"
+}
+# expect_tool NAME PATTERN PROGRAM ARGS...: another tool's bad option value: exit 1, one line
+# matching PATTERN, nothing written.
+expect_tool() {
+    name=$1 pat=$2 prog=$3
+    selected "$name" || return 0
+    shift 3
+    fresh
+    TMPDIR=$TD timeout -k 2 "$LIMIT" "$BIN/$prog" "$@" >"$W/stdout" 2>"$W/err"
+    st=$?
+    who=$prog
+    judge 1 "" "$pat"
+    who=resplat
 }
 skip_case() {
     selected "$1" || return 0
@@ -443,6 +458,13 @@ expect_opt opt_memory_hex "--memory: expected a size like 256M, got '0x10M'" --m
 expect_opt opt_memory_suffix "--memory: expected a size like 256M, got '12Q'" --memory 12Q
 expect_opt opt_max_error_exponent "--max-error: expected a decimal number in \(0, 1e\+300\] or a percentage, got '1.5e'" --max-error 1.5e
 expect_opt opt_ratio_hex_percent "--ratio: expected a decimal number in \(0, 1\] or a percentage, got '0x1%'" --ratio 0x1%
+
+# the other tools' numeric options (hex, signs and fractions were taken by strtod, strtoul and atoi)
+expect_tool opt_gen_noise_hex "bad value '0x1' for --noise \(see --help\)" resplat-gen sphere --noise 0x1 -o "$O/o.ply"
+expect_tool opt_baseline_target_hex "bad option or value: --target 0x10 \(try -h\)" resplat-baseline random --target 0x10 -o "$O/o.ply" "$D/ok3.xyz"
+expect_tool opt_eval_k_sign "-k needs an integer in \[3, 64\]" resplat-eval -k +5 "$D/ok3.xyz" "$D/ok3.xyz"
+expect_tool opt_render_ss_fraction "bad value for --ss \(try -h\)" resplat-render --ss 1.5 -o "$O/o.png" "$D/ok3.xyz"
+expect_tool opt_render_radius_hex "bad value for --radius \(try -h\)" resplat-render --radius 0x1 -o "$O/o.png" "$D/ok3.xyz"
 
 # ---- degenerate geometry: must succeed -----------------------------------------------------------
 txt g1.xyz '1 2 3\n'

@@ -93,7 +93,7 @@ static void flush_done(rs__task *t)
     s->busy = 0;
     R->part.work->slots_busy--;
     if (s->status < 0) {
-        rs__run_fail(R, s->status, "cannot write the temporary spill file");
+        rs__run_fail(R, s->status, s->status == RS_EIO ? rs__spill_error(s->spill) : "cannot write the temporary spill file");
         return;
     }
     s->dest->chunks[s->chunk_index] = s->chunk;
@@ -200,8 +200,13 @@ int rs__part_spool(rs__run *R, const char *in_path)
     rs__part_work *W = R->part.work;
     char err[512] = "";
     rs_reader *rd = NULL;
+    volatile const int *cancel = R->ctx->cancel;
+    R->ctx->cancel = R->o.cancel;   /* the reader polls it inside a read (issue 12: a loop over input) */
     int rc = rs_reader_open(R->ctx, &rd, in_path);
-    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    if (rc < 0) {
+        R->ctx->cancel = cancel;
+        return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    }
     R->part.with_normals = rs_reader_has_normals(rd);
     R->st.input_format = rs_reader_format(rd);
     R->st.input_normals = R->part.with_normals;
@@ -242,6 +247,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     int wrc = flush_wait(R);
     pass_warnings(R, rd);
     rs_reader_free(rd);
+    R->ctx->cancel = cancel;
     free(xyz);
     free(nrm);
     return rc < 0 ? rc : wrc;
@@ -480,7 +486,8 @@ int rs__part_bin(rs__run *R)
     for (size_t c = 0; rc == 0 && c < chunks; c++) {
         bslot *b = &bs[c % BIN_SLOTS];
         while (b->busy) rs__run_wait(R);
-        if (b->status < 0) rc = rs__run_fail(R, b->status, "cannot read back the temporary spool");
+        if (b->status < 0)
+            rc = rs__run_fail(R, b->status, b->status == RS_EIO ? rs__spill_error(W->spool) : "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < W->spool_stream.chunks[c].count; i++)
             rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
         if (rc == 0 && rs__run_cancelled(R)) rc = R->status;

@@ -207,7 +207,11 @@ typedef enum rs_format {
     RS_FMT_PLY_BIN = 0,    /* binary_little_endian PLY (default) */
     RS_FMT_PLY_ASCII,
     RS_FMT_PLY_BE,         /* binary_big_endian PLY */
-    RS_FMT_XYZ             /* text: x y z nx ny nz (points) or the splat properties in PLY order */
+    RS_FMT_XYZ,            /* text: x y z nx ny nz (points) or the splat properties in PLY order */
+    RS_FMT_LAS             /* LAS 1.4, point data format 6; the splat properties (a point's normal) as
+                              extra bytes nx ny nz radius major_x major_y major_z axis_major axis_minor
+                              k1 k2 (float) point_count (int32); scale 0.0001 unless the input was LAS
+                              (rs_writer_copy_georef) */
 } rs_format;
 
 typedef enum rs_content { RS_CONTENT_SPLATS = 0, RS_CONTENT_POINTS } rs_content;
@@ -235,6 +239,12 @@ RS_API void rs_writer_set_normals(rs_writer *w, int with_normals);
 RS_API int rs_writer_finish(rs_writer *w);
 /* Abandon: remove the temporary output and free w; accepts NULL. One thread per ctx. */
 RS_API void rs_writer_free(rs_writer *w);
+/* For LAS output from a LAS input: keep r's scale, offset, system identifier, file source ID, date and
+ * coordinate system records (GeoTIFF keys 34735-34737, WKT 2111/2112: VLRs, and EVLRs once r has been
+ * read to its end) byte for byte. Any time before rs_writer_finish; r is borrowed for the call. No
+ * effect for other formats or inputs (returns 0). 0, RS_ENOMEM, or w's sticky failure. One thread per
+ * ctx. */
+RS_API int rs_writer_copy_georef(rs_writer *w, const rs_reader *r);
 
 /* ---- streaming (out-of-core) ------------------------------------------------------------------- */
 typedef struct rs_stream_opts {

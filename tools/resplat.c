@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -35,6 +36,7 @@ typedef struct cli {
     int force;
     int paper_opts, size_opts; /* --threshold/--weights/--max-cluster, --target/--ratio/--max-error seen */
     int ratio_given;
+    int format_given;
     double last_progress;  /* wall time of the last progress line */
     double start;
 } cli;
@@ -73,7 +75,8 @@ static void usage(FILE *f)
             "  --zstd-level N      compression level of tile files                 (1)\n"
             "output:\n"
             "  -o OUT              output file, '-' for stdout                     (-)\n"
-            "  --format F          ply (binary LE), ply-ascii, ply-be, xyz         (ply)\n"
+            "  --format F          ply (binary LE), ply-ascii, ply-be, xyz, las    (from the\n"
+            "                      name of OUT: .ply .las .xyz .txt; else ply)\n"
             "  -f                  write binary output to a terminal anyway\n"
             "  -q, -v              less / more messages; --[no-]progress forces the progress line\n"
             "  -h, --help          this help;  -V, --version  the version\n");
@@ -141,7 +144,29 @@ static int parse_format(const cli *c, const char *s, rs_format *out)
     else if (s && strcmp(s, "ply-ascii") == 0) *out = RS_FMT_PLY_ASCII;
     else if (s && strcmp(s, "ply-be") == 0) *out = RS_FMT_PLY_BE;
     else if (s && strcmp(s, "xyz") == 0) *out = RS_FMT_XYZ;
-    else return fail(c, "--format: expected ply, ply-ascii, ply-be or xyz, got '%s'", s ? s : "");
+    else if (s && strcmp(s, "las") == 0) *out = RS_FMT_LAS;
+    else return fail(c, "--format: expected ply, ply-ascii, ply-be, xyz or las, got '%s'", s ? s : "");
+    return 0;
+}
+
+/* The output format from the name of -o when --format is absent: .ply, .las, .xyz (or .txt); "-" and a
+ * name without an extension get the default (PLY). .laz and unknown extensions are refused here,
+ * before any work, so nothing is written. */
+static int format_from_name(cli *c, int format_given)
+{
+    const char *base = strrchr(c->out, '/');
+    base = base ? base + 1 : c->out;
+    const char *dot = strrchr(base, '.');
+    if (!strcmp(c->out, "-") || !dot || dot == base) return 0;
+    if (!strcasecmp(dot, ".laz"))
+        return fail(c, "%s: LAZ is not written (Debian has no LASzip library); write .las and compress it "
+                       "with laszip or pdal translate", c->out);
+    if (format_given) return 0;
+    if (!strcasecmp(dot, ".ply")) c->stream.format = RS_FMT_PLY_BIN;
+    else if (!strcasecmp(dot, ".las")) c->stream.format = RS_FMT_LAS;
+    else if (!strcasecmp(dot, ".xyz") || !strcasecmp(dot, ".txt")) c->stream.format = RS_FMT_XYZ;
+    else return fail(c, "%s: unknown output extension '%s' (.ply, .las, .xyz or .txt; or give --format)",
+                     c->out, dot);
     return 0;
 }
 
@@ -224,7 +249,7 @@ static int parse_valued(cli *c, const char *f, const char *v)
         c->stream.zstd_level = (int)lvl;
         return 0;
     }
-    if (!strcmp(f, "--format")) return parse_format(c, v, &c->stream.format);
+    if (!strcmp(f, "--format")) return c->format_given = 1, parse_format(c, v, &c->stream.format);
     if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
     return -1;
 }
@@ -296,6 +321,7 @@ static int parse_args(cli *c, int argc, char **argv)
     }
     if (!c->in) return fail(c, "no input given; see --help");
     if (!c->out) c->out = "-";
+    if (format_from_name(c, c->format_given)) return 1;
     apply_size_mode(c);
     return 0;
 }

@@ -47,6 +47,25 @@ typedef struct rs__mesh_sink {
 } rs__mesh_sink;
 int rs__sink_tri(rs__mesh_sink *s, uint32_t a, uint32_t b, uint32_t c);
 
+/* What a LAS input says of where it lies, kept for a LAS output (io_las.c fills it, io_las_write.c
+ * copies it): the coordinate records are the file's bytes, headers included, in the file's order. */
+typedef struct rs__las_geo {
+    double scale[3], offset[3];
+    unsigned char system_id[32];
+    uint16_t source_id;        /* file source ID */
+    uint16_t day, year;        /* creation date */
+    unsigned char *vlr;        /* the CRS VLRs (LASF_Projection 2111, 2112, 34735-34737): 54-byte headers + data */
+    size_t vlr_bytes;
+    uint32_t vlr_count;
+    unsigned char *evlr;       /* the CRS EVLRs (LAS 1.4, after the points): 60-byte headers + data */
+    size_t evlr_bytes;
+    uint32_t evlr_count;
+    int wkt;                   /* a WKT record (2112) is among them */
+} rs__las_geo;
+
+/* 1 if a (E)VLR of user ID uid (16 bytes) and record ID rid describes the coordinate system. */
+int rs__las_crs_record(const unsigned char *uid, unsigned rid);
+
 typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out_count);
 
 struct rs_reader {
@@ -64,6 +83,7 @@ struct rs_reader {
     int status;                /* sticky: once <0 every read returns it */
     char **warnings;
     size_t warning_count;
+    const rs__las_geo *las_geo; /* a LAS input's georeference (owned by state), else NULL */
 };
 
 /* Set r's ctx message to "name: " + fmt, make status sticky and return it. */
@@ -85,6 +105,20 @@ int rs__ply_open(rs_reader *r);
 int rs__las_open(rs_reader *r);
 int rs__xyz_open(rs_reader *r);
 int rs__obj_open(rs_reader *r);
+
+/* LAS output (io_las_write.c): splats or points spooled to an unlinked file in tmp_dir, bounds kept;
+ * at finish the header (counts, bounds, scale), the VLRs, the records and the EVLRs go out in one
+ * pass, so a pipe gets the same bytes as a file. Messages go to ctx with name in front. */
+typedef struct rs__las_out rs__las_out;
+int rs__las_out_open(rs__las_out **out, rs_ctx *ctx, const char *name, int splats, const char *tmp_dir);
+/* Take g's scale, offset, system identifier and CRS records (copied). 0 or RS_ENOMEM. */
+int rs__las_out_geo(rs__las_out *o, const rs__las_geo *g);
+int rs__las_out_splats(rs__las_out *o, const rs_splat *s, size_t n);
+int rs__las_out_points(rs__las_out *o, const double *xyz, const float *nrm, size_t n);
+/* Write the whole file to fd (at its current position); points get nx ny nz if with_normals.
+ * 0 or <0 with the message set. */
+int rs__las_out_finish(rs__las_out *o, int fd, int with_normals);
+void rs__las_out_free(rs__las_out *o);
 
 /* Parse a finite decimal number at *s (optional sign, digits, '.', exponent; no "nan", "inf" or hex).
  * Advances *s past it. 0, or -1 (*s untouched) if there is no valid finite number there. Correctly

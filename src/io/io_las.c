@@ -1,7 +1,10 @@
 /* io_las.c - LAS 1.0-1.4 reader, point data formats 0-10 (uncompressed; LAZ is refused). Coordinates
  * are X_int * scale + offset; the point data start at the header's offset (the VLRs before it are read
  * through, never sought over) and each record is the header's record length, which must hold at least
- * the format's fields. The count is the legacy 32-bit field, or the 1.4 64-bit one when that is set. */
+ * the format's fields. The count is the legacy 32-bit field, or the 1.4 64-bit one when that is set.
+ * Float extra bytes named nx ny nz (as resplat writes them) are the normals. The coordinate system
+ * records (VLRs, and the 1.4 EVLRs after the points), scale, offset and system identifier are kept in
+ * r->las_geo for a LAS output. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -14,7 +17,16 @@ typedef struct las {
     double scale[3], offset[3];
     size_t record_length;
     uint64_t count, done;
+    rs__las_geo geo;           /* kept for a LAS output (r->las_geo) */
+    uint64_t evlr_at;          /* LAS 1.4: offset of the first EVLR (0: none) */
+    uint32_t evlr_count;
+    int evlr_done;
+    size_t extra_at;           /* offset of the extra bytes in a record (the format's fields end there) */
+    size_t nrm_at[3];          /* offsets of float extra bytes nx ny nz in a record, if has_normals */
 } las;
+
+#define VLR_HEADER 54
+#define EVLR_HEADER 60
 
 static uint16_t le16(const unsigned char *s)
 {
@@ -39,9 +51,26 @@ static double led(const unsigned char *s)
     return d;
 }
 
+static int las_evlrs(rs_reader *r, las *l);
+
+/* nx ny nz of the rows at s (extra bytes, float); a value that is not finite is an error. */
+static int las_normals(rs_reader *r, const las *l, const unsigned char *s, size_t rows, float *nrm)
+{
+    for (size_t i = 0; i < rows; i++, s += l->record_length)
+        for (int k = 0; k < 3; k++) {
+            uint32_t u = le32(s + l->nrm_at[k]);
+            float f;
+            memcpy(&f, &u, sizeof f);
+            if (!isfinite(f))
+                return rs__reader_fail(r, RS_EFORMAT, "point %llu: normal not finite",
+                                       (unsigned long long)(l->done + i));
+            nrm[3 * i + k] = f;
+        }
+    return 0;
+}
+
 static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
 {
-    (void)nrm;
     las *l = r->state;
     size_t n = 0, rl = l->record_length;
     while (n < cap && l->done < l->count) {
@@ -56,10 +85,12 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
         for (size_t i = 0; i < rows; i++, s += rl)
             for (int k = 0; k < 3; k++)
                 xyz[3 * (n + i) + k] = (double)(int32_t)le32(s + 4 * k) * l->scale[k] + l->offset[k];
+        if (nrm && r->has_normals) RS_TRY(las_normals(r, l, r->in.buf + r->in.pos, rows, nrm + 3 * n));
         r->in.pos += rows * rl;
         l->done += rows;
         n += rows;
     }
+    if (l->done == l->count && !l->evlr_done) RS_TRY(las_evlrs(r, l));
     *out = n;
     return 0;
 }
@@ -103,12 +134,153 @@ static int las_count14(rs_reader *r, las *l, size_t header_size)
     return 0;
 }
 
+static void las_free(void *state)
+{
+    las *l = state;
+    if (!l) return;
+    free(l->geo.vlr);
+    free(l->geo.evlr);
+    free(l);
+}
+
+int rs__las_crs_record(const unsigned char *uid, unsigned rid)
+{
+    static const char proj[16] = "LASF_Projection";
+    return memcmp(uid, proj, 16) == 0 && (rid == 2111 || rid == 2112 || (rid >= 34735 && rid <= 34737));
+}
+
+/* Scale, offset, system identifier, source ID, date and (1.4) where the EVLRs are, for a LAS output. */
+static int las_geo_header(rs_reader *r, las *l, size_t header_size)
+{
+    const unsigned char *s = r->in.buf + r->in.pos;
+    rs__las_geo *g = &l->geo;
+    memcpy(g->scale, l->scale, sizeof g->scale);
+    memcpy(g->offset, l->offset, sizeof g->offset);
+    memcpy(g->system_id, s + 26, 32);
+    g->source_id = le16(s + 4);
+    g->day = le16(s + 90);
+    g->year = le16(s + 92);
+    l->extra_at = l->record_length;
+    if (s[25] < 4 || header_size < 247) return 0;
+    int rc = rs__in_need(&r->in, 247);
+    if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header truncated");
+    s = r->in.buf + r->in.pos;
+    l->evlr_at = le64(s + 235);
+    l->evlr_count = le32(s + 243);
+    return 0;
+}
+
+/* Append the n bytes at s to *buf (holding *len bytes). 0 or RS_ENOMEM. */
+static int append_bytes(rs_reader *r, unsigned char **buf, size_t *len, const unsigned char *s, size_t n)
+{
+    unsigned char *b = realloc(*buf, *len + n);
+    if (!b) return rs__reader_fail(r, RS_ENOMEM, "out of memory");
+    memcpy(b + *len, s, n);
+    *buf = b;
+    *len += n;
+    return 0;
+}
+
+/* Byte size of an extra-bytes data type (LAS 1.4 table 24; 0 = "undocumented", options bytes; 11-30
+ * the deprecated 2- and 3-element arrays), or 0 if unknown. */
+static size_t extra_size(unsigned type, unsigned options)
+{
+    static const unsigned char size[11] = {0, 1, 1, 2, 2, 4, 4, 8, 8, 4, 8};
+    if (type == 0) return options;
+    if (type <= 10) return size[type];
+    if (type <= 30) return size[(type - 1) % 10 + 1] * ((type - 1) / 10 + 1);
+    return 0;
+}
+
+/* A LASF_Spec 4 record (extra-bytes descriptors, 192 bytes each): float extra bytes named nx, ny and
+ * nz (without scale or offset) are the points' normals. */
+static void las_extra_bytes(rs_reader *r, las *l, const unsigned char *d, size_t len, unsigned fmt)
+{
+    static const size_t base[11] = {20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67};
+    static const char *const names[3] = {"nx", "ny", "nz"};
+    size_t at = base[fmt], found = 0;
+    for (size_t i = 0; i + 192 <= len; i += 192) {
+        unsigned type = d[i + 2], options = d[i + 3];
+        size_t size = extra_size(type, options);
+        if (size == 0) return;
+        for (int k = 0; k < 3; k++)
+            if (type == 9 && !(options & 0x18) && strncmp((const char *)d + i + 4, names[k], 32) == 0 &&
+                at + 4 <= l->record_length)
+                l->nrm_at[k] = at, found |= 1u << k;
+        at += size;
+    }
+    r->has_normals = found == 7;
+}
+
+/* The VLRs between the header and the point data: CRS records kept, extra bytes described. A VLR
+ * that would run past the point data ends the list (the points are read all the same). */
+static int las_vlrs(rs_reader *r, las *l, size_t header_size, uint64_t data_at)
+{
+    unsigned fmt = r->in.buf[r->in.pos + 104];
+    uint32_t count = le32(r->in.buf + r->in.pos + 100);
+    int rc = rs__in_skip(&r->in, header_size - rs__in_tell(&r->in));
+    if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header truncated");
+    for (uint32_t i = 0; i < count && rs__in_tell(&r->in) + VLR_HEADER <= data_at; i++) {
+        rc = rs__in_need(&r->in, VLR_HEADER);
+        if (rc <= 0) break;
+        const unsigned char *h = r->in.buf + r->in.pos;
+        unsigned rid = le16(h + 18);
+        size_t len = le16(h + 20);
+        if (rs__in_tell(&r->in) + VLR_HEADER + len > data_at) break;
+        rc = rs__in_need(&r->in, VLR_HEADER + len);
+        if (rc <= 0) break;
+        h = r->in.buf + r->in.pos;
+        if (rs__las_crs_record(h + 2, rid)) {
+            RS_TRY(append_bytes(r, &l->geo.vlr, &l->geo.vlr_bytes, h, VLR_HEADER + len));
+            l->geo.vlr_count++;
+            l->geo.wkt |= rid == 2112;
+        } else if (memcmp(h + 2, "LASF_Spec\0", 10) == 0 && rid == 4) {
+            las_extra_bytes(r, l, h + VLR_HEADER, len, fmt);
+        }
+        r->in.pos += VLR_HEADER + len;
+    }
+    return 0;
+}
+
+/* After the last point: the CRS EVLRs of a LAS 1.4 file (at most RS__IN_CAP bytes each; larger ones,
+ * and EVLRs the file does not hold, are skipped with a warning). */
+static int las_evlrs(rs_reader *r, las *l)
+{
+    l->evlr_done = 1;
+    uint64_t at = rs__in_tell(&r->in);
+    if (l->evlr_count == 0 || l->evlr_at == 0) return 0;
+    if (l->evlr_at < at || rs__in_skip(&r->in, l->evlr_at - at) <= 0) {
+        rs__reader_warn(r, "EVLRs: not at the offset the header gives (%llu); ignored",
+                        (unsigned long long)l->evlr_at);
+        return 0;
+    }
+    for (uint32_t i = 0; i < l->evlr_count; i++) {
+        if (rs__in_need(&r->in, EVLR_HEADER) <= 0) break;
+        const unsigned char *h = r->in.buf + r->in.pos;
+        unsigned rid = le16(h + 18);
+        uint64_t len = le64(h + 20);
+        int keep = rs__las_crs_record(h + 2, rid);
+        if (keep && len <= RS__IN_CAP - EVLR_HEADER && rs__in_need(&r->in, EVLR_HEADER + (size_t)len) > 0) {
+            h = r->in.buf + r->in.pos;
+            RS_TRY(append_bytes(r, &l->geo.evlr, &l->geo.evlr_bytes, h, EVLR_HEADER + (size_t)len));
+            l->geo.evlr_count++;
+            l->geo.wkt |= rid == 2112;
+            r->in.pos += EVLR_HEADER + (size_t)len;
+            continue;
+        }
+        if (keep) rs__reader_warn(r, "EVLR %u: coordinate record of %llu bytes not kept", (unsigned)i,
+                                  (unsigned long long)len);
+        if (len > UINT64_MAX - EVLR_HEADER || rs__in_skip(&r->in, EVLR_HEADER + len) <= 0) break;
+    }
+    return 0;
+}
+
 int rs__las_open(rs_reader *r)
 {
     las *l = calloc(1, sizeof *l);
     if (!l) return rs__reader_fail(r, RS_ENOMEM, "out of memory");
     r->state = l;
-    r->free_state = free;
+    r->free_state = las_free;
     r->read = las_read;
     r->format = "las";
     int rc = rs__in_need(&r->in, LAS_HEADER_MIN);
@@ -118,8 +290,11 @@ int rs__las_open(rs_reader *r)
     RS_TRY(las_parse(r, l, r->in.buf + r->in.pos, &header_size, &data_at));
     if (r->in.buf[r->in.pos + 25] >= 4) RS_TRY(las_count14(r, l, header_size));
     if (l->count > ((uint64_t)1 << 48)) return rs__reader_fail(r, RS_EFORMAT, "header: bad point count");
+    RS_TRY(las_geo_header(r, l, header_size));
+    RS_TRY(las_vlrs(r, l, header_size, data_at));
     rc = rs__in_skip(&r->in, data_at - rs__in_tell(&r->in));
     if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "truncated before the point data");
     r->count_hint = l->count;
+    r->las_geo = &l->geo;
     return 0;
 }

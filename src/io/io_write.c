@@ -1,5 +1,5 @@
 /* io_write.c - writers for splats and points: PLY binary LE (default), ascii (%.17g doubles, %.9g floats:
- * values round-trip exactly), binary BE, and XYZ text. Output goes through a 1 MiB buffer to a temporary
+ * values round-trip exactly), binary BE, XYZ text, and LAS (rows handed to io_las_write.c). Output goes through a 1 MiB buffer to a temporary
  * file beside the target, renamed into place by rs_writer_finish (rs_writer_free removes it). With an
  * unknown count the PLY header carries a padding comment and is rewritten in place (same length) at
  * finish; on a pipe the body is spooled to an already-unlinked file in tmp_dir and copied after the
@@ -34,6 +34,7 @@ struct rs_writer {
     char tmp_dir[512];
     unsigned char *buf;
     size_t len;
+    rs__las_out *las;          /* LAS output (io_las_write.c), which spools its rows itself */
 };
 
 static int wfail(rs_writer *w, int status, const char *fmt, ...)
@@ -135,7 +136,7 @@ static size_t make_header(const rs_writer *w, uint64_t count, int pad, char *out
 static int start(rs_writer *w)
 {
     w->started = 1;
-    if (w->fmt == RS_FMT_XYZ) return 0;
+    if (w->fmt == RS_FMT_XYZ || w->fmt == RS_FMT_LAS) return 0;
     if (w->hint == 0 && !w->tmp) {
         char path[600];
         snprintf(path, sizeof path, "%s/resplat-spool-XXXXXX", w->tmp_dir);
@@ -226,6 +227,13 @@ static size_t point_text(char *d, const double *x, const float *nrm, int with_no
     return n > 0 ? (size_t)n : 0;
 }
 
+/* The LAS module's result, made sticky. */
+static int las_status(rs_writer *w, int rc)
+{
+    if (rc < 0) w->status = rc;
+    return rc;
+}
+
 /* Common entry checks of the row writers. */
 static int begin_rows(rs_writer *w, rs_content want)
 {
@@ -239,6 +247,11 @@ int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n)
     if (!w) return RS_EPARAM;
     if (!s && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_splats: NULL splats");
     RS_TRY(begin_rows(w, RS_CONTENT_SPLATS));
+    if (w->las) {
+        RS_TRY(las_status(w, rs__las_out_splats(w->las, s, n)));
+        w->count += n;
+        return 0;
+    }
     int text = w->fmt == RS_FMT_PLY_ASCII || w->fmt == RS_FMT_XYZ;
     for (size_t i = 0; i < n; i++) {
         if (OUT_CAP - w->len < ROW_MAX) RS_TRY(flush(w));
@@ -253,6 +266,11 @@ int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size
     if (!w) return RS_EPARAM;
     if (!xyz && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_points: NULL points");
     RS_TRY(begin_rows(w, RS_CONTENT_POINTS));
+    if (w->las) {
+        RS_TRY(las_status(w, rs__las_out_points(w->las, xyz, normals, n)));
+        w->count += n;
+        return 0;
+    }
     int text = w->fmt == RS_FMT_PLY_ASCII || w->fmt == RS_FMT_XYZ;
     for (size_t i = 0; i < n; i++) {
         if (OUT_CAP - w->len < ROW_MAX) RS_TRY(flush(w));
@@ -318,6 +336,7 @@ static int open_output(rs_writer *w, const char *path)
 
 static void writer_free(rs_writer *w)
 {
+    rs__las_out_free(w->las);
     if (w->spool >= 0) close(w->spool);
     if (w->own_fd && w->fd >= 0) close(w->fd);
     if (w->tmp) unlink(w->tmp);
@@ -331,7 +350,7 @@ int rs_writer_open(rs_ctx *ctx, rs_writer **out, const char *path, rs_format fmt
                    uint64_t count_hint, const char *tmp_dir)
 {
     if (!ctx) return RS_EPARAM;
-    if (!out || !path || (unsigned)fmt > RS_FMT_XYZ || (unsigned)content > RS_CONTENT_POINTS)
+    if (!out || !path || (unsigned)fmt > RS_FMT_LAS || (unsigned)content > RS_CONTENT_POINTS)
         return rs__ctx_fail(ctx, RS_EPARAM, "rs_writer_open: bad argument");
     rs_writer *w = calloc(1, sizeof *w);
     if (!w || !(w->buf = malloc(OUT_CAP))) {
@@ -348,6 +367,8 @@ int rs_writer_open(rs_ctx *ctx, rs_writer **out, const char *path, rs_format fmt
     const char *td = tmp_dir ? tmp_dir : getenv("TMPDIR");
     snprintf(w->tmp_dir, sizeof w->tmp_dir, "%s", td && *td ? td : "/tmp");
     int rc = open_output(w, path);
+    if (rc == 0 && fmt == RS_FMT_LAS)
+        rc = rs__las_out_open(&w->las, ctx, w->path ? w->path : "<stdout>", content == RS_CONTENT_SPLATS, w->tmp_dir);
     if (rc < 0) {
         writer_free(w);
         return rc;
@@ -393,6 +414,7 @@ static int finish(rs_writer *w)
     if (w->hint && w->count != w->hint)
         return wfail(w, RS_EPARAM, "wrote %llu elements but count_hint was %llu", (unsigned long long)w->count,
                      (unsigned long long)w->hint);
+    if (w->las) RS_TRY(las_status(w, rs__las_out_finish(w->las, w->fd, w->with_normals)));
     RS_TRY(flush(w));
     if (w->spool >= 0) RS_TRY(copy_spool(w));
     if (w->patch) RS_TRY(patch_header(w));
@@ -420,4 +442,12 @@ int rs_writer_finish(rs_writer *w)
 void rs_writer_free(rs_writer *w)
 {
     if (w) writer_free(w);
+}
+
+int rs_writer_copy_georef(rs_writer *w, const rs_reader *r)
+{
+    if (!w) return RS_EPARAM;
+    if (w->status < 0) return w->status;
+    if (!w->las || !r || !r->las_geo) return 0;
+    return las_status(w, rs__las_out_geo(w->las, r->las_geo));
 }

@@ -224,6 +224,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     }
     if (rc == 0) rc = flush_stream(R, W->spool, &W->spool_stream);
     int wrc = flush_wait(R);
+    if (rc == 0 && R->w && rs_writer_copy_georef(R->w, rd) < 0) rc = rs__run_fail(R, RS_ENOMEM, rs_ctx_last_error(R->ctx));
     rs_reader_free(rd);
     free(xyz);
     free(nrm);

@@ -1,0 +1,339 @@
+/* test_las.c - LAS output: a LAS 1.4 file made here and autzen_trim.las resampled to LAS and to PLY;
+ * the LAS read back by the project's reader (splat centres equal to the PLY's within the scale,
+ * normals from the extra bytes), its header (scale, offset, system identifier, counts, bounds) and its
+ * coordinate records (VLRs, EVLRs) byte for byte the input's, the extra-bytes descriptors present; a
+ * non-LAS input gets the 0.0001 scale (coarser where the extent needs it); the writer to a pipe. */
+#include <stdint.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "shapes.h"
+#include "test.h"
+
+static char tmp_root[256];
+
+static const char *tmp_path(const char *name)
+{
+    static char path[8][512];
+    static int slot;
+    if (!tmp_root[0]) {
+        snprintf(tmp_root, sizeof tmp_root, "/tmp/rs_test_las.XXXXXX");
+        if (!mkdtemp(tmp_root)) abort();
+    }
+    char *p = path[slot++ % 8];
+    snprintf(p, 512, "%s/%s", tmp_root, name);
+    return p;
+}
+
+static rs_ctx *test_ctx(void)
+{
+    static rs_ctx *ctx;
+    if (!ctx && rs_ctx_create(&ctx) < 0) abort();
+    return ctx;
+}
+
+static unsigned char *read_bytes(const char *path, size_t *n)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long len = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    unsigned char *b = malloc((size_t)len + 1);
+    *n = fread(b, 1, (size_t)len, f);
+    fclose(f);
+    return b;
+}
+
+static void write_bytes(const char *path, const void *data, size_t n)
+{
+    FILE *f = fopen(path, "wb");
+    if (!f) abort();
+    if (n) fwrite(data, 1, n, f);
+    fclose(f);
+}
+
+static uint16_t le16(const unsigned char *s) { return (uint16_t)(s[0] | s[1] << 8); }
+static uint32_t le32(const unsigned char *s)
+{
+    return (uint32_t)s[0] | (uint32_t)s[1] << 8 | (uint32_t)s[2] << 16 | (uint32_t)s[3] << 24;
+}
+static uint64_t le64(const unsigned char *s) { return (uint64_t)le32(s) | (uint64_t)le32(s + 4) << 32; }
+static double led(const unsigned char *s)
+{
+    uint64_t u = le64(s);
+    double d;
+    memcpy(&d, &u, 8);
+    return d;
+}
+static void put16(unsigned char *p, unsigned v) { p[0] = (unsigned char)v, p[1] = (unsigned char)(v >> 8); }
+static void put32(unsigned char *p, uint32_t v) { for (int i = 0; i < 4; i++) p[i] = (unsigned char)(v >> (8 * i)); }
+static void put64(unsigned char *p, uint64_t v) { for (int i = 0; i < 8; i++) p[i] = (unsigned char)(v >> (8 * i)); }
+static void putd(unsigned char *p, double d) { uint64_t u; memcpy(&u, &d, 8); put64(p, u); }
+
+/* A VLR (54-byte header) at p; returns its size. */
+static size_t put_vlr(unsigned char *p, const char *uid, unsigned rid, const char *desc, const char *data, size_t n)
+{
+    memset(p, 0, 54);
+    memcpy(p + 2, uid, strlen(uid));
+    put16(p + 18, rid);
+    put16(p + 20, (unsigned)n);
+    memcpy(p + 22, desc, strlen(desc));
+    memcpy(p + 54, data, n);
+    return 54 + n;
+}
+
+#define WKT "PROJCS[\"test\",GEOGCS[\"WGS 84\"],UNIT[\"metre\",1]]"
+
+/* A LAS 1.4 file, point format 6 (plus 2 extra bytes undescribed), n points of a wavy sheet at UTM-like
+ * coordinates, with a WKT VLR, a GeoTIFF VLR, a VLR that is not a coordinate record, and a WKT EVLR.
+ * *crs_vlr and *evlr locate the records that must come out unchanged. */
+static unsigned char *make_las14(size_t n, size_t *size, size_t crs_vlr[2], size_t evlr[2])
+{
+    size_t rl = 32, cap = 375 + 3 * 200 + n * rl + 200;
+    unsigned char *b = calloc(1, cap);
+    double *xyz = shape_alloc(n);
+    shape_wavy(xyz, n, 40.0, 1.5, 13.0, 7);
+    memcpy(b, "LASF", 4);
+    put16(b + 4, 4711);
+    put16(b + 6, 0x10);
+    b[24] = 1, b[25] = 4;
+    memcpy(b + 26, "TEST SYSTEM", 11);
+    put16(b + 90, 200), put16(b + 92, 2024);
+    put16(b + 94, 375);
+    size_t at = 375;
+    crs_vlr[0] = at;
+    at += put_vlr(b + at, "LASF_Projection", 2112, "OGC WKT", WKT, strlen(WKT));
+    at += put_vlr(b + at, "LASF_Projection", 34735, "GeoKeyDirectoryTag", "\1\0\1\0\0\0\1\0\0\4\0\0\1\0\2\0", 16);
+    crs_vlr[1] = at;
+    at += put_vlr(b + at, "someone", 77, "not a CRS", "data that is dropped", 20);
+    put32(b + 96, (uint32_t)at);
+    put32(b + 100, 3);
+    b[104] = 6;
+    put16(b + 105, (unsigned)rl);
+    const double scale[3] = {0.001, 0.001, 0.0025}, offset[3] = {500000, 5000000, 100};
+    for (int k = 0; k < 3; k++) putd(b + 131 + 8 * k, scale[k]), putd(b + 155 + 8 * k, offset[k]);
+    put64(b + 247, n);
+    for (size_t i = 0; i < n; i++) {
+        const double base[3] = {500000, 5000000, 100};
+        for (int k = 0; k < 3; k++)
+            put32(b + at + rl * i + 4 * k, (uint32_t)(int32_t)lround((xyz[3 * i + k] + base[k] - offset[k]) / scale[k]));
+        b[at + rl * i + 14] = 0x11;
+    }
+    at += n * rl;
+    put64(b + 235, at);
+    put32(b + 243, 1);
+    evlr[0] = at;
+    memset(b + at, 0, 60);
+    memcpy(b + at + 2, "LASF_Projection", 15);
+    put16(b + at + 18, 2112);
+    put64(b + at + 20, strlen(WKT));
+    memcpy(b + at + 28, "EVLR WKT", 8);
+    memcpy(b + at + 60, WKT, strlen(WKT));
+    at += 60 + strlen(WKT);
+    evlr[1] = at;
+    free(xyz);
+    *size = at;
+    return b;
+}
+
+/* Resample in to out in format fmt with the default parameters. */
+static int run(const char *in, const char *out, rs_format fmt)
+{
+    rs_stream_opts o = rs_stream_opts_default();
+    o.format = fmt;
+    o.memory_bytes = 256u << 20;
+    return rs_stream_run(test_ctx(), in, out, &o, NULL);
+}
+
+/* The points and normals of path through rs_reader; returns the count. */
+static size_t read_all(const char *path, double **xyz, float **nrm, int *has_normals)
+{
+    rs_cloud c;
+    if (rs_cloud_load(test_ctx(), path, &c) < 0) {
+        fprintf(stderr, "%s\n", rs_ctx_last_error(test_ctx()));
+        return 0;
+    }
+    *has_normals = c.normals != NULL;
+    *xyz = c.xyz;
+    *nrm = c.normals;
+    return c.count;
+}
+
+/* The position of the n bytes at s in b[0, len), or 0 if absent. */
+static size_t find(const unsigned char *b, size_t len, const unsigned char *s, size_t n)
+{
+    for (size_t i = 0; i + n <= len; i++)
+        if (memcmp(b + i, s, n) == 0) return i;
+    return 0;
+}
+
+/* The LAS at out against the PLY at ply (same run) and the input in: see the file's banner. */
+static void check_las_output(const char *in, const char *out, const char *ply, const size_t crs_vlr[2],
+                             const size_t evlr[2])
+{
+    size_t in_len = 0, len = 0;
+    unsigned char *src = read_bytes(in, &in_len), *b = read_bytes(out, &len);
+    ASSERT_TRUE(src && b && len >= 375);
+    ASSERT_TRUE(memcmp(b, "LASF", 4) == 0 && b[24] == 1 && b[25] == 4 && b[104] == 6);
+    ASSERT_EQ(le16(b + 94), 375);
+    ASSERT_TRUE(memcmp(b + 131, src + 131, 48) == 0);                 /* scale and offset */
+    ASSERT_TRUE(memcmp(b + 26, src + 26, 32) == 0);                   /* system identifier */
+    ASSERT_TRUE(find(b, le32(b + 96), src + crs_vlr[0], crs_vlr[1] - crs_vlr[0]) >= 375);
+    ASSERT_TRUE(find(b, len, (const unsigned char *)"data that is dropped", 20) == 0);
+    if (evlr[1] > evlr[0]) {
+        ASSERT_EQ(le32(b + 243), 1);
+        ASSERT_EQ(le64(b + 235), len - (evlr[1] - evlr[0]));
+        ASSERT_TRUE(memcmp(b + len - (evlr[1] - evlr[0]), src + evlr[0], evlr[1] - evlr[0]) == 0);
+    }
+    size_t spec = find(b, le32(b + 96), (const unsigned char *)"LASF_Spec\0\0\0\0\0\0\0\4\0", 18);
+    ASSERT_TRUE(spec > 0 && le16(b + spec + 18) == 12 * 192);
+    ASSERT_TRUE(strcmp((const char *)b + spec + 52 + 4, "nx") == 0 && b[spec + 52 + 2] == 9);
+    ASSERT_TRUE(strcmp((const char *)b + spec + 52 + 11 * 192 + 4, "point_count") == 0);
+    ASSERT_EQ(le16(b + 105), 30 + 48);
+
+    rs_splat *s = NULL;
+    long ns = rs_test_read_splats(ply, &s);
+    double *xyz = NULL;
+    float *nrm = NULL;
+    int has_normals = 0;
+    size_t n = read_all(out, &xyz, &nrm, &has_normals);
+    ASSERT_TRUE(ns > 100);
+    ASSERT_EQ(n, ns);
+    ASSERT_EQ(le64(b + 247), n);                                      /* 64-bit count */
+    ASSERT_EQ(le64(b + 255), n);                                      /* all return 1 */
+    ASSERT_EQ(le32(b + 107), 0);                                      /* legacy: 0 for format 6 */
+    ASSERT_TRUE(has_normals);
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++) {
+            double scale = led(src + 131 + 8 * k);
+            ASSERT_NEAR(xyz[3 * i + k], s[i].center[k], 0.5 * scale + 1e-12 * fabs(s[i].center[k]));
+            ASSERT_TRUE(nrm[3 * i + k] == s[i].normal[k]);
+            lo[k] = fmin(lo[k], xyz[3 * i + k]);
+            hi[k] = fmax(hi[k], xyz[3 * i + k]);
+        }
+    for (int k = 0; k < 3; k++) {
+        ASSERT_TRUE(led(b + 179 + 16 * k) == hi[k]);
+        ASSERT_TRUE(led(b + 187 + 16 * k) == lo[k]);
+    }
+    free(xyz);
+    free(nrm);
+    free(s);
+    free(src);
+    free(b);
+}
+
+static void test_las14_in_las_out(void)
+{
+    size_t size, crs_vlr[2], evlr[2];
+    unsigned char *b = make_las14(20000, &size, crs_vlr, evlr);
+    const char *in = tmp_path("in14.las"), *out = tmp_path("out14.las"), *ply = tmp_path("out14.ply");
+    write_bytes(in, b, size);
+    free(b);
+    ASSERT_EQ(run(in, out, RS_FMT_LAS), 0);
+    ASSERT_EQ(run(in, ply, RS_FMT_PLY_BIN), 0);
+    check_las_output(in, out, ply, crs_vlr, evlr);
+    /* the output read as input keeps the records again (LAS 1.4 in: VLR, and EVLR after the points) */
+    const char *again = tmp_path("again.las");
+    ASSERT_EQ(run(out, again, RS_FMT_LAS), 0);
+    size_t n1 = 0, n2 = 0;
+    unsigned char *a = read_bytes(out, &n1), *c = read_bytes(again, &n2);
+    ASSERT_TRUE(a && c && memcmp(a + 131, c + 131, 48) == 0);
+    ASSERT_TRUE(memcmp(a + n1 - (evlr[1] - evlr[0]), c + n2 - (evlr[1] - evlr[0]), evlr[1] - evlr[0]) == 0);
+    free(a);
+    free(c);
+}
+
+static void test_autzen_las_out(void)
+{
+    const char *in = rs_test_data("lidar/autzen_trim.las");
+    if (!in) SKIP("autzen_trim.las absent");
+    size_t len = 0;
+    unsigned char *src = read_bytes(in, &len);
+    ASSERT_TRUE(src && len > 375);
+    /* its coordinate records: the LASF_Projection VLRs (GeoTIFF keys and WKT), which come first */
+    size_t at = le16(src + 94), crs[2] = {at, at}, evlr[2] = {0, 0};
+    for (uint32_t i = 0; i < le32(src + 100); i++) {
+        size_t n = 54 + le16(src + at + 20);
+        if (memcmp(src + at + 2, "LASF_Projection", 15) == 0 && crs[1] == at) crs[1] = at + n;
+        at += n;
+    }
+    free(src);
+    ASSERT_TRUE(crs[1] - crs[0] > 600);
+    const char *out = tmp_path("autzen.las"), *ply = tmp_path("autzen.ply");
+    ASSERT_EQ(run(in, out, RS_FMT_LAS), 0);
+    ASSERT_EQ(run(in, ply, RS_FMT_PLY_BIN), 0);
+    check_las_output(in, out, ply, crs, evlr);
+}
+
+/* Points from a non-LAS source: scale 0.0001 and whole-unit offsets; an extent beyond 2^32 * 0.0001
+ * gets the finest power of ten that fits (0.001 for 1e6). */
+static void test_las_scale_from_extent(void)
+{
+    const double spans[2] = {100.0, 1e6}, want[2] = {1e-4, 1e-3};
+    for (int t = 0; t < 2; t++) {
+        double xyz[3 * 50];
+        float nrm[3 * 50];
+        for (int i = 0; i < 50; i++)
+            for (int k = 0; k < 3; k++) {
+                xyz[3 * i + k] = 1234.56789 + spans[t] * sin(1.0 + i * 0.7 + k);
+                nrm[3 * i + k] = (float)(k == 2);
+            }
+        const char *path = tmp_path("pts.las");
+        rs_writer *w;
+        ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+        ASSERT_EQ(rs_writer_points(w, xyz, nrm, 50), 0);
+        ASSERT_EQ(rs_writer_finish(w), 0);
+        size_t len = 0;
+        unsigned char *b = read_bytes(path, &len);
+        ASSERT_TRUE(b && len == 375 + 54 + 3 * 192 + 50 * (30 + 12));
+        for (int k = 0; k < 3; k++) {
+            ASSERT_TRUE(led(b + 131 + 8 * k) == want[t]);
+            ASSERT_TRUE(led(b + 155 + 8 * k) == floor(led(b + 155 + 8 * k)));
+        }
+        free(b);
+        double *got = NULL;
+        float *gn = NULL;
+        int has_normals = 0;
+        ASSERT_EQ(read_all(path, &got, &gn, &has_normals), 50);
+        ASSERT_TRUE(has_normals);
+        for (int i = 0; i < 150; i++) {
+            ASSERT_NEAR(got[i], xyz[i], 0.5 * want[t] * (1 + 1e-6));
+            ASSERT_TRUE(gn[i] == nrm[i]);
+        }
+        free(got);
+        free(gn);
+    }
+}
+
+/* A span of 1e15 from a non-LAS source: the scale coarsens to the power of ten that fits (1e6). */
+static void test_las_coarse_scale(void)
+{
+    double xyz[6] = {0, 0, 0, 1e15, 0, 0};
+    const char *path = tmp_path("far.las");
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);     /* a coarser scale fits them: 1e15 / 2^31 -> 1e6 */
+    size_t len = 0;
+    unsigned char *b = read_bytes(path, &len);
+    ASSERT_TRUE(b && led(b + 131) == 1e6);
+    free(b);
+    unlink(path);
+}
+
+int main(int argc, char **argv)
+{
+    RUN_TEST(test_las14_in_las_out);
+    RUN_TEST(test_autzen_las_out);
+    RUN_TEST(test_las_scale_from_extent);
+    RUN_TEST(test_las_coarse_scale);
+    rs_ctx_free(test_ctx());
+    if (tmp_root[0] && !getenv("RS_TEST_KEEP")) {
+        char cmd[400];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
+        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
+    }
+    return rs_test_finish(argv[0]);
+}

@@ -163,14 +163,21 @@ RS_API void rs_result_free(rs_result *r);
 
 /* ---- reading point clouds ---------------------------------------------------------------------- */
 /* Formats are detected from content: PLY (ascii, binary LE/BE), LAS 1.0-1.4, OBJ (v lines),
- * XYZ text (x y z [nx ny nz], spaces, tabs or commas, '#' comments); zstd-compressed input of any of
- * them is decompressed on the fly. */
+ * XYZ text (spaces, tabs or commas, '#' comments; columns from a first line of names such as
+ * "x y z nx ny nz red" or "//X,Y,Z", else 3-5 numbers x y z, 6 x y z nx ny nz, 7 or more x y z and
+ * ignored columns; normals only from columns named so), PTS (a count line, then x y z intensity r g b);
+ * zstd-compressed input of any of them is decompressed on the fly. */
 typedef struct rs_reader rs_reader;
 
 /* Open path ("-" = stdin; path borrowed for the call) and read its header. *out is owned by the
  * caller until rs_reader_free and keeps ctx (borrowed: it must outlive the reader), which receives
  * the messages of its failures. One thread per ctx. */
 RS_API int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path);
+/* rs_reader_open for text input whose columns are declared: columns (borrowed for the call) lists the
+ * names of the columns in order, comma-separated ("x,y,z,intensity,red,green,blue"); x y z must be
+ * named, nx ny nz all or none, any other name is an ignored column. A first line of names in the file
+ * is then skipped. RS_EPARAM if the input is not text. One thread per ctx. */
+RS_API int rs_reader_open_columns(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns);
 /* Read up to cap points into the caller's arrays: xyz gets 3*n doubles, normals (may be NULL) 3*n
  * floats (zero if the input has none). *out_count = n; 0 at end of input. A failure is sticky: every
  * later read returns it. One thread per ctx. */
@@ -253,6 +260,7 @@ typedef struct rs_stream_opts {
     int zstd_level;                /* spill compression level (default 1) */
     double tile_points;            /* 0: derived from the budget; else target core points per tile */
     rs_format format;              /* output format */
+    const char *columns;           /* text input: its columns declared (rs_reader_open_columns), or NULL */
     volatile const int *cancel;    /* if not NULL and *cancel != 0, the run stops with RS_EINTERRUPTED */
     void (*progress)(void *user, uint64_t points_read, uint64_t tiles_done, uint64_t tiles_total);
     void *progress_user;

@@ -527,7 +527,7 @@ static void test_xyz_variants(void)
     write_bytes(path, "1 2\n", 4);
     load_err(path, &rc, err, sizeof err);
     ASSERT_EQ(rc, RS_EFORMAT);
-    ASSERT_TRUE(strstr(err, ": line 1: expected 3 or 6 numbers") != NULL);
+    ASSERT_TRUE(strstr(err, ": line 1: 2 numbers fit no layout (tried: ") != NULL);
     write_bytes(path, "1 2 3\n1 2 zz\n", 13);
     load_err(path, &rc, err, sizeof err);
     ASSERT_TRUE(rc == RS_EFORMAT && strstr(err, "line 2: bad number 'zz'") != NULL);

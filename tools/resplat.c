@@ -46,7 +46,7 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: resplat [options] IN|- [-o OUT|-]\n"
             "Resample a point cloud into curvature-aware elliptical splats (Miao, Pajarola, Feng).\n"
-            "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ text,\n"
+            "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ/PTS text,\n"
             "and any of them zstd-compressed. '-' reads stdin / writes stdout.\n\n"
             "size (default: --ratio 5%%):\n"
             "  --target N          N splats (streaming: spread over the tiles by their point count)\n"
@@ -73,6 +73,9 @@ static void usage(FILE *f)
             "  --tmp DIR           directory for temporary tile files    ($TMPDIR or /tmp)\n"
             "  --tile-points N     target core points per tile (default: from the budget)\n"
             "  --zstd-level N      compression level of tile files                 (1)\n"
+            "input:\n"
+            "  --columns LIST      text input's columns, e.g. x,y,z,intensity,red,green,blue\n"
+            "                      (x y z needed; nx ny nz are the normals; other names ignored)\n"
             "output:\n"
             "  -o OUT              output file, '-' for stdout                     (-)\n"
             "  --format F          ply (binary LE), ply-ascii, ply-be, xyz, las    (from the\n"
@@ -251,6 +254,7 @@ static int parse_valued(cli *c, const char *f, const char *v)
     }
     if (!strcmp(f, "--format")) return c->format_given = 1, parse_format(c, v, &c->stream.format);
     if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
+    if (!strcmp(f, "--columns")) return (c->stream.columns = v) ? 0 : fail(c, "--columns: missing column names");
     return -1;
 }
 

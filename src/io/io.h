@@ -84,7 +84,11 @@ struct rs_reader {
     char **warnings;
     size_t warning_count;
     const rs__las_geo *las_geo; /* a LAS input's georeference (owned by state), else NULL */
+    const char *columns;       /* declared text columns ("x,y,z,intensity"), borrowed while opening */
 };
+
+/* rs_reader_open with the declared text columns (NULL: none), which the XYZ module reads at open. */
+int rs__reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns);
 
 /* Set r's ctx message to "name: " + fmt, make status sticky and return it. */
 int rs__reader_fail(rs_reader *r, int status, const char *fmt, ...)

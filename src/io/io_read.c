@@ -277,6 +277,11 @@ void rs__reader_warn(rs_reader *r, const char *fmt, ...)
 
 int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
 {
+    return rs__reader_open(ctx, out, path, NULL);
+}
+
+int rs__reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns)
+{
     if (!ctx) return RS_EPARAM;
     if (!out || !path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_reader_open: NULL argument");
     rs_reader *r = calloc(1, sizeof *r);
@@ -288,10 +293,12 @@ int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
     }
     r->ctx = ctx;
     r->warnings = warnings;
+    r->columns = columns;
     snprintf(r->name, sizeof r->name, "%s", strcmp(path, "-") == 0 ? "<stdin>" : path);
     int rc = in_open(&r->in, path);
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
+    r->columns = NULL;
     if (rc < 0) {
         rs_reader_free(r);
         return rc;

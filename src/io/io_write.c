@@ -136,6 +136,13 @@ static size_t make_header(const rs_writer *w, uint64_t count, int pad, char *out
 static int start(rs_writer *w)
 {
     w->started = 1;
+    if (w->fmt == RS_FMT_XYZ && w->content == RS_CONTENT_SPLATS) {
+        /* a first line naming the columns, so that readers (ours, PDAL, CloudCompare) take the normals */
+        static const char names[] = "x y z nx ny nz radius scalar_major_x scalar_major_y scalar_major_z "
+                                    "scalar_axis_major scalar_axis_minor scalar_k1 scalar_k2 scalar_count\n";
+        memcpy(w->buf, names, sizeof names - 1);
+        w->len = sizeof names - 1;
+    }
     if (w->fmt == RS_FMT_XYZ || w->fmt == RS_FMT_LAS) return 0;
     if (w->hint == 0 && !w->tmp) {
         char path[600];

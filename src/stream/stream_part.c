@@ -186,7 +186,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     rs__part_work *W = R->part.work;
     char err[512] = "";
     rs_reader *rd = NULL;
-    int rc = rs_reader_open(R->ctx, &rd, in_path);
+    int rc = rs_reader_open_columns(R->ctx, &rd, in_path, R->o.columns);
     if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     R->part.with_normals = rs_reader_has_normals(rd);
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));

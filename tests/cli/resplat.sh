@@ -50,7 +50,7 @@ n1=$(grep -a -m1 "element vertex" "$T/o.ply"); n2=$(grep -a -m1 "element vertex"
 # formats: ascii PLY and XYZ carry the same number of splats
 "$R" -q "$T/b.ply" --format ply-ascii -o "$T/a.ply" || fail "ascii"
 "$R" -q "$T/b.ply" --format xyz -o "$T/a.xyz" || fail "xyz"
-na=$(awk '/^element vertex/ {print $3}' "$T/a.ply"); nx=$(grep -vc '^#' "$T/a.xyz")
+na=$(awk '/^element vertex/ {print $3}' "$T/a.ply"); nx=$(grep -vc '^[#a-z]' "$T/a.xyz")
 [ "$na" = "$(echo "$n1" | awk '{print $3}')" ] || fail "ascii count $na vs $n1"
 [ "$nx" = "$na" ] || fail "xyz lines $nx vs $na"
 # the splat file reads back as a point cloud (resplat accepts its own output)

@@ -179,6 +179,8 @@ static void check_las_output(const char *in, const char *out, const char *ply, c
     ASSERT_EQ(le16(b + 94), 375);
     ASSERT_TRUE(memcmp(b + 131, src + 131, 48) == 0);                 /* scale and offset */
     ASSERT_TRUE(memcmp(b + 26, src + 26, 32) == 0);                   /* system identifier */
+    ASSERT_EQ(le16(b + 4), le16(src + 4));                            /* file source ID */
+    ASSERT_TRUE(le16(b + 6) & 0x10);                                  /* WKT, as formats 6-10 need */
     ASSERT_TRUE(find(b, le32(b + 96), src + crs_vlr[0], crs_vlr[1] - crs_vlr[0]) >= 375);
     ASSERT_TRUE(find(b, len, (const unsigned char *)"data that is dropped", 20) == 0);
     if (evlr[1] > evlr[0]) {
@@ -323,12 +325,69 @@ static void test_las_coarse_scale(void)
     unlink(path);
 }
 
+/* Load path; 1 if it loaded with finite values, 0 if it failed with a message, -1 otherwise. */
+static int load_checked(const char *path, int *status)
+{
+    rs_cloud c;
+    *status = rs_cloud_load(test_ctx(), path, &c);
+    if (*status < 0) return rs_ctx_last_error(test_ctx())[0] ? 0 : -1;
+    int ok = 1;
+    for (size_t i = 0; i < 3 * c.count; i++) ok &= isfinite(c.xyz[i]) && (!c.normals || isfinite(c.normals[i]));
+    rs_cloud_free(&c);
+    return ok ? 1 : -1;
+}
+
+/* The reader's VLR, extra-bytes and EVLR paths on broken files: every prefix of a LAS 1.4 file with
+ * VLRs and an EVLR, and of a LAS output (extra-bytes normals), fails with a message; every byte of
+ * their headers, VLRs, first record and EVLRs set to 0xff or flipped loads finite values or fails cleanly
+ * (except the scale and offset bytes: a scale of 1e300 giving infinite coordinates is the header
+ * validation's case, issue 12). */
+static void test_las_reader_hostile(void)
+{
+    size_t size[2], crs[2], ev[2];
+    unsigned char *seed[2];
+    seed[0] = make_las14(40, &size[0], crs, ev);
+    const char *path = tmp_path("hostile.las");
+    double xyz[3 * 40];
+    float nrm[3 * 40];
+    for (int i = 0; i < 120; i++) xyz[i] = 0.37 * i, nrm[i] = (float)(i % 3 == 2);
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, nrm, 40), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    seed[1] = read_bytes(path, &size[1]);
+    for (int s = 0; s < 2; s++) {
+        int st;
+        write_bytes(path, seed[s], size[s]);
+        ASSERT_EQ(load_checked(path, &st), 1);
+        /* inside the point records after the first, every 5th prefix and no mutation: the same code */
+        size_t data_at = le32(seed[s] + 96), rl = le16(seed[s] + 105), points_end = data_at + 40 * rl;
+        for (size_t k = 0; k < size[s]; k += k > data_at + rl && k < points_end ? 5 : 1) {
+            write_bytes(path, seed[s], k);
+            ASSERT_EQ(load_checked(path, &st), 0);
+            ASSERT_TRUE(st == RS_ETRUNCATED || st == RS_EFORMAT);
+        }
+        unsigned char *b = malloc(size[s]);
+        for (size_t k = 0; k < size[s]; k = k + 1 == data_at + rl ? points_end : k + 1)
+            for (int m = 0; m < 2 && (k < 131 || k >= 179); m++) {   /* scale, offset: issue 12's header checks */
+                memcpy(b, seed[s], size[s]);
+                b[k] = m == 0 ? 0xff : (unsigned char)(b[k] ^ 0x55);
+                write_bytes(path, b, size[s]);
+                ASSERT_TRUE(load_checked(path, &st) >= 0);
+            }
+        free(b);
+        free(seed[s]);
+    }
+    unlink(path);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_las14_in_las_out);
     RUN_TEST(test_autzen_las_out);
     RUN_TEST(test_las_scale_from_extent);
     RUN_TEST(test_las_coarse_scale);
+    RUN_TEST(test_las_reader_hostile);
     rs_ctx_free(test_ctx());
     if (tmp_root[0] && !getenv("RS_TEST_KEEP")) {
         char cmd[400];

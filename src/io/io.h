@@ -60,7 +60,6 @@ typedef struct rs__las_geo {
     unsigned char *evlr;       /* the CRS EVLRs (LAS 1.4, after the points): 60-byte headers + data */
     size_t evlr_bytes;
     uint32_t evlr_count;
-    int wkt;                   /* a WKT record (2112) is among them */
 } rs__las_geo;
 
 /* 1 if a (E)VLR of user ID uid (16 bytes) and record ID rid describes the coordinate system. */

@@ -233,7 +233,6 @@ static int las_vlrs(rs_reader *r, las *l, size_t header_size, uint64_t data_at)
         if (rs__las_crs_record(h + 2, rid)) {
             RS_TRY(append_bytes(r, &l->geo.vlr, &l->geo.vlr_bytes, h, VLR_HEADER + len));
             l->geo.vlr_count++;
-            l->geo.wkt |= rid == 2112;
         } else if (memcmp(h + 2, "LASF_Spec\0", 10) == 0 && rid == 4) {
             las_extra_bytes(r, l, h + VLR_HEADER, len, fmt);
         }
@@ -242,36 +241,39 @@ static int las_vlrs(rs_reader *r, las *l, size_t header_size, uint64_t data_at)
     return 0;
 }
 
-/* After the last point: the CRS EVLRs of a LAS 1.4 file (at most RS__IN_CAP bytes each; larger ones,
- * and EVLRs the file does not hold, are skipped with a warning). */
+/* After the last point: the CRS EVLRs of a LAS 1.4 file (at most RS__IN_CAP bytes each; larger ones
+ * are skipped with a warning, and so are EVLRs said to lie before the end of the points). A file that
+ * ends before its EVLRs do is truncated, as it is anywhere else. */
 static int las_evlrs(rs_reader *r, las *l)
 {
     l->evlr_done = 1;
     uint64_t at = rs__in_tell(&r->in);
     if (l->evlr_count == 0 || l->evlr_at == 0) return 0;
-    if (l->evlr_at < at || rs__in_skip(&r->in, l->evlr_at - at) <= 0) {
-        rs__reader_warn(r, "EVLRs: not at the offset the header gives (%llu); ignored",
-                        (unsigned long long)l->evlr_at);
+    if (l->evlr_at < at) {
+        rs__reader_warn(r, "EVLRs: offset %llu lies inside the points; ignored", (unsigned long long)l->evlr_at);
         return 0;
     }
-    for (uint32_t i = 0; i < l->evlr_count; i++) {
-        if (rs__in_need(&r->in, EVLR_HEADER) <= 0) break;
+    int rc = rs__in_skip(&r->in, l->evlr_at - at);
+    for (uint32_t i = 0; rc > 0 && i < l->evlr_count; i++) {
+        if ((rc = rs__in_need(&r->in, EVLR_HEADER)) <= 0) break;
         const unsigned char *h = r->in.buf + r->in.pos;
         unsigned rid = le16(h + 18);
         uint64_t len = le64(h + 20);
         int keep = rs__las_crs_record(h + 2, rid);
-        if (keep && len <= RS__IN_CAP - EVLR_HEADER && rs__in_need(&r->in, EVLR_HEADER + (size_t)len) > 0) {
-            h = r->in.buf + r->in.pos;
-            RS_TRY(append_bytes(r, &l->geo.evlr, &l->geo.evlr_bytes, h, EVLR_HEADER + (size_t)len));
+        if (keep && len <= RS__IN_CAP - EVLR_HEADER) {
+            if ((rc = rs__in_need(&r->in, EVLR_HEADER + (size_t)len)) <= 0) break;
+            RS_TRY(append_bytes(r, &l->geo.evlr, &l->geo.evlr_bytes, r->in.buf + r->in.pos, EVLR_HEADER + (size_t)len));
             l->geo.evlr_count++;
-            l->geo.wkt |= rid == 2112;
             r->in.pos += EVLR_HEADER + (size_t)len;
             continue;
         }
         if (keep) rs__reader_warn(r, "EVLR %u: coordinate record of %llu bytes not kept", (unsigned)i,
                                   (unsigned long long)len);
-        if (len > UINT64_MAX - EVLR_HEADER || rs__in_skip(&r->in, EVLR_HEADER + len) <= 0) break;
+        rc = len > UINT64_MAX - EVLR_HEADER ? 0 : rs__in_skip(&r->in, EVLR_HEADER + len);
     }
+    if (rc < 0) return rs__reader_fail(r, rc, "EVLRs: %s", r->in.why);
+    if (rc == 0) return rs__reader_fail(r, RS_ETRUNCATED, "EVLRs: truncated (header: %u from offset %llu)",
+                                        (unsigned)l->evlr_count, (unsigned long long)l->evlr_at);
     return 0;
 }
 

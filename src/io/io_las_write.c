@@ -252,10 +252,10 @@ static int put_header(rs__las_out *o, unsigned char *h, uint32_t vlrs, uint64_t 
     memset(h, 0, LAS_HEADER);
     memcpy(h, "LASF", 4);
     put16(h + 4, g ? g->source_id : 0);
-    put16(h + 6, g && g->wkt ? 0x10 : 0);       /* bit 4: the CRS is WKT */
+    put16(h + 6, 0x10);    /* WKT: formats 6-10 must use it (PDAL refuses them without the bit) */
     h[24] = 1, h[25] = 4;
     if (g) memcpy(h + 26, g->system_id, 32);
-    else memcpy(h + 26, "PROCESSING", 10);
+    else memcpy(h + 26, "RESAMPLING", 10);     /* "a string identifying the operation" */
     memcpy(h + 58, software, 32);
     put16(h + 90, g ? g->day : 0);
     put16(h + 92, g ? g->year : 0);

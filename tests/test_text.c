@@ -88,6 +88,9 @@ static void test_named_columns(void)
     ASSERT_EQ(load_text("//X,Y,Z,R,G,B,Nx,Ny,Nz\n1,2,3,255,0,0,0,0,1\n4,5,6,0,255,0,1,0,0\n", NULL, &c, err, sizeof err), 2);
     ASSERT_TRUE(xyz_is(&c, p2, 2) && c.normals && c.normals[2] == 1 && c.normals[3] == 1);
     rs_cloud_free(&c);
+    ASSERT_EQ(load_text("// X Y Z Nx Ny Nz\n1 2 3 0 0 1\n4 5 6 1 0 0\n", NULL, &c, err, sizeof err), 2);
+    ASSERT_TRUE(xyz_is(&c, p2, 2) && c.normals && c.normals[2] == 1 && c.normals[3] == 1);
+    rs_cloud_free(&c);
     /* PDAL: quoted names, no normals: columns 4-6 are not read as normals */
     ASSERT_EQ(load_text("\"X\",\"Y\",\"Z\",\"Intensity\",\"ReturnNumber\",\"Classification\"\n1,2,3,50,1,2\n4,5,6,60,1,2\n",
                         NULL, &c, err, sizeof err), 2);

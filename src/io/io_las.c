@@ -21,7 +21,6 @@ typedef struct las {
     uint64_t evlr_at;          /* LAS 1.4: offset of the first EVLR (0: none) */
     uint32_t evlr_count;
     int evlr_done;
-    size_t extra_at;           /* offset of the extra bytes in a record (the format's fields end there) */
     size_t nrm_at[3];          /* offsets of float extra bytes nx ny nz in a record, if has_normals */
 } las;
 
@@ -160,7 +159,6 @@ static int las_geo_header(rs_reader *r, las *l, size_t header_size)
     g->source_id = le16(s + 4);
     g->day = le16(s + 90);
     g->year = le16(s + 92);
-    l->extra_at = l->record_length;
     if (s[25] < 4 || header_size < 247) return 0;
     int rc = rs__in_need(&r->in, 247);
     if (rc <= 0) return rs__reader_fail(r, rc < 0 ? rc : RS_ETRUNCATED, "header truncated");

@@ -120,13 +120,18 @@ static int layout_from_names(rs_reader *r, text *t, const char *s, const char *w
     static const char *const role_names[ROLES] = {"x", "y", "z", "nx", "ny", "nz"};
     int at[ROLES], col = 0, found = 0;
     for (int i = 0; i < ROLES; i++) at[i] = -1;
-    for (s = skip_seps(s); *s; s = skip_seps(s), col++) {
+    for (s = skip_seps(s); *s; s = skip_seps(s)) {
         size_t n = strcspn(s, " \t,;");
+        if (n == 2 && s[0] == '/' && s[1] == '/') {   /* "// X Y Z": the marker alone */
+            s += n;
+            continue;
+        }
         int role = name_role(s, n);
         if (role < ROLES && at[role] >= 0)
             return rs__reader_fail(r, RS_EFORMAT, "%s: column '%s' named twice", what, role_names[role]);
         if (role < ROLES) at[role] = col, found++;
         s += n;
+        col++;
     }
     if (found == 0) return 0;
     int nrm = (at[COL_NX] >= 0) + (at[COL_NY] >= 0) + (at[COL_NZ] >= 0);

@@ -309,6 +309,29 @@ static void test_las_scale_from_extent(void)
     }
 }
 
+/* Points without normals: format 6 records of 30 bytes, no extra-bytes record. */
+static void test_las_points_plain(void)
+{
+    double xyz[9] = {1, 2, 3, 4, 5, 6, 7, 8, 9.00005};
+    const char *path = tmp_path("plain.las");
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 3, NULL), 0);
+    rs_writer_set_normals(w, 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, NULL, 3), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    size_t len = 0;
+    unsigned char *b = read_bytes(path, &len);
+    ASSERT_TRUE(b && len == 375 + 3 * 30 && le32(b + 100) == 0 && le16(b + 105) == 30 && le64(b + 247) == 3);
+    free(b);
+    double *got = NULL;
+    float *gn = NULL;
+    int has_normals = 1;
+    ASSERT_EQ(read_all(path, &got, &gn, &has_normals), 3);
+    ASSERT_TRUE(!has_normals && fabs(got[8] - 9.00005) <= 0.5e-4 + 1e-12);
+    free(got);
+    free(gn);
+}
+
 /* A span of 1e15 from a non-LAS source: the scale coarsens to the power of ten that fits (1e6). */
 static void test_las_coarse_scale(void)
 {
@@ -386,6 +409,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_las14_in_las_out);
     RUN_TEST(test_autzen_las_out);
     RUN_TEST(test_las_scale_from_extent);
+    RUN_TEST(test_las_points_plain);
     RUN_TEST(test_las_coarse_scale);
     RUN_TEST(test_las_reader_hostile);
     rs_ctx_free(test_ctx());

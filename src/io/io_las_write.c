@@ -364,14 +364,15 @@ int rs__las_out_finish(rs__las_out *o, int fd, int with_normals)
     o->len = 0;
     choose_scale(o);
     size_t record_length = PF6_LEN + 4 * extra_count(o);
-    size_t vlr_bytes = (o->have_geo ? o->geo.vlr_bytes : 0) + VLR_HEADER + extra_count(o) * EXTRA_DESC;
+    size_t extra = extra_count(o);
+    size_t vlr_bytes = (o->have_geo ? o->geo.vlr_bytes : 0) + (extra ? VLR_HEADER + extra * EXTRA_DESC : 0);
     uint64_t data_at = LAS_HEADER + vlr_bytes;
     if (data_at > LAS_BUF) return lfail(o, RS_EUNSUPPORTED, "coordinate records too large (%zu bytes)", vlr_bytes);
-    uint32_t vlrs = (o->have_geo ? o->geo.vlr_count : 0) + 1;
+    uint32_t vlrs = (o->have_geo ? o->geo.vlr_count : 0) + (extra > 0);
     RS_TRY(put_header(o, o->buf, vlrs, data_at, record_length));
     size_t at = LAS_HEADER;
     if (o->have_geo && o->geo.vlr_bytes) memcpy(o->buf + at, o->geo.vlr, o->geo.vlr_bytes), at += o->geo.vlr_bytes;
-    at += put_extra_vlr(o, o->buf + at);
+    if (extra) at += put_extra_vlr(o, o->buf + at);
     RS_TRY(write_all(o, fd, o->buf, at, "write"));
     RS_TRY(write_records(o, fd, record_length));
     if (o->have_geo && o->geo.evlr_bytes) RS_TRY(write_all(o, fd, o->geo.evlr, o->geo.evlr_bytes, "write"));

@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <strings.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -38,6 +39,7 @@ typedef struct cli {
     int force;
     int paper_opts, size_opts; /* --threshold/--weights/--max-cluster, --target/--ratio/--max-error seen */
     int ratio_given;
+    int format_given;
     double last_progress;  /* wall time of the last progress line */
     double start;
     const char *stats_path;     /* --stats: FILE or "-" (NULL: none) */
@@ -52,7 +54,7 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: resplat [options] IN|- [-o OUT|-]\n"
             "Resample a point cloud into curvature-aware elliptical splats (Miao, Pajarola, Feng).\n"
-            "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ text,\n"
+            "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ/PTS text,\n"
             "and any of them zstd-compressed. '-' reads stdin / writes stdout.\n\n"
             "size (default: --ratio 5%%):\n"
             "  --target N          N splats (streaming: spread over the tiles by their point count)\n"
@@ -79,9 +81,13 @@ static void usage(FILE *f)
             "  --tmp DIR           directory for temporary tile files    ($TMPDIR or /tmp)\n"
             "  --tile-points N     target core points per tile (default: from the budget)\n"
             "  --zstd-level N      compression level of tile files                 (1)\n"
+            "input:\n"
+            "  --columns LIST      text input's columns, e.g. x,y,z,intensity,red,green,blue\n"
+            "                      (x y z needed; nx ny nz are the normals; other names ignored)\n"
             "output:\n"
             "  -o OUT              output file, '-' for stdout                     (-)\n"
-            "  --format F          ply (binary LE), ply-ascii, ply-be, xyz         (ply)\n"
+            "  --format F          ply (binary LE), ply-ascii, ply-be, xyz, las    (from the\n"
+            "                      name of OUT: .ply .las .xyz .txt; else ply)\n"
             "  --stats FILE        the run's summary as JSON to FILE ('-': stdout, with -o FILE)\n"
             "  -f                  write binary output to a terminal anyway\n"
             "  -q, -v              less / more messages; --[no-]progress forces the progress line\n"
@@ -201,7 +207,29 @@ static int parse_format(const cli *c, const char *s, rs_format *out)
     else if (s && strcmp(s, "ply-ascii") == 0) *out = RS_FMT_PLY_ASCII;
     else if (s && strcmp(s, "ply-be") == 0) *out = RS_FMT_PLY_BE;
     else if (s && strcmp(s, "xyz") == 0) *out = RS_FMT_XYZ;
-    else return fail(c, "--format: expected ply, ply-ascii, ply-be or xyz, got '%s'", s ? s : "");
+    else if (s && strcmp(s, "las") == 0) *out = RS_FMT_LAS;
+    else return fail(c, "--format: expected ply, ply-ascii, ply-be, xyz or las, got '%s'", s ? s : "");
+    return 0;
+}
+
+/* The output format from the name of -o when --format is absent: .ply, .las, .xyz (or .txt); "-" and a
+ * name without an extension get the default (PLY). .laz and unknown extensions are refused here,
+ * before any work, so nothing is written. */
+static int format_from_name(cli *c, int format_given)
+{
+    const char *base = strrchr(c->out, '/');
+    base = base ? base + 1 : c->out;
+    const char *dot = strrchr(base, '.');
+    if (!strcmp(c->out, "-") || !dot || dot == base) return 0;
+    if (!strcasecmp(dot, ".laz"))
+        return fail(c, "%s: LAZ is not written (Debian has no LASzip library); write .las and compress it "
+                       "with laszip or pdal translate", c->out);
+    if (format_given) return 0;
+    if (!strcasecmp(dot, ".ply")) c->stream.format = RS_FMT_PLY_BIN;
+    else if (!strcasecmp(dot, ".las")) c->stream.format = RS_FMT_LAS;
+    else if (!strcasecmp(dot, ".xyz") || !strcasecmp(dot, ".txt")) c->stream.format = RS_FMT_XYZ;
+    else return fail(c, "%s: unknown output extension '%s' (.ply, .las, .xyz or .txt; or give --format)",
+                     c->out, dot);
     return 0;
 }
 
@@ -285,9 +313,10 @@ static int parse_valued(cli *c, const char *f, const char *v)
         c->stream.zstd_level = (int)lvl;
         return 0;
     }
-    if (!strcmp(f, "--format")) return parse_format(c, v, &c->stream.format);
+    if (!strcmp(f, "--format")) return c->format_given = 1, parse_format(c, v, &c->stream.format);
     if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
     if (!strcmp(f, "--stats")) return (c->stats_path = v) ? 0 : fail(c, "--stats: missing file ('-' for stdout)");
+    if (!strcmp(f, "--columns")) return (c->stream.columns = v) ? 0 : fail(c, "--columns: missing column names");
     return -1;
 }
 
@@ -361,6 +390,7 @@ static int parse_args(cli *c, int argc, char **argv)
         return fail(c, "--stats -: the splats go to stdout too; give -o FILE or --stats FILE");
     if (c->stats_path && strcmp(c->stats_path, "-") && (!strcmp(c->stats_path, c->out) || !strcmp(c->stats_path, c->in)))
         return fail(c, "--stats %s: the same file as the %s", c->stats_path, strcmp(c->stats_path, c->in) ? "output" : "input");
+    if (format_from_name(c, c->format_given)) return 1;
     apply_size_mode(c);
     return 0;
 }
@@ -479,6 +509,7 @@ static const char *format_name(rs_format f)
     case RS_FMT_PLY_ASCII: return "ply-ascii";
     case RS_FMT_PLY_BE: return "ply-be";
     case RS_FMT_XYZ: return "xyz";
+    case RS_FMT_LAS: return "las";
     }
     return "unknown";
 }

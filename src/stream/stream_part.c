@@ -202,7 +202,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     rs_reader *rd = NULL;
     volatile const int *cancel = R->ctx->cancel;
     R->ctx->cancel = R->o.cancel;   /* the reader polls it inside a read (issue 12: a loop over input) */
-    int rc = rs_reader_open(R->ctx, &rd, in_path);
+    int rc = rs_reader_open_columns(R->ctx, &rd, in_path, R->o.columns);
     if (rc < 0) {
         R->ctx->cancel = cancel;
         return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
@@ -246,6 +246,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     if (rc == 0) rc = flush_stream(R, W->spool, &W->spool_stream);
     int wrc = flush_wait(R);
     pass_warnings(R, rd);
+    if (rc == 0 && R->w && rs_writer_copy_georef(R->w, rd) < 0) rc = rs__run_fail(R, RS_ENOMEM, rs_ctx_last_error(R->ctx));
     rs_reader_free(rd);
     R->ctx->cancel = cancel;
     free(xyz);

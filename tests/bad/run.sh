@@ -367,8 +367,6 @@ cp "$D/l12.las" "$D/l_ob.las"; poke "$D/l_ob.las" 171 "$D_2E18"
 expect las_offset_2e18 1 "header: Z scale factor 0.01 \(byte 147\) and Z offset 2e\+18 \(byte 171\) give coordinates beyond 1e18 in magnitude" "$D/l_ob.las"
 
 # ---- XYZ and OBJ ---------------------------------------------------------------------------------
-# (the XYZ reader is io_text.c; cases that wait for its fixes of a UTF-8 BOM, normals beyond the
-# float range and quoted control bytes are not here)
 expect xyz_ok 0 "3 points in, 1 splats out" "$D/ok3.xyz"
 txt x_comma.xyz '0,0,0\n1,0,0\n0,1,0\n'
 expect xyz_commas 0 "3 points in" "$D/x_comma.xyz"
@@ -379,7 +377,11 @@ expect xyz_nan 1 "line 2: bad number 'nan'" "$D/x_nan.xyz"
 txt x_e999.xyz '1 2 1e999\n'
 expect xyz_1e999 1 "line 1: bad number '1e999'" "$D/x_e999.xyz"
 txt x_two.xyz '1 2\n'
-expect xyz_two_numbers 1 "line 1: expected 3 or 6 numbers, found 2" "$D/x_two.xyz"
+expect xyz_two_numbers 1 "line 1: 2 numbers fit no layout \\(tried: .*\\)" "$D/x_two.xyz"
+txt x_bom.xyz '\357\273\2770 0 0\n1 0 0\n0 1 0\n'
+expect xyz_utf8_bom 0 "3 points in, 1 splats out" "$D/x_bom.xyz"
+txt x_nrm.xyz '0 0 0 0 0 1\n1 0 0 0 1e300 0\n0 1 0 0 0 1\n'
+expect xyz_normal_1e300 1 "line 2: normal component 1e\+300 beyond the float range" "$D/x_nrm.xyz"
 txt x_huge.xyz '1e308 0 0\n-1e308 1 1\n'
 expect xyz_span_beyond_double 1 "point 0: coordinate 1e\+308 is out of range \(at most 1e18 in magnitude\)" "$D/x_huge.xyz"
 head -c 2000000 /dev/zero | tr '\0' '1' >"$D/x_long.xyz"

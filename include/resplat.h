@@ -171,6 +171,12 @@ typedef struct rs_reader rs_reader;
  * caller until rs_reader_free and keeps ctx (borrowed: it must outlive the reader), which receives
  * the messages of its failures. One thread per ctx. */
 RS_API int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path);
+/* As rs_reader_open, on the size bytes at data instead of a file: data is borrowed until rs_reader_free
+ * (it must stay unchanged), name (may be NULL: "<memory>") names it in messages and is copied. No
+ * descriptor is opened, and plain (not zstd) input buffers at most size + 1 bytes, so opening a small
+ * input costs about its size. One thread per ctx. */
+RS_API int rs_reader_open_memory(rs_ctx *ctx, const void *data, size_t size, const char *name,
+                                 rs_reader **out);
 /* Read up to cap points into the caller's arrays: xyz gets 3*n doubles, normals (may be NULL) 3*n
  * floats (zero if the input has none). *out_count = n; 0 at end of input. A failure is sticky: every
  * later read returns it. One thread per ctx. */

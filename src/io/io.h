@@ -23,6 +23,8 @@ typedef struct rs__in {
     uint64_t offset;           /* stream offset of buf[0] */
     int unterminated;          /* the last line returned by rs__in_line had no '\n' */
     const char *why;           /* detail of the last failure */
+    const unsigned char *mem;  /* memory source (rs_reader_open_memory) instead of fd, or NULL */
+    size_t mem_size, mem_pos;  /* its length and the bytes taken so far */
 } rs__in;
 
 /* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0. */

@@ -31,11 +31,22 @@ static ssize_t read_fd(int fd, void *dst, size_t n)
     return k;
 }
 
+/* Up to n raw bytes from the memory source, or else from the descriptor. A memory source never gives
+ * more than its size in total, so a buffer of mem_size + 1 bytes holds whatever it gives (in_open). */
+static ssize_t read_src(rs__in *in, void *dst, size_t n)
+{
+    if (!in->mem) return read_fd(in->fd, dst, n);
+    size_t k = RS_MIN(n, in->mem_size - in->mem_pos);
+    memcpy(dst, in->mem + in->mem_pos, k);
+    in->mem_pos += k;
+    return (ssize_t)k;
+}
+
 /* Append raw bytes to buf. Returns bytes added, 0 at end, <0 on error. */
 static int fill_raw(rs__in *in)
 {
     if (in->raw_eof) return 0;
-    ssize_t k = read_fd(in->fd, in->buf + in->len, RS__IN_CAP - in->len);
+    ssize_t k = read_src(in, in->buf + in->len, RS__IN_CAP - in->len);
     if (k < 0) {
         in->why = strerror(errno);
         return RS_EIO;
@@ -51,7 +62,7 @@ static int fill_zstd(rs__in *in)
     ZSTD_outBuffer out = {in->buf, RS__IN_CAP, in->len};
     for (;;) {
         if (in->zpos == in->zlen && !in->raw_eof) {
-            ssize_t k = read_fd(in->fd, in->zbuf, ZBUF_CAP);
+            ssize_t k = read_src(in, in->zbuf, ZBUF_CAP);
             if (k < 0) {
                 in->why = strerror(errno);
                 return RS_EIO;
@@ -166,13 +177,16 @@ void rs__pipe_widen(int fd)
 #endif
 }
 
-/* Open the descriptor and buffers; if the data start with a zstd frame, switch to decoding. */
+/* Open the descriptor (none for a memory source, set in in->mem before) and buffers; if the data start
+ * with a zstd frame, switch to decoding. */
 static int in_open(rs__in *in, const char *path)
 {
     in->fd = -1;
-    in->buf = malloc(RS__IN_CAP + 1);
+    in->buf = malloc((in->mem ? RS_MIN(in->mem_size, RS__IN_CAP) : RS__IN_CAP) + 1);
     if (!in->buf) return RS_ENOMEM;
-    if (strcmp(path, "-") == 0) {
+    if (in->mem) {
+        /* no descriptor: read_src copies from memory */
+    } else if (strcmp(path, "-") == 0) {
         in->fd = 0;
     } else {
         do in->fd = open(path, O_RDONLY);
@@ -189,6 +203,11 @@ static int in_open(rs__in *in, const char *path)
     if (in->len < 4 || memcmp(in->buf, zmagic, 4) != 0) {
         in->eof = in->raw_eof && in->len == 0;
         return 0;
+    }
+    if (in->mem && in->mem_size < RS__IN_CAP) {   /* decoded data need the whole buffer */
+        unsigned char *wide = realloc(in->buf, RS__IN_CAP + 1);
+        if (!wide) return RS_ENOMEM;
+        in->buf = wide;
     }
     in->zbuf = malloc(RS_MAX(ZBUF_CAP, in->len));   /* the first read may have been longer */
     in->zds = ZSTD_createDStream();
@@ -275,10 +294,9 @@ void rs__reader_warn(rs_reader *r, const char *fmt, ...)
     r->warnings[r->warning_count++] = w;
 }
 
-int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
+/* rs_reader_open, or rs_reader_open_memory when mem is not NULL (path is then the name). */
+static int reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const void *mem, size_t size)
 {
-    if (!ctx) return RS_EPARAM;
-    if (!out || !path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_reader_open: NULL argument");
     rs_reader *r = calloc(1, sizeof *r);
     char **warnings = calloc(MAX_WARNINGS, sizeof *warnings);
     if (!r || !warnings) {
@@ -288,7 +306,9 @@ int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
     }
     r->ctx = ctx;
     r->warnings = warnings;
-    snprintf(r->name, sizeof r->name, "%s", strcmp(path, "-") == 0 ? "<stdin>" : path);
+    snprintf(r->name, sizeof r->name, "%s", !mem && strcmp(path, "-") == 0 ? "<stdin>" : path);
+    r->in.mem = mem;
+    r->in.mem_size = size;
     int rc = in_open(&r->in, path);
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
@@ -298,6 +318,20 @@ int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
     }
     *out = r;
     return 0;
+}
+
+int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path)
+{
+    if (!ctx) return RS_EPARAM;
+    if (!out || !path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_reader_open: NULL argument");
+    return reader_open(ctx, out, path, NULL, 0);
+}
+
+int rs_reader_open_memory(rs_ctx *ctx, const void *data, size_t size, const char *name, rs_reader **out)
+{
+    if (!ctx) return RS_EPARAM;
+    if (!out || (!data && size)) return rs__ctx_fail(ctx, RS_EPARAM, "rs_reader_open_memory: NULL argument");
+    return reader_open(ctx, out, name ? name : "<memory>", data ? data : "", size);
 }
 
 int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count)

@@ -105,6 +105,48 @@ test: $(TOOLS) $(TESTS) $(BENCH_PROGS) check-header check-deps
 asan:
 	$(Q)$(MAKE) --no-print-directory config=asan BUILD=build/asan BIN=build/asan/bin test
 
+# ---- fuzzing (libFuzzer) and the clang UBSan build (tests/fuzz/README.md) -------------------------
+# The fuzz targets of tests/fuzz/ are linked into test_fuzz (every `make test` replays their corpus with
+# this build's compiler); `make fuzz` builds them with clang's libFuzzer into build/fuzz/fuzz/ and runs
+# each SECONDS seconds (FUZZ_TARGETS picks some). `make ubsan`: the tests under clang's UBSan.
+FUZZ_TARGETS ?= ply las text obj zstd options resample
+FUZZ_OBJ  := $(patsubst %,$(BUILD)/tests/fuzz/%.o,fuzz_common $(addprefix fuzz_,$(FUZZ_TARGETS)))
+FUZZ_BINS := $(FUZZ_TARGETS:%=$(BUILD)/fuzz/%)
+SECONDS   ?= 60
+CLANG     ?= clang
+# implicit-integer-truncation: a value silently cut by an implicit narrowing is a bug in this code base
+# (its deliberate narrowings are casts); the sign-change checks are left out, since size_t and int mix
+# by design in counts and the wraps of the xorshift and hash code are intended.
+UBSAN_CHECKS := undefined,float-cast-overflow,implicit-integer-truncation
+ifeq ($(config),fuzz)
+  CC       := $(CLANG)
+  CPPFLAGS += -DRS_LIBFUZZER
+  CFLAGS   += -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined,float-cast-overflow \
+              -fno-sanitize-recover=all
+  LDFLAGS  += -fsanitize=fuzzer,address,undefined,float-cast-overflow
+else ifeq ($(config),ubsan)
+  CC       := $(CLANG)
+  CFLAGS   += -O1 -g -fno-omit-frame-pointer -fsanitize=$(UBSAN_CHECKS) -fno-sanitize-recover=all
+  LDFLAGS  += -fsanitize=$(UBSAN_CHECKS)
+endif
+$(FUZZ_OBJ) $(BUILD)/tests/test_fuzz.o: CPPFLAGS += -Itests
+$(BUILD)/tests/test_fuzz: $(BUILD)/tests/test_fuzz.o $(TEST_SUPPORT_OBJ) $(FUZZ_OBJ) $(LIB)
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
+
+$(BUILD)/fuzz/%: $(BUILD)/tests/fuzz/fuzz_%.o $(BUILD)/tests/fuzz/fuzz_common.o $(LIB)
+	@mkdir -p $(dir $@)
+	$(Q)$(CC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
+
+.PHONY: fuzz fuzz-run ubsan
+fuzz:
+	$(Q)$(MAKE) --no-print-directory config=fuzz BUILD=build/fuzz fuzz-run
+fuzz-run: $(FUZZ_BINS)
+	$(Q)sh tests/fuzz/run.sh $(SECONDS) $(BUILD) $(FUZZ_TARGETS)
+
+ubsan:
+	$(Q)$(MAKE) --no-print-directory config=ubsan BUILD=build/ubsan BIN=build/ubsan/bin test
+# ---- end of the fuzzing block ----------------------------------------------------------------------
+
 bench: $(TOOLS) $(BENCH_PROGS)
 	$(Q)BIN=$(BIN) BUILD=$(BUILD) sh bench/run.sh
 
@@ -125,4 +167,4 @@ clean:
 	rm -rf build bin
 
 -include $(LIB_OBJ:.o=.d) $(TOOL_SRC:%.c=$(BUILD)/%.d) $(TEST_SRC:%.c=$(BUILD)/%.d) $(TEST_SUPPORT_OBJ:.o=.d) \
-         $(BENCH_PROGS:=.d)
+         $(BENCH_PROGS:=.d) $(FUZZ_OBJ:.o=.d)

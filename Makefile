@@ -2,6 +2,8 @@
 #   make            library, bin/resplat and the tools (config=release)
 #   make test       unit tests + CLI tests (what CI runs)
 #   make asan       the same tests under AddressSanitizer + UBSan
+#   make ubsan      the same tests built with clang under its UBSan (float casts, implicit truncation)
+#   make fuzz SECONDS=60   each libFuzzer target of tests/fuzz/ SECONDS seconds (clang)
 #   make bench      benchmarks on ../shared/data and generated clouds (writes bench/results.md)
 #   make demo       install missing packages (as root), build, run resplat on a generated cloud
 #   make install PREFIX=/usr/local
@@ -108,16 +110,19 @@ asan:
 # ---- fuzzing (libFuzzer) and the clang UBSan build (tests/fuzz/README.md) -------------------------
 # The fuzz targets of tests/fuzz/ are linked into test_fuzz (every `make test` replays their corpus with
 # this build's compiler); `make fuzz` builds them with clang's libFuzzer into build/fuzz/fuzz/ and runs
-# each SECONDS seconds (FUZZ_TARGETS picks some). `make ubsan`: the tests under clang's UBSan.
+# each SECONDS seconds (FUZZ_TARGETS picks some, FUZZ_FLAGS adds libFuzzer options). `make ubsan`: the
+# tests under clang's UBSan.
 FUZZ_TARGETS ?= ply las text obj zstd options resample
 FUZZ_OBJ  := $(patsubst %,$(BUILD)/tests/fuzz/%.o,fuzz_common $(addprefix fuzz_,$(FUZZ_TARGETS)))
 FUZZ_BINS := $(FUZZ_TARGETS:%=$(BUILD)/fuzz/%)
 SECONDS   ?= 60
 CLANG     ?= clang
-# implicit-integer-truncation: a value silently cut by an implicit narrowing is a bug in this code base
-# (its deliberate narrowings are casts); the sign-change checks are left out, since size_t and int mix
-# by design in counts and the wraps of the xorshift and hash code are intended.
-UBSAN_CHECKS := undefined,float-cast-overflow,implicit-integer-truncation
+# implicit-conversion (integer truncation and sign change): C defines them, but here an implicit one
+# that changes the value is a bug (a negative count turned into a huge size_t, a cut index), since the
+# deliberate narrowings are casts; the library holds a single such check that the optimiser cannot
+# prove away (grid.c's `below += v < m`), so it costs nothing. float-cast-overflow is part of clang's
+# undefined group and named for the reader: float-to-int of NaN or beyond range.
+UBSAN_CHECKS := undefined,float-cast-overflow,implicit-conversion
 ifeq ($(config),fuzz)
   CC       := $(CLANG)
   CPPFLAGS += -DRS_LIBFUZZER
@@ -128,6 +133,14 @@ else ifeq ($(config),ubsan)
   CC       := $(CLANG)
   CFLAGS   += -O1 -g -fno-omit-frame-pointer -fsanitize=$(UBSAN_CHECKS) -fno-sanitize-recover=all
   LDFLAGS  += -fsanitize=$(UBSAN_CHECKS)
+  # tests/cli/readme_example.sh links its program with these
+  export CC
+  export RS_SANITIZE := $(UBSAN_CHECKS)
+endif
+ifneq ($(filter fuzz ubsan,$(config)),)
+  # clang's -Wformat=2 also wants a format attribute on the va_list wrappers (error.c, util.c, the CLI)
+  CFLAGS += -Wno-format-nonliteral
+  $(BUILD)/src/core/meanshift.o: CFLAGS := $(filter-out -fvect-cost-model=%,$(CFLAGS))   # gcc's option
 endif
 $(FUZZ_OBJ) $(BUILD)/tests/test_fuzz.o: CPPFLAGS += -Itests
 $(BUILD)/tests/test_fuzz: $(BUILD)/tests/test_fuzz.o $(TEST_SUPPORT_OBJ) $(FUZZ_OBJ) $(LIB)
@@ -141,7 +154,7 @@ $(BUILD)/fuzz/%: $(BUILD)/tests/fuzz/fuzz_%.o $(BUILD)/tests/fuzz/fuzz_common.o 
 fuzz:
 	$(Q)$(MAKE) --no-print-directory config=fuzz BUILD=build/fuzz fuzz-run
 fuzz-run: $(FUZZ_BINS)
-	$(Q)sh tests/fuzz/run.sh $(SECONDS) $(BUILD) $(FUZZ_TARGETS)
+	$(Q)RS_FUZZ_FLAGS='$(FUZZ_FLAGS)' sh tests/fuzz/run.sh $(SECONDS) $(BUILD) $(FUZZ_TARGETS)
 
 ubsan:
 	$(Q)$(MAKE) --no-print-directory config=ubsan BUILD=build/ubsan BIN=build/ubsan/bin test

@@ -26,9 +26,10 @@ awk '/^<!-- example: quickstart\.c -->$/ { m = 1; next }
      m == 2 { print }' README.md >"$T/quickstart.c"
 [ -s "$T/quickstart.c" ] || fail "README.md has no \`\`\`c block right after <!-- example: quickstart.c -->"
 
-# The asan build's library needs the sanitizers' runtime at link time.
+# The sanitizer builds' library needs their runtime at link time (make ubsan exports CC and its checks).
 san=
-if nm "$LIB" 2>/dev/null | grep -q '__asan_'; then san="-fsanitize=address,undefined"; fi
+if [ -n "${RS_SANITIZE:-}" ]; then san="-fsanitize=$RS_SANITIZE"
+elif nm "$LIB" 2>/dev/null | grep -q '__asan_'; then san="-fsanitize=address,undefined"; fi
 # shellcheck disable=SC2046,SC2086
 "$CC" -std=c11 -Wall -Wextra -Wpedantic -Werror $san -Iinclude "$T/quickstart.c" "$LIB" \
     $(pkg-config --libs libzstd libuv) -lm -lpthread -o "$T/quickstart" 2>"$T/cc.err" ||

@@ -31,11 +31,14 @@ void rs_fuzz_fail(const char *file, int line, const char *what);
 typedef struct rs_fuzz_opts {
     int mesh;              /* collect PLY faces / OBJ f lines, as rs_mesh_load does */
     int exact_count;       /* a successful read delivers the header's count, if it gives one */
+    const char *format;    /* if not NULL: read only when the detected format starts with this */
 } rs_fuzz_opts;
 
 /* Open data with rs_reader_open_memory and read it to the end in small batches, checking the
  * library's promises: finite coordinates and normals, a message with every failure, sticky failures,
- * indices in range. Returns the status of the open or of the first failed read (0 if all went well). */
+ * faces collected. Returns the status of the open or of the first failed read (0 if all went well). */
 int rs_fuzz_reader(const uint8_t *data, size_t size, const rs_fuzz_opts *opts);
+/* rs_fuzz_reader's status when opts->format did not match (the input is another target's). */
+#define RS_FUZZ_OTHER 1
 
 #endif

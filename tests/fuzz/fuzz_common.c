@@ -52,7 +52,13 @@ int rs_fuzz_reader(const uint8_t *data, size_t size, const rs_fuzz_opts *opts)
     int rc = rs_reader_open_memory(ctx, data, size, "fuzz", &r);
     rs__mesh_sink sink = {0};
     if (rc == 0) {
-        RS_FUZZ_CHECK(rs_reader_format(r)[0] != '\0', "an open reader has no format name");
+        const char *format = rs_reader_format(r);
+        RS_FUZZ_CHECK(format[0] != '\0', "an open reader has no format name");
+        if (opts->format && strncmp(format, opts->format, strlen(opts->format)) != 0) {
+            rs_reader_free(r);
+            rs_ctx_free(ctx);
+            return RS_FUZZ_OTHER;
+        }
         if (opts->mesh) r->mesh = &sink;   /* as rs_mesh_load: the face and strip decoders run too */
         rc = drain(r, opts);
         for (size_t i = 0; i < rs_reader_warning_count(r); i++)

@@ -7,7 +7,6 @@ RS_FUZZ_TARGET(obj)
     size_t i = 0;
     while (i < size && (data[i] == ' ' || data[i] == '\t' || data[i] == '\n' || data[i] == '\r')) i++;
     if (i == size || data[i] < 'a' || data[i] > 'z') return -1;   /* not OBJ: the text target's */
-    const rs_fuzz_opts opts = {1, 0};
-    rs_fuzz_reader(data, size, &opts);
-    return 0;
+    const rs_fuzz_opts opts = {1, 0, "obj"};
+    return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

@@ -10,7 +10,6 @@ RS_FUZZ_TARGET(zstd)
     if (size < 4 || !((data[0] == 0x28 && data[1] == 0xB5 && data[2] == 0x2F && data[3] == 0xFD) ||
                       ((data[0] & 0xF0) == 0x50 && data[1] == 0x2A && data[2] == 0x4D && data[3] == 0x18)))
         return -1;
-    const rs_fuzz_opts opts = {1, 1};
-    rs_fuzz_reader(data, size, &opts);
-    return 0;
+    const rs_fuzz_opts opts = {1, 1, NULL};
+    return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

@@ -6,7 +6,8 @@
 #   BUILD/fuzz/TARGET -minimize_crash=1 -runs=10000 FILE
 # and add it to the corpus (tests/fuzz/README.md). One line a target: executions, executions/s,
 # corpus size, findings; every run's figures are appended to BUILD/fuzz-runs.tsv, whose sums are the
-# executions so far. Exits 1 if anything was found.
+# executions so far. RS_FUZZ_FLAGS adds libFuzzer options (make fuzz FUZZ_FLAGS=...; e.g.
+# "-fork=1 -ignore_crashes=1" keeps going past a finding). Exits 1 if anything was found.
 seconds=$1 build=$2
 shift 2
 case $seconds in '' | *[!0-9]* | 0) echo "run.sh: SECONDS must be a positive number, not '$seconds'" >&2; exit 2 ;; esac
@@ -19,8 +20,9 @@ for t in "$@"; do
     mkdir -p "$work/$t"
     out=$work/$t.log
     before=$(ls "$findings" | grep -c "^$t-" || true)
+    # shellcheck disable=SC2086
     "$build/fuzz/$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
-        -print_final_stats=1 -artifact_prefix="$findings/$t-" "$work/$t" "tests/fuzz/corpus/$t" > "$out" 2>&1
+        -print_final_stats=1 ${RS_FUZZ_FLAGS:-} -artifact_prefix="$findings/$t-" "$work/$t" "tests/fuzz/corpus/$t" > "$out" 2>&1
     rc=$?
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$out" | tail -n 1)
     rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$out" | tail -n 1)

@@ -178,6 +178,12 @@ RS_API int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path);
  * named, nx ny nz all or none, any other name is an ignored column. A first line of names in the file
  * is then skipped. RS_EPARAM if the input is not text. One thread per ctx. */
 RS_API int rs_reader_open_columns(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns);
+/* As rs_reader_open, on the size bytes at data instead of a file: data is borrowed until rs_reader_free
+ * (it must stay unchanged), name (may be NULL: "<memory>") names it in messages and is copied. No
+ * descriptor is opened, and plain (not zstd) input buffers at most size + 1 bytes, so opening a small
+ * input costs about its size. One thread per ctx. */
+RS_API int rs_reader_open_memory(rs_ctx *ctx, const void *data, size_t size, const char *name,
+                                 rs_reader **out);
 /* Read up to cap points into the caller's arrays: xyz gets 3*n doubles, normals (may be NULL) 3*n
  * floats (zero if the input has none). *out_count = n; 0 at end of input. A failure is sticky: every
  * later read returns it. One thread per ctx. */

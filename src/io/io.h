@@ -25,6 +25,8 @@ typedef struct rs__in {
     uint64_t size;             /* decoded bytes in all (a regular file read as is), 0 if unknown */
     volatile const int *cancel; /* borrowed (the ctx's, per read): filling fails with RS_EINTERRUPTED once set */
     const char *why;           /* detail of the last failure */
+    const unsigned char *mem;  /* memory source (rs_reader_open_memory) instead of fd, or NULL */
+    size_t mem_size, mem_pos;  /* its length and the bytes taken so far */
 } rs__in;
 
 /* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0

@@ -137,6 +137,45 @@ static void test_knn_degenerate(void)
     free(xyz);
 }
 
+/* The capped radius query: of the copies at the query point only the first at_q_max, every other
+ * point within the radius, sorted; and the kNN of a large set of identical points: the k smallest
+ * indices (the tie-aware pruning keeps the tie-break). */
+static void test_knn_coincident(void)
+{
+    size_t n = 5000, copies = 4000;
+    double *xyz = shape_alloc(n);
+    unsigned long long s = 9;
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++) xyz[3 * i + d] = i < copies ? 0.5 : rs_test_rand(&s);
+    rs__kdtree *kd;
+    ASSERT_EQ(rs__kd_build(&kd, xyz, n), 0);
+    const double q[3] = {0.5, 0.5, 0.5};
+    double r = 0.2;
+    size_t within = 0;
+    for (size_t i = copies; i < n; i++) {
+        double dx = xyz[3 * i] - q[0], dy = xyz[3 * i + 1] - q[1], dz = xyz[3 * i + 2] - q[2];
+        within += dx * dx + dy * dy + dz * dz <= r * r;
+    }
+    rs__hits h = {0};
+    ASSERT_EQ(rs__kd_radius_capped(kd, q, r, 32, &h), 0);
+    ASSERT_EQ(h.count, 32 + within);
+    size_t zeros = 0;
+    for (size_t a = 0; a < h.count; a++) zeros += h.d2[a] == 0;
+    ASSERT_EQ(zeros, 32);
+    for (size_t a = 1; a < h.count; a++)
+        ASSERT_TRUE(h.d2[a] > h.d2[a - 1] || (h.d2[a] == h.d2[a - 1] && h.idx[a] > h.idx[a - 1]));
+    ASSERT_EQ(rs__kd_radius(kd, q, r, &h), 0);   /* uncapped: every copy */
+    ASSERT_EQ(h.count, copies + within);
+    rs__hits_free(&h);
+    uint32_t idx[16];
+    double d2[16];
+    ASSERT_EQ(rs__kd_knn(kd, q, 16, idx, d2), 16);
+    for (uint32_t a = 0; a < 16; a++) ASSERT_EQ(idx[a], a);
+    rs__kd_free(kd);
+    ASSERT_EQ(knn_matches(xyz, 1500, 16), 0);   /* 1500 copies: batched and single queries exact */
+    free(xyz);
+}
+
 /* ---- analytic geometry ---- */
 
 static void test_sphere_normals_curvature(void)
@@ -559,6 +598,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_knn_random);
     RUN_TEST(test_coordinate_range);
     RUN_TEST(test_knn_degenerate);
+    RUN_TEST(test_knn_coincident);
     RUN_TEST(test_sphere_normals_curvature);
     RUN_TEST(test_raw_centroid_inside);
     RUN_TEST(test_plane_flat);

@@ -88,6 +88,9 @@ const uint32_t *rs__kd_order(const rs__kdtree *kd);
 size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2);
 /* All points with |p - q| <= r into out (reset first), sorted by (squared distance, index). */
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
+/* The same, but of the points at squared distance 0 from q only the first at_q_max in tree order
+ * (at_q_max 0: all). Coincident copies then cost O(at_q_max + log n) a query, not O(copies). */
+int rs__kd_radius_capped(const rs__kdtree *kd, const double q[3], double r, size_t at_q_max, rs__hits *out);
 /* All-points kNN, leaf by leaf (rs__kd_leaf_count() leaves): for every point i of leaves [begin, end),
  * row i of out_idx (n*k) gets the same k indices rs__kd_knn gives for q = point i, and out_kth_d2[i]
  * (n) the squared distance of the k-th. If out_pos is not NULL, row t - rs__kd_leaf_first(kd, begin)

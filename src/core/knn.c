@@ -31,6 +31,7 @@ struct rs__kdtree {
     kd_node *nodes;
     size_t node_count, node_cap;
     double *box;           /* 6 per node: tight bounds of its points, lo[3] then hi[3] */
+    uint32_t *min_idx;     /* per node: the smallest point index under it (the tie-aware pruning) */
     uint32_t *leaves;      /* leaf node indices in tree order */
     size_t leaf_count;
     rs__arena *arena;      /* of perm, pts, box and leaves (NULL: the heap) */
@@ -138,13 +139,14 @@ static void collect_leaves(rs__kdtree *kd, size_t ni)
     collect_leaves(kd, nd->child + 1);
 }
 
-/* Tight boxes of every node (children have larger indices than their parent, so a reverse pass sees
- * them first) and the list of leaves in tree order. */
+/* Tight boxes and smallest indices of every node (children have larger indices than their parent, so
+ * a reverse pass sees them first) and the list of leaves in tree order. */
 static int finish_boxes(rs__kdtree *kd)
 {
     kd->box = rs__arena_array(kd->arena, kd->node_count, 6 * sizeof(double));
+    kd->min_idx = rs__arena_array(kd->arena, kd->node_count, sizeof(uint32_t));
     kd->leaves = rs__arena_array(kd->arena, kd->node_count, sizeof(uint32_t));
-    if (!kd->box || !kd->leaves) return RS_ENOMEM;
+    if (!kd->box || !kd->min_idx || !kd->leaves) return RS_ENOMEM;
     for (size_t ni = kd->node_count; ni-- > 0;) {
         const kd_node *nd = &kd->nodes[ni];
         double *bx = &kd->box[6 * ni];
@@ -153,9 +155,13 @@ static int finish_boxes(rs__kdtree *kd)
             bx[d] = nd->child ? RS_MIN(l[d], r[d]) : INFINITY;
             bx[3 + d] = nd->child ? RS_MAX(l[3 + d], r[3 + d]) : -INFINITY;
         }
-        for (uint32_t j = nd->child ? nd->end : nd->begin; j < nd->end; j++)
+        uint32_t mi = nd->child ? RS_MIN(kd->min_idx[nd->child], kd->min_idx[nd->child + 1]) : UINT32_MAX;
+        for (uint32_t j = nd->child ? nd->end : nd->begin; j < nd->end; j++) {
             for (int d = 0; d < 3; d++)
                 bx[d] = RS_MIN(bx[d], kd->pts[3 * j + d]), bx[3 + d] = RS_MAX(bx[3 + d], kd->pts[3 * j + d]);
+            mi = RS_MIN(mi, kd->perm[j]);
+        }
+        kd->min_idx[ni] = mi;
     }
     collect_leaves(kd, 0);
     return 0;
@@ -194,6 +200,7 @@ void rs__kd_free(rs__kdtree *kd)
     rs__arena_release(kd->arena, kd->perm);
     rs__arena_release(kd->arena, kd->pts);
     rs__arena_release(kd->arena, kd->box);
+    rs__arena_release(kd->arena, kd->min_idx);
     rs__arena_release(kd->arena, kd->leaves);
     free(kd->nodes);
     free(kd);
@@ -252,8 +259,18 @@ static void knn_leaf(knn_state *s, const kd_node *nd)
     }
 }
 
-/* Descend near side first; visit the far side while its cell is within the k-th distance (<=, so that
- * equal distances with smaller indices are never missed). rd is the squared distance from q to the
+/* 1 if node ni, whose cell is at squared distance rd, may hold a point that ranks among the k best:
+ * the list is short, or the cell is nearer than the k-th, or as near and the node holds a smaller
+ * index than the k-th's (a tie it would win). Without the last test, n coincident points cost n^2. */
+static int knn_may_take(const knn_state *s, double rd, size_t ni)
+{
+    if (s->count < s->k) return 1;
+    double worst = s->d2[s->k - 1];
+    return rd < worst || (rd == worst && s->kd->min_idx[ni] < s->idx[s->k - 1]);
+}
+
+/* Descend near side first; visit the far side while its cell is within the k-th distance (or at it,
+ * with a smaller index than the k-th's, so that equal distances with smaller indices are never missed). rd is the squared distance from q to the
  * node's cell, off[d] its per-dimension parts (the incremental bound of Arya and Mount). */
 static void knn_node(knn_state *s, size_t ni, double rd, double off[3])
 {
@@ -265,11 +282,15 @@ static void knn_node(knn_state *s, size_t ni, double rd, double off[3])
     int d = nd->dim;
     double diff = s->q[d] - nd->split;
     size_t near = diff < 0 ? nd->child : nd->child + 1;
-    knn_node(s, near, rd, off);
+    /* On the plane both sides are as near: the one with the smaller index first fills the list with
+     * the winners of the ties, so that coincident points prune each other. */
+    if (diff == 0) near = s->kd->min_idx[nd->child] < s->kd->min_idx[nd->child + 1] ? nd->child : nd->child + 1;
+    size_t far = near == nd->child ? nd->child + 1 : nd->child;
+    if (knn_may_take(s, rd, near)) knn_node(s, near, rd, off);
     double old = off[d], far_rd = rd - old * old + diff * diff;
-    if (s->count < s->k || far_rd <= s->d2[s->count - 1]) {
+    if (knn_may_take(s, far_rd, far)) {
         off[d] = diff;
-        knn_node(s, near == nd->child ? nd->child + 1 : nd->child, far_rd, off);
+        knn_node(s, far, far_rd, off);
         off[d] = old;
     }
 }
@@ -295,7 +316,9 @@ const double *rs__kd_points(const rs__kdtree *kd) { return kd->pts; }
 /* All-points kNN state for one query leaf: the leaf's points are the queries, each with a list sorted
  * by (squared distance, index) that holds tree positions (the index of position t is perm[t], needed
  * only to break ties); worst is a query's k-th distance once its list is full and an upper bound of it
- * before (seed_bounds, or INFINITY); bound is the largest worst of the queries. */
+ * before (seed_bounds, or INFINITY); bound is the largest worst of the queries, and tie the largest
+ * index that a point at exactly bound would still beat (the k-th's index of the queries whose worst
+ * is bound, UINT32_MAX if one of them is short). */
 typedef struct batch_state {
     const rs__kdtree *kd;
     size_t m, k;
@@ -306,6 +329,7 @@ typedef struct batch_state {
     double d2[LEAF_SIZE][RS__KNN_MAX];
     double box[6];                     /* the query leaf's tight box */
     double bound;
+    uint32_t tie;                      /* the largest index a point at exactly bound could beat */
 } batch_state;
 
 /* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. */
@@ -357,6 +381,32 @@ static void batch_insert(batch_state *s, size_t qi, double d, uint32_t t)
     if (s->count[qi] == s->k) s->worst[qi] = d2[s->k - 1];
 }
 
+/* The largest index that a point at exactly query qi's worst distance would beat: its k-th's, or
+ * UINT32_MAX while its list is short. */
+static inline uint32_t query_tie(const batch_state *s, size_t qi)
+{
+    return s->count[qi] < s->k ? UINT32_MAX : s->kd->perm[s->pos[qi][s->k - 1]];
+}
+
+/* s->bound and s->tie from the queries' lists. */
+static void batch_bound(batch_state *s)
+{
+    double bound = 0;
+    uint32_t tie = 0;
+    for (size_t qi = 0; qi < s->m; qi++) {
+        if (s->worst[qi] > bound) bound = s->worst[qi], tie = 0;
+        if (s->worst[qi] == bound) tie = RS_MAX(tie, query_tie(s, qi));
+    }
+    s->bound = bound, s->tie = tie;
+}
+
+/* 1 if a node at squared box distance g with smallest index mi may hold a point that some query
+ * takes: nearer than bound, or at it with an index that wins the tie. */
+static inline int batch_may_take(const batch_state *s, double g, uint32_t mi)
+{
+    return g < s->bound || (g == s->bound && mi < s->tie);
+}
+
 /* Offer the points of leaf ni to the queries whose k-th distance reaches its box. Distances are
  * computed exactly as knn_leaf does (point minus query), so the lists equal those of rs__kd_knn. */
 static void batch_leaf(batch_state *s, size_t ni)
@@ -364,11 +414,10 @@ static void batch_leaf(batch_state *s, size_t ni)
     const kd_node *nd = &s->kd->nodes[ni];
     const double *p = &s->kd->pts[3 * (size_t)nd->begin], *b = &s->kd->box[6 * ni];
     size_t m = nd->end - nd->begin;
-    double bound = 0;
     for (size_t qi = 0; qi < s->m; qi++) {
         const double *q = &s->q[3 * qi];
-        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
-        if (point_gap2(q, b) <= s->worst[qi]) {
+        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2], g = point_gap2(q, b);
+        if (g < s->worst[qi] || (g == s->worst[qi] && s->kd->min_idx[ni] < query_tie(s, qi))) {
             for (size_t j = 0; j < m; j++) {
                 double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
                 d[j] = dx * dx + dy * dy + dz * dz;
@@ -376,13 +425,13 @@ static void batch_leaf(batch_state *s, size_t ni)
             for (size_t j = 0; j < m; j++)
                 if (d[j] <= s->worst[qi]) batch_insert(s, qi, d[j], nd->begin + (uint32_t)j);
         }
-        bound = RS_MAX(bound, s->worst[qi]);
     }
-    s->bound = bound;
+    batch_bound(s);
 }
 
 /* Visit the nodes whose box is within bound of the query box, nearer child first. A node at exactly
- * bound is visited, so equal distances with smaller indices are never missed. */
+ * bound is visited if it holds an index below tie, so equal distances with smaller indices are never
+ * missed, and coincident points (all at distance 0) do not each visit the whole tree. */
 static void batch_node(batch_state *s, size_t ni)
 {
     const rs__kdtree *kd = s->kd;
@@ -393,13 +442,14 @@ static void batch_node(batch_state *s, size_t ni)
     }
     size_t a = nd->child, b = nd->child + 1;
     double ga = box_gap2(&kd->box[6 * a], s->box), gb = box_gap2(&kd->box[6 * b], s->box);
-    if (gb < ga) {
+    /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node. */
+    if (gb < ga || (gb == ga && ga == s->bound && kd->min_idx[b] < kd->min_idx[a])) {
         size_t t = a;
         double tg = ga;
         a = b, b = t, ga = gb, gb = tg;
     }
-    if (ga <= s->bound) batch_node(s, a);
-    if (gb <= s->bound) batch_node(s, b);
+    if (batch_may_take(s, ga, kd->min_idx[a])) batch_node(s, a);
+    if (batch_may_take(s, gb, kd->min_idx[b])) batch_node(s, b);
 }
 
 /* Upper bounds of the k-th distances of the m queries q from the finished lists in s (the previous
@@ -429,13 +479,11 @@ static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, 
     const double *q = &kd->pts[3 * (size_t)nd->begin];
     double worst[LEAF_SIZE];
     if (seeded) seed_bounds(s, q, m, worst);
-    s->kd = kd, s->k = k, s->m = m, s->bound = 0;
+    s->kd = kd, s->k = k, s->m = m;
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
     memcpy(s->q, q, m * 3 * sizeof(double));
-    for (size_t qi = 0; qi < m; qi++) {
-        s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;
-        s->bound = RS_MAX(s->bound, s->worst[qi]);
-    }
+    for (size_t qi = 0; qi < m; qi++) s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;
+    batch_bound(s);
     batch_node(s, 0);
     for (size_t qi = 0; qi < m; qi++)
         if (s->count[qi] < k) return 0;
@@ -463,31 +511,49 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
 typedef struct radius_state {
     const rs__kdtree *kd;
     double q[3], r2;
+    size_t at_q_max, at_q;  /* the cap of hits at distance 0 (0: none) and their count so far */
     rs__hits *out;
     int status;
 } radius_state;
 
+/* 1 if the box b is the single point q: every point under it is at distance 0. */
+static int box_is_point(const double *b, const double *q)
+{
+    return b[0] == q[0] && b[3] == q[0] && b[1] == q[1] && b[4] == q[1] && b[2] == q[2] && b[5] == q[2];
+}
+
+/* Append the hits of the leaf nd (tree order); those at distance 0 only while under the cap. */
+static void radius_leaf(radius_state *s, const kd_node *nd)
+{
+    const double *p = s->kd->pts;
+    for (uint32_t j = nd->begin; j < nd->end; j++) {
+        double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
+        double d = dx * dx + dy * dy + dz * dz;
+        if (d > s->r2) continue;
+        if (d == 0 && s->at_q_max && s->at_q++ >= s->at_q_max) continue;
+        rs__hits *h = s->out;
+        if (h->count == h->cap) {
+            size_t cap = h->cap;
+            if (rs__grow((void **)&h->idx, &cap, h->count + 1, sizeof *h->idx) < 0 ||
+                rs__grow((void **)&h->d2, &h->cap, h->count + 1, sizeof *h->d2) < 0) {
+                s->status = RS_ENOMEM;
+                return;
+            }
+        }
+        h->idx[h->count] = s->kd->perm[j];
+        h->d2[h->count++] = d;
+    }
+}
+
+/* Left child before right: the leaves in tree order, so the capped hits at distance 0 are the first
+ * ones in tree order, whatever the rest of the query finds. Once the cap is reached, a node whose
+ * box is the point q itself holds nothing more to take. */
 static void radius_node(radius_state *s, size_t ni)
 {
     const kd_node *nd = &s->kd->nodes[ni];
+    if (s->at_q_max && s->at_q >= s->at_q_max && box_is_point(&s->kd->box[6 * ni], s->q)) return;
     if (!nd->child) {
-        const double *p = s->kd->pts;
-        for (uint32_t j = nd->begin; j < nd->end; j++) {
-            double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
-            double d = dx * dx + dy * dy + dz * dz;
-            if (d > s->r2) continue;
-            rs__hits *h = s->out;
-            if (h->count == h->cap) {
-                size_t cap = h->cap;
-                if (rs__grow((void **)&h->idx, &cap, h->count + 1, sizeof *h->idx) < 0 ||
-                    rs__grow((void **)&h->d2, &h->cap, h->count + 1, sizeof *h->d2) < 0) {
-                    s->status = RS_ENOMEM;
-                    return;
-                }
-            }
-            h->idx[h->count] = s->kd->perm[j];
-            h->d2[h->count++] = d;
-        }
+        radius_leaf(s, nd);
         return;
     }
     double diff = s->q[nd->dim] - nd->split;
@@ -537,9 +603,14 @@ static void sort_hits(rs__hits *h)
 
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out)
 {
+    return rs__kd_radius_capped(kd, q, r, 0, out);
+}
+
+int rs__kd_radius_capped(const rs__kdtree *kd, const double q[3], double r, size_t at_q_max, rs__hits *out)
+{
     out->count = 0;
     if (kd->n == 0) return 0;
-    radius_state s = {kd, {q[0], q[1], q[2]}, r * r, out, 0};
+    radius_state s = {kd, {q[0], q[1], q[2]}, r * r, at_q_max, 0, out, 0};
     radius_node(&s, 0);
     if (s.status < 0) return s.status;
     sort_hits(out);

@@ -12,6 +12,7 @@
 #include "core/core.h"
 
 #define MIN_FIT 10         /* fewer points than this in the fit radius: use the MIN_FIT nearest */
+#define FIT_AT_CENTRE 32   /* at most this many copies of the centre's own position in a fit set */
 #define MAX_RATIO 4.0      /* cap of the axis ratio (a cylinder would otherwise give an infinite one) */
 #define FLAT_KR 0.02       /* |k| * fit radius below this counts as flat: circular splat */
 /* Trust of the quadric for the guarded fit (size-controlled mode) */
@@ -55,10 +56,12 @@ static void member_stats(double c[3], double *hbar, double *ext, const double *x
     *ext = sqrt(e2);
 }
 
-/* Gather the fit set around f->c into hits: the points within f->rho, or the MIN_FIT nearest. */
+/* Gather the fit set around f->c into hits: the points within f->rho, or the MIN_FIT nearest; of the
+ * copies of the point f->c itself at most FIT_AT_CENTRE (a cluster of n coincident points would
+ * otherwise gather all n for every one of its n / m clusters). */
 static int gather_fit(frame *f, rs__hits *hits, const rs__kdtree *kd)
 {
-    RS_TRY(rs__kd_radius(kd, f->c, f->rho, hits));
+    RS_TRY(rs__kd_radius_capped(kd, f->c, f->rho, FIT_AT_CENTRE, hits));
     if (hits->count >= MIN_FIT) return 0;
     size_t cap = hits->cap;
     if (rs__grow((void **)&hits->idx, &cap, MIN_FIT, sizeof *hits->idx) < 0 ||

@@ -41,4 +41,15 @@ for f in huge big; do
     [ ! -e "$T/$f.ply" ] || fail "$f.xyz: output written"
     [ -z "$(ls -A "$T/tmp")" ] || fail "$f.xyz: left in the temporary directory"
 done
+# coincident points: 200k copies of one point finish in a few seconds and give finite splats (before:
+# the kNN, the fit sets' radius queries and their sorting took time quadratic in the copies, 10k
+# copies 16 s, 200k never finished); the limit leaves a margin of about ten over a release build
+yes '1 2 3' | head -n 200000 >"$T/same.xyz"
+t0=$(date +%s.%N)
+timeout -k 1 30 "$BIN/resplat" -q --format xyz "$T/same.xyz" -o "$T/same.out"; st=$?
+t1=$(date +%s.%N)
+[ "$st" -eq 0 ] || fail "200k identical points: exit $st"
+awk -v a="$t0" -v b="$t1" 'BEGIN { exit !(b - a < 10) }' || fail "200k identical points: $(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }') s"
+grep -qi "nan\|inf" "$T/same.out" && fail "200k identical points: non-finite splats"
+[ -s "$T/same.out" ] || fail "200k identical points: no splats"
 echo "faults: ok"

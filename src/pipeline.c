@@ -12,8 +12,33 @@
 #define GRAIN 2048
 #define LEAF_GRAIN 256   /* kd leaves (about 8 points each) per chunk of the kNN stage */
 
+/* ---- stages over ranges, the cancel flag polled ------------------------------------------------ */
+/* The pool hands a thread its whole share at once (with one thread, the whole range), so a stage
+ * polls the flag itself, every grain items: a few milliseconds of work. */
+typedef struct polled_job {
+    const rs_ctx *ctx;
+    rs__range_fn fn;
+    void *user;
+    size_t grain;
+} polled_job;
+
+static void polled_range(void *user, size_t b, size_t e)
+{
+    const polled_job *p = user;
+    for (size_t s = b; s < e && !rs__cancelled(p->ctx); s += p->grain) p->fn(p->user, s, RS_MIN(e, s + p->grain));
+}
+
+/* fn over [0, n) on the ctx's pool in pieces of grain items, polling the cancel flag before each:
+ * 0, or RS_EINTERRUPTED once it is set (pieces skipped). fn's results must not depend on the pieces. */
+static int pool_for_polled(const rs_ctx *ctx, unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user)
+{
+    polled_job p = {ctx, fn, user, grain};
+    int rc = rs__pool_for(ctx->pool, threads, n, grain, polled_range, &p);
+    return rc == 0 && rs__cancelled(ctx) ? RS_EINTERRUPTED : rc;
+}
+
 typedef struct stage_job {
-    const rs_ctx *ctx;          /* for the cancel flag, polled once per chunk */
+    const rs_ctx *ctx;          /* for the cancel flag */
     rs__analysis *a;
     const rs_tile *tile;
     const rs_params *p;
@@ -55,7 +80,6 @@ static void knn_leaves(stage_job *j, size_t b, size_t e)
 static void knn_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
-    if (rs__cancelled(j->ctx)) return;
     while (b < e) {
         size_t r = b + 1;
         while (r < e && j->leaves[r] == j->leaves[r - 1] + 1) r++;
@@ -96,15 +120,14 @@ static int tile_knn(stage_job *j, unsigned threads)
     int rc = j->kth_d2 && j->leaves && want && done ? 0 : RS_ENOMEM;
     for (size_t i = 0; rc == 0 && i < a->core; i++) want[i] = 1;
     if (rc == 0) list_leaves(j, want, done, &count);
-    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, count, LEAF_GRAIN, knn_range, j);
-    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows unset */
+    if (rc == 0) rc = pool_for_polled(j->ctx, threads, count, LEAF_GRAIN, knn_range, j);   /* rows unset if cancelled */
     for (size_t i = 0; rc == 0 && i < a->core; i++)
         for (size_t e = 0; e < a->k; e++) want[a->nbr[i * a->k + e]] = 1;
     listed = count;
     if (rc == 0) list_leaves(j, want, done, &count);
     if (rc == 0 && count > listed) {
         j->leaves += listed;
-        rc = rs__pool_for(j->ctx->pool, threads, count - listed, LEAF_GRAIN, knn_range, j);
+        rc = pool_for_polled(j->ctx, threads, count - listed, LEAF_GRAIN, knn_range, j);
         j->leaves -= listed;
     }
     for (size_t i = 0; rc == 0 && i < a->n; i++) {
@@ -130,7 +153,6 @@ static void c2_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
     const double *xyz = j->tile->points.xyz;
     for (size_t i = b; i < e; i++) {
         float r;
@@ -143,7 +165,6 @@ static void median_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
     rs__weight_median(&a->curv[b], j->c2, &a->nbr[b * a->k], a->k, e - b);
 }
 
@@ -156,10 +177,8 @@ static int tile_curvedness(stage_job *j, unsigned threads)
     a->radius = rs__arena_array(a->arena, a->core, sizeof *a->radius);
     j->c2 = rs__arena_array(a->arena, a->n, sizeof *j->c2);
     int rc = a->curv && a->radius && j->c2 ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->n, GRAIN, c2_range, j);
-    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
-    if (rc == 0) rc = rs__pool_for(j->ctx->pool, threads, a->core, GRAIN, median_range, j);
-    if (rc == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;
+    if (rc == 0) rc = pool_for_polled(j->ctx, threads, a->n, GRAIN, c2_range, j);
+    if (rc == 0) rc = pool_for_polled(j->ctx, threads, a->core, GRAIN, median_range, j);
     rs__arena_release(a->arena, j->c2);
     j->c2 = NULL;
     return rc;
@@ -169,19 +188,21 @@ static void nbhd_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
     double cos_cone = cos(j->p->cone_deg * 3.14159265358979323846 / 180.0);
     rs__nbhd_cut(a->nbr, a->nbr_count, a->h, j->tile->points.xyz, a->nrm, j->mp.signed_normals, a->k,
                  cos_cone, j->core_order, b, e);
 }
 
+/* The modes of the core points [b, e) of a pool chunk, polling the cancel flag every GRAIN points
+ * (not through pool_for_polled: the chunk's iteration count has one slot, chunk_iters[b / GRAIN]). */
 static void meanshift_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
-    if (rs__cancelled(j->ctx)) return;
-    uint64_t it = rs__meanshift(a->mode_pos, a->mode_nrm, j->tile->points.xyz, a->nrm, a->nbr,
-                                a->nbr_count, a->h, a->k, &j->mp, j->core_order, b, e);
+    uint64_t it = 0;
+    for (size_t s = b; s < e && !rs__cancelled(j->ctx); s += GRAIN)
+        it += rs__meanshift(a->mode_pos, a->mode_nrm, j->tile->points.xyz, a->nrm, a->nbr, a->nbr_count, a->h,
+                            a->k, &j->mp, j->core_order, s, RS_MIN(e, s + GRAIN));
     j->chunk_iters[b / GRAIN] += it;
 }
 
@@ -253,7 +274,7 @@ static int tile_normals(stage_job *j)
         }
         return 0;
     }
-    return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n, a->active);
+    return rs__normals_orient(a->nrm, pts->xyz, a->nbr, a->k, a->n, a->active, j->ctx->cancel);
 }
 
 int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_times *times)
@@ -265,7 +286,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     double t0 = rs__now();
     stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k, ctx->arena);
-    if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena);
+    if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena, ctx->cancel);
     if (rc == 0 && n) rc = core_order(&j, n, core);
     if (rc == 0 && n) rc = tile_knn(&j, p->threads);
     if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;
@@ -273,8 +294,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     double tw = rs__now();   /* the weights' curvedness counts as clustering, where they are used */
     if (rc == 0 && core && rs__size_controlled(p)) rc = tile_curvedness(&j, p->threads);
     tw = rs__now() - tw;
-    if (rc == 0 && core) rc = rs__pool_for(ctx->pool, p->threads, core, GRAIN, nbhd_range, &j);
-    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* chunks skipped: rows incomplete */
+    if (rc == 0 && core) rc = pool_for_polled(ctx, p->threads, core, GRAIN, nbhd_range, &j);   /* rows incomplete if cancelled */
     double t1 = rs__now();
     if (rc == 0 && core) {
         j.chunk_iters = rs__calloc_array(core / GRAIN + 1, sizeof *j.chunk_iters);
@@ -296,7 +316,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
 /* ---- the whole tile: sorted copy, analysis, clustering, fit ------------------------------------ */
 /* t's copy of in with its core and its halo each in Morton order (order.c): the stages' neighbour
  * reads then hit the cache whatever order the points came in. */
-static int sorted_copy(rs__tile_out *t, const rs_tile *in)
+static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *cancel)
 {
     size_t n = in->points.count, core = in->core_count;
     const float *sn = in->points.normals;
@@ -304,8 +324,8 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in)
     t->nrm = sn ? rs__arena_array(t->arena, n, 3 * sizeof *t->nrm) : NULL;
     t->perm = rs__arena_array(t->arena, n, sizeof *t->perm);
     if (!t->xyz || (sn && !t->nrm) || !t->perm) return RS_ENOMEM;
-    RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core));
-    RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n));
+    RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core, cancel));
+    RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n, cancel));
     for (size_t i = 0; i < n; i++) {
         memcpy(&t->xyz[3 * i], &in->points.xyz[3 * (size_t)t->perm[i]], 3 * sizeof *t->xyz);
         if (sn) memcpy(&t->nrm[3 * i], &sn[3 * (size_t)t->perm[i]], 3 * sizeof *t->nrm);
@@ -320,7 +340,7 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in)
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
                     size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count)
 {
-    if (!rs__size_controlled(p)) return rs__cluster(order, n, out_starts, out_count, pos, nrm, p);
+    if (!rs__size_controlled(p)) return rs__cluster(order, n, out_starts, out_count, pos, nrm, p, qin ? qin->cancel : NULL);
     return rs__cluster_quota(order, n, quota, out_starts, out_count, pos, qin);
 }
 
@@ -353,7 +373,7 @@ static int tile_clusters(rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts
     if (!t->flags) return RS_ENOMEM;
     if (!opts || !opts->fitted) return 0;
     hook_job j = {t, opts};
-    return rs__pool_for(ctx->pool, ctx->params.threads, t->count, HOOK_GRAIN, hook_range, &j);
+    return pool_for_polled(ctx, ctx->params.threads, t->count, HOOK_GRAIN, hook_range, &j);
 }
 
 int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts, rs__tile_out *out,
@@ -363,7 +383,7 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
     memset(out, 0, sizeof *out);
     out->arena = ctx->arena;
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
-    int rc = sorted_copy(out, in);
+    int rc = sorted_copy(out, in, ctx->cancel);
     if (rc < 0) {
         rs__tile_out_free(out);
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));

@@ -33,7 +33,8 @@ void rs__analysis_free(rs__analysis *a);
 /* The hierarchical splitting (rs__cluster) of the modes pos/nrm of the set order[0..n) with p's
  * criteria: the one place that calls it, for the core of a tile and for the streaming engine's
  * re-split of the clusters at a tile border, so both split alike. order is permuted, *out_starts
- * (malloc'd) holds *out_count + 1 offsets. */
+ * (malloc'd) holds *out_count + 1 offsets. qin: the size control's inputs and, for either rule, the
+ * cancel flag (qin may be NULL under the paper's rule). */
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
                     size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count);
 

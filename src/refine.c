@@ -47,8 +47,10 @@ static void fit_range(void *user, size_t b, size_t e)
 {
     fit_job *j = user;
     rs__hits hits = {0};
-    int rc = rs__cancelled(j->ctx) ? RS_EINTERRUPTED : 0;
+    int rc = 0;
     for (size_t t = b; t < e && rc == 0; t++) {
+        if ((t - b) % 64 == 0 && rs__cancelled(j->ctx)) rc = RS_EINTERRUPTED;   /* a chunk may be every cluster */
+        if (rc < 0) break;
         size_t c = j->which ? j->which[t] : t;
         rc = rs__splat_fit(&j->splats[c], j->a->kd, j->tile->points.xyz, j->a->nrm, j->a->h,
                            j->order + j->starts[c], j->starts[c + 1] - j->starts[c], &j->ctx->params, &hits);
@@ -78,6 +80,7 @@ static int fit_some(const rs_ctx *ctx, const rs__analysis *a, const rs_tile *til
 #define STRAY_BUDGET 100   /* with a target: at most count / STRAY_BUDGET such splits */
 
 typedef struct check_job {
+    const rs_ctx *ctx;       /* the cancel flag: the clusters left are not checked */
     const rs_tile *tile;
     const rs__analysis *a;
     const uint32_t *order, *starts;
@@ -101,6 +104,7 @@ static void check_range(void *user, size_t b, size_t e)
     check_job *j = user;
     for (size_t c = b; c < e; c++) {
         uint8_t over = 0;
+        if ((c - b) % 256 == 0 && rs__cancelled(j->ctx)) break;
         if (!j->fresh[c]) {
             j->over[c] = 0;
             continue;
@@ -133,10 +137,11 @@ static int refine_round(const rs_ctx *ctx, const rs_tile *tile, const rs__analys
                         uint8_t **fresh, int *done)
 {
     size_t old = *count, nover = 0;
-    uint8_t *over = rs__malloc_array(old, 1), *nf = NULL;
+    uint8_t *over = rs__calloc_array(old, 1), *nf = NULL;   /* zeros where a cancel stops the check */
     if (!over) return RS_ENOMEM;
-    check_job cj = {tile, a, order, *starts, *splats, bound, *fresh, over};
+    check_job cj = {ctx, tile, a, order, *starts, *splats, bound, *fresh, over};
     int rc = rs__pool_for(ctx->pool, ctx->params.threads, old, FIT_GRAIN, check_range, &cj);
+    if (rc == 0 && rs__cancelled(ctx)) rc = RS_EINTERRUPTED;   /* over[] is incomplete */
     for (size_t c = 0; c < old; c++) {
         if (over[c] == 2 && *stray_budget == 0) over[c] = 0;
         else if (over[c] == 2) --*stray_budget;
@@ -190,11 +195,12 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
 {
     const rs_params *p = &ctx->params;
     if (!rs__size_controlled(p))
-        return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0, NULL, out_starts, out_count);
+        return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0, &(rs__quota_in){.cancel = ctx->cancel},
+                               out_starts, out_count);
     double *w = rs__malloc_array(a->core, sizeof *w);
     float *r = rs__malloc_array(a->core, sizeof *r);
     int rc = w && r ? rs__tile_weights(ctx, a, w, r) : RS_ENOMEM;
-    rs__quota_in in = {w, tile->points.xyz, r, a->k};
+    rs__quota_in in = {w, tile->points.xyz, r, a->k, ctx->cancel};
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,
                              out_starts, out_count);

@@ -93,7 +93,7 @@ typedef struct span {
 } span;
 
 int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
-                const double *pos, const float *nrm, const rs_params *p)
+                const double *pos, const float *nrm, const rs_params *p, volatile const int *cancel)
 {
     uint32_t *tmp = rs__malloc_array(n, sizeof *tmp);
     double *proj = rs__malloc_array(n, sizeof *proj);
@@ -104,6 +104,10 @@ int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_co
     if (!tmp || !proj || !stack) goto done;
     if (n) stack[top++] = (span){0, n};
     while (top) {
+        if (cancel && *cancel) {
+            rc = RS_EINTERRUPTED;
+            goto done;
+        }
         span s = stack[--top];
         size_t m = s.e - s.b;
         int split = m > p->max_cluster ||
@@ -230,6 +234,10 @@ int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_st
     if (!tmp || !proj || !heap || !starts) goto done;
     if (n) heap_push(heap, &count, span_priority(order, 0, n, in));
     while (count > 0 && count < quota && heap[0].e - heap[0].b > 1) {
+        if (in->cancel && *in->cancel) {
+            rc = RS_EINTERRUPTED;
+            goto done;
+        }
         qspan s = heap_pop(heap, &count);
         size_t m = s.e - s.b, left = split_set(order + s.b, tmp, proj, m, pos);
         heap_push(heap, &count, span_priority(order + s.b, s.b, left, in));

@@ -60,8 +60,9 @@ static inline void rs__chol_solve(const double *l, const double *b, double *x, i
 
 /* ---- spatial order (order.c) ------------------------------------------------------------------- */
 /* perm[0..e-b) = the indices b..e-1 of xyz sorted along a Morton curve over their bounding box (ties
- * keep index order). Deterministic. 0 or RS_ENOMEM. */
-int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e);
+ * keep index order). Deterministic. 0, RS_ENOMEM, or RS_EINTERRUPTED once *cancel is set (polled
+ * between passes; cancel may be NULL). */
+int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e, volatile const int *cancel);
 
 /* ---- k-nearest neighbours (knn.c) -------------------------------------------------------------- */
 typedef struct rs__kdtree rs__kdtree;
@@ -76,8 +77,9 @@ void rs__hits_free(rs__hits *h);
 
 /* Build a kd-tree over n points xyz (borrowed: must outlive the tree). n < 2^32. */
 int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n);
-/* The same with its large arrays from arena (the tree must be freed before the arena's reset). */
-int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena);
+/* The same with its large arrays from arena (the tree must be freed before the arena's reset), and
+ * RS_EINTERRUPTED once *cancel is set (polled about every 64k points built; cancel may be NULL). */
+int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena, volatile const int *cancel);
 void rs__kd_free(rs__kdtree *kd);
 /* The n point indices in tree (spatially coherent) order: per-point loops that follow it read
  * neighbouring data from cache. Owned by the tree. */
@@ -118,9 +120,10 @@ void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, siz
 /* Make the sign of nrm consistent along the kNN graph: breadth-first from the extreme point (largest x)
  * of each connected component, whose normal is turned to +x; each visited neighbour is flipped to agree
  * with the point it was reached from. Only points with active[i] != 0 take part (active NULL: all);
- * rows of inactive points are never read. Deterministic. */
+ * rows of inactive points are never read. Deterministic.
+ * RS_EINTERRUPTED once *cancel is set (polled every 64k points visited; cancel may be NULL). */
 int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n,
-                       const uint8_t *active);
+                       const uint8_t *active, volatile const int *cancel);
 
 /* ---- adaptive neighbourhood (nbhd.c) ----------------------------------------------------------- */
 /* For points order[begin, end): keep, in place at the front of row i of nbr (k entries, kNN order), the
@@ -154,9 +157,10 @@ double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, s
 /* Split the set order[0..n) top-down (binary, by the plane through the centroid normal to the major
  * axis) while a set holds more than max_cluster modes or its variation exceeds threshold. On return
  * order is permuted so each cluster is contiguous and *out_starts (malloc'd, owned by the caller) holds
- * *out_count + 1 offsets. Deterministic. */
+ * *out_count + 1 offsets. Deterministic.
+ * RS_EINTERRUPTED once *cancel is set (polled at every split; cancel may be NULL). */
 int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
-                const double *pos, const float *nrm, const rs_params *p);
+                const double *pos, const float *nrm, const rs_params *p, volatile const int *cancel);
 
 /* What the size-controlled splitting weighs: per-point weights (NULL: 1 each) and, for the stretch
  * term, the points' positions and kNN radii (xyz NULL: no stretch term), k the kNN count of r. */
@@ -165,6 +169,7 @@ typedef struct rs__quota_in {
     const double *xyz;
     const float *r;
     size_t k;
+    volatile const int *cancel;   /* polled at every split: RS_EINTERRUPTED once set (NULL: never) */
 } rs__quota_in;
 /* Size-controlled splitting (rs_params target_count / target_ratio / max_error): starting from the
  * whole set order[0..n), split the set of highest priority (first the sets with a member farther

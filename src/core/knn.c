@@ -16,6 +16,7 @@
 
 #define LEAF_SIZE 12
 #define MAX_DEPTH 64
+#define BUILD_POLL 65536   /* the build polls the cancel flag at nodes of this many points or more */
 
 typedef struct kd_node {
     double split;
@@ -35,6 +36,7 @@ struct rs__kdtree {
     uint32_t *leaves;      /* leaf node indices in tree order */
     size_t leaf_count;
     rs__arena *arena;      /* of perm, pts, box and leaves (NULL: the heap) */
+    volatile const int *cancel;   /* during the build: stop once set (NULL: never) */
 };
 
 /* Widest dimension of the points pts[b, e) (tree order). */
@@ -105,6 +107,7 @@ static int build_node(rs__kdtree *kd, size_t ni, size_t b, size_t e, const doubl
     kd->nodes[ni].begin = (uint32_t)b;
     kd->nodes[ni].end = (uint32_t)e;
     if (e - b <= LEAF_SIZE) return 0;
+    if (e - b >= BUILD_POLL && kd->cancel && *kd->cancel) return RS_EINTERRUPTED;
     int dim = 0;
     if (depth < 3) {
         dim = widest_dim(kd->pts, b, e);
@@ -167,15 +170,17 @@ static int finish_boxes(rs__kdtree *kd)
     return 0;
 }
 
-int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n) { return rs__kd_build_in(out, xyz, n, NULL); }
+int rs__kd_build(rs__kdtree **out, const double *xyz, size_t n) { return rs__kd_build_in(out, xyz, n, NULL, NULL); }
 
-int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena)
+int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *arena, volatile const int *cancel)
 {
     if (n >= UINT32_MAX) return RS_ERANGE;
     rs__kdtree *kd = calloc(1, sizeof *kd);
     if (!kd) return RS_ENOMEM;
+    int rc = RS_ENOMEM;
     kd->n = n;
     kd->arena = arena;
+    kd->cancel = cancel;
     kd->perm = rs__arena_array(arena, n, sizeof *kd->perm);
     kd->pts = rs__arena_array(arena, n, 3 * sizeof(double));
     if (!kd->perm || !kd->pts || add_node(kd) == SIZE_MAX) goto fail;
@@ -184,12 +189,13 @@ int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *ar
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (size_t i = 0; i < n; i++)
         for (int d = 0; d < 3; d++) lo[d] = RS_MIN(lo[d], xyz[3 * i + d]), hi[d] = RS_MAX(hi[d], xyz[3 * i + d]);
-    if (build_node(kd, 0, 0, n, lo, hi, 0) < 0 || finish_boxes(kd) < 0) goto fail;
+    if ((rc = build_node(kd, 0, 0, n, lo, hi, 0)) < 0 || (rc = finish_boxes(kd)) < 0) goto fail;
+    kd->cancel = NULL;
     *out = kd;
     return 0;
 fail:
     rs__kd_free(kd);
-    return RS_ENOMEM;
+    return rc;
 }
 
 const uint32_t *rs__kd_order(const rs__kdtree *kd) { return kd->perm; }

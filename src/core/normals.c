@@ -70,8 +70,11 @@ typedef struct bucket_queue {
     edge *b[BUCKETS];
     size_t n[BUCKETS], cap[BUCKETS];
     size_t total;
-    int status;
+    int status;                   /* RS_ENOMEM, or RS_EINTERRUPTED once *cancel is set */
+    volatile const int *cancel;   /* polled every POLL_MASK + 1 points visited (NULL: never) */
 } bucket_queue;
+
+#define POLL_MASK 0xffff
 
 static void queue_push(bucket_queue *q, float cost, uint32_t to, uint32_t from)
 {
@@ -151,7 +154,7 @@ static size_t orient_from(bucket_queue *q, float *nrm, const uint32_t *nbr, size
         edge e = queue_pop(q);
         if (seen[e.to]) continue;
         seen[e.to] = 1;
-        visited++;
+        if ((++visited & POLL_MASK) == 0 && q->cancel && *q->cancel) q->status = RS_EINTERRUPTED;
         align_to(&nrm[3 * (size_t)e.to], &nrm[3 * (size_t)e.from]);
         push_neighbours(q, nrm, nbr, k, seen, e.to);
     }
@@ -163,12 +166,13 @@ static size_t orient_from(bucket_queue *q, float *nrm, const uint32_t *nbr, size
  * those are sorted (usually few: a full sort of all points cost as much as the propagation). Points
  * with active[i] == 0 are marked visited from the start: never seeds, never reached. */
 int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_t k, size_t n,
-                       const uint8_t *active)
+                       const uint8_t *active, volatile const int *cancel)
 {
     uint8_t *seen = rs__calloc_array(n, 1);
     seed_key *rest = NULL, *tmp = NULL;
     bucket_queue q;
     memset(&q, 0, sizeof q);
+    q.cancel = cancel;
     int rc = RS_ENOMEM;
     if (!seen) goto done;
     size_t first = n, visited = 0, m = 0, live = n;
@@ -185,8 +189,10 @@ int rs__normals_orient(float *nrm, const double *xyz, const uint32_t *nbr, size_
             if (!seen[i]) rest[m++] = (seed_key){xyz[3 * i], (uint32_t)i};
         sort_seeds(rest, tmp, m);
     }
-    for (size_t s = 0; s < m && q.status == 0; s++)
-        if (!seen[rest[s].i]) orient_from(&q, nrm, nbr, k, seen, rest[s].i);
+    for (size_t s = 0; s < m && q.status == 0; s++) {
+        if ((s & POLL_MASK) == 0 && cancel && *cancel) q.status = RS_EINTERRUPTED;
+        else if (!seen[rest[s].i]) orient_from(&q, nrm, nbr, k, seen, rest[s].i);
+    }
     rc = q.status;
 done:
     for (int b = 0; b < BUCKETS; b++) free(q.b[b]);

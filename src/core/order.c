@@ -33,10 +33,13 @@ static void morton_keys(uint64_t *key, const double *xyz, size_t b, size_t e, co
     }
 }
 
-/* Stable LSD radix sort of idx[0..n) by key (8 passes of 8 bits, skipping constant bytes). */
-static void radix_sort(uint32_t *idx, uint64_t *key, uint32_t *tmp_idx, uint64_t *tmp_key, size_t n)
+/* Stable LSD radix sort of idx[0..n) by key (8 passes of 8 bits, skipping constant bytes); stops
+ * with RS_EINTERRUPTED before a pass once *cancel is set. */
+static int radix_sort(uint32_t *idx, uint64_t *key, uint32_t *tmp_idx, uint64_t *tmp_key, size_t n,
+                      volatile const int *cancel)
 {
     for (int pass = 0; pass < 8; pass++) {
+        if (cancel && *cancel) return RS_EINTERRUPTED;
         size_t count[257] = {0};
         int shift = pass * 8;
         for (size_t i = 0; i < n; i++) count[((key[i] >> shift) & 0xff) + 1]++;
@@ -50,9 +53,10 @@ static void radix_sort(uint32_t *idx, uint64_t *key, uint32_t *tmp_idx, uint64_t
         memcpy(idx, tmp_idx, n * sizeof *idx);
         memcpy(key, tmp_key, n * sizeof *key);
     }
+    return 0;
 }
 
-int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e)
+int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e, volatile const int *cancel)
 {
     size_t n = e - b;
     if (n == 0) return 0;
@@ -67,8 +71,7 @@ int rs__spatial_order(uint32_t *perm, const double *xyz, size_t b, size_t e)
     if (key && tkey && tidx) {
         morton_keys(key, xyz, b, e, lo, scale);
         for (size_t i = 0; i < n; i++) perm[i] = (uint32_t)(b + i);
-        radix_sort(perm, key, tidx, tkey, n);
-        rc = 0;
+        rc = radix_sort(perm, key, tidx, tkey, n, cancel);
     }
     free(key);
     free(tkey);

@@ -113,7 +113,7 @@ static int input_prepare(bl_input *b, const rs_points *in, int need_graph)
         return 0;
     }
     rs__normals_pca(b->nrm, b->xyz, b->nbr, BL_K, NULL, 0, b->n);
-    return rs__normals_orient(b->nrm, b->xyz, b->nbr, BL_K, b->n, NULL);
+    return rs__normals_orient(b->nrm, b->xyz, b->nbr, BL_K, b->n, NULL, NULL);
 }
 
 /* Centroid and mean normal of each of the m clusters of labels into out (labels handed over). */
@@ -774,7 +774,7 @@ static int subset_normals(float *out, const rs_points *in, const uint32_t *chose
     if (rc == 0) rs__normals_pca(out, in->xyz, nbr, k, NULL, 0, m);
     if (rc == 0) rc = rs__kd_build(&kd, cx, m);
     for (size_t c = 0; rc == 0 && c < m; c++) rs__kd_knn(kd, cx + 3 * c, kc, nbr + c * kc, d2);
-    if (rc == 0) rc = rs__normals_orient(out, cx, nbr, kc, m, NULL);
+    if (rc == 0) rc = rs__normals_orient(out, cx, nbr, kc, m, NULL, NULL);
     rs__kd_free(kd);
     free(cx);
     free(nbr);

@@ -74,7 +74,7 @@ static int probe_support(double **sel, size_t *ns, const rs__box *box, const rs_
 }
 
 static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, const rs__pbuf *core,
-                        const rs_params *p)
+                        const rs_params *p, volatile const int *cancel)
 {
     rs__kdtree *kd = NULL;
     double *sel = NULL, *d2 = NULL;
@@ -85,12 +85,14 @@ static int probes_build(probes *pr, const rs__box *box, const rs__box *bbox, con
     if (rc == 0 && ns) {
         d2 = rs__malloc_array(ns, sizeof *d2);
         all = rs__malloc_array(ns, sizeof *all);
-        rc = d2 && all ? rs__kd_build(&kd, sel, ns) : RS_ENOMEM;
+        rc = d2 && all ? rs__kd_build_in(&kd, sel, ns, NULL, cancel) : RS_ENOMEM;
     }
     size_t leaves = kd ? rs__kd_leaf_count(kd) : 0, k = RS_MIN((size_t)p->k, ns);
     size_t stride = RS_MAX((size_t)1, RS_MIN((size_t)PROBE_STRIDE, ns / PROBE_MIN));
     const uint32_t *perm = kd ? rs__kd_order(kd) : NULL;
     for (size_t l = 0; rc == 0 && l < leaves; l += stride) {
+        if (l % (256 * stride) == 0 && cancel && *cancel) rc = RS_EINTERRUPTED;
+        if (rc < 0) break;
         rs__kd_knn_leaves(kd, k, l, l + 1, NULL, d2, NULL);
         for (size_t t = rs__kd_leaf_first(kd, l); t < rs__kd_leaf_first(kd, l + 1); t++) {
             const double *q = &sel[3 * (size_t)perm[t]];
@@ -130,6 +132,7 @@ static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs
     double wmax = pr ? pr->wmax : 0;
     for (size_t c = 0; c < st->chunk_count; c++) {
         const rs__chunk *ch = &st->chunks[c];
+        if (rs__cancelled(&j->w->wctx)) return RS_EINTERRUPTED;
         RS_TRY(rs__pbuf_reserve(b, b->n + ch->count, wn));
         if (!near) {
             RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
@@ -167,7 +170,7 @@ static int load_tile(tile_job *j, rs__pbuf *b, double *w, uint32_t **adj, size_t
     probes pr;
     memset(&pr, 0, sizeof pr);
     const rs__box *box = rs__grid_box(&R->part.grid, t);
-    int rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params);
+    int rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params, j->w->wctx.cancel);
     *w = pr.wmax;
     if (rc == 0) rc = rs__grid_near(&R->part.grid, box, *w, t, adj, adj_count);
     /* The tile's memory was planned for tile_points * RS__HALO_FACTOR points: where a denser neighbour

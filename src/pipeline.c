@@ -314,8 +314,43 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
 }
 
 /* ---- the whole tile: sorted copy, analysis, clustering, fit ------------------------------------ */
-/* t's copy of in with its core and its halo each in Morton order (order.c): the stages' neighbour
- * reads then hit the cache whatever order the points came in. */
+/* The origin o of the n points' coordinates in the stages: per axis, the centre of their box rounded
+ * to a multiple of u, the power of two in (2 s, 4 s] for the box's largest side s, or 0 where that
+ * multiple is -u, 0 or u (a box near 0 keeps its coordinates). A translation by a multiple of u then
+ * moves o by as much and leaves x - o as it was, and x - o is exact: where o != 0, |o| >= 2u and
+ * |x - o| <= u/2 + s/2 < 3u/4, so x lies within a factor 2 of o (Sterbenz), and adding o back gives
+ * x again. */
+static void tile_origin(double o[3], const double *xyz, size_t n)
+{
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, side = 0;
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++) lo[d] = RS_MIN(lo[d], xyz[3 * i + d]), hi[d] = RS_MAX(hi[d], xyz[3 * i + d]);
+    for (int d = 0; n && d < 3; d++) side = RS_MAX(side, hi[d] - lo[d]);
+    int e;
+    (void)frexp(side, &e);   /* 2^(e-1) <= side < 2^e */
+    double u = ldexp(1.0, e + 1);
+    for (int d = 0; d < 3; d++) {
+        double m = side > 0 ? nearbyint((lo[d] + 0.5 * (hi[d] - lo[d])) / u) : 0;
+        o[d] = fabs(m) <= 1 ? 0 : m * u;
+    }
+}
+
+/* Move the tile's results by o: its points, the core's modes and the splat centres (back to the
+ * input's coordinates; exact for the points, see tile_origin). */
+static void tile_shift(rs__tile_out *t, const double o[3])
+{
+    if (o[0] == 0 && o[1] == 0 && o[2] == 0) return;
+    for (size_t i = 0; i < t->tile.points.count; i++)
+        for (int d = 0; d < 3; d++) t->xyz[3 * i + d] += o[d];
+    for (size_t i = 0; i < t->tile.core_count; i++)
+        for (int d = 0; d < 3; d++) t->a.mode_pos[3 * i + d] += o[d];
+    for (size_t c = 0; c < t->count; c++)
+        for (int d = 0; d < 3; d++) t->splats[c].center[d] += o[d];
+}
+
+/* t's copy of in with its core and its halo each in Morton order (order.c), relative to the tile's
+ * origin (t->origin): the stages' neighbour reads then hit the cache whatever order the points came
+ * in, and their arithmetic does not depend on where the tile lies. */
 static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *cancel)
 {
     size_t n = in->points.count, core = in->core_count;
@@ -326,8 +361,9 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *c
     if (!t->xyz || (sn && !t->nrm) || !t->perm) return RS_ENOMEM;
     RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core, cancel));
     RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n, cancel));
+    tile_origin(t->origin, in->points.xyz, n);
     for (size_t i = 0; i < n; i++) {
-        memcpy(&t->xyz[3 * i], &in->points.xyz[3 * (size_t)t->perm[i]], 3 * sizeof *t->xyz);
+        for (int d = 0; d < 3; d++) t->xyz[3 * i + d] = in->points.xyz[3 * (size_t)t->perm[i] + d] - t->origin[d];
         if (sn) memcpy(&t->nrm[3 * i], &sn[3 * (size_t)t->perm[i]], 3 * sizeof *t->nrm);
     }
     t->tile.points.xyz = t->xyz;
@@ -345,7 +381,8 @@ int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *n
 }
 
 /* The core modes split into clusters and their splats (refine.c): t->order, t->starts, t->count,
- * t->splats; then the caller's hook on every cluster, in parallel. */
+ * t->splats; then everything back in the input's coordinates, and the caller's hook on every
+ * cluster, in parallel. */
 typedef struct hook_job {
     rs__tile_out *t;
     const rs__tile_opts *opts;
@@ -369,6 +406,7 @@ static int tile_clusters(rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
     RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->order, &t->starts, &t->splats, &t->count));
+    tile_shift(t, t->origin);
     t->flags = rs__arena_calloc(t->arena, t->count, 1);
     if (!t->flags) return RS_ENOMEM;
     if (!opts || !opts->fitted) return 0;

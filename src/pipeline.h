@@ -41,6 +41,7 @@ int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *n
 /* A tile after every stage; all arrays owned by it until rs__tile_out_free. */
 typedef struct rs__tile_out {
     rs_tile tile;        /* the sorted tile: views of xyz and nrm */
+    double origin[3];    /* the stages ran on xyz - origin (a.kd holds those); the rest is moved back */
     double *xyz;         /* 3n: the input points, the core and the halo each in Morton order */
     float *nrm;          /* 3n: their input normals, or NULL */
     uint32_t *perm;      /* n: perm[t] = index in the input tile of sorted point t (if keep_perm) */
@@ -62,7 +63,8 @@ typedef struct rs__tile_opts {
      * them (a tile in memory then holds one copy of its points). Called once, on the calling thread. */
     void (*sorted)(void *user);
     /* The analysis is done (t->a is set), the splitting comes next: for what the per-cluster hook
-     * reads. 0, or a negative status that fails the tile. */
+     * reads. t->xyz and the modes are still relative to t->origin here. 0, or a negative status
+     * that fails the tile. */
     int (*analysed)(void *user, const rs__tile_out *t);
     /* Cluster c is fitted: members mem[0..m) (sorted indices), splat s. Runs on the tile's worker
      * threads, concurrently for distinct clusters; the value is kept in t->flags[c]. */
@@ -71,8 +73,9 @@ typedef struct rs__tile_opts {
 } rs__tile_opts;
 
 /* One tile through every stage: a copy with its core [0, core_count) and its halo each in Morton
- * order, the analysis (rs__analyze), the hierarchical splitting of the core modes, and one splat a
- * cluster fitted in parallel over clusters (the hooks called on the way). opts may be NULL; times
+ * order, relative to the tile's origin, the analysis (rs__analyze), the hierarchical splitting of the
+ * core modes, and one splat a cluster fitted in parallel over clusters; then the points, modes and
+ * splats moved back to the input's coordinates (the hooks called on the way). opts may be NULL; times
  * (may be NULL) gains the stages' seconds. 0, or a negative status with ctx's message set and *out
  * zeroed. */
 int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts, rs__tile_out *out,

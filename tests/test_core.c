@@ -464,6 +464,60 @@ static void test_threads_identical(void)
     free(xyz);
 }
 
+/* Translation: a wavy sheet and a sphere (coordinates on a 2^-24 grid, so that the translated cloud
+ * is exactly the cloud moved) at the origin and moved by T = (500000, 5000000, 100) give the same
+ * splats moved: the same count, the same normals, axes, curvatures and members, centres within the
+ * rounding of the final addition (far inside the 1e-9 of the coordinates asked for). Before, the
+ * stages computed on the absolute coordinates and the two runs differed in every field. */
+static void translation_matches(rs_ctx *ctx, const double *xyz, size_t n)
+{
+    const double T[3] = {500000, 5000000, 100};
+    double *moved = shape_alloc(n);
+    for (size_t i = 0; i < 3 * n; i++) moved[i] = xyz[i] + T[i % 3];
+    rs_result a, b;
+    rs_tile ta = {{xyz, NULL, n}, n}, tb = {{moved, NULL, n}, n};
+    ASSERT_EQ(rs_resample(ctx, &ta, &a), 0);
+    ASSERT_EQ(rs_resample(ctx, &tb, &b), 0);
+    ASSERT_EQ(a.splat_count, b.splat_count);
+    double worst = 0;
+    for (size_t c = 0; c < a.splat_count && c < b.splat_count; c++) {
+        rs_splat sa = a.splats[c], sb = b.splats[c];
+        for (int d = 0; d < 3; d++) {
+            double e = fabs(sb.center[d] - (sa.center[d] + T[d]));
+            ASSERT_TRUE(e <= 1e-9 * fabs(sb.center[d]));
+            worst = RS_MAX(worst, e / fabs(sb.center[d]));
+            sa.center[d] = sb.center[d] = 0;
+        }
+        ASSERT_TRUE(memcmp(&sa, &sb, sizeof sa) == 0);
+    }
+    ASSERT_TRUE(worst <= 1e-15);   /* the rounding of c + T alone */
+    ASSERT_TRUE(memcmp(a.labels, b.labels, n * sizeof *a.labels) == 0);
+    rs_result_free(&a);
+    rs_result_free(&b);
+    free(moved);
+}
+
+static void test_translation(void)
+{
+    size_t n = 20000;
+    double *xyz = shape_alloc(n);
+    const double c[3] = {0.1, -0.2, 0.05};
+    rs_ctx *paper = ctx_with(0.1, 0.2, 2), *sized = NULL;
+    rs_params p = rs_params_default();   /* the size-controlled default, 5% */
+    ASSERT_EQ(rs_ctx_create(&sized), 0);
+    ASSERT_EQ(rs_ctx_set_params(sized, &p), 0);
+    for (int shape = 0; shape < 2; shape++) {
+        if (shape == 0) shape_wavy(xyz, n, 1.0, 0.02, 0.08, 23);
+        else shape_sphere(xyz, n, 0.5, c, 29);
+        for (size_t i = 0; i < 3 * n; i++) xyz[i] = ldexp(nearbyint(ldexp(xyz[i], 24)), -24);
+        translation_matches(paper, xyz, n);
+        translation_matches(sized, xyz, n);
+    }
+    rs_ctx_free(paper);
+    rs_ctx_free(sized);
+    free(xyz);
+}
+
 /* ---- curvature awareness and the paper's controls ---- */
 
 /* A flat unit square and, beside it, nine spheres of radius 6 point spacings: flat and curved parts
@@ -609,6 +663,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_cluster_invariants);
     RUN_TEST(test_halo_inactive);
     RUN_TEST(test_threads_identical);
+    RUN_TEST(test_translation);
     RUN_TEST(test_curvature_aware_controls);
     RUN_TEST(test_bad_params);
     RUN_TEST(test_tiny_inputs);

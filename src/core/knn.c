@@ -394,15 +394,15 @@ static inline uint32_t query_tie(const batch_state *s, size_t qi)
     return s->count[qi] < s->k ? UINT32_MAX : s->kd->perm[s->pos[qi][s->k - 1]];
 }
 
-/* s->bound and s->tie from the queries' lists. */
+/* s->bound and s->tie from the queries' lists (tie read for the queries at the bound alone: usually
+ * one index lookup a leaf). */
 static void batch_bound(batch_state *s)
 {
     double bound = 0;
     uint32_t tie = 0;
-    for (size_t qi = 0; qi < s->m; qi++) {
-        if (s->worst[qi] > bound) bound = s->worst[qi], tie = 0;
+    for (size_t qi = 0; qi < s->m; qi++) bound = RS_MAX(bound, s->worst[qi]);
+    for (size_t qi = 0; qi < s->m; qi++)
         if (s->worst[qi] == bound) tie = RS_MAX(tie, query_tie(s, qi));
-    }
     s->bound = bound, s->tie = tie;
 }
 

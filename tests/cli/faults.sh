@@ -46,7 +46,8 @@ done
 # copies 16 s, 200k never finished); the limit leaves a margin of about ten over a release build
 yes '1 2 3' | head -n 200000 >"$T/same.xyz"
 t0=$(date +%s.%N)
-timeout -k 1 30 "$BIN/resplat" -q --format xyz "$T/same.xyz" -o "$T/same.out"; st=$?
+limit=; command -v timeout >/dev/null 2>&1 && limit="timeout -k 1 30"
+$limit "$BIN/resplat" -q --format xyz "$T/same.xyz" -o "$T/same.out"; st=$?
 t1=$(date +%s.%N)
 [ "$st" -eq 0 ] || fail "200k identical points: exit $st"
 awk -v a="$t0" -v b="$t1" 'BEGIN { exit !(b - a < 10) }' || fail "200k identical points: $(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }') s"

@@ -65,6 +65,11 @@ int rs_test_finish(const char *prog);
 
 /* Path of a file under ../shared/data (RS_SHARED_DATA overrides), or NULL if it is not there. */
 const char *rs_test_data(const char *rel);
+/* A path name inside this run's scratch directory ($TMPDIR or /tmp, made on first use, removed by
+ * rs_test_finish unless RS_TEST_KEEP is set); the last 8 returned stay valid. */
+const char *rs_test_tmp(const char *name);
+/* One context for the program's tests (freed by rs_test_finish). */
+rs_ctx *rs_test_ctx(void);
 /* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
  * curvatures, count). Returns the count or -1; *out malloc'd (the caller frees it). */
 long rs_test_read_splats(const char *path, rs_splat **out);

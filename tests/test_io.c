@@ -12,27 +12,12 @@
 #include "resplat_tools.h"
 #include "test.h"
 
-static char tmp_root[256];
-
-/* A fresh file name inside this run's temporary directory. */
-static const char *tmp_path(const char *name)
-{
-    static char path[8][512];
-    static int slot;
-    if (!tmp_root[0]) {
-        snprintf(tmp_root, sizeof tmp_root, "/tmp/rs_test_io.XXXXXX");
-        if (!mkdtemp(tmp_root)) abort();
-    }
-    char *p = path[slot++ % 8];
-    snprintf(p, 512, "%s/%s", tmp_root, name);
-    return p;
-}
-
 /* A new empty directory under the run's temporary directory, and a file name inside it. */
 static const char *fresh_file(const char *dir, const char *name, char *out, int size)
 {
-    mkdir(tmp_path(dir), 0700);
-    snprintf(out, (size_t)size, "%.255s/%.64s/%.64s", tmp_root, dir, name);
+    const char *d = rs_test_tmp(dir);
+    mkdir(d, 0700);
+    snprintf(out, (size_t)size, "%.400s/%.64s", d, name);
     return out;
 }
 
@@ -82,17 +67,10 @@ static void make_points(double *xyz, float *nrm, size_t n, unsigned long long se
 }
 
 /* The context of every test here (made on first use, freed at the end of main). */
-static rs_ctx *test_ctx(void)
-{
-    static rs_ctx *ctx;
-    if (!ctx && rs_ctx_create(&ctx) < 0) abort();
-    return ctx;
-}
-
 /* Load path into *c and return its point count, or the negative status (*c untouched). */
 static long load(const char *path, rs_cloud *c)
 {
-    int rc = rs_cloud_load(test_ctx(), path, c);
+    int rc = rs_cloud_load(rs_test_ctx(), path, c);
     return rc < 0 ? rc : (long)c->count;
 }
 
@@ -116,9 +94,9 @@ static void load_piped(const void *data, size_t n, int *rc, char *err, size_t si
     dup2(fds[0], 0);
     close(fds[0]);
     rs_cloud c;
-    *rc = rs_cloud_load(test_ctx(), "-", &c);
+    *rc = rs_cloud_load(rs_test_ctx(), "-", &c);
     if (*rc == 0) rs_cloud_free(&c);
-    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(rs_test_ctx()) : "");
     dup2(saved, 0);
     close(saved);
 }
@@ -127,16 +105,16 @@ static void load_piped(const void *data, size_t n, int *rc, char *err, size_t si
 static void load_err(const char *path, int *rc, char *err, size_t size)
 {
     rs_cloud c;
-    *rc = rs_cloud_load(test_ctx(), path, &c);
+    *rc = rs_cloud_load(rs_test_ctx(), path, &c);
     if (*rc == 0) rs_cloud_free(&c);
-    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    snprintf(err, size, "%s", *rc < 0 ? rs_ctx_last_error(rs_test_ctx()) : "");
 }
 
 /* rs_mesh_load with the message of a failure copied to err. */
 static int mesh_load(const char *path, rs_mesh *m, char *err, size_t size)
 {
-    int rc = rs_mesh_load(test_ctx(), path, m);
-    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    int rc = rs_mesh_load(rs_test_ctx(), path, m);
+    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(rs_test_ctx()) : "");
     return rc;
 }
 
@@ -152,7 +130,7 @@ static void points_round_trip(rs_format fmt, uint64_t hint, int with_normals)
     snprintf(dir, sizeof dir, "rt%d", (int)fmt);
     fresh_file(dir, "rt.ply", path, (int)sizeof path);
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, fmt, RS_CONTENT_POINTS, hint ? N : 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, fmt, RS_CONTENT_POINTS, hint ? N : 0, NULL), 0);
     rs_writer_set_normals(w, with_normals);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, 1000), 0);
     ASSERT_EQ(rs_writer_points(w, xyz + 3000, nrm + 3000, N - 1000), 0);
@@ -164,7 +142,7 @@ static void points_round_trip(rs_format fmt, uint64_t hint, int with_normals)
     else ASSERT_TRUE(back.normals == NULL);
     rs_cloud_free(&back);
     ASSERT_TRUE(back.xyz == NULL && back.normals == NULL && back.count == 0);   /* zeroed */
-    ASSERT_EQ(dir_entries(tmp_path(dir)), 1); /* no temporary left beside it */
+    ASSERT_EQ(dir_entries(rs_test_tmp(dir)), 1); /* no temporary left beside it */
     unlink(path);
 }
 
@@ -196,9 +174,9 @@ static void splats_round_trip(rs_format fmt)
     enum { N = 500 };
     static rs_splat s[N];
     make_splats(s, N);
-    const char *path = tmp_path("splats.ply");
+    const char *path = rs_test_tmp("splats.ply");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, fmt, RS_CONTENT_SPLATS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, fmt, RS_CONTENT_SPLATS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_splats(w, s, N), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     rs_cloud c;
@@ -232,29 +210,29 @@ static void test_splats_xyz(void) { splats_round_trip(RS_FMT_XYZ); }
 static void test_writer_hint_and_abort(void)
 {
     char path[600];
-    const char *dir = tmp_path("hint");
+    const char *dir = rs_test_tmp("hint");
     fresh_file("hint", "hint.ply", path, (int)sizeof path);
     double xyz[6] = {1, 2, 3, 4, 5, 6};
     rs_writer *w;
-    const char *err = rs_ctx_last_error(test_ctx());
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL), 0);
+    const char *err = rs_ctx_last_error(rs_test_ctx());
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 3, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
     ASSERT_TRUE(rs_writer_finish(w) < 0);   /* the message is in the writer's ctx, w is freed */
     ASSERT_TRUE(strstr(err, path) && strstr(err, "count_hint"));
     ASSERT_EQ(dir_entries(dir), 0);
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
     ASSERT_EQ(dir_entries(dir), 1); /* the temporary */
     ASSERT_TRUE(access(path, F_OK) != 0);
     rs_writer_free(w);
     ASSERT_EQ(dir_entries(dir), 0);
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
     ASSERT_TRUE(rs_writer_points(w, xyz, NULL, 2) < 0); /* wrong content */
     ASSERT_TRUE(strstr(err, "writer opened for splats") != NULL);
     rs_writer_free(w);
     rs_writer_free(NULL);
     ASSERT_EQ(rs_writer_finish(NULL), RS_EPARAM);
-    ASSERT_TRUE(rs_writer_open(test_ctx(), &w, "/nonexistent-dir/x.ply", RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0,
+    ASSERT_TRUE(rs_writer_open(rs_test_ctx(), &w, "/nonexistent-dir/x.ply", RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0,
                                NULL) < 0);
     ASSERT_TRUE(strstr(err, "/nonexistent-dir/x.ply: ") == err);
     ASSERT_EQ(rs_writer_open(NULL, &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), RS_EPARAM);
@@ -263,9 +241,9 @@ static void test_writer_hint_and_abort(void)
 /* An empty cloud is a valid PLY with zero vertices. */
 static void test_writer_empty(void)
 {
-    const char *path = tmp_path("empty.ply");
+    const char *path = rs_test_tmp("empty.ply");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_SPLATS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     ASSERT_EQ(load_count(path), 0);
     unlink(path);
@@ -298,7 +276,7 @@ static size_t binary_ply(unsigned char *buf)
 /* Every proper prefix must fail with RS_ETRUNCATED or RS_EFORMAT; the whole file must succeed. */
 static void truncation_sweep(const unsigned char *data, size_t len)
 {
-    const char *path = tmp_path("trunc.ply");
+    const char *path = rs_test_tmp("trunc.ply");
     for (size_t k = 0; k < len; k++) {
         write_bytes(path, data, k);
         long rc = load_count(path);
@@ -327,7 +305,7 @@ static void test_truncated_message(void)
 {
     unsigned char buf[512];
     size_t n = binary_ply(buf);
-    const char *path = tmp_path("short.ply");
+    const char *path = rs_test_tmp("short.ply");
     size_t cut = n - 13 - 12 + 5; /* inside vertex 2 */
     write_bytes(path, buf, cut);
     int rc;
@@ -346,11 +324,11 @@ static void test_truncated_message(void)
 /* Write text to a file and return its load status / count. */
 static long load_text(const char *text, char *err, size_t size)
 {
-    const char *path = tmp_path("case.ply");
+    const char *path = rs_test_tmp("case.ply");
     write_bytes(path, text, strlen(text));
     rs_cloud c;
-    int rc = rs_cloud_load(test_ctx(), path, &c);
-    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(test_ctx()) : "");
+    int rc = rs_cloud_load(rs_test_ctx(), path, &c);
+    snprintf(err, size, "%s", rc < 0 ? rs_ctx_last_error(rs_test_ctx()) : "");
     if (rc < 0) return rc;
     long n = (long)c.count;
     rs_cloud_free(&c);
@@ -418,7 +396,7 @@ static void test_nan_inf(void)
     size_t n = binary_ply(buf);
     const float nan = NAN;
     memcpy(buf + n - 13 - 8, &nan, 4); /* y of vertex 2 */
-    const char *path = tmp_path("nan.ply");
+    const char *path = rs_test_tmp("nan.ply");
     write_bytes(path, buf, n);
     int rc;
     load_err(path, &rc, err, sizeof err);
@@ -429,12 +407,12 @@ static void test_nan_inf(void)
 
 static void test_unknown_keyword_warns(void)
 {
-    const char *path = tmp_path("kw.ply");
+    const char *path = rs_test_tmp("kw.ply");
     const char *text = "ply\nformat ascii 1.0\nobj_info x\nfrobnicate 3\nelement vertex 1\n"
                        "property int8 x\nproperty int16 y\nproperty uint32 z\nend_header\n-1 -300 4000000000\n";
     write_bytes(path, text, strlen(text));
     rs_reader *r;
-    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
     ASSERT_EQ(rs_reader_warning_count(r), 1);
     ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "header line 4: unknown keyword 'frobnicate'") != NULL);
     double xyz[3];
@@ -457,7 +435,7 @@ static void test_element_order_and_lists(void)
                        "property float nz\nelement range_grid 2\nproperty list uchar int vertex_indices\n"
                        "end_header\n4 0 1 2 3\n3 3 2 1\n0 1 2 3 0 0 1\n2 9 9 4 5 6 0 1 0\n1 7 7 8 9 1 0 0\n"
                        "3 1 2 3 10 11 12 0 0 -1\n1 3\n0\n";
-    const char *path = tmp_path("order.ply");
+    const char *path = rs_test_tmp("order.ply");
     write_bytes(path, text, strlen(text));
     rs_cloud c;
     ASSERT_EQ(load(path, &c), 4);
@@ -500,7 +478,7 @@ static void test_binary_lists_and_range(void)
     const unsigned char idx[12] = {0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2}; /* 0 1 2: 2 is out of range */
     memcpy(buf + n, idx, 12);
     n += 12;
-    const char *path = tmp_path("be.ply");
+    const char *path = rs_test_tmp("be.ply");
     write_bytes(path, buf, n);
     rs_cloud c;
     ASSERT_EQ(load(path, &c), 2);
@@ -519,7 +497,7 @@ static void test_tristrips(void)
     const char *text = "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
                        "property float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n"
                        "0 0 0\n1 0 0\n0 1 0\n1 1 0\n2 2 0\n9 0 1 2 3 4 -1 4 3 2\n";
-    const char *path = tmp_path("strip.ply");
+    const char *path = rs_test_tmp("strip.ply");
     write_bytes(path, text, strlen(text));
     rs_mesh m;
     char err[512];
@@ -536,7 +514,7 @@ static void test_tristrips(void)
 static void test_xyz_variants(void)
 {
     char err[512];
-    const char *path = tmp_path("c.xyz");
+    const char *path = rs_test_tmp("c.xyz");
     const char *t1 = "x,y,z\n# comment\n\n1,2,3,99\n 4\t5\t6\t7\n7 ; 8 ; 9\r\n-1e2 .5 5.\n";
     write_bytes(path, t1, strlen(t1));
     rs_cloud c;
@@ -571,12 +549,12 @@ static void test_obj(void)
 {
     const char *text = "# obj\nmtllib a.mtl\no thing\nv 0 0 0 1 0 0\nv 1 0 0\nvn 0 0 1\nvt 0 0\n"
                        "v 1 1 0\nv 0 1 0\ng grp\nf 1/1/1 2/2/1 3/3/1 4/4/1\nf -4//1 -2//1 -1//1\n";
-    const char *path = tmp_path("m.obj");
+    const char *path = rs_test_tmp("m.obj");
     write_bytes(path, text, strlen(text));
     rs_cloud c;
     rs_reader *r;
     char err[512];
-    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
     ASSERT_TRUE(strcmp(rs_reader_format(r), "obj") == 0);
     rs_reader_free(r);
     ASSERT_EQ(load(path, &c), 4);
@@ -627,7 +605,7 @@ static void test_las(void)
 {
     unsigned char b[600];
     size_t n = make_las(b);
-    const char *path = tmp_path("t.las");
+    const char *path = rs_test_tmp("t.las");
     write_bytes(path, b, n);
     rs_cloud c;
     ASSERT_EQ(load(path, &c), 3);
@@ -662,7 +640,7 @@ static void test_zstd(void)
     size_t zn = ZSTD_compress2(cc, z, cap, ascii_ply, len);
     ZSTD_freeCCtx(cc);
     ASSERT_TRUE(!ZSTD_isError(zn));
-    const char *path = tmp_path("c.ply.zst");
+    const char *path = rs_test_tmp("c.ply.zst");
     write_bytes(path, z, zn);
     rs_cloud c;
     ASSERT_EQ(load(path, &c), 3);
@@ -686,9 +664,9 @@ static void test_zstd_large(void)
     static double xyz[3 * N];
     static float nrm[3 * N];
     make_points(xyz, nrm, N, 7);
-    const char *plain = tmp_path("big.ply"), *path = tmp_path("big.ply.zst");
+    const char *plain = rs_test_tmp("big.ply"), *path = rs_test_tmp("big.ply.zst");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     size_t len = 0;
@@ -714,7 +692,7 @@ static void test_pipe(void)
     static double xyz[3 * N];
     static float nrm[3 * N];
     make_points(xyz, nrm, N, 99);
-    const char *spool = tmp_path("spool");
+    const char *spool = rs_test_tmp("spool");
     mkdir(spool, 0700);
     int fds[2];
     ASSERT_EQ(pipe(fds), 0);
@@ -726,7 +704,7 @@ static void test_pipe(void)
         close(fds[0]);
         close(fds[1]);
         rs_writer *w;
-        int rc = rs_writer_open(test_ctx(), &w, "-", RS_FMT_PLY_BE, RS_CONTENT_POINTS, 0, spool);
+        int rc = rs_writer_open(rs_test_ctx(), &w, "-", RS_FMT_PLY_BE, RS_CONTENT_POINTS, 0, spool);
         if (rc == 0) rc = rs_writer_points(w, xyz, nrm, N);
         if (rc == 0) rc = rs_writer_finish(w);
         _exit(rc == 0 ? 0 : 1);
@@ -792,14 +770,14 @@ static void test_batches(void)
     static double xyz[3 * N], got[3 * N];
     static float nrm[3 * N];
     make_points(xyz, nrm, N, 3);
-    const char *path = tmp_path("batch.ply");
+    const char *path = rs_test_tmp("batch.ply");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BE, RS_CONTENT_POINTS, N, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BE, RS_CONTENT_POINTS, N, NULL), 0);
     rs_writer_set_normals(w, 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, N), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     rs_reader *r;
-    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
     ASSERT_TRUE(strcmp(rs_reader_format(r), "ply-be") == 0);
     ASSERT_EQ(rs_reader_count_hint(r), N);
     ASSERT_EQ(rs_reader_has_normals(r), 0);
@@ -820,13 +798,13 @@ static void test_batches(void)
 /* Data after the last element is ignored with a warning; a missing file names the file. */
 static void test_trailing_and_missing(void)
 {
-    const char *path = tmp_path("trail.ply");
+    const char *path = rs_test_tmp("trail.ply");
     const char *text = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
                        "property float z\nend_header\n1 2 3\n4 5 6\n";
     write_bytes(path, text, strlen(text));
     rs_reader *r;
-    const char *err = rs_ctx_last_error(test_ctx());
-    ASSERT_EQ(rs_reader_open(test_ctx(), &r, path), 0);
+    const char *err = rs_ctx_last_error(rs_test_ctx());
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
     double xyz[6];
     size_t n;
     ASSERT_EQ(rs_reader_read(r, xyz, NULL, 2, &n), 0);
@@ -837,8 +815,8 @@ static void test_trailing_and_missing(void)
     ASSERT_TRUE(strstr(rs_reader_warning(r, 0), "data after the last element") != NULL);
     rs_reader_free(r);
     unlink(path);
-    const char *gone = tmp_path("does-not-exist.ply");
-    ASSERT_EQ(rs_reader_open(test_ctx(), &r, gone), RS_EIO);
+    const char *gone = rs_test_tmp("does-not-exist.ply");
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, gone), RS_EIO);
     ASSERT_TRUE(strncmp(err, gone, strlen(gone)) == 0 && strchr(err, '\n') == NULL);
 }
 
@@ -869,7 +847,7 @@ static void test_ctx_messages(void)
     rs_ctx *a, *b;
     ASSERT_EQ(rs_ctx_create(&a), 0);
     ASSERT_EQ(rs_ctx_create(&b), 0);
-    const char *path = tmp_path("short.ply");
+    const char *path = rs_test_tmp("short.ply");
     /* (a row long enough for two: the header's count passes the size check) */
     const char *text = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
                        "property float z\nend_header\n1.000 2.000 3.000\n";
@@ -914,7 +892,7 @@ static void test_empty_element(void)
                          "element vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
                          "end_header\n", counts[i]);
         memset(text + n, 0, 12);
-        const char *path = tmp_path("empty.ply");
+        const char *path = rs_test_tmp("empty.ply");
         write_bytes(path, text, (size_t)n + 12);
         int rc;
         load_err(path, &rc, err, sizeof err);
@@ -939,9 +917,9 @@ static void test_reader_cancel(void)
     static double xyz[3 * N];
     static float nrm[3 * N];
     make_points(xyz, nrm, N, 5);
-    const char *path = tmp_path("cancel.ply");
+    const char *path = rs_test_tmp("cancel.ply");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     rs_ctx *ctx;
@@ -982,7 +960,7 @@ static void test_normal_overflow(void)
         memcpy(&u, &v, 8);
         for (int b = 0; b < 8; b++) d[b] = (unsigned char)(u >> (56 - 8 * b));
     }
-    const char *path = tmp_path("nrm.ply");
+    const char *path = rs_test_tmp("nrm.ply");
     write_bytes(path, buf, (size_t)n + 96);
     int rc;
     load_err(path, &rc, err, sizeof err);
@@ -1029,7 +1007,7 @@ static void test_las_scale(void)
 {
     unsigned char b[600];
     size_t n = make_las(b);
-    const char *path = tmp_path("s.las");
+    const char *path = rs_test_tmp("s.las");
     int rc;
     char err[512];
     putd(b + 139, 1e300);   /* Y scale factor */
@@ -1069,7 +1047,7 @@ static void test_zstd_skippable(void)
     memcpy(z, skip, sizeof skip);
     size_t zn = ZSTD_compress(z + sizeof skip, cap - sizeof skip, ascii_ply, len, 3);
     ASSERT_TRUE(!ZSTD_isError(zn));
-    const char *path = tmp_path("skip.ply.zst");
+    const char *path = rs_test_tmp("skip.ply.zst");
     write_bytes(path, z, sizeof skip + zn);
     rs_cloud c;
     ASSERT_EQ(load(path, &c), 3);
@@ -1180,11 +1158,5 @@ int main(int argc, char **argv)
     RUN_TEST(test_zstd_skippable);
     RUN_TEST(test_shared_clouds);
     RUN_TEST(test_shared_meshes);
-    rs_ctx_free(test_ctx());
-    if (tmp_root[0]) {
-        char cmd[400];
-        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
-        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
-    }
     return rs_test_finish(argv[0]);
 }

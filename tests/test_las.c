@@ -10,28 +10,6 @@
 #include "shapes.h"
 #include "test.h"
 
-static char tmp_root[256];
-
-static const char *tmp_path(const char *name)
-{
-    static char path[8][512];
-    static int slot;
-    if (!tmp_root[0]) {
-        snprintf(tmp_root, sizeof tmp_root, "/tmp/rs_test_las.XXXXXX");
-        if (!mkdtemp(tmp_root)) abort();
-    }
-    char *p = path[slot++ % 8];
-    snprintf(p, 512, "%s/%s", tmp_root, name);
-    return p;
-}
-
-static rs_ctx *test_ctx(void)
-{
-    static rs_ctx *ctx;
-    if (!ctx && rs_ctx_create(&ctx) < 0) abort();
-    return ctx;
-}
-
 static unsigned char *read_bytes(const char *path, size_t *n)
 {
     FILE *f = fopen(path, "rb");
@@ -143,15 +121,15 @@ static int run(const char *in, const char *out, rs_format fmt)
     rs_stream_opts o = rs_stream_opts_default();
     o.format = fmt;
     o.memory_bytes = 256u << 20;
-    return rs_stream_run(test_ctx(), in, out, &o, NULL);
+    return rs_stream_run(rs_test_ctx(), in, out, &o, NULL);
 }
 
 /* The points and normals of path through rs_reader; returns the count. */
 static size_t read_all(const char *path, double **xyz, float **nrm, int *has_normals)
 {
     rs_cloud c;
-    if (rs_cloud_load(test_ctx(), path, &c) < 0) {
-        fprintf(stderr, "%s\n", rs_ctx_last_error(test_ctx()));
+    if (rs_cloud_load(rs_test_ctx(), path, &c) < 0) {
+        fprintf(stderr, "%s\n", rs_ctx_last_error(rs_test_ctx()));
         return 0;
     }
     *has_normals = c.normals != NULL;
@@ -230,14 +208,14 @@ static void test_las14_in_las_out(void)
 {
     size_t size, crs_vlr[2], evlr[2];
     unsigned char *b = make_las14(20000, &size, crs_vlr, evlr);
-    const char *in = tmp_path("in14.las"), *out = tmp_path("out14.las"), *ply = tmp_path("out14.ply");
+    const char *in = rs_test_tmp("in14.las"), *out = rs_test_tmp("out14.las"), *ply = rs_test_tmp("out14.ply");
     write_bytes(in, b, size);
     free(b);
     ASSERT_EQ(run(in, out, RS_FMT_LAS), 0);
     ASSERT_EQ(run(in, ply, RS_FMT_PLY_BIN), 0);
     check_las_output(in, out, ply, crs_vlr, evlr);
     /* the output read as input keeps the records again (LAS 1.4 in: VLR, and EVLR after the points) */
-    const char *again = tmp_path("again.las");
+    const char *again = rs_test_tmp("again.las");
     ASSERT_EQ(run(out, again, RS_FMT_LAS), 0);
     size_t n1 = 0, n2 = 0;
     unsigned char *a = read_bytes(out, &n1), *c = read_bytes(again, &n2);
@@ -263,7 +241,7 @@ static void test_autzen_las_out(void)
     }
     free(src);
     ASSERT_TRUE(crs[1] - crs[0] > 600);
-    const char *out = tmp_path("autzen.las"), *ply = tmp_path("autzen.ply");
+    const char *out = rs_test_tmp("autzen.las"), *ply = rs_test_tmp("autzen.ply");
     ASSERT_EQ(run(in, out, RS_FMT_LAS), 0);
     ASSERT_EQ(run(in, ply, RS_FMT_PLY_BIN), 0);
     check_las_output(in, out, ply, crs, evlr);
@@ -282,9 +260,9 @@ static void test_las_scale_from_extent(void)
                 xyz[3 * i + k] = 1234.56789 + spans[t] * sin(1.0 + i * 0.7 + k);
                 nrm[3 * i + k] = (float)(k == 2);
             }
-        const char *path = tmp_path("pts.las");
+        const char *path = rs_test_tmp("pts.las");
         rs_writer *w;
-        ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+        ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
         ASSERT_EQ(rs_writer_points(w, xyz, nrm, 50), 0);
         ASSERT_EQ(rs_writer_finish(w), 0);
         size_t len = 0;
@@ -313,9 +291,9 @@ static void test_las_scale_from_extent(void)
 static void test_las_points_plain(void)
 {
     double xyz[9] = {1, 2, 3, 4, 5, 6, 7, 8, 9.00005};
-    const char *path = tmp_path("plain.las");
+    const char *path = rs_test_tmp("plain.las");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 3, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 3, NULL), 0);
     rs_writer_set_normals(w, 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 3), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
@@ -336,9 +314,9 @@ static void test_las_points_plain(void)
 static void test_las_coarse_scale(void)
 {
     double xyz[6] = {0, 0, 0, 1e15, 0, 0};
-    const char *path = tmp_path("far.las");
+    const char *path = rs_test_tmp("far.las");
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);     /* a coarser scale fits them: 1e15 / 2^31 -> 1e6 */
     size_t len = 0;
@@ -352,8 +330,8 @@ static void test_las_coarse_scale(void)
 static int load_checked(const char *path, int *status)
 {
     rs_cloud c;
-    *status = rs_cloud_load(test_ctx(), path, &c);
-    if (*status < 0) return rs_ctx_last_error(test_ctx())[0] ? 0 : -1;
+    *status = rs_cloud_load(rs_test_ctx(), path, &c);
+    if (*status < 0) return rs_ctx_last_error(rs_test_ctx())[0] ? 0 : -1;
     int ok = 1;
     for (size_t i = 0; i < 3 * c.count; i++) ok &= isfinite(c.xyz[i]) && (!c.normals || isfinite(c.normals[i]));
     rs_cloud_free(&c);
@@ -370,12 +348,12 @@ static void test_las_reader_hostile(void)
     size_t size[2], crs[2], ev[2];
     unsigned char *seed[2];
     seed[0] = make_las14(40, &size[0], crs, ev);
-    const char *path = tmp_path("hostile.las");
+    const char *path = rs_test_tmp("hostile.las");
     double xyz[3 * 40];
     float nrm[3 * 40];
     for (int i = 0; i < 120; i++) xyz[i] = 0.37 * i, nrm[i] = (float)(i % 3 == 2);
     rs_writer *w;
-    ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, nrm, 40), 0);
     ASSERT_EQ(rs_writer_finish(w), 0);
     seed[1] = read_bytes(path, &size[1]);
@@ -412,11 +390,5 @@ int main(int argc, char **argv)
     RUN_TEST(test_las_points_plain);
     RUN_TEST(test_las_coarse_scale);
     RUN_TEST(test_las_reader_hostile);
-    rs_ctx_free(test_ctx());
-    if (tmp_root[0] && !getenv("RS_TEST_KEEP")) {
-        char cmd[400];
-        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
-        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
-    }
     return rs_test_finish(argv[0]);
 }

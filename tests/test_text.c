@@ -10,31 +10,9 @@
 
 #include "test.h"
 
-static char tmp_root[256];
-
-static const char *tmp_path(const char *name)
-{
-    static char path[8][512];
-    static int slot;
-    if (!tmp_root[0]) {
-        snprintf(tmp_root, sizeof tmp_root, "/tmp/rs_test_text.XXXXXX");
-        if (!mkdtemp(tmp_root)) abort();
-    }
-    char *p = path[slot++ % 8];
-    snprintf(p, 512, "%s/%s", tmp_root, name);
-    return p;
-}
-
-static rs_ctx *test_ctx(void)
-{
-    static rs_ctx *ctx;
-    if (!ctx && rs_ctx_create(&ctx) < 0) abort();
-    return ctx;
-}
-
 static const char *write_text(const char *name, const char *text)
 {
-    const char *path = tmp_path(name);
+    const char *path = rs_test_tmp(name);
     FILE *f = fopen(path, "wb");
     if (!f) abort();
     fputs(text, f);
@@ -49,7 +27,7 @@ static long load_text(const char *text, const char *columns, rs_cloud *c, char *
     rs_reader *r;
     memset(c, 0, sizeof *c);
     err[0] = 0;
-    int rc = rs_reader_open_columns(test_ctx(), &r, path, columns);
+    int rc = rs_reader_open_columns(rs_test_ctx(), &r, path, columns);
     if (rc == 0) {
         size_t cap = 64, n = 0, got = 0;
         c->xyz = calloc(3 * cap, sizeof(double));
@@ -60,7 +38,7 @@ static long load_text(const char *text, const char *columns, rs_cloud *c, char *
         rs_reader_free(r);
     }
     if (rc < 0) {
-        snprintf(err, size, "%s", rs_ctx_last_error(test_ctx()));
+        snprintf(err, size, "%s", rs_ctx_last_error(rs_test_ctx()));
         rs_cloud_free(c);
         return rc;
     }
@@ -221,7 +199,7 @@ static size_t export_text(const char *las, const char *out, int style)
     fclose(f);
     rs_cloud c;
     FILE *o = fopen(out, "w");
-    if (got != n || !o || rs_cloud_load(test_ctx(), las, &c) < 0 || c.count != n) abort();
+    if (got != n || !o || rs_cloud_load(rs_test_ctx(), las, &c) < 0 || c.count != n) abort();
     if (style == 1) fprintf(o, "%zu\n", n);
     if (style == 2) fprintf(o, "//X,Y,Z,Intensity,R,G,B\n");
     for (size_t i = 0; i < n; i++) {
@@ -240,8 +218,8 @@ static int resample(const char *in, const char *out)
 {
     rs_stream_opts o = rs_stream_opts_default();
     o.memory_bytes = 256u << 20;
-    int rc = rs_stream_run(test_ctx(), in, out, &o, NULL);
-    if (rc < 0) fprintf(stderr, "%s\n", rs_ctx_last_error(test_ctx()));
+    int rc = rs_stream_run(rs_test_ctx(), in, out, &o, NULL);
+    if (rc < 0) fprintf(stderr, "%s\n", rs_ctx_last_error(rs_test_ctx()));
     return rc;
 }
 
@@ -264,20 +242,20 @@ static void test_autzen_text_export(void)
 {
     const char *las = rs_test_data("lidar/autzen_trim.las");
     if (!las) SKIP("autzen_trim.las absent");
-    const char *ref = tmp_path("autzen_las.ply");
+    const char *ref = rs_test_tmp("autzen_las.ply");
     ASSERT_EQ(resample(las, ref), 0);
     rs_splat *a = NULL;
     long na = rs_test_read_splats(ref, &a);
     ASSERT_TRUE(na > 1000);
     rs_cloud c;
-    ASSERT_TRUE(rs_cloud_load(test_ctx(), las, &c) == 0);
+    ASSERT_TRUE(rs_cloud_load(rs_test_ctx(), las, &c) == 0);
     double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
     for (size_t i = 0; i < 3 * c.count; i++) lo[i % 3] = fmin(lo[i % 3], c.xyz[i]), hi[i % 3] = fmax(hi[i % 3], c.xyz[i]);
     rs_cloud_free(&c);
     double diag = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) + (hi[2] - lo[2]) * (hi[2] - lo[2]));
     const char *names[3] = {"autzen7.xyz", "autzen.pts", "autzen_cc.txt"};
     for (int style = 0; style < 3; style++) {
-        const char *txt = tmp_path(names[style]), *out = tmp_path("autzen_txt.ply");
+        const char *txt = rs_test_tmp(names[style]), *out = rs_test_tmp("autzen_txt.ply");
         ASSERT_EQ(export_text(las, txt, style), 110000);
         ASSERT_EQ(resample(txt, out), 0);
         rs_splat *b = NULL;
@@ -298,11 +276,5 @@ int main(int argc, char **argv)
     RUN_TEST(test_unnamed_layouts);
     RUN_TEST(test_bom_and_float_range);
     RUN_TEST(test_autzen_text_export);
-    rs_ctx_free(test_ctx());
-    if (tmp_root[0] && !getenv("RS_TEST_KEEP")) {
-        char cmd[400];
-        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
-        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
-    }
     return rs_test_finish(argv[0]);
 }

@@ -1,4 +1,5 @@
-/* testlib.c - support for test.h: runner, skips, data paths, seeded random numbers. */
+/* testlib.c - support for test.h: runner, skips, data paths, a scratch directory and context, seeded
+ * random numbers. */
 #include "test.h"
 
 #include <unistd.h>
@@ -8,6 +9,8 @@ int rs_test_checks;
 static int tests_run, tests_failed, tests_skipped;
 static const char *current_name;   /* the case running, for SKIP's message */
 static int current_skipped;
+static char tmp_root[512];         /* rs_test_tmp's directory, made on first use */
+static rs_ctx *shared_ctx;         /* rs_test_ctx's */
 
 void rs_test_skip(const char *reason)
 {
@@ -38,8 +41,35 @@ void rs_test_run(const char *name, void (*fn)(void), int argc, char **argv)
     }
 }
 
+const char *rs_test_tmp(const char *name)
+{
+    static char path[8][768];
+    static int slot;
+    if (!tmp_root[0]) {
+        const char *dir = getenv("TMPDIR");
+        snprintf(tmp_root, sizeof tmp_root, "%.400s/rs_test.XXXXXX", dir && dir[0] ? dir : "/tmp");
+        if (!mkdtemp(tmp_root)) abort();
+    }
+    char *p = path[slot++ % 8];
+    snprintf(p, sizeof path[0], "%s/%.200s", tmp_root, name);
+    return p;
+}
+
+rs_ctx *rs_test_ctx(void)
+{
+    if (!shared_ctx && rs_ctx_create(&shared_ctx) < 0) abort();
+    return shared_ctx;
+}
+
 int rs_test_finish(const char *prog)
 {
+    rs_ctx_free(shared_ctx);
+    shared_ctx = NULL;
+    if (tmp_root[0] && !getenv("RS_TEST_KEEP")) {
+        char cmd[600];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmp_root);
+        if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", tmp_root);
+    }
     const char *base = strrchr(prog, '/');
     printf("%s: %d passed, %d failed, %d skipped\n", base ? base + 1 : prog,
            tests_run - tests_failed - tests_skipped, tests_failed, tests_skipped);

@@ -139,6 +139,10 @@ static int las_parse(rs_reader *r, las *l, const unsigned char *s, size_t *heade
         return rs__reader_fail(r, RS_EFORMAT, "header: point record length %zu (byte 105) too short for point "
                                "format %u", l->record_length, fmt);
     for (int k = 0; k < 3; k++) RS_TRY(las_axis(r, l, s, k));
+    int gps = fmt == 1 || fmt >= 3, rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10;
+    rs__reader_warn(r, "header: point format %u: intensity, return numbers, classification, scan angle, user data, "
+                    "point source ID%s%s%s ignored (splats carry position and normal only)", fmt, gps ? ", GPS time" : "",
+                    rgb ? ", RGB" : "", fmt == 8 || fmt == 10 ? ", NIR" : "");
     return 0;
 }
 

@@ -254,6 +254,26 @@ static int check_counts(rs_reader *r, const ply *p)
     return 0;
 }
 
+/* One warning naming the vertex properties the points do not carry (colour, intensity, ...; the
+ * normals too when only some of nx ny nz are present). */
+static void warn_ignored(rs_reader *r, const ply *p, const ply_elem *v)
+{
+    char list[256] = "", qb[64];
+    size_t len = 0, more = 0;
+    for (size_t j = 0; j < v->prop_count; j++) {
+        int role = v->props[j].role;
+        int used = role >= 0 && role < 3 ? 1 : role >= 3 && role < 6 ? r->has_normals : 0;
+        if (used && v->props[j].count_type < 0 && p->role_prop[role] == (int)j) continue;
+        const char *q = rs__quote_str(qb, sizeof qb, v->props[j].name);
+        if (len + strlen(q) + 3 < sizeof list - 8) len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", q);
+        else more++;
+    }
+    if (!len) return;
+    if (more) snprintf(list + len, sizeof list - len, " and %zu more", more);
+    rs__reader_warn(r, "header line %llu: vertex properties %s ignored (splats carry position and normal only)",
+                    (unsigned long long)v->line, list);
+}
+
 /* Row sizes, the vertex element and its x y z (nx ny nz) properties. */
 static int header_finish(rs_reader *r, ply *p)
 {
@@ -280,6 +300,7 @@ static int header_finish(rs_reader *r, ply *p)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: element vertex has no x y z properties",
                                (unsigned long long)v->line);
     r->has_normals = p->role_prop[3] >= 0 && p->role_prop[4] >= 0 && p->role_prop[5] >= 0;
+    warn_ignored(r, p, v);
     p->vertex_count = v->count;
     r->count_hint = v->count;
     return check_counts(r, p);

@@ -142,6 +142,9 @@ static int layout_from_names(rs_reader *r, text *t, const char *s, const char *w
     for (int i = 0; i < ROLES; i++)
         if (at[i] >= COLS_MAX)
             return rs__reader_fail(r, RS_EUNSUPPORTED, "%s: column '%s' beyond the %dth", what, role_names[i], COLS_MAX);
+    if (col > found)
+        rs__reader_warn(r, "%s: %d column%s other than x y z%s ignored (splats carry position and normal only)", what,
+                        col - found, col - found > 1 ? "s" : "", nrm ? " nx ny nz" : "");
     memcpy(t->at, at, sizeof at);
     t->need = RS_MIN(col, COLS_MAX);    /* every named column must be there */
     t->declared = 1;
@@ -156,7 +159,12 @@ static int layout_from_count(rs_reader *r, text *t, const double *v, int k)
     if (k < 3)
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: %d number%s fit%s no layout (tried: %s)",
                                (unsigned long long)t->line, k, k == 1 ? "" : "s", k == 1 ? "s" : "", LAYOUTS);
-    if (k != 6 || t->pts) return 0;
+    if (k != 6 || t->pts) {
+        if (k > 3)
+            rs__reader_warn(r, "line %llu: column%s 4%s%.0d ignored (splats carry position and normal only)",
+                            (unsigned long long)t->line, k > 4 ? "s" : "", k > 4 ? "-" : "", k > 4 ? k : 0);
+        return 0;
+    }
     double len = sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5]);
     if (!(len > 0.5 && len < 2))
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: 6 numbers without column names are x y z nx ny nz, "

@@ -119,6 +119,21 @@ awk 'NR == 2 { for (i = 1; i <= 105; i++) print "bye" i } { print }' "$T/a.ply" 
 [ "$(grep -c "^resplat: warning: .*unknown keyword 'bye[0-9]*' skipped$" "$T/err")" -eq 100 ] &&
     grep -q "^resplat: warning: 5 more warnings not shown$" "$T/err" || fail "105 warnings: $(tail -n 3 "$T/err")"
 
+# attributes the splats do not carry are named once: PLY properties, text columns, LAS fields
+awk '/^property [a-z0-9]* z$/ { print; print "property uchar red"; next } /^end_header$/ { print; body = 1; next }
+     body { print $0, 7; next } { print }' "$T/a.ply" >"$T/red.ply"
+"$R" "$T/red.ply" -o "$T/b.ply" 2>"$T/err" || fail "red.ply: $(cat "$T/err")"
+[ "$(grep -c "^resplat: warning: .*red.ply: header line [0-9]*: vertex properties red ignored (splats carry position and normal only)$" "$T/err")" -eq 1 ] ||
+    fail "ignored PLY property not named: $(cat "$T/err")"
+printf '0 0 0 5\n1 0 0 5\n0 1 0 5\n' >"$T/four.xyz"
+"$R" "$T/four.xyz" -o "$T/b.ply" 2>"$T/err" && grep -q "^resplat: warning: .*four.xyz: line 1: column 4 ignored" "$T/err" ||
+    fail "ignored text column not named: $(cat "$T/err")"
+if [ -r "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" ]; then
+    "$R" "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" -o "$T/b.ply" 2>"$T/err" &&
+        grep -q "^resplat: warning: .*autzen_trim.las: header: point format 3: intensity, .*, GPS time, RGB ignored" "$T/err" ||
+        fail "ignored LAS fields not named: $(cat "$T/err")"
+fi
+
 # resplat-eval --json: one document with the inputs, the settings, the measures and the costs
 "$BIN/resplat-eval" --json -j 2 --measure mls,coverage "$T/in.ply" "$T/out.ply" >"$T/e.json" 2>"$T/err" ||
     fail "resplat-eval --json: $(cat "$T/err")"

@@ -97,4 +97,25 @@ typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
  * deterministic. Several threads may run loops on one pool at once. */
 int rs__pool_for(rs__pool *pool, unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
 
+/* ---- files that leave nothing behind (tmpfile.c) ------------------------------------------------ */
+/* A read-write file in dir that has no name: O_TMPFILE where dir's filesystem has it (try_anon), else
+ * dir/prefix-XXXXXX created and unlinked at once. The descriptor, or -errno. */
+int rs__tmp_anon(const char *dir, const char *prefix, int try_anon);
+
+/* An output under construction: anonymous in the target's directory (anon), or, where the filesystem
+ * lacks O_TMPFILE or /proc is missing, named tmp = ".NAME.tmp.XXXXXX" beside it (named). */
+typedef struct {
+    int fd;
+    int anon, named;   /* named: tmp exists on disk and is ours to remove */
+    char *tmp;
+} rs__outfile;
+/* Open o for path with permission bits mode (try_anon 0: the named fallback only). 0, or -errno
+ * with nothing to abandon. */
+int rs__out_create(rs__outfile *o, const char *path, unsigned mode, int try_anon);
+/* Close o and put it at path, replacing any old file atomically; on failure the old file is
+ * untouched and rs__out_abandon still removes what is ours. 0 or -errno. */
+int rs__out_commit(rs__outfile *o, const char *path);
+/* Close o and remove its temporary name, if any; nothing if o->tmp is NULL (never created). */
+void rs__out_abandon(rs__outfile *o);
+
 #endif /* RS_INTERNAL_H */

@@ -244,7 +244,11 @@ static void test_writer_hint_and_abort(void)
     ASSERT_EQ(dir_entries(dir), 0);
     ASSERT_EQ(rs_writer_open(test_ctx(), &w, path, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, 0, NULL), 0);
     ASSERT_EQ(rs_writer_points(w, xyz, NULL, 2), 0);
-    ASSERT_EQ(dir_entries(dir), 1); /* the temporary */
+    rs__outfile probe;   /* is the file under construction anonymous here (O_TMPFILE)? */
+    ASSERT_EQ(rs__out_create(&probe, path, 0644, 1), 0);
+    int anon = probe.anon;
+    rs__out_abandon(&probe);
+    ASSERT_EQ(dir_entries(dir), anon ? 0 : 1); /* the temporary, if it has a name */
     ASSERT_TRUE(access(path, F_OK) != 0);
     rs_writer_free(w);
     ASSERT_EQ(dir_entries(dir), 0);
@@ -1138,6 +1142,94 @@ static void test_shared_meshes(void)
     }
 }
 
+/* ---- files that leave nothing behind (tmpfile.c) ---------------------------------------------- */
+
+/* The one entry of dir starting with prefix, copied to out (0 if none or several). */
+static int only_entry(const char *dir, char *out, size_t size)
+{
+    DIR *d = opendir(dir);
+    int n = 0;
+    if (!d) return 0;
+    for (struct dirent *e; (e = readdir(d));)
+        if (strcmp(e->d_name, ".") && strcmp(e->d_name, "..")) n++, snprintf(out, size, "%s", e->d_name);
+    closedir(d);
+    return n == 1;
+}
+
+/* One output through rs__out_create/commit in dir (anonymous or named by try_anon), over an old file. */
+static void out_file_case(int try_anon)
+{
+    char dir[600], path[700], name[256], *back;
+    size_t n;
+    snprintf(dir, sizeof dir, "%s", tmp_path(try_anon ? "out_anon" : "out_named"));
+    mkdir(dir, 0700);
+    snprintf(path, sizeof path, "%s/f.ply", dir);
+    write_bytes(path, "old", 3);
+    chmod(path, 0640);
+    rs__outfile o;
+    /* abandoned: the old file stays, nothing else */
+    ASSERT_EQ(rs__out_create(&o, path, 0640, try_anon), 0);
+    if (try_anon && !o.anon) {
+        rs__out_abandon(&o);
+        SKIP("no O_TMPFILE in the test's temporary directory");
+    }
+    ASSERT_TRUE(o.anon == try_anon && o.named == !try_anon);
+    ASSERT_EQ(write(o.fd, "new", 3), 3);
+    ASSERT_EQ(dir_entries(dir), try_anon ? 1 : 2);   /* the anonymous file has no name */
+    if (!try_anon) ASSERT_TRUE(only_entry(dir, name, sizeof name) == 0);
+    rs__out_abandon(&o);
+    ASSERT_TRUE(only_entry(dir, name, sizeof name) && !strcmp(name, "f.ply"));
+    ASSERT_TRUE((back = read_bytes(path, &n)) && n == 3 && !memcmp(back, "old", 3));
+    free(back);
+    /* committed: replaces the old file, mode as given, nothing else left */
+    ASSERT_EQ(rs__out_create(&o, path, 0640, try_anon), 0);
+    ASSERT_EQ(write(o.fd, "newer", 5), 5);
+    ASSERT_EQ(rs__out_commit(&o, path), 0);
+    rs__out_abandon(&o);
+    ASSERT_TRUE(only_entry(dir, name, sizeof name) && !strcmp(name, "f.ply"));
+    ASSERT_TRUE((back = read_bytes(path, &n)) && n == 5 && !memcmp(back, "newer", 5));
+    free(back);
+    struct stat st;
+    ASSERT_TRUE(stat(path, &st) == 0 && (st.st_mode & 07777) == 0640);
+    unlink(path);
+    /* a commit that fails (the target is a non-empty directory): it is untouched, nothing left */
+    char inner[800];
+    mkdir(path, 0700);
+    snprintf(inner, sizeof inner, "%s/keep", path);
+    write_bytes(inner, "k", 1);
+    ASSERT_EQ(rs__out_create(&o, path, 0644, try_anon), 0);
+    ASSERT_TRUE(rs__out_commit(&o, path) < 0);
+    rs__out_abandon(&o);
+    ASSERT_TRUE(only_entry(dir, name, sizeof name) && !strcmp(name, "f.ply"));
+    ASSERT_TRUE(only_entry(path, name, sizeof name) && !strcmp(name, "keep"));
+    unlink(inner);
+    rmdir(path);
+    rmdir(dir);
+}
+
+static void test_out_named(void) { out_file_case(0); }   /* the fallback where O_TMPFILE is missing */
+static void test_out_anon(void) { out_file_case(1); }
+
+/* rs__tmp_anon leaves no name in dir in either mode, and the file reads back what was written. */
+static void test_tmp_anon(void)
+{
+    const char *dir = tmp_path("anon");
+    mkdir(dir, 0700);
+    for (int try_anon = 0; try_anon < 2; try_anon++) {
+        int fd = rs__tmp_anon(dir, "spill", try_anon);
+        ASSERT_TRUE(fd >= 0);
+        ASSERT_EQ(dir_entries(dir), 0);
+        char buf[4] = {0};
+        ASSERT_EQ(pwrite(fd, "abc", 3, 0), 3);
+        ASSERT_EQ(pread(fd, buf, 3, 0), 3);
+        ASSERT_TRUE(!strcmp(buf, "abc"));
+        close(fd);
+    }
+    ASSERT_TRUE(rs__tmp_anon(tmp_path("no-such-dir"), "spill", 1) < 0);
+    ASSERT_TRUE(rs__tmp_anon(tmp_path("no-such-dir"), "spill", 0) < 0);
+    rmdir(dir);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_points_ascii);
@@ -1179,6 +1271,9 @@ int main(int argc, char **argv)
     RUN_TEST(test_las_scale);
     RUN_TEST(test_zstd_skippable);
     RUN_TEST(test_shared_clouds);
+    RUN_TEST(test_out_named);
+    RUN_TEST(test_out_anon);
+    RUN_TEST(test_tmp_anon);
     RUN_TEST(test_shared_meshes);
     rs_ctx_free(test_ctx());
     if (tmp_root[0]) {

@@ -92,15 +92,13 @@ int rs__las_out_open(rs__las_out **out, rs_ctx *ctx, const char *name, int splat
     o->name = name;
     o->splats = splats;
     o->entry = splats ? sizeof(rs_splat) : 3 * sizeof(double) + 3 * sizeof(float);
-    char path[600];
-    snprintf(path, sizeof path, "%s/resplat-las-XXXXXX", tmp_dir);
-    o->spool = mkstemp(path);
+    o->spool = rs__tmp_anon(tmp_dir, "resplat-las", 1);
     if (o->spool < 0) {
-        int rc = lfail(o, RS_EIO, "spool file in %s: %s", tmp_dir, strerror(errno));
+        int rc = lfail(o, RS_EIO, "spool file in %s: %s", tmp_dir, strerror(-o->spool));
+        o->spool = -1;
         rs__las_out_free(o);
         return rc;
     }
-    unlink(path);
     for (int k = 0; k < 3; k++) o->lo[k] = HUGE_VAL, o->hi[k] = -HUGE_VAL;
     *out = o;
     return 0;

@@ -1,6 +1,7 @@
 /* io_write.c - writers for splats and points: PLY binary LE (default), ascii (%.17g doubles, %.9g floats:
- * values round-trip exactly), binary BE, XYZ text, and LAS (rows handed to io_las_write.c). Output goes through a 1 MiB buffer to a temporary
- * file beside the target, renamed into place by rs_writer_finish (rs_writer_free removes it). With an
+ * values round-trip exactly), binary BE, XYZ text, and LAS (rows handed to io_las_write.c). Output goes through a 1 MiB buffer to an anonymous
+ * file in the target's directory (tmpfile.c: O_TMPFILE, else a temporary name beside it), put into
+ * place by rs_writer_finish (rs_writer_free drops it). With an
  * unknown count the PLY header carries a padding comment and is rewritten in place (same length) at
  * finish; on a pipe the body is spooled to an already-unlinked file in tmp_dir and copied after the
  * header. Failures are sticky and their messages go to the writer's ctx. */
@@ -30,7 +31,8 @@ struct rs_writer {
     int spool;                 /* unlinked spool file for the body (pipe, unknown count), or -1 */
     int patch;                 /* header is rewritten in place at close */
     size_t header_len;
-    char *path, *tmp;          /* target and temporary names (tmp NULL when writing directly) */
+    char *path;                /* target (NULL for stdout) */
+    rs__outfile out;           /* the file under construction (out.tmp NULL when writing directly) */
     char tmp_dir[512];
     unsigned char *buf;
     size_t len;
@@ -146,12 +148,9 @@ static int start(rs_writer *w)
         w->len = sizeof names - 1;
     }
     if (w->fmt == RS_FMT_XYZ || w->fmt == RS_FMT_LAS) return 0;
-    if (w->hint == 0 && !w->tmp) {
-        char path[600];
-        snprintf(path, sizeof path, "%s/resplat-spool-XXXXXX", w->tmp_dir);
-        w->spool = mkstemp(path);
-        if (w->spool < 0) return wfail(w, RS_EIO, "spool file in %s: %s", w->tmp_dir, strerror(errno));
-        unlink(path);
+    if (w->hint == 0 && !w->out.tmp) {
+        w->spool = rs__tmp_anon(w->tmp_dir, "resplat-spool", 1);
+        if (w->spool < 0) return wfail(w, RS_EIO, "spool file in %s: %s", w->tmp_dir, strerror(-w->spool));
         return 0;
     }
     w->patch = w->hint == 0;
@@ -298,24 +297,13 @@ void rs_writer_set_normals(rs_writer *w, int with_normals)
 
 /* ---- open and close --------------------------------------------------------------------------- */
 
-/* Create the temporary ".NAME.tmp.XXXXXX" beside path, with the target's mode (or 0644). */
+/* Create the file under construction (anonymous, or ".NAME.tmp.XXXXXX" beside path), with the
+ * target's mode (or 0644). */
 static int open_temp(rs_writer *w, const struct stat *old)
 {
-    const char *slash = strrchr(w->path, '/');
-    size_t dir_len = slash ? (size_t)(slash - w->path) + 1 : 0;
-    size_t n = strlen(w->path) + 16;
-    w->tmp = malloc(n);
-    if (!w->tmp) return wfail(w, RS_ENOMEM, "out of memory");
-    snprintf(w->tmp, n, "%.*s.%s.tmp.XXXXXX", (int)dir_len, w->path, w->path + dir_len);
-    w->fd = mkstemp(w->tmp);
-    if (w->fd < 0) {
-        int e = errno;
-        free(w->tmp);
-        w->tmp = NULL;
-        return wfail(w, RS_EIO, "cannot create a temporary file beside it: %s", strerror(e));
-    }
-    w->own_fd = 1;
-    fchmod(w->fd, old ? (old->st_mode & 07777) : 0644);
+    int rc = rs__out_create(&w->out, w->path, old ? (old->st_mode & 07777) : 0644, 1);
+    if (rc < 0) return wfail(w, RS_EIO, "cannot create a temporary file beside it: %s", strerror(-rc));
+    w->fd = w->out.fd;
     return 0;
 }
 
@@ -348,8 +336,7 @@ static void writer_free(rs_writer *w)
     rs__las_out_free(w->las);
     if (w->spool >= 0) close(w->spool);
     if (w->own_fd && w->fd >= 0) close(w->fd);
-    if (w->tmp) unlink(w->tmp);
-    free(w->tmp);
+    rs__out_abandon(&w->out);
     free(w->path);
     free(w->buf);
     free(w);
@@ -427,15 +414,16 @@ static int finish(rs_writer *w)
     RS_TRY(flush(w));
     if (w->spool >= 0) RS_TRY(copy_spool(w));
     if (w->patch) RS_TRY(patch_header(w));
+    if (w->out.tmp) {
+        w->fd = -1;   /* closed by rs__out_commit */
+        int rc = rs__out_commit(&w->out, w->path);
+        if (rc < 0) return wfail(w, RS_EIO, "putting it in place: %s", strerror(-rc));
+        return 0;
+    }
     if (w->own_fd) {
         int fd = w->fd;
         w->fd = -1;
         if (close(fd) < 0) return wfail(w, RS_EIO, "close: %s", strerror(errno));
-    }
-    if (w->tmp) {
-        if (rename(w->tmp, w->path) < 0) return wfail(w, RS_EIO, "rename: %s", strerror(errno));
-        free(w->tmp);
-        w->tmp = NULL;
     }
     return 0;
 }

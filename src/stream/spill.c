@@ -1,14 +1,15 @@
-/* spill.c - zstd-compressed chunks of points in an unlinked temporary file, through libuv's file API.
+/* spill.c - zstd-compressed chunks of points in an anonymous temporary file (rs__tmp_anon), written
+ * and read through libuv's file API.
  *
  * A chunk is the byte-shuffled structure of arrays of its points (x[], y[], z[] as doubles, then
  * nx[], ny[], nz[] as floats): byte plane b of every value together, so the sign, exponent and high
  * mantissa bytes, nearly constant inside a tile, compress well even at zstd's fastest levels. Writers
  * reserve their offset with an atomic add, so any number of threads append to one file at once. */
 #include <stdatomic.h>
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <fcntl.h>
 #include <uv.h>
 #include <zstd.h>
 
@@ -90,22 +91,18 @@ int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *nam
                    int with_normals, char *err, size_t err_size)
 {
     char path[4096];
-    uv_fs_t req;
     if ((size_t)snprintf(path, sizeof path, "%s/%s", dir, name) >= sizeof path) {
         snprintf(err, err_size, "%s: temporary path too long", dir);
         return RS_EPARAM;
     }
     rs__spill *s = calloc(1, sizeof *s);
     if (!s) return RS_ENOMEM;
-    int fd = uv_fs_open(loop, &req, path, O_RDWR | O_CREAT | O_EXCL, 0600, NULL);
-    uv_fs_req_cleanup(&req);
+    int fd = rs__tmp_anon(dir, name, 1);   /* no name on disk, even after SIGKILL (tmpfile.c) */
     if (fd < 0) {
-        snprintf(err, err_size, "%s: cannot create: %s", path, uv_strerror(fd));
+        snprintf(err, err_size, "%s: cannot create: %s", path, strerror(-fd));
         free(s);
         return RS_EIO;
     }
-    uv_fs_unlink(loop, &req, path, NULL);   /* the open descriptor keeps the data */
-    uv_fs_req_cleanup(&req);
     s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0;
     atomic_init(&s->end, 0);
     atomic_init(&s->failed, 0);

@@ -90,7 +90,6 @@ struct stream_run {
     uv_timer_t timer;
     uv_async_t async;          /* a worker finished a task: reap it on the loop thread */
     int loop_ok, timer_ok, async_ok;
-    int tmp_ok;                /* R.tmp_dir exists */
     double last_progress;
     tile_job *jobs;            /* R.threads */
     unsigned jobs_busy;
@@ -113,20 +112,13 @@ int rs__run_fail(rs__run *R, int status, const char *msg)
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
 int rs__run_cancelled(rs__run *R)
 {
-    stream_run *S = (stream_run *)R;
     if (R->status == RS_EINTERRUPTED) return 1;
     if (!R->o.cancel || !*R->o.cancel) return 0;
     rs__run_fail(R, RS_EINTERRUPTED, "interrupted");
-    /* Nothing may be left behind even while running tiles finish: the spill files are already
-     * unlinked, so remove the partial output and the directory now. */
+    /* Nothing may be left behind even while running tiles finish: the spill files have no name, so
+     * drop the partial output now. */
     rs_writer_free(R->w);
     R->w = NULL;
-    if (S->tmp_ok) {
-        uv_fs_t req;
-        uv_fs_rmdir(&S->loop, &req, R->tmp_dir, NULL);
-        uv_fs_req_cleanup(&req);
-        S->tmp_ok = 0;
-    }
     return 1;
 }
 
@@ -330,7 +322,6 @@ static int plan_run(rs__run *R)
 static int open_run(stream_run *S)
 {
     rs__run *R = &S->R;
-    char msg[4200];
     if (uv_loop_init(&S->loop) < 0) return rs__run_fail(R, RS_ENOMEM, "cannot create an event loop");
     S->loop_ok = 1;
     R->loop = &S->loop;
@@ -347,24 +338,15 @@ static int open_run(stream_run *S)
         return rs__run_fail(R, RS_ENOMEM, "cannot start the worker threads");
     const char *base = R->o.tmp_dir ? R->o.tmp_dir : getenv("TMPDIR");
     if (!base || !*base) base = "/tmp";
-    char tpl[4096];
-    if ((size_t)snprintf(tpl, sizeof tpl, "%s/resplat-XXXXXX", base) >= sizeof tpl)
+    /* the spill files go straight into base, nameless: no directory of the run's own to leave behind */
+    if ((size_t)snprintf(R->tmp_dir, sizeof R->tmp_dir, "%s", base) >= sizeof R->tmp_dir)
         return rs__run_fail(R, RS_EPARAM, "temporary directory path too long");
-    uv_fs_t req;
-    int rc = uv_fs_mkdtemp(&S->loop, &req, tpl, NULL);
-    if (rc == 0) snprintf(R->tmp_dir, sizeof R->tmp_dir, "%s", req.path);
-    uv_fs_req_cleanup(&req);
-    if (rc < 0) {
-        snprintf(msg, sizeof msg, "%s: cannot create a temporary directory: %s", base, uv_strerror(rc));
-        return rs__run_fail(R, RS_EIO, msg);
-    }
-    S->tmp_ok = 1;
     if (rs__part_init(&R->part) < 0) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     return 0;
 }
 
 /* Every stage's state freed by its own file (the spill files before the loop closes), then the
- * directory and the loop. */
+ * loop. */
 static void close_run(stream_run *S)
 {
     rs__run *R = &S->R;
@@ -377,8 +359,6 @@ static void close_run(stream_run *S)
     rs__park_free(&R->park);
     free(S->jobs);
     rs__part_free(&R->part);
-    uv_fs_t req;
-    if (S->tmp_ok) uv_fs_rmdir(S->loop_ok ? &S->loop : NULL, &req, R->tmp_dir, NULL), uv_fs_req_cleanup(&req);
     if (S->timer_ok) uv_close((uv_handle_t *)&S->timer, NULL);
     if (S->async_ok) uv_close((uv_handle_t *)&S->async, NULL);
     if (S->loop_ok) {

@@ -29,8 +29,9 @@ void rs__coder_free(rs__coder *c);
 /* Bytes a coder holds after coding chunks of up to RS__CHUNK_MAX points (for the budget). */
 uint64_t rs__coder_bytes(int with_normals);
 
-/* Create the spill file dir/name and unlink it at once, so nothing is left on disk whatever happens to
- * the process; the data lives until rs__spill_close. level is the zstd level (negative = fast modes).
+/* Create the spill file in dir with no name on disk (O_TMPFILE, or dir/name-XXXXXX unlinked at once),
+ * so nothing is left whatever happens to the process; the data lives until rs__spill_close; dir/name
+ * names it in messages. level is the zstd level (negative = fast modes).
  * loop is handed to libuv's synchronous file calls. Message in err on failure. */
 int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *name, int level,
                    int with_normals, char *err, size_t err_size);

@@ -180,7 +180,7 @@ struct rs__run {
     rs__pool *pool;            /* the run's workers (stream/pool.h), started once */
     int status;                /* first error, sticky */
     char message[600];         /* its message (ctx's may be overwritten by later failures) */
-    char tmp_dir[4096];
+    char tmp_dir[4096];        /* where the spill files go (nameless: rs__tmp_anon) */
     rs_writer *w;              /* the output */
     unsigned threads;          /* tiles in memory at once */
     double tile_points;        /* target core points per tile */

@@ -18,7 +18,7 @@ mkdir "$T/tmp" "$M" || fail "mkdir"
 # the file-size limit (2000 kB: the input is read, the spool of about 4 MB is not written)
 (trap '' XFSZ; ulimit -f 2000 && exec "$BIN/resplat" "$T/in.ply" --tmp "$T/tmp" -o "$T/o.ply") 2>"$T/err"; st=$?
 [ "$st" -eq 1 ] || fail "file-size limit: exit $st (want 1): $(cat "$T/err")"
-grep -Eq "^resplat: $T/tmp/resplat-[^/]*/spool.zst \(temporary, unlinked\): write of [0-9]+ bytes at byte [0-9]+: file too large$" "$T/err" \
+grep -Eq "^resplat: $T/tmp/spool.zst \(temporary, unlinked\): write of [0-9]+ bytes at byte [0-9]+: file too large$" "$T/err" \
     || fail "file-size limit: message: $(cat "$T/err")"
 [ "$(wc -l <"$T/err")" -eq 1 ] || fail "file-size limit: not one line"
 [ -z "$(ls -A "$T/tmp")" ] || fail "file-size limit: left in the temporary directory: $(ls -A "$T/tmp")"
@@ -31,7 +31,7 @@ if ! mount -t tmpfs -o size=1M tmpfs "$M" 2>/dev/null; then
 fi
 "$BIN/resplat" "$T/in.ply" --tmp "$M" -o "$T/o.ply" 2>"$T/err"; st=$?
 [ "$st" -eq 1 ] || fail "ENOSPC: exit $st (want 1): $(cat "$T/err")"
-grep -Eq "^resplat: $M/resplat-[^/]*/(spool|tiles).zst \(temporary, unlinked\): write of [0-9]+ bytes at byte [0-9]+: no space left on device$" "$T/err" \
+grep -Eq "^resplat: $M/(spool|tiles).zst \(temporary, unlinked\): write of [0-9]+ bytes at byte [0-9]+: no space left on device$" "$T/err" \
     || fail "ENOSPC: message: $(cat "$T/err")"
 [ -z "$(ls -A "$M")" ] || fail "ENOSPC: left in the temporary directory: $(ls -A "$M")"
 [ ! -e "$T/o.ply" ] || fail "ENOSPC: output left"

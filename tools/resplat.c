@@ -43,8 +43,9 @@ typedef struct cli {
     double last_progress;  /* wall time of the last progress line */
     double start;
     const char *stats_path;     /* --stats: FILE or "-" (NULL: none) */
-    char *stats_tmp;            /* its temporary name beside it, until renamed into place */
+    char *stats_tmp;            /* its temporary name beside it, from after the run until renamed */
     FILE *stats;                /* open on stats_tmp (or stdout, or a non-regular file) */
+    int stats_late;             /* a regular file: stats_tmp is created only after the run */
     char **warnings;            /* every warning shown (or that -q kept quiet), for --stats */
     size_t warning_count, warning_cap;
 } cli;
@@ -463,25 +464,42 @@ static void json_str(FILE *f, const char *s)
     fputc('"', f);
 }
 
+/* Open c->stats on a temporary ".NAME.tmp.XXXXXX" beside the --stats file, with the old file's mode
+ * (or 0644). 0, or -1 with errno set. */
+static int stats_temp(cli *c)
+{
+    struct stat old;
+    int exists = stat(c->stats_path, &old) == 0;
+    const char *slash = strrchr(c->stats_path, '/');
+    size_t dir_len = slash ? (size_t)(slash - c->stats_path) + 1 : 0, n = strlen(c->stats_path) + 16;
+    int fd = (c->stats_tmp = malloc(n)) ? 0 : -1;
+    if (c->stats_tmp) {
+        snprintf(c->stats_tmp, n, "%.*s.%s.tmp.XXXXXX", (int)dir_len, c->stats_path, c->stats_path + dir_len);
+        fd = mkstemp(c->stats_tmp);
+    }
+    if (fd >= 0) fchmod(fd, exists ? (old.st_mode & 07777) : 0644);
+    if (fd >= 0 && !(c->stats = fdopen(fd, "w"))) close(fd), unlink(c->stats_tmp);
+    if (fd < 0 || !c->stats) free(c->stats_tmp), c->stats_tmp = NULL;
+    return c->stats ? 0 : -1;
+}
+
 /* Open the --stats output before the run (an unwritable place fails before the work): stdout for "-",
- * a non-regular file (a pipe, /dev/stderr) directly, else a temporary ".NAME.tmp.XXXXXX" beside it. */
+ * a non-regular file (a pipe, /dev/stderr) directly; a regular file is only tried now (its temporary
+ * created and removed) and written after the run, so that a run killed meanwhile leaves nothing. */
 static int stats_open(cli *c)
 {
     struct stat old;
     int exists = stat(c->stats_path, &old) == 0;
     if (!strcmp(c->stats_path, "-")) c->stats = stdout;
     else if (exists && !S_ISREG(old.st_mode)) c->stats = fopen(c->stats_path, "w");
-    else {
-        const char *slash = strrchr(c->stats_path, '/');
-        size_t dir_len = slash ? (size_t)(slash - c->stats_path) + 1 : 0, n = strlen(c->stats_path) + 16;
-        int fd = (c->stats_tmp = malloc(n)) ? 0 : -1;
-        if (c->stats_tmp) {
-            snprintf(c->stats_tmp, n, "%.*s.%s.tmp.XXXXXX", (int)dir_len, c->stats_path, c->stats_path + dir_len);
-            fd = mkstemp(c->stats_tmp);
-        }
-        if (fd >= 0) fchmod(fd, exists ? (old.st_mode & 07777) : 0644);
-        if (fd >= 0 && !(c->stats = fdopen(fd, "w"))) close(fd);
-        if (fd < 0 || !c->stats) free(c->stats_tmp), c->stats_tmp = NULL;
+    else if (stats_temp(c) == 0) {
+        fclose(c->stats);
+        c->stats = NULL;
+        unlink(c->stats_tmp);
+        free(c->stats_tmp);
+        c->stats_tmp = NULL;
+        c->stats_late = 1;
+        return 0;
     }
     return c->stats ? 0 : fail(c, "--stats: %s: %s", c->stats_path, strerror(errno));
 }
@@ -630,6 +648,7 @@ static int run(cli *c, rs_ctx *ctx)
         status = fail(c, "%s", detail[0] ? detail : rs_strerror(rc));
     } else {
         if (c->verbosity >= 2) summary(c, &st);
+        if (c->stats_late && stats_temp(c) < 0) status = fail(c, "--stats: %s: %s", c->stats_path, strerror(errno));
         if (c->stats) stats_write(c, rs_ctx_params(ctx), &st);
     }
     int srs = stats_close(c, status == 0);

@@ -53,8 +53,9 @@ check_empty "partition, running"
 kill_run "partition"
 wait
 
-# in the tile pass: once splats reach the output (TMPDIR, not --tmp, names the temporary directory)
-TMPDIR="$T/tmp" "$BIN/resplat" -q -j2 "$T/in.ply" -o "$T/out/b.ply" &
+# in the tile pass: once splats reach the output (TMPDIR, not --tmp, names the temporary directory;
+# the --stats file is written only after the run)
+TMPDIR="$T/tmp" "$BIN/resplat" -q -j2 "$T/in.ply" -o "$T/out/b.ply" --stats "$T/out/b.json" &
 pid=$!
 i=0
 while [ "$(out_bytes)" -eq 0 ] && [ $i -lt 300 ]; do sleep 0.05; i=$((i + 1)); done
@@ -65,9 +66,10 @@ kill_run "tiles"
 
 # a completed run still puts the file in place, with the old file's mode kept on replacement
 printf 'old\n' >"$T/out/c.ply" && chmod 600 "$T/out/c.ply"
-"$BIN/resplat-gen" sphere -n 20000 --seed 1 | "$BIN/resplat" -q --tmp "$T/tmp" - -o "$T/out/c.ply" \
+"$BIN/resplat-gen" sphere -n 20000 --seed 1 | "$BIN/resplat" -q --tmp "$T/tmp" - -o "$T/out/c.ply" --stats "$T/out/c.json" \
     || fail "complete run failed"
 [ "$(head -c 3 "$T/out/c.ply")" = ply ] || fail "complete run: output not in place"
 [ "$(stat -c %a "$T/out/c.ply")" = 600 ] || fail "complete run: mode $(stat -c %a "$T/out/c.ply"), expected 600"
-[ "$(ls -A "$T/out")" = c.ply ] && [ -z "$(ls -A "$T/tmp")" ] || fail "complete run: left $(ls -A "$T/out" "$T/tmp")"
+grep -q '"splats"' "$T/out/c.json" || fail "complete run: no stats"
+[ "$(ls -A "$T/out" | tr '\n' ' ')" = "c.json c.ply " ] && [ -z "$(ls -A "$T/tmp")" ] || fail "complete run: left $(ls -A "$T/out" "$T/tmp")"
 [ "$fails" -eq 0 ] && echo "sigkill: ok (partition and tile passes)"

@@ -1144,7 +1144,7 @@ static void test_shared_meshes(void)
 
 /* ---- files that leave nothing behind (tmpfile.c) ---------------------------------------------- */
 
-/* The one entry of dir starting with prefix, copied to out (0 if none or several). */
+/* 1 if dir has exactly one entry, copied to out; else 0. */
 static int only_entry(const char *dir, char *out, size_t size)
 {
     DIR *d = opendir(dir);

@@ -3,8 +3,9 @@
 # beside the output, no spill file and no directory in the temporary directory (before: both, the
 # first up to the output's size). While the run goes on, both directories already look empty and
 # the process holds its files open with no name (O_TMPFILE); Linux only (skipped elsewhere). Then
-# the fallback with /proc hidden (root only, else that part is skipped and the last line says so):
-# the output's temporary name is used and is what SIGKILL leaves; a completed run gives the same bytes.
+# the fallback with /proc/PID/fd hidden (root only, else that part is skipped and the last line
+# says so): the output's temporary name is used and is what SIGKILL leaves; a completed run gives
+# the same bytes.
 # Run from the repository root with $BIN = directory of the programs (default bin).
 BIN=${BIN:-bin}
 [ -d /proc/self/fd ] || { echo "sigkill: skipped (no /proc: the anonymous files are Linux's)"; exit 77; }
@@ -73,17 +74,18 @@ printf 'old\n' >"$T/out/c.ply" && chmod 600 "$T/out/c.ply"
 grep -q '"splats"' "$T/out/c.json" || fail "complete run: no stats"
 [ "$(ls -A "$T/out" | tr '\n' ' ')" = "c.json c.ply " ] && [ -z "$(ls -A "$T/tmp")" ] || fail "complete run: left $(ls -A "$T/out" "$T/tmp")"
 
-# the fallback, where the anonymous output cannot be linked: /proc hidden by a tmpfs in a private mount
-# namespace (root with unshare(1)); the output has its temporary name beside it while running, which
-# is what SIGKILL leaves there (documented), the spill files still none; a completed run leaves nothing
+# the fallback, where the anonymous output cannot be linked: the process's /proc/PID/fd hidden by a
+# tmpfs in a private mount namespace (root with unshare(1); hiding all of /proc would stop
+# LeakSanitizer). The output has its temporary name beside it while running, which is what SIGKILL
+# leaves there (documented), the spill files still none; a completed run leaves nothing.
 mv "$T/out/c.ply" "$T/c.ply" && rm -f "$T/out"/*
-noproc() { unshare -m sh -c 'mount -t tmpfs none /proc && exec "$0" "$@"' "$@"; }
-fallback="fallback without /proc"
+noproc() { unshare -m sh -c 'mount -t tmpfs none /proc/$$/fd && exec "$0" "$@"' "$@"; }
+fallback="fallback without /proc/PID/fd"
 if ! noproc true 2>/dev/null; then
-    fallback="the fallback part skipped: cannot hide /proc here (needs root and unshare)"
+    fallback="the fallback part skipped: cannot hide /proc/PID/fd here (needs root and unshare)"
 else
     # not through noproc: $! is then resplat itself (unshare and sh exec it)
-    unshare -m sh -c 'mount -t tmpfs none /proc && exec "$0" "$@"' \
+    unshare -m sh -c 'mount -t tmpfs none /proc/$$/fd && exec "$0" "$@"' \
         "$BIN/resplat" -q --tmp "$T/tmp" "$T/in.ply" -o "$T/out/d.ply" &
     pid=$!
     i=0

@@ -1139,7 +1139,7 @@ static void out_file_case(int try_anon)
 {
     char dir[600], path[700], name[256], *back;
     size_t n;
-    snprintf(dir, sizeof dir, "%s", tmp_path(try_anon ? "out_anon" : "out_named"));
+    snprintf(dir, sizeof dir, "%s", rs_test_tmp(try_anon ? "out_anon" : "out_named"));
     mkdir(dir, 0700);
     snprintf(path, sizeof path, "%s/f.ply", dir);
     write_bytes(path, "old", 3);
@@ -1191,7 +1191,7 @@ static void test_out_anon(void) { out_file_case(1); }
 /* rs__tmp_anon leaves no name in dir in either mode, and the file reads back what was written. */
 static void test_tmp_anon(void)
 {
-    const char *dir = tmp_path("anon");
+    const char *dir = rs_test_tmp("anon");
     mkdir(dir, 0700);
     for (int try_anon = 0; try_anon < 2; try_anon++) {
         int fd = rs__tmp_anon(dir, "spill", try_anon);
@@ -1203,8 +1203,8 @@ static void test_tmp_anon(void)
         ASSERT_TRUE(!strcmp(buf, "abc"));
         close(fd);
     }
-    ASSERT_TRUE(rs__tmp_anon(tmp_path("no-such-dir"), "spill", 1) < 0);
-    ASSERT_TRUE(rs__tmp_anon(tmp_path("no-such-dir"), "spill", 0) < 0);
+    ASSERT_TRUE(rs__tmp_anon(rs_test_tmp("no-such-dir"), "spill", 1) < 0);
+    ASSERT_TRUE(rs__tmp_anon(rs_test_tmp("no-such-dir"), "spill", 0) < 0);
     rmdir(dir);
 }
 

@@ -67,7 +67,9 @@ static void check_args(const uint8_t *data, size_t size)
     }
     argv[argc] = NULL;
     cli c = cli_defaults();
-    if (parse_args(&c, argc, argv) != 0) return;
+    int bad = parse_args(&c, argc, argv) != 0;
+    cli_free(&c);   /* the warnings it kept; the checks below read no pointer it frees */
+    if (bad) return;
     RS_FUZZ_CHECK(c.in && c.out, "parse_args accepted no input or no output");
     RS_FUZZ_CHECK(c.stream.memory_bytes <= (uint64_t)1e18, "--memory beyond 1e18");
     RS_FUZZ_CHECK(c.stream.zstd_level >= -7 && c.stream.zstd_level <= 22, "--zstd-level out of range");

@@ -129,7 +129,7 @@ static void test_quota_split_exact(void)
         w[i] = 1 + 10 * xyz[3 * i] * xyz[3 * i];   /* ten times the weight at one end */
         r[i] = 0.01f;
     }
-    rs__quota_in ins[3] = {{NULL, NULL, NULL, 16}, {w, NULL, NULL, 16}, {w, xyz, r, 16}};
+    rs__quota_in ins[3] = {{NULL, NULL, NULL, 16, NULL}, {w, NULL, NULL, 16, NULL}, {w, xyz, r, 16, NULL}};
     size_t quotas[6] = {0, 1, 2, 777, n, n + 5}, want[6] = {1, 1, 2, 777, n, n};
     for (int v = 0; v < 3; v++)
         for (int q = 0; q < 6; q++) {

@@ -66,8 +66,9 @@ int main(void)
 }
 EOF
 # The asan build's library needs the sanitizers' runtime at link time.
-san=
-if nm "$P/lib/libresplat.a" 2>/dev/null | grep -q '__asan_'; then san="-fsanitize=address,undefined"; fi
+san=   # a sanitizer build's library needs its runtime at link time (make ubsan exports its checks)
+if [ -n "${RS_SANITIZE:-}" ]; then san="-fsanitize=$RS_SANITIZE"
+elif nm "$P/lib/libresplat.a" 2>/dev/null | grep -q '__asan_'; then san="-fsanitize=address,undefined"; fi
 export PKG_CONFIG_PATH="$P/lib/pkgconfig"
 pkg-config --exists resplat || fail "pkg-config does not find resplat.pc: $(pkg-config --print-errors --exists resplat 2>&1)"
 [ "$(pkg-config --modversion resplat)" = "$ver" ] || fail "resplat.pc version $(pkg-config --modversion resplat)"

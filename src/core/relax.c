@@ -118,15 +118,16 @@ void rs__relax_order(const rs__relax *R, uint32_t *order, uint32_t *starts)
 
 void rs__relax_keep(rs__relax *R)
 {
-    uint32_t *stay = (uint32_t *)R->anchor;   /* reused: count entries, the anchors are spent */
+    uint32_t *stay = R->anchor;   /* reused (count entries): the anchors are spent */
+    double *members = R->mass;    /* reused likewise */
     memset(stay, 0, R->count * sizeof *stay);
-    memset(R->mass, 0, R->count * sizeof *R->mass);
+    memset(members, 0, R->count * sizeof *members);
     for (size_t i = 0; i < R->core; i++) {
-        R->mass[R->label[i]] += 1;                        /* members */
+        members[R->label[i]] += 1;
         if (R->next[i] == R->label[i]) stay[R->label[i]]++;
     }
     for (size_t i = 0; i < R->core; i++) {
         uint32_t c = R->label[i];
-        if (stay[c] < RS_MIN((double)MIN_KEEP, R->mass[c])) R->next[i] = c;
+        if (stay[c] < RS_MIN((double)MIN_KEEP, members[c])) R->next[i] = c;
     }
 }

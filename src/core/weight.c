@@ -12,8 +12,9 @@
  * that would deviate as much, s^2 = pi r_i^2 / (k ratio) the area of a splat at the target ratio
  * (no term without a target). It moves splats from flat clean ground to rough parts (vegetation,
  * misregistered overlaps), where the reconstruction error is large: 16-18% lower error on the LiDAR
- * tile, 3-7% on the merged scans, the meshes unchanged (bench/history.md). Splitting the cluster of
- * largest weight mass first ends with clusters of about equal mass, so the density follows g.
+ * tile at 6% (2-3% at 2%), 3-8% on the merged scans, the meshes within 0.5% (bench/history.md).
+ * Splitting the cluster of largest weight mass first ends with clusters of about equal mass, so
+ * the density follows g.
  *
  * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased

@@ -12,8 +12,10 @@ trap 'rm -rf "$T"' EXIT
 fails=0
 fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
 mkdir "$T/tmp" "$T/out"
-"$BIN/resplat-gen" sphere -n 1000000 --seed 4 -o "$T/sphere.ply" || fail "resplat-gen"
-yes '1 2 3' | head -n 1000000 >"$T/same.xyz"
+# Sized so that every run still works when its signal comes (2M points: 5 s on many tiles, 2.5 s
+# identical, on the idle 2-core machine; 1M finished before the signal there).
+"$BIN/resplat-gen" sphere -n 2000000 --seed 4 -o "$T/sphere.ply" || fail "resplat-gen"
+yes '1 2 3' | head -n 2000000 >"$T/same.xyz"
 
 # stop NAME DELAY IN ARGS...: run resplat on IN, SIGTERM after DELAY s; exit 2 within LIMIT s, clean.
 stop() {
@@ -23,7 +25,7 @@ stop() {
     pid=$!
     sleep "$delay"
     t0=$(date +%s.%N)
-    kill -TERM "$pid"
+    kill -TERM "$pid" 2>/dev/null || fail "$name: the run ended before the signal (make the input larger)"
     wait "$pid"
     rc=$?
     t1=$(date +%s.%N)
@@ -35,7 +37,7 @@ stop() {
 
 stop "one tile, kNN" 2 "$T/sphere.ply" --memory 2G
 stop "one tile, later stages" 5 "$T/sphere.ply" --memory 2G
-stop "many tiles, two threads" 3 "$T/sphere.ply" -j2 --tile-points 50000
+stop "many tiles, two threads" 2 "$T/sphere.ply" -j2 --tile-points 50000
 stop "identical points" 1 "$T/same.xyz"
 [ "$fails" -eq 0 ] && echo "cancel: ok"
 [ "$fails" -eq 0 ]

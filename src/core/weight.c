@@ -77,19 +77,36 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     }
     cov[3] = cov[1], cov[6] = cov[2], cov[7] = cov[5];
     rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
-    double A[36] = {0}, B[6] = {0}, phi[FIT_K_MAX][6], z[FIT_K_MAX];
+    double A[36] = {0}, B[6], phi[FIT_K_MAX][6], z[FIT_K_MAX];
+    /* The normal equations' lower triangle (the factor reads no other) summed in named locals rather
+     * than through A, which kept every sum in memory: the same sums in the same order, bit for bit.
+     * The basis is (x^2, xy, y^2, x, y, 1), so a row times the constant 1 is the row itself. */
+    double s00 = 0, s10 = 0, s11 = 0, s20 = 0, s21 = 0, s22 = 0, s30 = 0, s31 = 0, s32 = 0, s33 = 0;
+    double s40 = 0, s41 = 0, s42 = 0, s43 = 0, s44 = 0, s50 = 0, s51 = 0, s52 = 0, s53 = 0, s54 = 0;
+    double s55 = 0, b0 = 0, b1 = 0, b2 = 0, b3 = 0, b4 = 0, b5 = 0;
     for (size_t a = 0; a < m; a++) {
         const double *p = loc[a];
         double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
         double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
-        double *f = phi[a];
-        z[a] = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
-        f[0] = x * x, f[1] = x * y, f[2] = y * y, f[3] = x, f[4] = y, f[5] = 1.0;
-        for (int i = 0; i < 6; i++) {   /* the lower triangle: the factor reads no other */
-            B[i] += f[i] * z[a];
-            for (int j = 0; j <= i; j++) A[i * 6 + j] += f[i] * f[j];
-        }
+        double *f = phi[a], za = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
+        double f0 = x * x, f1 = x * y, f2 = y * y;
+        z[a] = za;
+        f[0] = f0, f[1] = f1, f[2] = f2, f[3] = x, f[4] = y, f[5] = 1.0;
+        b0 += f0 * za, b1 += f1 * za, b2 += f2 * za, b3 += x * za, b4 += y * za, b5 += 1.0 * za;
+        s00 += f0 * f0;
+        s10 += f1 * f0, s11 += f1 * f1;
+        s20 += f2 * f0, s21 += f2 * f1, s22 += f2 * f2;
+        s30 += x * f0, s31 += x * f1, s32 += x * f2, s33 += x * x;
+        s40 += y * f0, s41 += y * f1, s42 += y * f2, s43 += y * x, s44 += y * y;
+        s50 += 1.0 * f0, s51 += 1.0 * f1, s52 += 1.0 * f2, s53 += 1.0 * x, s54 += 1.0 * y, s55 += 1.0 * 1.0;
     }
+    B[0] = b0, B[1] = b1, B[2] = b2, B[3] = b3, B[4] = b4, B[5] = b5;
+    A[0] = s00;
+    A[6] = s10, A[7] = s11;
+    A[12] = s20, A[13] = s21, A[14] = s22;
+    A[18] = s30, A[19] = s31, A[20] = s32, A[21] = s33;
+    A[24] = s40, A[25] = s41, A[26] = s42, A[27] = s43, A[28] = s44;
+    A[30] = s50, A[31] = s51, A[32] = s52, A[33] = s53, A[34] = s54, A[35] = s55;
     double q[6];
     *out_s2 = 0;
     if (rs__chol_factor(A, 6) < 0) return 0;
@@ -123,12 +140,34 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
     }
 }
 
+/* The 8th and 9th smallest of v[0..16) into v[7] and v[8] (the rest is left in any order): the 53
+ * compare-exchanges of Batcher's odd-even merge sort of 16 that reach those two places, branch-free.
+ * The insertion sort's data-dependent branches mispredicted; this gives the same two values (equal
+ * floats are equal bits, but for -0 and +0, whose order no later use sees). No NaN in v. */
+static void middle16(float *v)
+{
+#define CE(i, j) do { float lo_ = RS_MIN(v[i], v[j]), hi_ = RS_MAX(v[i], v[j]); v[i] = lo_, v[j] = hi_; } while (0)
+    CE(0, 1); CE(2, 3); CE(0, 2); CE(1, 3); CE(1, 2); CE(4, 5); CE(6, 7); CE(4, 6); CE(5, 7); CE(5, 6);
+    CE(0, 4); CE(2, 6); CE(2, 4); CE(1, 5); CE(3, 7); CE(3, 5); CE(1, 2); CE(3, 4); CE(5, 6); CE(8, 9);
+    CE(10, 11); CE(8, 10); CE(9, 11); CE(9, 10); CE(12, 13); CE(14, 15); CE(12, 14); CE(13, 15);
+    CE(13, 14); CE(8, 12); CE(10, 14); CE(10, 12); CE(9, 13); CE(11, 15); CE(11, 13); CE(9, 10);
+    CE(11, 12); CE(13, 14); CE(0, 8); CE(4, 12); CE(4, 8); CE(2, 10); CE(6, 14); CE(6, 10); CE(6, 8);
+    CE(1, 9); CE(5, 13); CE(5, 9); CE(3, 11); CE(7, 15); CE(7, 11); CE(7, 9); CE(7, 8);
+#undef CE
+}
+
 void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, size_t k, size_t count)
 {
     float v[FIT_K_MAX];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
-        for (size_t a = 0; a < m; a++) v[a] = c2[rows[t * k + a]];
+        int nan = 0;
+        for (size_t a = 0; a < m; a++) v[a] = c2[rows[t * k + a]], nan |= v[a] != v[a];
+        if (m == 16 && !nan) {
+            middle16(v);
+            out_curv[t] = (float)sqrt(RS_MAX(0.0, 0.5 * ((double)v[7] + (double)v[8])));
+            continue;
+        }
         for (size_t a = 1; a < m; a++) {   /* insertion sort (m <= 64), shifting rather than swapping */
             float x = v[a];
             size_t b = a;

@@ -32,6 +32,25 @@ RS_API int rs_mesh_load(rs_ctx *ctx, const char *path, rs_mesh *out);
 /* Free the arrays of a mesh and zero it; accepts NULL. Thread-safe (on distinct meshes). */
 RS_API void rs_mesh_free(rs_mesh *m);
 
+/* ---- splat files (src/io/splat_load.c) --------------------------------------------------------- */
+/* Load the splats of the splat PLY path (borrowed for the call): resplat's PLY output or any PLY whose
+ * first element is `vertex` with scalar properties only, scalar_axis_major among them; ascii or binary
+ * of either byte order, zstd-compressed too. Fills center, normal, radius, major, axis_major,
+ * axis_minor, k1, k2, point_count from x y z nx ny nz radius scalar_major_{x,y,z} scalar_axis_major
+ * scalar_axis_minor scalar_k1 scalar_k2 scalar_count; other properties are skipped, missing ones are
+ * 0. The header's count is checked against the bytes the file holds before it sizes anything (an
+ * ascii row takes at least two bytes a property), the rows against the count, and each value against
+ * its field (finite centre, float fields within the float range, scalar_count a 32-bit count).
+ * Returns 0 with *out (owned by the caller until rs_splats_free) and *out_count set; 1 if path is not
+ * a splat PLY (a point cloud, a PLY of other properties, a header of no splats, "-": stdin is read
+ * once) and should be read as points (nothing allocated, no message); or <0: RS_ETRUNCATED (a count
+ * the data cannot hold, rows missing), RS_EFORMAT (a bad count, a duplicate property, a value out of
+ * range), RS_EIO, RS_ENOMEM, with a message naming path and the place (header line, splat, byte or
+ * line). One thread per ctx. */
+RS_API int rs_splats_load(rs_ctx *ctx, const char *path, rs_splat **out, size_t *out_count);
+/* Free what rs_splats_load returned; accepts NULL. Thread-safe. */
+RS_API void rs_splats_free(rs_splat *splats);
+
 /* ---- quality measurement (src/eval/eval.c) ----------------------------------------------------- */
 /* The geometric error of the paper's section 5.3: for a point q of the original S, d(q, S') = |q - P(q)|,
  * P the "almost orthogonal" MLS projection (Alexa & Adamson 2004) onto the surface of the simplified

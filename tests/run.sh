@@ -1,7 +1,7 @@
 #!/bin/sh
 # run.sh - `make test`: runs every unit-test program given as arguments, then every CLI test script in
-# tests/cli/, each under coreutils `timeout` (RS_TEST_TIMEOUT seconds each, default 300; one killed by it
-# is a failure naming it). Counts are of test cases:
+# tests/cli/ (but lib.sh, the helpers they source), each under coreutils `timeout` (RS_TEST_TIMEOUT
+# seconds each, default 300; one killed by it is a failure naming it). Counts are of test cases:
 #   - a unit-test program prints "NAME: N passed, N failed, N skipped" as a line of stdout (test.h,
 #     rs_test_finish) and exits 0 when nothing failed; the runner adds up the three numbers. A program
 #     that exits non-zero counts at least one failure; one that prints no such line (a crash) counts one.
@@ -58,6 +58,7 @@ done
 
 for s in tests/cli/*.sh; do
     [ -f "$s" ] || continue
+    [ "$s" = tests/cli/lib.sh ] && continue   # the scripts' shared helpers, sourced by them
     out=$(under_timeout sh "$s" 2>&1)
     rc=$?
     if [ "$rc" -eq 0 ]; then

@@ -169,6 +169,36 @@ static void make_splats(rs_splat *s, size_t n)
     }
 }
 
+/* 1 if every field of a and b is equal (the struct's padding aside). */
+static int same_splat(const rs_splat *a, const rs_splat *b)
+{
+    int same = a->radius == b->radius && a->axis_major == b->axis_major && a->axis_minor == b->axis_minor &&
+               a->k1 == b->k1 && a->k2 == b->k2 && a->point_count == b->point_count;
+    for (int k = 0; k < 3; k++)
+        same &= a->center[k] == b->center[k] && a->normal[k] == b->normal[k] && a->major[k] == b->major[k];
+    return same;
+}
+
+/* rs_splats_load gives back the n splats s written to path, every field exact; an XYZ file is not a
+ * splat PLY (1, nothing allocated). */
+static void splats_load_back(const char *path, rs_format fmt, const rs_splat *s, size_t n)
+{
+    rs_splat *back = NULL;
+    size_t count = 0;
+    int rc = rs_splats_load(rs_test_ctx(), path, &back, &count);
+    if (fmt == RS_FMT_XYZ) {
+        ASSERT_EQ(rc, 1);
+        ASSERT_TRUE(back == NULL);
+        return;
+    }
+    ASSERT_EQ(rc, 0);
+    ASSERT_EQ(count, n);
+    size_t same = 0;
+    for (size_t i = 0; i < n; i++) same += (size_t)same_splat(&back[i], &s[i]);
+    ASSERT_EQ(same, n);
+    rs_splats_free(back);
+}
+
 static void splats_round_trip(rs_format fmt)
 {
     enum { N = 500 };
@@ -198,6 +228,7 @@ static void splats_round_trip(rs_format fmt)
     if (fmt == RS_FMT_PLY_ASCII) ASSERT_TRUE(strstr(text, " 499001497\n") != NULL); /* last count */
     if (fmt == RS_FMT_PLY_BIN) ASSERT_EQ(len - (size_t)(strstr(text, "end_header\n") + 11 - text), 72 * N);
     free(text);
+    splats_load_back(path, fmt, s, N);
     unlink(path);
 }
 

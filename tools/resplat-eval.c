@@ -16,7 +16,6 @@
 #include "resplat_tools.h"
 
 #define CHUNK 262144   /* original points per read: large enough to keep the workers busy */
-#define MAX_PROPS 32
 
 #define TRY(e)                   \
     do {                         \
@@ -107,150 +106,6 @@ static unsigned parse_measures(const char *s)
         exit(1);
     }
     return which;
-}
-
-/* ---- splat PLY reader (vertex element first; ascii, binary LE/BE), as in resplat-render -------- */
-typedef struct ply_prop {
-    char name[64];
-    int size, is_float, is_signed;
-} ply_prop;
-
-typedef struct ply_header {
-    int fmt;                 /* 0 ascii, 1 LE, 2 BE */
-    size_t count;
-    int nprop;
-    ply_prop props[MAX_PROPS];
-} ply_header;
-
-/* Size and kind of a PLY scalar type name; 0 if unknown. */
-static int type_info(const char *t, int *is_float, int *is_signed)
-{
-    static const char *names[] = {"char", "int8", "uchar", "uint8", "short", "int16", "ushort", "uint16",
-                                  "int", "int32", "uint", "uint32", "float", "float32", "double", "float64"};
-    static const int sizes[] = {1, 1, 1, 1, 2, 2, 2, 2, 4, 4, 4, 4, 4, 4, 8, 8};
-    for (int i = 0; i < 16; i++) {
-        if (strcmp(t, names[i]) == 0) {
-            *is_float = i >= 12;
-            *is_signed = i < 12 && (i / 2) % 2 == 0;
-            return sizes[i];
-        }
-    }
-    return 0;
-}
-
-/* One binary value of property p at b, in the file's byte order. */
-static double decode(const unsigned char *b, const ply_prop *p, int big_endian)
-{
-    unsigned char t[8];
-    for (int i = 0; i < p->size; i++) t[i] = big_endian ? b[p->size - 1 - i] : b[i];
-    if (p->is_float && p->size == 4) {
-        float f;
-        memcpy(&f, t, 4);
-        return f;
-    }
-    if (p->is_float) {
-        double d;
-        memcpy(&d, t, 8);
-        return d;
-    }
-    uint64_t u = 0;
-    for (int i = p->size - 1; i >= 0; i--) u = (u << 8) | t[i];
-    if (p->is_signed && (u >> (8 * p->size - 1))) return (double)(int64_t)(u | (~0ULL << (8 * p->size - 1)));
-    return (double)u;
-}
-
-/* Parse the header; 1 if it is a PLY whose first element is a vertex of scalar properties that
- * include the splat axes, 0 otherwise (the caller then reads S' as points). */
-static int ply_header_read(FILE *f, ply_header *h)
-{
-    char line[512], a[64], b[64], c[64];
-    int in_vertex = 0, elements = 0, splat = 0;
-    memset(h, 0, sizeof *h);
-    if (!fgets(line, sizeof line, f) || strncmp(line, "ply", 3) != 0) return 0;
-    while (fgets(line, sizeof line, f)) {
-        int k = sscanf(line, "%63s %63s %63s", a, b, c);
-        if (k >= 1 && !strcmp(a, "end_header")) return splat && h->count > 0;
-        if (k >= 2 && !strcmp(a, "format")) h->fmt = !strcmp(b, "ascii") ? 0 : !strcmp(b, "binary_little_endian") ? 1 : 2;
-        if (k == 3 && !strcmp(a, "element")) {
-            in_vertex = elements++ == 0 && !strcmp(b, "vertex");
-            if (in_vertex) h->count = (size_t)strtoull(c, NULL, 10);
-        }
-        if (k == 3 && !strcmp(a, "property") && in_vertex) {
-            ply_prop *p = &h->props[h->nprop];
-            if (h->nprop == MAX_PROPS || !(p->size = type_info(b, &p->is_float, &p->is_signed))) return 0;
-            snprintf(p->name, sizeof p->name, "%s", c);
-            splat |= !strcmp(c, "scalar_axis_major");
-            h->nprop++;
-        } else if (k >= 2 && !strcmp(a, "property") && in_vertex) {
-            return 0;   /* a list property in the vertex element */
-        }
-    }
-    return 0;
-}
-
-/* Store property value v into the splat field its name selects. */
-static void assign(rs_splat *s, const char *name, double v)
-{
-    static const char *names[] = {"x", "y", "z", "nx", "ny", "nz", "scalar_major_x", "scalar_major_y",
-                                  "scalar_major_z", "scalar_axis_major", "scalar_axis_minor", "radius"};
-    for (int k = 0; k < 12; k++) {
-        if (strcmp(name, names[k]) != 0) continue;
-        if (k < 3) s->center[k] = v;
-        else if (k < 6) s->normal[k - 3] = (float)v;
-        else if (k < 9) s->major[k - 6] = (float)v;
-        else if (k == 9) s->axis_major = (float)v;
-        else if (k == 10) s->axis_minor = (float)v;
-        else s->radius = (float)v;
-        return;
-    }
-}
-
-/* Read the vertex rows of a splat PLY. 0 or -1. */
-static int ply_body_read(FILE *f, const ply_header *h, rs_splat *s)
-{
-    int rec = 0;
-    for (int p = 0; p < h->nprop; p++) rec += h->props[p].size;
-    unsigned char row[MAX_PROPS * 8];
-    char line[4096];
-    for (size_t i = 0; i < h->count; i++) {
-        if (h->fmt == 0) {
-            char *q = line, *end;
-            if (!fgets(line, sizeof line, f)) return -1;
-            for (int p = 0; p < h->nprop; p++, q = end) {
-                double v = strtod(q, &end);
-                if (end == q) return -1;
-                assign(&s[i], h->props[p].name, v);
-            }
-            continue;
-        }
-        if (fread(row, 1, (size_t)rec, f) != (size_t)rec) return -1;
-        for (int p = 0, off = 0; p < h->nprop; off += h->props[p].size, p++)
-            assign(&s[i], h->props[p].name, decode(row + off, &h->props[p], h->fmt == 2));
-    }
-    return 0;
-}
-
-/* Load a splat PLY into *out (malloc'd); 1 = loaded, 0 = not a splat PLY, -1 = error (printed). */
-static int load_splats(const char *path, rs_splat **out, size_t *out_n)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return 0;
-    ply_header h;
-    int ok = ply_header_read(f, &h);
-    if (ok && h.count > (size_t)1 << 31) ok = 0;
-    if (ok) {
-        rs_splat *s = calloc(h.count, sizeof *s);
-        if (!s || ply_body_read(f, &h, s) < 0) {
-            fprintf(stderr, "resplat-eval: %s: cannot read the splats\n", path);
-            free(s);
-            ok = -1;
-        } else {
-            *out = s;
-            *out_n = h.count;
-        }
-    }
-    fclose(f);
-    return ok;
 }
 
 /* ---- the measures over the original ------------------------------------------------------------ */
@@ -475,9 +330,12 @@ static void parse_args(int argc, char **argv, cli *c)
 static int load_simplified(rs_ctx *ctx, const char *path, simplified *s)
 {
     memset(s, 0, sizeof *s);
-    int k = load_splats(path, &s->splats, &s->count);
-    if (k < 0) return 1;
-    if (k == 0) {
+    int k = rs_splats_load(ctx, path, &s->splats, &s->count);
+    if (k < 0) {
+        fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(ctx));   /* names the file and the place */
+        return 1;
+    }
+    if (k == 1) {
         if (rs_cloud_load(ctx, path, &s->cloud) < 0) {
             fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(ctx));
             return 1;
@@ -508,7 +366,7 @@ static rs_points simplified_points(const simplified *s)
 static void simplified_free(simplified *s)
 {
     rs_cloud_free(&s->cloud);
-    free(s->splats);
+    rs_splats_free(s->splats);
     free(s->splat_xyz);
     free(s->splat_nrm);
 }

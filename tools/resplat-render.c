@@ -12,11 +12,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "resplat.h"
+#include "resplat_tools.h"
 
 #define PI 3.14159265358979323846
 #define CHUNK 262144
-#define MAX_PROPS 64
 #define MAX_SIDE 8192
 
 typedef struct scene {
@@ -60,148 +59,33 @@ static void usage(FILE *f)
             "  -h              this help\n");
 }
 
-/* ---- splat PLY reader (vertex element first; ascii, binary LE/BE) ------------------------------ */
-typedef struct ply_prop {
-    char name[64];
-    int size, is_float, is_signed;
-} ply_prop;
-
-/* Size and kind of a PLY scalar type name; 0 if unknown. */
-static int type_info(const char *t, int *is_float, int *is_signed)
+/* ---- input: splats (rs_splats_load) or any point cloud --------------------------------------- */
+/* Load a splat PLY into s's arrays; 1 = loaded, 0 = not a splat PLY, -1 = error (message printed). */
+static int load_splats(rs_ctx *ctx, const char *path, scene *s)
 {
-    static const char *names[] = {"char", "int8", "uchar", "uint8", "short", "int16", "ushort", "uint16",
-                                  "int", "int32", "uint", "uint32", "float", "float32", "double", "float64"};
-    static const int sizes[] = {1, 1, 1, 1, 2, 2, 2, 2, 4, 4, 4, 4, 4, 4, 8, 8};
-    for (int i = 0; i < 16; i++) {
-        if (strcmp(t, names[i]) == 0) {
-            *is_float = i >= 12;
-            *is_signed = i < 12 && (i / 2) % 2 == 0;
-            return sizes[i];
-        }
+    rs_splat *sp = NULL;
+    size_t n = 0;
+    int k = rs_splats_load(ctx, path, &sp, &n);
+    if (k < 0) fprintf(stderr, "resplat-render: %s\n", rs_ctx_last_error(ctx));   /* names the file and the place */
+    if (k != 0) return k < 0 ? -1 : 0;
+    s->n = n;
+    s->xyz = malloc(3 * n * sizeof *s->xyz);
+    s->nrm = malloc(3 * n * sizeof *s->nrm);
+    s->major = malloc(3 * n * sizeof *s->major);
+    s->axes = malloc(2 * n * sizeof *s->axes);
+    s->count = malloc(n * sizeof *s->count);
+    int ok = s->xyz && s->nrm && s->major && s->axes && s->count;
+    for (size_t i = 0; ok && i < n; i++) {
+        memcpy(s->xyz + 3 * i, sp[i].center, sizeof sp[i].center);
+        memcpy(s->nrm + 3 * i, sp[i].normal, sizeof sp[i].normal);
+        memcpy(s->major + 3 * i, sp[i].major, sizeof sp[i].major);
+        s->axes[2 * i] = sp[i].axis_major;
+        s->axes[2 * i + 1] = sp[i].axis_minor;
+        s->count[i] = (float)sp[i].point_count;
     }
-    return 0;
-}
-
-/* One binary value of property p at b, in the file's byte order. */
-static double decode(const unsigned char *b, const ply_prop *p, int big_endian)
-{
-    unsigned char t[8];
-    for (int i = 0; i < p->size; i++) t[i] = big_endian ? b[p->size - 1 - i] : b[i];
-    if (p->is_float && p->size == 4) {
-        float f;
-        memcpy(&f, t, 4);
-        return f;
-    }
-    if (p->is_float) {
-        double d;
-        memcpy(&d, t, 8);
-        return d;
-    }
-    uint64_t u = 0;
-    for (int i = p->size - 1; i >= 0; i--) u = (u << 8) | t[i];
-    if (p->is_signed && (u >> (8 * p->size - 1))) return (double)(int64_t)(u | (~0ULL << (8 * p->size - 1)));
-    return (double)u;
-}
-
-typedef struct ply_header {
-    int fmt;                 /* 0 ascii, 1 LE, 2 BE */
-    size_t count;
-    int nprop;
-    ply_prop props[MAX_PROPS];
-} ply_header;
-
-/* Parse the header; 1 if it is a PLY whose first element is a vertex of scalar properties that
- * include the splat axes, 0 otherwise (the caller then falls back to the generic reader). */
-static int ply_header_read(FILE *f, ply_header *h)
-{
-    char line[512], a[64], b[64], c[64];
-    int in_vertex = 0, elements = 0, splat = 0;
-    memset(h, 0, sizeof *h);
-    if (!fgets(line, sizeof line, f) || strncmp(line, "ply", 3) != 0) return 0;
-    while (fgets(line, sizeof line, f)) {
-        int k = sscanf(line, "%63s %63s %63s", a, b, c);
-        if (k >= 1 && !strcmp(a, "end_header")) return splat && h->count > 0;
-        if (k >= 2 && !strcmp(a, "format")) h->fmt = !strcmp(b, "ascii") ? 0 : !strcmp(b, "binary_little_endian") ? 1 : 2;
-        if (k == 3 && !strcmp(a, "element")) {
-            in_vertex = elements++ == 0 && !strcmp(b, "vertex");
-            if (in_vertex) h->count = (size_t)strtoull(c, NULL, 10);
-        }
-        if (k == 3 && !strcmp(a, "property") && in_vertex) {
-            ply_prop *p = &h->props[h->nprop];
-            if (h->nprop == MAX_PROPS || !(p->size = type_info(b, &p->is_float, &p->is_signed))) return 0;
-            snprintf(p->name, sizeof p->name, "%s", c);
-            splat |= !strcmp(c, "scalar_axis_major");
-            h->nprop++;
-        } else if (k >= 2 && !strcmp(a, "property") && in_vertex) {
-            return 0;   /* a list property in the vertex element */
-        }
-    }
-    return 0;
-}
-
-/* Store property value v of vertex i into the scene field its name selects. */
-static void assign(scene *s, const char *name, size_t i, double v)
-{
-    static const char *names[] = {"x", "y", "z", "nx", "ny", "nz", "scalar_major_x", "scalar_major_y",
-                                  "scalar_major_z", "scalar_axis_major", "scalar_axis_minor", "scalar_count"};
-    for (int k = 0; k < 12; k++) {
-        if (strcmp(name, names[k]) != 0) continue;
-        if (k < 3) s->xyz[3 * i + k] = v;
-        else if (k < 6) s->nrm[3 * i + k - 3] = (float)v;
-        else if (k < 9) s->major[3 * i + k - 6] = (float)v;
-        else if (k < 11) s->axes[2 * i + k - 9] = (float)v;
-        else s->count[i] = (float)v;
-        return;
-    }
-}
-
-/* Read the vertex rows of a splat PLY into s. 0 or -1. */
-static int ply_body_read(FILE *f, const ply_header *h, scene *s)
-{
-    int rec = 0;
-    for (int p = 0; p < h->nprop; p++) rec += h->props[p].size;
-    unsigned char row[MAX_PROPS * 8];
-    char line[4096];
-    for (size_t i = 0; i < h->count; i++) {
-        if (h->fmt == 0) {
-            char *q = line, *end;
-            if (!fgets(line, sizeof line, f)) return -1;
-            for (int p = 0; p < h->nprop; p++, q = end) {
-                double v = strtod(q, &end);
-                if (end == q) return -1;
-                assign(s, h->props[p].name, i, v);
-            }
-            continue;
-        }
-        if (fread(row, 1, (size_t)rec, f) != (size_t)rec) return -1;
-        for (int p = 0, off = 0; p < h->nprop; off += h->props[p].size, p++)
-            assign(s, h->props[p].name, i, decode(row + off, &h->props[p], h->fmt == 2));
-    }
-    return 0;
-}
-
-/* Load a splat PLY; 1 = loaded, 0 = not a splat PLY, -1 = error (message printed). */
-static int load_splats(const char *path, scene *s)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return 0;
-    ply_header h;
-    int ok = ply_header_read(f, &h);
-    if (ok && h.count > (size_t)1 << 31) ok = 0;
-    if (ok) {
-        s->n = h.count;
-        s->xyz = calloc(3 * h.count, sizeof *s->xyz);
-        s->nrm = calloc(3 * h.count, sizeof *s->nrm);
-        s->major = calloc(3 * h.count, sizeof *s->major);
-        s->axes = calloc(2 * h.count, sizeof *s->axes);
-        s->count = calloc(h.count, sizeof *s->count);
-        if (!s->xyz || !s->nrm || !s->major || !s->axes || !s->count || ply_body_read(f, &h, s) < 0) {
-            fprintf(stderr, "resplat-render: %s: cannot read the splats\n", path);
-            ok = -1;
-        }
-    }
-    fclose(f);
-    return ok;
+    rs_splats_free(sp);
+    if (!ok) fprintf(stderr, "resplat-render: %s: out of memory\n", path);
+    return ok ? 1 : -1;
 }
 
 /* Load any point cloud through rs_reader. 0 or -1. */
@@ -548,17 +432,11 @@ int main(int argc, char **argv)
     parse_args(argc, argv, &o);
     scene s;
     memset(&s, 0, sizeof s);
-    int rc = load_splats(o.in, &s);
-    if (rc == 0) {
-        rs_ctx *ctx;
-        if (rs_ctx_create(&ctx) < 0) {
-            fprintf(stderr, "resplat-render: out of memory\n");
-            rc = -1;
-        } else {
-            rc = load_points(ctx, o.in, &s);
-            rs_ctx_free(ctx);
-        }
-    }
+    rs_ctx *ctx = NULL;
+    int rc = rs_ctx_create(&ctx) < 0 ? -1 : load_splats(ctx, o.in, &s);
+    if (!ctx) fprintf(stderr, "resplat-render: out of memory\n");
+    if (rc == 0) rc = load_points(ctx, o.in, &s);
+    rs_ctx_free(ctx);
     if (rc >= 0 && s.n == 0) {
         fprintf(stderr, "resplat-render: %s: no points\n", o.in);
         rc = -1;

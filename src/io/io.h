@@ -29,6 +29,11 @@ typedef struct rs__in {
     size_t mem_size, mem_pos;  /* its length and the bytes taken so far */
 } rs__in;
 
+/* Open path ("-": stdin; ignored for a memory source, set in in->mem and mem_size before) and the
+ * buffers of a zeroed in (cancel may be set before); if the data start with a zstd frame, switch to
+ * decoding. 0, RS_EIO (in->why: the reason) or RS_ENOMEM. rs__in_close frees it, also after a failure. */
+int rs__in_open(rs__in *in, const char *path);
+void rs__in_close(rs__in *in);
 /* Read more decoded bytes (compacting first). Returns bytes added, 0 at end of input, or <0
  * (RS_EINTERRUPTED once *cancel is set: every loop whose length depends on the input reads it). */
 int rs__in_fill(rs__in *in);

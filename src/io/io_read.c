@@ -32,7 +32,7 @@ static ssize_t read_fd(int fd, void *dst, size_t n)
 }
 
 /* Up to n raw bytes from the memory source, or else from the descriptor. A memory source never gives
- * more than its size in total, so a buffer of mem_size + 1 bytes holds whatever it gives (in_open). */
+ * more than its size in total, so a buffer of mem_size + 1 bytes holds whatever it gives (rs__in_open). */
 static ssize_t read_src(rs__in *in, void *dst, size_t n)
 {
     if (!in->mem) return read_fd(in->fd, dst, n);
@@ -198,9 +198,7 @@ static uint64_t bytes_left(int fd)
     return at >= 0 && at <= st.st_size ? (uint64_t)(st.st_size - at) : 0;
 }
 
-/* Open the descriptor (none for a memory source, set in in->mem before) and buffers; if the data start
- * with a zstd frame, switch to decoding. */
-static int in_open(rs__in *in, const char *path)
+int rs__in_open(rs__in *in, const char *path)
 {
     in->fd = -1;
     in->buf = malloc((in->mem ? RS_MIN(in->mem_size, RS__IN_CAP) : RS__IN_CAP) + 1);
@@ -242,7 +240,7 @@ static int in_open(rs__in *in, const char *path)
     return 0;
 }
 
-static void in_close(rs__in *in)
+void rs__in_close(rs__in *in)
 {
     if (in->own_fd && in->fd >= 0) close(in->fd);
     if (in->zds) ZSTD_freeDStream((ZSTD_DStream *)in->zds);
@@ -336,7 +334,7 @@ static int reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const voi
     r->in.cancel = ctx->cancel;   /* a header may skip gigabytes (LAS point data offset) */
     r->in.mem = mem;
     r->in.mem_size = size;
-    int rc = in_open(&r->in, path);
+    int rc = rs__in_open(&r->in, path);
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
     r->columns = NULL;
@@ -417,7 +415,7 @@ void rs_reader_free(rs_reader *r)
     if (r->free_state) r->free_state(r->state);
     for (size_t i = 0; i < r->warning_count && i < MAX_WARNINGS; i++) free(r->warnings[i]);
     free(r->warnings);
-    in_close(&r->in);
+    rs__in_close(&r->in);
     free(r);
 }
 

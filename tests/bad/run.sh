@@ -4,7 +4,8 @@
 # the output directory or in TMPDIR. The cases: every reader (PLY ascii, binary LE and BE, LAS 1.2
 # and 1.4, XYZ, OBJ, zstd-compressed and stdin), every header field that sizes an allocation or a
 # loop, truncation at many offsets, compression bombs, non-finite and extreme values, numeric
-# options (of resplat and of the other tools), and degenerate geometry (1, 2, 3 points, collinear,
+# options (of resplat and of the other tools), splat PLYs with lying counts or bad values read back by
+# resplat-eval and resplat-render, and degenerate geometry (1, 2, 3 points, collinear,
 # coplanar, identical, huge and tiny spans), which must succeed. Prints "bad inputs: N passed, N
 # failed, N skipped"; exits 1 if any failed.
 # Usage (from the repository root): BIN=bin sh tests/bad/run.sh [NAME_PATTERN]  (a grep -E pattern
@@ -31,7 +32,7 @@ bad() {
     return 0
 }
 # entries DIR: e = the names in DIR (hidden ones too), found without starting a process or a
-# subshell (the suite runs about 140 cases: processes are most of its time).
+# subshell (the suite runs about 170 cases: processes are most of its time).
 entries() {
     e=
     for f in "$1"/* "$1"/.[!.]* "$1"/..?*; do
@@ -445,6 +446,57 @@ else
         skip_case $c "no zstd program here"
     done
 fi
+
+# ---- splat PLYs read back by resplat-eval and resplat-render (rs_splats_load) ----------------------
+# A count the data cannot hold is refused before it sizes anything (the tools once allocated what
+# the header said and reported "cannot read the splats", no place); rows, values and the header are
+# checked with the place named.
+"$R" -q -o "$D/s.ply" "$D/le.ply" && "$R" -q --format ply-ascii -o "$D/sa.ply" "$D/le.ply" || { echo "bad inputs: resplat failed"; exit 1; }
+S_AT=$(body_at "$D/s.ply") SA_AT=$(body_at "$D/sa.ply")
+S_N=$(head -c "$S_AT" "$D/s.ply" | sed -n 's/^element vertex //p')
+S_LINE=$(head -c "$S_AT" "$D/s.ply" | grep -n '^element vertex' | cut -d: -f1)
+# splat_count FROM TO COUNT: TO = FROM with the vertex count COUNT (the rows unchanged).
+splat_count() {
+    at=$(body_at "$D/$1")
+    { head -c "$at" "$D/$1" | sed "s/^element vertex .*/element vertex $3/"; tail -c +$((at + 1)) "$D/$1"; } >"$D/$2"
+}
+# expect_splats NAME PATTERN FILE: resplat-eval and resplat-render refuse FILE with "FILE: PATTERN".
+expect_splats() {
+    expect_tool "$1_eval" "$3: $2" resplat-eval "$D/le.ply" "$3"
+    expect_tool "$1_render" "$3: $2" resplat-render -o "$O/o.png" "$3"
+}
+S_FIT="header line $S_LINE: %s splats do not fit in the $(($(wc -c <"$D/s.ply") - S_AT)) bytes after the header \(binary rows of 72 bytes: $S_N at most\)"
+for c in $((S_N + 1)) $((10 * S_N)) 2147483648 281474976710656; do
+    splat_count s.ply "s_count$c.ply" "$c"
+    expect_splats "splat_count_lie_$c" "$(printf "$S_FIT" "$c")" "$D/s_count$c.ply"
+done
+for c in -1 1.5 0x10 281474976710657; do
+    splat_count s.ply "s_count$c.ply" "$c"
+    expect_splats "splat_count_bad_$c" "header line $S_LINE: bad element count '$c'" "$D/s_count$c.ply"
+done
+splat_count sa.ply sa_lie1.ply $((S_N + 1))
+expect_splats splat_ascii_count_lie_1 "line $((S_LINE + 17 + S_N)): input ends after $S_N of the header's $((S_N + 1)) splats" "$D/sa_lie1.ply"
+splat_count sa.ply sa_lie.ply 1000000
+expect_splats splat_ascii_count_lie "header line $S_LINE: 1000000 splats do not fit in the [0-9]+ bytes after the header \(ascii rows of 30 or more bytes: [0-9]+ at most\)" "$D/sa_lie.ply"
+if command -v zstd >/dev/null 2>&1; then
+    zstd -q -f "$D/s_count$((S_N + 1)).ply" -o "$D/s_lie.ply.zst"
+    expect_splats splat_count_lie_zstd "byte $(wc -c <"$D/s.ply") of the decompressed data: input ends after $S_N of the header's $((S_N + 1)) splats" "$D/s_lie.ply.zst"
+else
+    skip_case splat_count_lie_zstd "no zstd program here"
+fi
+cp "$D/s.ply" "$D/s_nan.ply"
+poke "$D/s_nan.ply" $((S_AT + 72 * 3 + 8)) "$D_NAN"
+expect_splats splat_centre_nan "byte $((S_AT + 72 * 3)) \(splat 3\): property 'y' = -?nan is out of range" "$D/s_nan.ply"
+cp "$D/s.ply" "$D/s_big.ply"
+poke "$D/s_big.ply" $((S_AT + 72 * 2 + 24)) '\377\377\177\177'   # nx = FLT_MAX: in range
+poke "$D/s_big.ply" $((S_AT + 72 * 4 + 68)) '\377\377\377\377'   # scalar_count -1
+expect_splats splat_count_negative "byte $((S_AT + 72 * 4)) \(splat 4\): property 'scalar_count' = -1 is out of range" "$D/s_big.ply"
+{ head -c "$SA_AT" "$D/sa.ply" | sed "s/^element vertex .*/element vertex 1/"; printf '0 0 0 1e300 0 1 1 1 0 0 1 1 0 0 5\n'; } >"$D/sa_nx.ply"
+expect_splats splat_normal_1e300 "line $((S_LINE + 17)) \(splat 0\): property 'nx' = 1e\+300 is out of range" "$D/sa_nx.ply"
+{ head -c "$SA_AT" "$D/sa.ply" | sed "s/^element vertex .*/element vertex 1/"; printf '0.25 0.25 0.25 0 0 1 1 1 0 0 1 1 0 0\n'; } >"$D/sa_few.ply"
+expect_splats splat_ascii_too_few "line $((S_LINE + 17)) \(splat 0\): property 'scalar_count' is not a finite number" "$D/sa_few.ply"
+{ head -c "$SA_AT" "$D/sa.ply" | sed "s/^element vertex .*/element vertex 1/; s/^property float nz\$/property float nz\nproperty float nx/"; printf '0 0 0 0 0 1 0 1 1 0 0 1 1 0 0 5\n'; } >"$D/sa_dup.ply"
+expect_splats splat_duplicate_property "header line $((S_LINE + 7)): property 'nx' of element vertex declared twice" "$D/sa_dup.ply"
 
 # ---- numeric options -----------------------------------------------------------------------------
 expect_opt opt_zstd_level_1.5 "--zstd-level: expected a whole number, got '1.5'" --zstd-level 1.5

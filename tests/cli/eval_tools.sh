@@ -10,19 +10,7 @@ T=$(mktemp -d "${TMPDIR:-/tmp}/eval-tools-test.XXXXXX") || exit 1
 trap 'rm -rf "$T"' EXIT
 fails=0
 
-fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
-
-# expect_error CMD...: CMD exits 1 with exactly one line on stderr and nothing on stdout.
-expect_error() {
-    "$@" >"$T/out" 2>"$T/err"
-    rc=$?
-    [ "$rc" -eq 1 ] || fail "$* exited $rc, expected 1"
-    [ "$(wc -l <"$T/err")" -eq 1 ] || fail "$*: stderr is not one line: $(cat "$T/err")"
-    [ -s "$T/out" ] && fail "$*: wrote to stdout"
-}
-
-# header_count FILE: the count of "element vertex N" in a PLY header.
-header_count() { head -c 4096 "$1" | tr -d '\r' | awk '/^element vertex /{print $3; exit} /^end_header/{exit}'; }
+. tests/cli/lib.sh   # fail, expect_error, header_count
 
 # value NAME FILE: the value of line `NAME value` of resplat-eval's output.
 value() { awk -v k="$1" '$1 == k { print $2 }' "$2"; }

@@ -320,12 +320,23 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
 }
 
 /* ---- the whole tile: sorted copy, analysis, clustering, fit ------------------------------------ */
+/* 1 if (x - o) + o gives back every coordinate x of axis d of the n points. */
+static int round_trips(const double *xyz, size_t n, int d, double o)
+{
+    for (size_t i = 0; i < n; i++)
+        if ((xyz[3 * i + d] - o) + o != xyz[3 * i + d]) return 0;
+    return 1;
+}
+
 /* The origin o of the n points' coordinates in the stages: per axis, the centre of their box rounded
- * to a multiple of u, the power of two in (2 s, 4 s] for the box's largest side s, or 0 where that
- * multiple is -u, 0 or u (a box near 0 keeps its coordinates). A translation by a multiple of u then
- * moves o by as much and leaves x - o as it was, and x - o is exact: where o != 0, |o| >= 2u and
- * |x - o| <= u/2 + s/2 < 3u/4, so x lies within a factor 2 of o (Sterbenz), and adding o back gives
- * x again. */
+ * to a multiple m u of u, the power of two in (2 s, 4 s] for the box's largest side s. A translation
+ * by a multiple of u then moves o by as much and leaves x - o as it was (the same real number, so the
+ * same double), and the points moved back (+ o) are the input's: where |m| >= 2, |o| >= 2u and
+ * |x - o| <= u/2 + s/2 < 3u/4, so x lies within a factor 2 of o and x - o is exact (Sterbenz); where
+ * |m| = 1 a point below u/2 in magnitude may lose its last bit, so o = u is kept only if every point
+ * comes back (always for coordinates of fewer than 52 significant bits, as float or LAS-integer
+ * data), else o = 0 on that axis (which only a cloud near 0 meets, and there it computes as before
+ * the origin). m = 0 gives o = 0. */
 static void tile_origin(double o[3], const double *xyz, size_t n)
 {
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, side = 0;
@@ -337,7 +348,7 @@ static void tile_origin(double o[3], const double *xyz, size_t n)
     double u = ldexp(1.0, e + 1);
     for (int d = 0; d < 3; d++) {
         double m = side > 0 ? nearbyint((lo[d] + 0.5 * (hi[d] - lo[d])) / u) : 0;
-        o[d] = fabs(m) <= 1 ? 0 : m * u;
+        o[d] = m == 0 || (fabs(m) == 1 && !round_trips(xyz, n, d, m * u)) ? 0 : m * u;
     }
 }
 

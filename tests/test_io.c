@@ -720,6 +720,69 @@ static void test_zstd_large(void)
     unlink(plain), unlink(path);
 }
 
+/* One zstd frame of len bytes of data at z, declaring its content size or not. Bytes written, 0 on error. */
+static size_t zstd_frame(unsigned char *z, size_t cap, const char *data, size_t len, int with_size)
+{
+    ZSTD_CCtx *cc = ZSTD_createCCtx();
+    ZSTD_CCtx_setParameter(cc, ZSTD_c_contentSizeFlag, with_size);
+    size_t zn = ZSTD_compress2(cc, z, cap, data, len);
+    ZSTD_freeCCtx(cc);
+    return ZSTD_isError(zn) ? 0 : zn;
+}
+
+/* The memory reader decodes zstd from the caller's bytes into a buffer the first frame's content size
+ * sizes, widened as more comes: a small first frame then a large one, a frame that declares no size,
+ * a skippable frame first; every point as the file reader gives it. */
+static void test_zstd_memory(void)
+{
+    enum { N = 40000 };
+    static double xyz[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 11);
+    const char *plain = rs_test_tmp("zm.ply");
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, plain, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, N, NULL), 0);
+    ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    size_t len = 0;
+    char *raw = read_bytes(plain, &len);
+    ASSERT_TRUE(raw != NULL && len > ((size_t)1 << 20));   /* more than the reader's whole buffer */
+    size_t cap = 2 * ZSTD_compressBound(len) + 64;
+    unsigned char *z = malloc(cap);
+    static const unsigned char skip[12] = {0x50, 0x2A, 0x4D, 0x18, 4, 0, 0, 0, 1, 2, 3, 4};
+    for (int variant = 0; variant < 3; variant++) {
+        size_t zn = 0;
+        if (variant == 2) memcpy(z, skip, sizeof skip), zn = sizeof skip;
+        size_t f1 = variant == 1 ? zstd_frame(z, cap, raw, len, 0)
+                                 : zstd_frame(z + zn, cap - zn, raw, 100, 1);   /* 100 bytes: a 4 KiB guess */
+        size_t f2 = variant == 1 ? 1 : zstd_frame(z + zn + f1, cap - zn - f1, raw + 100, len - 100, 1);
+        ASSERT_TRUE(f1 > 0 && f2 > 0);
+        zn += f1 + (variant == 1 ? 0 : f2);
+        if (variant == 1) ASSERT_EQ(ZSTD_getFrameContentSize(z, zn), ZSTD_CONTENTSIZE_UNKNOWN);
+        rs_reader *r;
+        ASSERT_EQ(rs_reader_open_memory(rs_test_ctx(), z, zn, "mem", &r), 0);
+        static double gx[3 * N];
+        static float gn[3 * N];
+        size_t got = 0, n = 1;
+        int rc = 0;
+        for (; rc == 0 && n > 0 && got < N; got += n) rc = rs_reader_read(r, gx + 3 * got, gn + 3 * got, N - got, &n);
+        ASSERT_EQ(rc, 0);
+        ASSERT_EQ(rs_reader_read(r, gx, gn, 1, &n), 0);
+        ASSERT_EQ(n, 0);
+        rs_reader_free(r);
+        ASSERT_EQ(got, N);
+        ASSERT_TRUE(memcmp(gx, xyz, sizeof xyz) == 0 && memcmp(gn, nrm, sizeof nrm) == 0);
+        /* cut short: an error, not a short read */
+        ASSERT_EQ(rs_reader_open_memory(rs_test_ctx(), z, zn - 7, "mem", &r), 0);
+        for (n = 1; rc == 0 && n > 0;) rc = rs_reader_read(r, gx, gn, N, &n);
+        rs_reader_free(r);
+        ASSERT_TRUE(rc == RS_ETRUNCATED || rc == RS_EFORMAT);
+    }
+    free(z);
+    free(raw);
+    unlink(plain);
+}
+
 /* A child writes points to its stdout (unknown count: spooled); we read them from our stdin. */
 static void test_pipe(void)
 {
@@ -1279,6 +1342,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_quoted_bytes);
     RUN_TEST(test_las_scale);
     RUN_TEST(test_zstd_skippable);
+    RUN_TEST(test_zstd_memory);
     RUN_TEST(test_shared_clouds);
     RUN_TEST(test_out_named);
     RUN_TEST(test_out_anon);

@@ -467,6 +467,117 @@ static void test_threads_identical(void)
     ASSERT_TRUE(same_file(path_in("j1.ply"), path_in("j3.ply")));
 }
 
+/* in -> out in tiles of tile_points, two threads, with the paper's rule (sized 0) or the default
+ * size control (5%). */
+static int run_sized(const char *in, const char *out, double tile_points, int sized, rs_stream_stats *st)
+{
+    rs_ctx *ctx = make_ctx(2);
+    rs_params p = rs_params_default();
+    p.threads = 2;
+    if (!ctx || (sized && rs_ctx_set_params(ctx, &p) < 0)) return -100;
+    rs_stream_opts o = rs_stream_opts_default();
+    o.tile_points = tile_points;
+    o.tmp_dir = test_dir();
+    int rc = rs__stream_run_diag(ctx, in, out, &o, st, NULL);
+    rs_ctx_free(ctx);
+    return rc;
+}
+
+/* A cloud moved by T = (500000, 5000000, 100), whose coordinates (multiples of 2^-24) stay exact
+ * there, gives the same splats moved by T in a run of many tiles, with the paper's rule and with size
+ * control: the partition grid and the border re-splits and refits work relative to the grid's origin
+ * (rs__grid_origin), the tiles relative to theirs (pipeline.c), and both move by T with the cloud.
+ * Same count, every field but the centre bit for bit, centres within the rounding of c + T (the 1e-9
+ * of the coordinates asked for is far looser). Before, about 30% of the splats differed (in 1e-4 of
+ * their normals, 1% of their curvatures) and some clusters took other points. */
+static void test_translation_tiles(void)
+{
+    enum { N = 30000 };
+    const double T[3] = {500000, 5000000, 100};
+    double *xyz = shape_alloc(N), *moved = shape_alloc(N);
+    shape_wavy(xyz, N, 1.0, 0.05, 0.25, 5);
+    for (size_t i = 0; i < 3 * (size_t)N; i++) {
+        xyz[i] = ldexp(nearbyint(ldexp(xyz[i], 24)), -24);
+        moved[i] = xyz[i] + T[i % 3];
+    }
+    ASSERT_EQ(write_points(path_in("here.ply"), xyz, NULL, N), 0);
+    ASSERT_EQ(write_points(path_in("there.ply"), moved, NULL, N), 0);
+    for (int sized = 0; sized < 2; sized++) {
+        rs_stream_stats sa, sb;
+        ASSERT_EQ(run_sized(path_in("here.ply"), path_in("here_s.ply"), 1000, sized, &sa), 0);
+        ASSERT_EQ(run_sized(path_in("there.ply"), path_in("there_s.ply"), 1000, sized, &sb), 0);
+        ASSERT_TRUE(sa.tiles >= 16);
+        ASSERT_EQ(sa.tiles, sb.tiles);
+        rs_splat *a = NULL, *b = NULL;
+        long na = rs_test_read_splats(path_in("here_s.ply"), &a), nb = rs_test_read_splats(path_in("there_s.ply"), &b);
+        ASSERT_TRUE(na > 100);
+        ASSERT_EQ(na, nb);
+        long same = 0;
+        double worst = 0;
+        for (long i = 0; i < na && i < nb; i++) {
+            rs_splat x = a[i], y = b[i];
+            for (int d = 0; d < 3; d++) {
+                worst = RS_MAX(worst, fabs(y.center[d] - (x.center[d] + T[d])) / fabs(y.center[d]));
+                x.center[d] = y.center[d] = 0;
+            }
+            same += memcmp(&x, &y, sizeof x) == 0;
+        }
+        free(a), free(b);
+        ASSERT_EQ(same, na);
+        ASSERT_TRUE(worst <= 1e-15);
+    }
+    free(xyz), free(moved);
+}
+
+/* Issue 12's plane: 1 m sampled every 5 mm (201 x 201 points) at the origin and at UTM coordinates
+ * (500000, 5000000, 100). Built as i * 0.005 + 5e6 the lattice is rounded to the 2^-30 m steps of
+ * doubles near 5e6, a different input from the one at 0 in its last bits (the two once gave 1981 and
+ * 1973 splats). Here both are the same input: coordinates rounded to multiples of 2^-20 m (0.95 um:
+ * the spacing stays 5 mm within 0.5 um, and x + T is exact up to 2^33 m), so the run at UTM is the
+ * run at 0 moved: the same count and fields, centres within the rounding of c + T; in one tile and
+ * in many. */
+static void test_translation_utm_plane(void)
+{
+    enum { SIDE = 201, N = SIDE * SIDE };
+    const double T[3] = {500000, 5000000, 100};
+    double *xyz = shape_alloc(N), *moved = shape_alloc(N);
+    for (size_t i = 0; i < SIDE; i++)
+        for (size_t j = 0; j < SIDE; j++) {
+            double *p = &xyz[3 * (i * SIDE + j)];
+            p[0] = ldexp(nearbyint(ldexp(0.005 * (double)i, 20)), -20);
+            p[1] = ldexp(nearbyint(ldexp(0.005 * (double)j, 20)), -20);
+            p[2] = 0;
+        }
+    for (size_t i = 0; i < 3 * (size_t)N; i++) moved[i] = xyz[i] + T[i % 3];
+    ASSERT_EQ(write_points(path_in("plane0.ply"), xyz, NULL, N), 0);
+    ASSERT_EQ(write_points(path_in("plane_utm.ply"), moved, NULL, N), 0);
+    const double tilings[2] = {0, 4000};   /* the budget's (one tile), and about 10 tiles */
+    for (int k = 0; k < 4; k++) {          /* the paper's rule (before: 2062 and 2058 splats in tiles), 5% */
+        rs_stream_stats sa, sb;
+        ASSERT_EQ(run_sized(path_in("plane0.ply"), path_in("plane0_s.ply"), tilings[k % 2], k / 2, &sa), 0);
+        ASSERT_EQ(run_sized(path_in("plane_utm.ply"), path_in("plane_utm_s.ply"), tilings[k % 2], k / 2, &sb), 0);
+        ASSERT_TRUE(k % 2 == 0 ? sa.tiles == 1 : sa.tiles >= 8);
+        rs_splat *a = NULL, *b = NULL;
+        long na = rs_test_read_splats(path_in("plane0_s.ply"), &a), nb = rs_test_read_splats(path_in("plane_utm_s.ply"), &b);
+        ASSERT_TRUE(na > 1000);
+        ASSERT_EQ(na, nb);
+        long same = 0;
+        double worst = 0;
+        for (long i = 0; i < na && i < nb; i++) {
+            rs_splat x = a[i], y = b[i];
+            for (int d = 0; d < 3; d++) {
+                worst = RS_MAX(worst, fabs(y.center[d] - (x.center[d] + T[d])) / fabs(y.center[d]));
+                x.center[d] = y.center[d] = 0;
+            }
+            same += memcmp(&x, &y, sizeof x) == 0;
+        }
+        free(a), free(b);
+        ASSERT_EQ(same, na);
+        ASSERT_TRUE(worst <= 1e-9);
+    }
+    free(xyz), free(moved);
+}
+
 /* Input normals are carried through the spill and used. */
 static void test_with_normals(void)
 {
@@ -620,6 +731,8 @@ int main(int argc, char **argv)
     RUN_TEST(test_counts_sum);
     RUN_TEST(test_seams);
     RUN_TEST(test_threads_identical);
+    RUN_TEST(test_translation_tiles);
+    RUN_TEST(test_translation_utm_plane);
     RUN_TEST(test_with_normals);
     RUN_TEST(test_orientation_consistent);
     RUN_TEST(test_cancel);

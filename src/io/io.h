@@ -17,15 +17,17 @@ typedef struct rs__in {
     unsigned char *zbuf;       /* compressed bytes [zpos, zlen) */
     size_t zpos, zlen, zret;   /* zret: last ZSTD_decompressStream hint (0 = frame complete) */
     int raw_eof;               /* the descriptor returned 0 */
-    unsigned char *buf;        /* decoded bytes [pos, len), capacity RS__IN_CAP + 1 (room for a NUL) */
+    unsigned char *buf;        /* decoded bytes [pos, len), capacity cap + 1 (room for a NUL) */
     size_t pos, len;
+    size_t cap;                /* RS__IN_CAP, or less for a memory source (widened up to it as needed) */
     int eof;                   /* no decoded byte will come after buf[len) */
     uint64_t offset;           /* stream offset of buf[0] */
     int unterminated;          /* the last line returned by rs__in_line had no '\n' */
     uint64_t size;             /* decoded bytes in all (a regular file read as is), 0 if unknown */
     volatile const int *cancel; /* borrowed (the ctx's, per read): filling fails with RS_EINTERRUPTED once set */
     const char *why;           /* detail of the last failure */
-    const unsigned char *mem;  /* memory source (rs_reader_open_memory) instead of fd, or NULL */
+    const unsigned char *mem;  /* memory source (rs_reader_open_memory) instead of fd, or NULL; zstd
+                                  decodes from it in place (no zbuf) */
     size_t mem_size, mem_pos;  /* its length and the bytes taken so far */
 } rs__in;
 

@@ -46,7 +46,7 @@ static ssize_t read_src(rs__in *in, void *dst, size_t n)
 static int fill_raw(rs__in *in)
 {
     if (in->raw_eof) return 0;
-    ssize_t k = read_src(in, in->buf + in->len, RS__IN_CAP - in->len);
+    ssize_t k = read_src(in, in->buf + in->len, in->cap - in->len);
     if (k < 0) {
         in->why = strerror(errno);
         return RS_EIO;
@@ -56,29 +56,43 @@ static int fill_raw(rs__in *in)
     return (int)(k > 0);
 }
 
+/* Make zin the compressed bytes not yet decoded: the rest of a memory source in place, else zbuf,
+ * refilled from the descriptor when it is used up. 0, or RS_EIO. */
+static int zstd_input(rs__in *in, ZSTD_inBuffer *zin)
+{
+    if (in->mem) {
+        *zin = (ZSTD_inBuffer){in->mem, in->mem_size, in->mem_pos};
+        in->raw_eof = in->mem_pos == in->mem_size;
+        return 0;
+    }
+    if (in->zpos == in->zlen && !in->raw_eof) {
+        ssize_t k = read_src(in, in->zbuf, ZBUF_CAP);
+        if (k < 0) {
+            in->why = strerror(errno);
+            return RS_EIO;
+        }
+        in->zpos = 0;
+        in->zlen = (size_t)k;
+        if (k == 0) in->raw_eof = 1;
+    }
+    *zin = (ZSTD_inBuffer){in->zbuf, in->zlen, in->zpos};
+    return 0;
+}
+
 /* Decode more zstd output into buf. Returns 1 if bytes were added, 0 at a clean end, <0 on error. */
 static int fill_zstd(rs__in *in)
 {
-    ZSTD_outBuffer out = {in->buf, RS__IN_CAP, in->len};
+    ZSTD_outBuffer out = {in->buf, in->cap, in->len};
     for (;;) {
-        if (in->zpos == in->zlen && !in->raw_eof) {
-            ssize_t k = read_src(in, in->zbuf, ZBUF_CAP);
-            if (k < 0) {
-                in->why = strerror(errno);
-                return RS_EIO;
-            }
-            in->zpos = 0;
-            in->zlen = (size_t)k;
-            if (k == 0) in->raw_eof = 1;
-        }
-        if (in->zpos == in->zlen && in->raw_eof) {
+        ZSTD_inBuffer zin;
+        RS_TRY(zstd_input(in, &zin));
+        if (zin.pos == zin.size && in->raw_eof) {
             if (in->zret == 0 || in->zret == (size_t)-1) return out.pos > in->len;
             in->why = "zstd frame truncated";
             return RS_ETRUNCATED;
         }
-        ZSTD_inBuffer zin = {in->zbuf, in->zlen, in->zpos};
         size_t ret = ZSTD_decompressStream((ZSTD_DStream *)in->zds, &out, &zin);
-        in->zpos = zin.pos;
+        *(in->mem ? &in->mem_pos : &in->zpos) = zin.pos;
         if (ZSTD_isError(ret)) {
             in->why = ZSTD_getErrorName(ret);
             return RS_EFORMAT;
@@ -89,6 +103,21 @@ static int fill_zstd(rs__in *in)
             return 1;
         }
     }
+}
+
+/* Double the buffer of a memory source that holds fewer than RS__IN_CAP bytes (the first frame's
+ * content size was its guess) and is full while more may come. 0 or RS_ENOMEM. */
+static int widen(rs__in *in)
+{
+    size_t cap = RS_MIN(2 * in->cap, RS__IN_CAP);
+    unsigned char *wide = realloc(in->buf, cap + 1);
+    if (!wide) {
+        in->why = "out of memory";
+        return RS_ENOMEM;
+    }
+    in->buf = wide;
+    in->cap = cap;
+    return 0;
 }
 
 int rs__in_fill(rs__in *in)
@@ -104,7 +133,14 @@ int rs__in_fill(rs__in *in)
         in->len -= in->pos;
         in->pos = 0;
     }
-    if (in->len == RS__IN_CAP) return 0;
+    if (in->len == in->cap) {
+        if (!in->zds && in->mem && in->mem_pos == in->mem_size) {   /* the whole memory source is in buf */
+            in->eof = 1;
+            return 0;
+        }
+        if (in->cap == RS__IN_CAP) return 0;
+        RS_TRY(widen(in));
+    }
     size_t before = in->len;
     int rc = in->zds ? fill_zstd(in) : fill_raw(in);
     if (rc < 0) return rc;
@@ -198,11 +234,36 @@ static uint64_t bytes_left(int fd)
     return at >= 0 && at <= st.st_size ? (uint64_t)(st.st_size - at) : 0;
 }
 
+/* Bytes of decoded data a memory source's buffer holds at first: the first frame's declared content
+ * size and one (so that a whole frame leaves the buffer not full), at least 4 KiB, at most
+ * RS__IN_CAP; 64 KiB (what detection reads) when the frame does not say. A fuzzer runs the reader on
+ * tiny inputs, to which a 1 MiB buffer costs more than their parse; a larger input widens it. */
+static size_t zstd_guess(const void *src, size_t size)
+{
+    unsigned long long c = ZSTD_getFrameContentSize(src, size);
+    if (c == ZSTD_CONTENTSIZE_UNKNOWN || c == ZSTD_CONTENTSIZE_ERROR) c = 65536;
+    return (size_t)RS_MAX(4096, RS_MIN(c + 1, (unsigned long long)RS__IN_CAP));
+}
+
+static int zstd_start(rs__in *in)
+{
+    in->zds = ZSTD_createDStream();
+    if (!in->zds) return RS_ENOMEM;
+    ZSTD_initDStream((ZSTD_DStream *)in->zds);
+    in->zret = 1;
+    return 0;
+}
+
 int rs__in_open(rs__in *in, const char *path)
 {
     in->fd = -1;
-    in->buf = malloc((in->mem ? RS_MIN(in->mem_size, RS__IN_CAP) : RS__IN_CAP) + 1);
+    /* a memory source's frames are decoded from the caller's bytes in place, a raw one copied into a
+     * buffer of its size */
+    int zmem = in->mem && in->mem_size >= 4 && zstd_magic(in->mem);
+    in->cap = !in->mem ? RS__IN_CAP : zmem ? zstd_guess(in->mem, in->mem_size) : RS_MIN(in->mem_size, RS__IN_CAP);
+    in->buf = malloc(in->cap + 1);
     if (!in->buf) return RS_ENOMEM;
+    if (zmem) return zstd_start(in);
     if (in->mem) {
         /* no descriptor: read_src copies from memory */
     } else if (strcmp(path, "-") == 0) {
@@ -224,19 +285,12 @@ int rs__in_open(rs__in *in, const char *path)
         in->size = size;
         return 0;
     }
-    if (in->mem && in->mem_size < RS__IN_CAP) {   /* decoded data need the whole buffer */
-        unsigned char *wide = realloc(in->buf, RS__IN_CAP + 1);
-        if (!wide) return RS_ENOMEM;
-        in->buf = wide;
-    }
     in->zbuf = malloc(RS_MAX(ZBUF_CAP, in->len));   /* the first read may have been longer */
-    in->zds = ZSTD_createDStream();
-    if (!in->zbuf || !in->zds) return RS_ENOMEM;
-    ZSTD_initDStream((ZSTD_DStream *)in->zds);
+    if (!in->zbuf) return RS_ENOMEM;
+    RS_TRY(zstd_start(in));
     memcpy(in->zbuf, in->buf, in->len);
     in->zlen = in->len;
     in->len = 0;
-    in->zret = 1;
     return 0;
 }
 

@@ -235,12 +235,15 @@ static int build_node(build_job *j, int ni, double *pts, size_t n, int depth, in
         g->tile_node[g->tile_count++] = (uint32_t)ni;
         return 0;
     }
+    /* the plane in the input's coordinates, and the sample cut where rs__grid_locate will cut */
+    double plane = g->origin[axis] + split;
+    split = plane - g->origin[axis];
     size_t left = partition_points(pts, n, axis, split);
     rs__box lb = g->nodes[ni].box, rb = lb;
-    lb.hi[axis] = split, rb.lo[axis] = split;
+    lb.hi[axis] = plane, rb.lo[axis] = plane;
     int l = new_node(g, &lb), r = new_node(g, &rb);
     if (l < 0 || r < 0) return RS_ENOMEM;
-    g->nodes[ni].child = l, g->nodes[ni].split = split, g->nodes[ni].axis = (uint8_t)axis;
+    g->nodes[ni].child = l, g->nodes[ni].split = plane, g->nodes[ni].axis = (uint8_t)axis;
     unsigned bit = 1u << axis;
     int high_first = on_path ? !(j->first[axis] < split) : (sense & bit) != 0;
     if (high_first) {   /* then the low side, from the plane: its high end first */
@@ -251,14 +254,43 @@ static int build_node(build_job *j, int ni, double *pts, size_t n, int depth, in
     return build_node(j, r, pts + 3 * left, n - left, depth + 1, 0, sense & ~bit);
 }
 
+void rs__grid_origin(const rs__box *b, double o[3])
+{
+    double side = 0;
+    for (int d = 0; d < 3; d++) side = RS_MAX(side, b->hi[d] - b->lo[d]);
+    int e;
+    (void)frexp(side, &e);   /* 2^(e-1) <= side < 2^e */
+    double u = ldexp(1.0, e + 1);
+    for (int d = 0; d < 3; d++) {
+        double m = side > 0 && isfinite(side) ? nearbyint((b->lo[d] + 0.5 * (b->hi[d] - b->lo[d])) / u) : 0;
+        o[d] = fabs(m) <= 1 ? 0 : m * u;
+    }
+}
+
+/* Move the n points xyz by sign * o (exact both ways for points of the box, rs__grid_origin). */
+static void shift_points(double *xyz, size_t n, const double o[3], double sign)
+{
+    if (o[0] == 0 && o[1] == 0 && o[2] == 0) return;
+    for (size_t i = 0; i < n; i++)
+        for (int d = 0; d < 3; d++) xyz[3 * i + d] += sign * o[d];
+}
+
+/* The sample's means, spreads and split planes are computed relative to the grid's origin (on the
+ * sample moved by -origin, moved back after), so they are the same numbers wherever the cloud lies;
+ * the boxes and splits are stored in the input's coordinates (origin + plane). */
 int rs__grid_build(rs__grid *g, const rs__box *bbox, double *sample_xyz, size_t n, double scale,
                    double tile_points, const double first[3])
 {
     memset(g, 0, sizeof *g);
     g->bbox = *bbox;
-    build_job j = {g, rs__malloc_array(n, sizeof(double)), scale, tile_points, first};
+    rs__grid_origin(bbox, g->origin);
+    double first_rel[3];
+    for (int d = 0; first && d < 3; d++) first_rel[d] = first[d] - g->origin[d];
+    build_job j = {g, rs__malloc_array(n, sizeof(double)), scale, tile_points, first ? first_rel : NULL};
     int rc = j.tmp && new_node(g, bbox) == 0 ? 0 : RS_ENOMEM;
+    shift_points(sample_xyz, n, g->origin, -1);
     if (rc == 0) rc = build_node(&j, 0, sample_xyz, n, 0, first != NULL, 0);
+    shift_points(sample_xyz, n, g->origin, 1);
     free(j.tmp);
     if (rc < 0) rs__grid_free(g);
     return rc;

@@ -101,7 +101,15 @@ typedef struct rs__grid {
     uint32_t *tile_node;   /* tile -> node index */
     size_t tile_count, tile_cap;
     rs__box bbox;
+    double origin[3];      /* rs__grid_origin of bbox: the grid's and the border refits' arithmetic is relative to it */
 } rs__grid;
+
+/* The origin of a box's arithmetic (as pipeline.c's tile origin): per axis the box centre rounded to a
+ * multiple of u, the power of two in (2s, 4s] for the box's largest side s, and 0 where that multiple
+ * is -u, 0 or u. A point p of the box (or within u/4 of it) gives p - o exactly (Sterbenz), and a box
+ * moved by a multiple of u moves o alone, so what is computed on p - o does not depend on where the
+ * cloud lies. */
+void rs__grid_origin(const rs__box *b, double o[3]);
 
 /* Split bbox at the sample mean along the axis of largest sample spread of each node until a node's estimated count
  * (sample points * scale) is at most tile_points, or its sample points cannot be separated. The sample

@@ -56,19 +56,31 @@ static const rs__kdtree *band_kd(rs__run *R, uint32_t x)
     return r->band.kd;
 }
 
+/* Move support points [b, e) by sign * the grid's origin: exact both ways (rs__grid_origin). */
+static void support_shift(support *s, const rs__grid *g, size_t b, size_t e, double sign)
+{
+    for (size_t i = b; i < e; i++)
+        for (int d = 0; d < 3; d++) s->p.xyz[3 * i + d] += sign * g->origin[d];
+}
+
 /* Splat of the members (tile[a], bidx[a]) fitted over the bands of their tiles: the members, then the
- * other band points within 1.5 times the fit radius of their centroid. */
+ * other band points within 1.5 times the fit radius of their centroid. The fit runs on the support
+ * relative to the grid's origin (as a tile's stages run relative to the tile's), so a translated
+ * cloud gets the same border splats, translated. */
 static int fit_merged(rs__run *R, support *s, const uint32_t *tile, const uint32_t *bidx, uint32_t m,
                       rs_splat *out)
 {
+    const rs__grid *g = &R->part.grid;
     s->p.n = 0;
     RS_TRY(rs__grow((void **)&s->iota, &s->iota_cap, m, sizeof *s->iota));
     for (uint32_t a = 0; a < m; a++) {
         s->iota[a] = a;
         RS_TRY(support_add(s, &R->tiles.res[tile[a]], bidx[a]));
     }
+    support_shift(s, g, 0, m, -1);
     double c[3], rho;
     rs__splat_ball(c, &rho, s->p.xyz, s->h, s->iota, m);
+    for (int d = 0; d < 3; d++) c[d] += g->origin[d];   /* the bands' kd-trees are in the input's coordinates */
     for (uint32_t a = 1; a < m; a++) {   /* tiles may disagree on the sign of the normals */
         float *n = &s->p.nrm[3 * a], *n0 = s->p.nrm;
         if (n[0] * n0[0] + n[1] * n0[1] + n[2] * n0[2] < 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
@@ -79,16 +91,19 @@ static int fit_merged(rs__run *R, support *s, const uint32_t *tile, const uint32
         const rs__kdtree *bkd = band_kd(R, tile[a]);
         if (!bkd) continue;   /* out of memory: fit over the members alone */
         RS_TRY(rs__kd_radius(bkd, c, 1.5 * rho, &R->commit.hits));
+        size_t added = s->p.n;
         for (size_t q = 0; q < R->commit.hits.count; q++) {
             int member = 0;
             for (uint32_t b = 0; b < m && !member; b++) member = tile[b] == tile[a] && bidx[b] == R->commit.hits.idx[q];
             if (!member) RS_TRY(support_add(s, r, R->commit.hits.idx[q]));
         }
+        support_shift(s, g, added, s->p.n, -1);
     }
     rs__kdtree *kd = NULL;
     rs__hits hits = {0};
     int rc = rs__kd_build(&kd, s->p.xyz, s->p.n);
     if (rc == 0) rc = rs__splat_fit(out, kd, s->p.xyz, s->p.nrm, s->h, s->iota, m, &R->ctx->params, &hits);
+    for (int d = 0; rc == 0 && d < 3; d++) out->center[d] += g->origin[d];
     rs__hits_free(&hits);
     rs__kd_free(kd);
     R->dg.merged_clusters++;
@@ -196,6 +211,10 @@ static int group_flatten(const rs__run *R, group *g)
         for (uint32_t a = 0; a < c->n; a++, k++) g->origin[k] = (uint32_t)i, g->order[k] = (uint32_t)k;
         for (uint32_t a = 0; a < c->n; a++) touch_cap += R->tiles.res[c->tile[a]].adj_count;
     }
+    /* the orientation vote and the re-split run on the modes relative to the grid's origin (exact;
+     * settle_cluster moves the pending ones back) */
+    for (size_t i = 0; i < g->n; i++)
+        for (int d = 0; d < 3; d++) g->pos[3 * i + d] -= R->part.grid.origin[d];
     g->touch = rs__malloc_array(RS_MIN(touch_cap, R->part.grid.tile_count), sizeof(uint32_t));
     if (!g->touch) return RS_ENOMEM;
     return R->part.with_normals ? 0 : orient_group(g);
@@ -228,7 +247,7 @@ static int settle_cluster(rs__run *R, uint32_t t, group *g, const uint32_t *mem,
             memcpy(c.bidx, mb, m * sizeof *mb);
             memcpy(c.touch, g->touch, tn * sizeof *c.touch);
             for (uint32_t a = 0; a < m; a++) {
-                memcpy(&c.mpos[3 * a], &g->pos[3 * (size_t)mem[a]], 3 * sizeof(double));
+                for (int d = 0; d < 3; d++) c.mpos[3 * a + d] = g->pos[3 * (size_t)mem[a] + d] + R->part.grid.origin[d];
                 memcpy(&c.mnrm[3 * a], &g->nrm[3 * (size_t)mem[a]], 3 * sizeof(float));
             }
             c.tentative = src->tentative;

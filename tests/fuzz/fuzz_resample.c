@@ -1,15 +1,18 @@
 /* fuzz_resample.c - the resampling core (rs_resample: kNN, normals, neighbourhoods, mean-shift,
  * clustering, splat fit) on tiny clouds decoded from the input: a 5-byte header (flags, k, scale,
- * offset, halo) then up to 64 points of three int16 coordinates (and three int8 normal components
+ * offset, halo) then up to 32 points of three int16 coordinates (and three int8 normal components
  * when flag 1 is set). Duplicates, collinear and coplanar sets, spans from 2^-60 to 2^60 and far
- * offsets all come from the bytes. Every splat must be finite, every core point in one splat. */
+ * offsets all come from the bytes. Every splat must be finite, every core point in one splat.
+ * Cheap per execution (a fuzzer's depth is executions): 32 points reach every stage's cases (k up to
+ * 16 neighbours, clusters of up to 30 modes: a split or none), and the mean-shift runs 1 to 8
+ * iterations (flag bits 4-6) instead of 30, the later ones repeating the first's arithmetic. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fuzz/fuzz.h"
 
-#define MAX_POINTS 64
+#define MAX_POINTS 32
 #define HEADER 5
 
 /* Parameters from the header's flag and k bytes. */
@@ -18,6 +21,7 @@ static rs_params params_of(const uint8_t *h)
     rs_params p = rs_params_default();
     p.k = 3 + h[1] % 14u;
     p.raw_centroid = (h[0] >> 1) & 1;
+    p.max_iter = 1 + ((h[0] >> 4) & 7u);
     switch ((h[0] >> 2) & 3) {
     case 0: break;                                        /* default ratio */
     case 1: p.target_count = 1 + h[1] % 16u; break;

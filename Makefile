@@ -45,8 +45,15 @@ endif
 LIB_SRC   := $(sort $(wildcard src/*.c src/*/*.c))
 LIB_OBJ   := $(LIB_SRC:%.c=$(BUILD)/%.o)
 LIB       := $(BUILD)/libresplat.a
-TOOL_SRC  := $(sort $(wildcard tools/*.c))
+TOOL_SRC  := $(filter-out tools/resplat-mpi.c,$(sort $(wildcard tools/*.c)))
 TOOLS     := $(TOOL_SRC:tools/%.c=$(BIN)/%)
+# bin/resplat-mpi only where Open MPI's compiler wrapper is found (tests/cli/mpi.sh skips without it);
+# the wrapper runs this build's compiler (OMPI_CC), so the sanitizer configs build it too.
+MPICC     ?= mpicc
+HAVE_MPI  := $(shell command -v $(MPICC) >/dev/null 2>&1 && echo yes)
+ifeq ($(HAVE_MPI),yes)
+  TOOLS   += $(BIN)/resplat-mpi
+endif
 TEST_SRC  := $(sort $(wildcard tests/test_*.c))
 TESTS     := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 TEST_SUPPORT := $(filter-out $(TEST_SRC),$(sort $(wildcard tests/*.c)))
@@ -65,6 +72,16 @@ $(BUILD)/%.o: %.c
 	@mkdir -p $(dir $@)
 	$(if $(Q),@echo "  CC   $<")
 	$(Q)$(CC) $(CPPFLAGS) $(PKG_CFLAGS) $(CFLAGS) -c $< -o $@
+
+# <mpi.h> and libmpi reach resplat-mpi alone, through the wrapper.
+$(BUILD)/tools/resplat-mpi.o: tools/resplat-mpi.c
+	@mkdir -p $(dir $@)
+	$(if $(Q),@echo "  MPICC $<")
+	$(Q)OMPI_CC=$(CC) $(MPICC) $(CPPFLAGS) $(PKG_CFLAGS) $(CFLAGS) -c $< -o $@
+
+$(BIN)/resplat-mpi: $(BUILD)/tools/resplat-mpi.o $(LIB)
+	@mkdir -p $(BIN)
+	$(Q)OMPI_CC=$(CC) $(MPICC) $(LDFLAGS) $^ $(PKG_LIBS) $(LDLIBS) -o $@
 
 # libpng reaches resplat-render alone.
 $(BUILD)/tools/resplat-render.o: PKG_CFLAGS += $(PNG_CFLAGS)
@@ -222,5 +239,5 @@ uninstall:
 clean:
 	rm -rf build bin
 
--include $(LIB_OBJ:.o=.d) $(TOOL_SRC:%.c=$(BUILD)/%.d) $(TEST_SRC:%.c=$(BUILD)/%.d) $(TEST_SUPPORT_OBJ:.o=.d) \
+-include $(LIB_OBJ:.o=.d) $(TOOL_SRC:%.c=$(BUILD)/%.d) $(BUILD)/tools/resplat-mpi.d $(TEST_SRC:%.c=$(BUILD)/%.d) $(TEST_SUPPORT_OBJ:.o=.d) \
          $(BENCH_PROGS:=.d) $(FUZZ_OBJ:.o=.d)

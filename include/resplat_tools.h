@@ -201,6 +201,44 @@ RS_API int rs_baseline_run(rs_ctx *ctx, rs_baseline_method m, const rs_points *i
 /* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
 RS_API void rs_baseline_result_free(rs_baseline_result *r);
 
+/* ---- distributed runs (src/stream/stream_dist.c) ----------------------------------------------- */
+/* rs_stream_run spread over processes (tools/resplat-mpi.c: MPI ranks) that share a work directory.
+ * One process calls rs_dist_begin: it partitions the input exactly as rs_stream_run would (or, if the
+ * directory already holds the partition of the same input and parameters, reuses it) and opens the
+ * output; the others then call rs_dist_attach. Any process runs tiles with rs_dist_tile_run, each tile
+ * once, into a result file of the directory; the first process commits them in tile order with
+ * rs_dist_commit_ready and ends with rs_dist_finish. The output is rs_stream_run's for the same
+ * input, parameters, memory and tile size, byte for byte, whichever process ran which tile. Every
+ * file of the directory is written under a temporary name and renamed, so after a crash a rerun with
+ * the same arguments skips the partition and every tile whose result exists. One thread per ctx;
+ * one rs_dist per process. */
+typedef struct rs_dist rs_dist;
+/* A distributed run with ctx's parameters (ctx borrowed until rs_dist_free) in work_dir (created by
+ * rs_dist_begin if missing) with opts (copied; its pointers borrowed; progress is not called). */
+RS_API int rs_dist_create(rs_ctx *ctx, rs_dist **out, const char *work_dir, const rs_stream_opts *opts);
+/* Free the run; an output not finished is removed. Accepts NULL. */
+RS_API void rs_dist_free(rs_dist *d);
+/* The first process: open out_path, then partition in_path ("-" = stdin) into the work directory,
+ * or reuse its partition if its manifest matches (RS_EPARAM if it holds another run's). */
+RS_API int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path);
+/* Every other process, once rs_dist_begin has returned 0: load the partition of the directory. */
+RS_API int rs_dist_attach(rs_dist *d);
+/* Tiles of the partition (after rs_dist_begin or rs_dist_attach). */
+RS_API size_t rs_dist_tile_count(const rs_dist *d);
+/* 1 if rs_dist_begin reused an earlier partition. */
+RS_API int rs_dist_resumed(const rs_dist *d);
+/* 1 if the result of tile t is in the work directory. */
+RS_API int rs_dist_tile_done(const rs_dist *d, size_t t);
+/* Run tile t (below rs_dist_tile_count) on ctx's threads within the memory budget and write its
+ * result to the work directory. A failure's message names the tile. */
+RS_API int rs_dist_tile_run(rs_dist *d, size_t t);
+/* The first process: commit, in tile order, every next tile whose result is there; *committed (may
+ * be NULL) = tiles committed so far. */
+RS_API int rs_dist_commit_ready(rs_dist *d, size_t *committed);
+/* The first process, every tile committed: put the output in place and fill stats (may be NULL; its
+ * input_format is owned by d). */
+RS_API int rs_dist_finish(rs_dist *d, rs_stream_stats *stats);
+
 #ifdef __cplusplus
 }
 #endif

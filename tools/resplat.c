@@ -30,6 +30,10 @@ static void on_signal(int sig)
 }
 
 typedef struct cli {
+    const char *prog;      /* the program's name in messages ("resplat") */
+    int mpi;               /* 1 in resplat-mpi (which includes this file): --work-dir is an option */
+    const char *work_dir;  /* --work-dir (resplat-mpi) */
+    int silent;            /* no messages, no help (resplat-mpi's ranks but 0, while parsing) */
     rs_params params;
     rs_stream_opts stream;
     const char *in, *out;
@@ -50,10 +54,10 @@ typedef struct cli {
     size_t warning_count, warning_cap;
 } cli;
 
-static void usage(FILE *f)
+static void usage(const cli *c, FILE *f)
 {
     fprintf(f,
-            "usage: resplat [options] IN|- [-o OUT|-]\n"
+            "usage: %s [options] IN|- [-o OUT|-]%s\n"
             "Resample a point cloud into curvature-aware elliptical splats (Miao, Pajarola, Feng).\n"
             "Input formats are detected from content: PLY (ascii, binary LE/BE), LAS, OBJ, XYZ/PTS text,\n"
             "and any of them zstd-compressed. '-' reads stdin / writes stdout.\n\n"
@@ -92,16 +96,22 @@ static void usage(FILE *f)
             "  --stats FILE        the run's summary as JSON to FILE ('-': stdout, with -o FILE)\n"
             "  -f                  write binary output to a terminal anyway\n"
             "  -q, -v              less / more messages; --[no-]progress forces the progress line\n"
-            "  -h, --help          this help;  -V, --version  the version\n");
+            "  -h, --help          this help;  -V, --version  the version\n",
+            c->prog, c->mpi ? " --work-dir DIR" : "");
+    if (c->mpi)
+        fprintf(f, "distributed (under mpirun or srun):\n"
+                   "  --work-dir DIR      directory every rank can reach (a shared filesystem): the\n"
+                   "                      partition and the tile results; a rerun with the same\n"
+                   "                      arguments resumes from it\n");
 }
 
 /* Prints "resplat: message" at level >= 1; returns 1 (the exit status of an error). */
 static int fail(const cli *c, const char *fmt, ...)
 {
-    if (c->verbosity >= 1) {
+    if (c->verbosity >= 1 && !c->silent) {
         va_list ap;
         va_start(ap, fmt);
-        fputs("resplat: ", stderr);
+        fprintf(stderr, "%s: ", c->prog);
         vfprintf(stderr, fmt, ap);
         fputc('\n', stderr);
         va_end(ap);
@@ -115,7 +125,7 @@ static void warn(cli *c, const char *msg)
 {
     for (size_t i = 0; i < c->warning_count; i++)
         if (!strcmp(c->warnings[i], msg)) return;
-    if (c->verbosity >= 2) fprintf(stderr, "%sresplat: warning: %s\n", c->progress_shown ? "\n" : "", msg);
+    if (c->verbosity >= 2 && !c->silent) fprintf(stderr, "%s%s: warning: %s\n", c->progress_shown ? "\n" : "", c->prog, msg);
     if (c->warning_count == c->warning_cap) {
         size_t cap = c->warning_cap ? 2 * c->warning_cap : 16;
         char **w = realloc(c->warnings, cap * sizeof *w);
@@ -307,6 +317,7 @@ static int parse_valued(cli *c, const char *f, const char *v)
     if (!strcmp(f, "-j")) return parse_uint(c, f, v, 1, 256, &p->threads);
     if (!strcmp(f, "--memory")) return parse_size(c, f, v, &c->stream.memory_bytes);
     if (!strcmp(f, "--tmp")) return (c->stream.tmp_dir = v) ? 0 : fail(c, "--tmp: missing directory");
+    if (!strcmp(f, "--work-dir") && c->mpi) return (c->work_dir = v) && *v ? 0 : fail(c, "--work-dir: missing directory");
     if (!strcmp(f, "--tile-points")) return parse_double(c, f, v, 16, 1e12, &c->stream.tile_points);
     if (!strcmp(f, "--zstd-level")) {
         double lvl;
@@ -324,8 +335,8 @@ static int parse_valued(cli *c, const char *f, const char *v)
 /* Flags without a value; returns 1 if f is one, 0 if not. Sets *done for -h / -V. */
 static int parse_flag(cli *c, const char *f, int *done)
 {
-    if (!strcmp(f, "-h") || !strcmp(f, "--help")) usage(stdout), *done = 1;
-    else if (!strcmp(f, "-V") || !strcmp(f, "--version")) printf("resplat %s\n", RS_VERSION_STRING), *done = 1;
+    if (!strcmp(f, "-h") || !strcmp(f, "--help")) *done = 1, c->silent ? (void)0 : usage(c, stdout);
+    else if (!strcmp(f, "-V") || !strcmp(f, "--version")) *done = 1, c->silent ? 0 : printf("%s %s\n", c->prog, RS_VERSION_STRING);
     else if (!strcmp(f, "-q")) c->verbosity = c->verbosity > 0 ? c->verbosity - 1 : 0;
     else if (!strcmp(f, "-v")) c->verbosity++;
     else if (!strcmp(f, "-f")) c->force = 1;
@@ -386,6 +397,7 @@ static int parse_args(cli *c, int argc, char **argv)
         if (rc) return 1;
     }
     if (!c->in) return fail(c, "no input given; see --help");
+    if (c->mpi && !c->work_dir) return fail(c, "--work-dir DIR is needed (a directory every rank can reach)");
     if (!c->out) c->out = "-";
     if (c->stats_path && !strcmp(c->stats_path, "-") && !strcmp(c->out, "-"))
         return fail(c, "--stats -: the splats go to stdout too; give -o FILE or --stats FILE");
@@ -403,6 +415,7 @@ static double now_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+#ifndef RESPLAT_CLI_NO_MAIN   /* resplat-mpi.c includes this file for the parser, the messages and --stats */
 /* Progress line on stderr, at most 5 updates a second. */
 static void on_progress(void *user, uint64_t points, uint64_t tiles_done, uint64_t tiles_total)
 {
@@ -421,18 +434,20 @@ static void on_progress(void *user, uint64_t points, uint64_t tiles_done, uint64
     }
 }
 
+#endif
+
 /* The human summary on stderr: wall seconds of the run, then the stages' CPU seconds (summed over the
  * workers, so with -j N they may add up to more than the wall time). */
 static void summary(const cli *c, const rs_stream_stats *st)
 {
     double pct = st->points_in ? 100.0 * (double)st->splats_out / (double)st->points_in : 0;
     fprintf(stderr,
-            "resplat: %llu points in, %llu splats out (%.2f%%) in %.3f s: differential %.3f s CPU, "
+            "%s: %llu points in, %llu splats out (%.2f%%) in %.3f s: differential %.3f s CPU, "
             "mean-shift iteration %.3f s CPU, mean-shift clustering %.3f s CPU\n",
-            (unsigned long long)st->points_in, (unsigned long long)st->splats_out, pct, st->total_seconds,
+            c->prog, (unsigned long long)st->points_in, (unsigned long long)st->splats_out, pct, st->total_seconds,
             st->times.differential, st->times.iteration, st->times.clustering);
     if (c->verbosity >= 4)
-        fprintf(stderr, "resplat: %llu tiles, partition %.3f s\n", (unsigned long long)st->tiles,
+        fprintf(stderr, "%s: %llu tiles, partition %.3f s\n", c->prog, (unsigned long long)st->tiles,
                 st->partition_seconds);
 }
 
@@ -570,7 +585,7 @@ static void stats_write(const cli *c, const rs_params *p, const rs_stream_stats 
     getrusage(RUSAGE_SELF, &ru);
     double cpu = (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec + (double)ru.ru_stime.tv_sec +
                  1e-6 * (double)ru.ru_stime.tv_usec;
-    fprintf(f, "{\n  \"program\": \"resplat\",\n  \"version\": \"%s\",\n  \"input\": {\n    \"path\": ", RS_VERSION_STRING);
+    fprintf(f, "{\n  \"program\": \"%s\",\n  \"version\": \"%s\",\n  \"input\": {\n    \"path\": ", c->prog, RS_VERSION_STRING);
     json_str(f, c->in);
     fputs(",\n    \"format\": ", f);
     json_str(f, st->input_format ? st->input_format : "");
@@ -617,6 +632,7 @@ static void cli_free(cli *c)
     free(c->warnings);
 }
 
+#ifndef RESPLAT_CLI_NO_MAIN
 /* Check the ctx's parameters, the terminal and the budget, then run; the exit status. */
 static int run(cli *c, rs_ctx *ctx)
 {
@@ -661,6 +677,7 @@ int main(int argc, char **argv)
     memset(&c, 0, sizeof c);
     c.params = rs_params_default();
     c.stream = rs_stream_opts_default();
+    c.prog = "resplat";
     c.verbosity = 2;
     c.progress = -1;
     int prc = parse_args(&c, argc, argv);
@@ -674,3 +691,4 @@ int main(int argc, char **argv)
     cli_free(&c);
     return status;
 }
+#endif /* RESPLAT_CLI_NO_MAIN */

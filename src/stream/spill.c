@@ -111,6 +111,66 @@ int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *nam
     return 0;
 }
 
+/* A spill on the named file path (distributed runs, stream_dist.c): create (truncating), or open an
+ * existing one whose data then starts at its current size. */
+static int spill_open_named(rs__spill **out, void *loop, const char *path, int create, int level, int with_normals,
+                            char *err, size_t err_size)
+{
+    if (strlen(path) >= sizeof((rs__spill *)0)->path) {
+        snprintf(err, err_size, "%.300s: path too long", path);
+        return RS_EPARAM;
+    }
+    rs__spill *s = calloc(1, sizeof *s);
+    if (!s) return RS_ENOMEM;
+    uv_fs_t req;
+    int fd = uv_fs_open(loop, &req, path, create ? UV_FS_O_RDWR | UV_FS_O_CREAT | UV_FS_O_TRUNC : UV_FS_O_RDWR, 0644, NULL);
+    uv_fs_req_cleanup(&req);
+    int64_t size = 0;
+    if (fd >= 0 && !create) {
+        int r = uv_fs_fstat(loop, &req, fd, NULL);
+        size = r < 0 ? r : (int64_t)req.statbuf.st_size;
+        uv_fs_req_cleanup(&req);
+        if (r < 0) {
+            uv_fs_close(loop, &req, fd, NULL);
+            uv_fs_req_cleanup(&req);
+            fd = r;
+        }
+    }
+    if (fd < 0) {
+        snprintf(err, err_size, "%.300s: cannot %s: %s", path, create ? "create" : "open", uv_strerror(fd));
+        free(s);
+        return RS_EIO;
+    }
+    s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0;
+    atomic_init(&s->end, (uint_fast64_t)size);
+    atomic_init(&s->failed, 0);
+    snprintf(s->path, sizeof s->path, "%s", path);
+    *out = s;
+    return 0;
+}
+
+int rs__spill_create_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                          size_t err_size)
+{
+    return spill_open_named(out, loop, path, 1, level, with_normals, err, err_size);
+}
+
+int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                        size_t err_size)
+{
+    return spill_open_named(out, loop, path, 0, level, with_normals, err, err_size);
+}
+
+int rs__spill_sync(rs__spill *s)
+{
+    uv_fs_t req;
+    int r = uv_fs_fsync(s->loop, &req, s->fd, NULL);
+    uv_fs_req_cleanup(&req);
+    if (r < 0 && !atomic_exchange(&s->failed, 1))
+        snprintf(s->error, sizeof s->error, "%.300s: fsync: %.100s", s->path, uv_strerror(r));
+    return r < 0 ? RS_EIO : 0;
+}
+
 void rs__spill_close(rs__spill *s)
 {
     if (!s) return;

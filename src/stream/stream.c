@@ -152,7 +152,7 @@ void rs__run_progress(rs__run *R, int force)
 static void schedule(stream_run *S);
 
 /* Fold the statistics of tile t's result into the run's. */
-static void fold_stats(rs__run *R, const rs__tile_result *r)
+void rs__run_fold(rs__run *R, const rs__tile_result *r)
 {
     R->st.times.differential += r->times.differential;
     R->st.times.iteration += r->times.iteration;
@@ -175,7 +175,7 @@ static void commit_ready(rs__run *R)
             rs__run_fail(R, r->status, "tile failed");
             return;
         }
-        fold_stats(R, r);
+        rs__run_fold(R, r);
         int rc = rs__commit_tile(R, t);
         if (rc < 0) rs__run_fail(R, rc, rc == RS_ENOMEM ? "out of memory" : rs_ctx_last_error(R->ctx));
         rs__run_progress(R, 0);
@@ -256,24 +256,21 @@ static int plan_quotas(rs__run *R, const rs_params *tile_params)
     return 0;
 }
 
-/* Pass 3: every tile through the core on the thread pool, committed in order. */
-static int run_tiles(stream_run *S)
+/* After the partition: results, workers, quotas, commit and parking state. */
+int rs__run_tiles_init(rs__run *R)
 {
-    rs__run *R = &S->R;
     size_t tiles = R->part.grid.tile_count;
     /* Every tile may use every thread: when fewer tiles than slots remain (the last ones, or a small
      * input), the running tile still keeps all cores busy; the oversubscription otherwise is at most
      * TILE_SLOTS threads a core. */
     unsigned tile_threads = RS_MAX(1u, R->ctx->params.threads);
-    S->jobs = rs__calloc_array(R->threads, sizeof *S->jobs);
-    if (!S->jobs || rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel, tile_scratch_bytes(R)) < 0 ||
+    if (rs__tiles_init(&R->tiles, tiles, R->threads, R->ctx, tile_threads, R->o.cancel, tile_scratch_bytes(R)) < 0 ||
         rs__commit_init(&R->commit, tiles) < 0 || rs__park_init(&R->park, tiles) < 0)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     double d2 = 0;
     for (int d = 0; d < 3; d++) d2 += (R->part.bbox.hi[d] - R->part.bbox.lo[d]) * (R->part.bbox.hi[d] - R->part.bbox.lo[d]);
     R->diagonal = sqrt(d2);
     for (unsigned i = 0; i < R->threads; i++) {
-        S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
         R->tiles.workers[i].wctx.pool = R->pool;
         /* A target count as a ratio of the input's, a relative error bound as input units; the
          * sample's curvedness floor for every tile. */
@@ -281,6 +278,18 @@ static int run_tiles(stream_run *S)
         R->tiles.workers[i].wctx.weight_floor = R->part.weight_floor;
     }
     if (R->threads && plan_quotas(R, &R->tiles.workers[0].wctx.params) < 0) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    return 0;
+}
+
+/* Pass 3: every tile through the core on the thread pool, committed in order. */
+static int run_tiles(stream_run *S)
+{
+    rs__run *R = &S->R;
+    size_t tiles = R->part.grid.tile_count;
+    S->jobs = rs__calloc_array(R->threads, sizeof *S->jobs);
+    if (!S->jobs) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    RS_TRY(rs__run_tiles_init(R));
+    for (unsigned i = 0; i < R->threads; i++) S->jobs[i].S = S, S->jobs[i].w = &R->tiles.workers[i];
     rs__run_progress(R, 1);
     for (;;) {
         schedule(S);
@@ -365,6 +374,27 @@ static void close_run(stream_run *S)
         uv_run(&S->loop, UV_RUN_DEFAULT);
         uv_loop_close(&S->loop);
     }
+}
+
+int rs__run_create(rs__run **out, rs_ctx *ctx, const rs_stream_opts *opts)
+{
+    stream_run *S = calloc(1, sizeof *S);
+    *out = NULL;
+    if (!S) return rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
+    rs__run *R = &S->R;
+    R->ctx = ctx;
+    R->o = opts ? *opts : rs_stream_opts_default();
+    R->part.bbox = rs__box_empty();
+    *out = R;
+    int rc = plan_run(R);
+    return rc < 0 ? rc : open_run(S);
+}
+
+void rs__run_free(rs__run *R)
+{
+    if (!R) return;
+    close_run((stream_run *)R);
+    free(R);
 }
 
 /* Spool, bin, tiles, output; R->status holds the first failure. */

@@ -35,6 +35,15 @@ uint64_t rs__coder_bytes(int with_normals);
  * loop is handed to libuv's synchronous file calls. Message in err on failure. */
 int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *name, int level,
                    int with_normals, char *err, size_t err_size);
+/* The same on the named file path, which stays (a distributed run's tile file in its work directory,
+ * stream_dist.c): created (truncated) by rs__spill_create_file; opened read-write by
+ * rs__spill_open_file, appends going after its current end. Message in err on failure. */
+int rs__spill_create_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                          size_t err_size);
+int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                        size_t err_size);
+/* fsync the file (before it is renamed into place). 0 or RS_EIO (message: rs__spill_error). */
+int rs__spill_sync(rs__spill *s);
 /* Close (frees the disk space); accepts NULL. */
 void rs__spill_close(rs__spill *s);
 /* 1 if the chunks carry normals. */

@@ -472,8 +472,10 @@ int rs__part_bin(rs__run *R)
     if (!R->part.streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / 36);
     RS_TRY(set_stream_cap(R, RS_MAX((size_t)256, RS_MIN((size_t)RS__CHUNK_MAX, per))));
-    int rc = rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
-                            R->part.with_normals, err, sizeof err);
+    int rc = R->tiles_path ? rs__spill_create_file(&R->part.tiles_spill, R->loop, R->tiles_path, R->o.zstd_level,
+                                                   R->part.with_normals, err, sizeof err)
+                           : rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
+                                            R->part.with_normals, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
     bslot bs[BIN_SLOTS];
     memset(bs, 0, sizeof bs);

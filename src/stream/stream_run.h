@@ -185,6 +185,8 @@ struct rs__run {
     unsigned threads;          /* tiles in memory at once */
     double tile_points;        /* target core points per tile */
     double diagonal;           /* of the input's bounding box (after the partition) */
+    const char *tiles_path;    /* NULL: the tile file is nameless in tmp_dir; else created at this path
+                                  (a distributed run's work directory, stream_dist.c) */
     rs__part part;
     rs__tiles tiles;
     rs__commit commit;
@@ -198,5 +200,46 @@ int rs__run_cancelled(rs__run *R);
 void rs__run_wait(rs__run *R);
 /* Report progress at most every PROGRESS_SECONDS of stream.c (always if force). */
 void rs__run_progress(rs__run *R, int force);
+/* A run of ctx with opts (NULL: the defaults; copied, the pointers in it borrowed): the budget's plan,
+ * the event loop, the workers and the partition state. *out is set whenever it could be allocated,
+ * also on failure (then R->status and R->message say why); free it with rs__run_free. */
+int rs__run_create(rs__run **out, rs_ctx *ctx, const rs_stream_opts *opts);
+/* Free every stage's state and the run; accepts NULL. The output, if still open, is dropped. */
+void rs__run_free(rs__run *R);
+/* After the partition: the tile phase's state (results, R->threads workers with the tile parameters
+ * and the sample's curvedness floor, quotas, commit and parking state). 0 or a failure of the run. */
+int rs__run_tiles_init(rs__run *R);
+/* Fold the statistics of a tile's result into the run's. */
+void rs__run_fold(rs__run *R, const rs__tile_result *r);
+
+/* ---- a distributed run's records as bytes (stream_wire.c) -------------------------------------- */
+typedef struct rs__wire {      /* a record being encoded: bytes, growing */
+    unsigned char *p;
+    size_t n, cap;
+    int status;                /* RS_ENOMEM once a growth failed */
+} rs__wire;
+void rs__wire_free(rs__wire *w);
+
+typedef struct rs__wire_info { /* what the partition's record holds besides rs__part */
+    uint64_t run_id;           /* the partition's identity, repeated in every tile result */
+    double tile_points;        /* of the run that partitioned */
+    double partition_seconds;
+    uint64_t warnings;         /* the reader's */
+    int32_t input_normals;
+    char input_format[28];     /* rs_reader_format's name */
+} rs__wire_info;
+
+/* Append the partition's metadata (R->part but the spill files and the passes' buffers) and info. */
+int rs__wire_put_part(rs__wire *w, const rs__run *R, const rs__wire_info *info);
+/* Decode a record of rs__wire_put_part into R->part (freshly initialised) and info. RS_EFORMAT if it
+ * is damaged or from another build; R->part is freed by rs__part_free either way. */
+int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t size);
+/* Append tile `tile`'s result (every field of rs__tile_result but done, status and the band's
+ * kd-tree) for the partition run_id. */
+int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, uint64_t run_id);
+/* Decode a record of rs__wire_put_tile into res (done = 1), checking that it is tile `tile` of
+ * partition run_id and names tiles below `tiles` only; on failure res is left empty. */
+int rs__wire_get_tile(rs__tile_result *res, const void *data, size_t size, uint32_t tile, uint64_t run_id,
+                      size_t tiles);
 
 #endif

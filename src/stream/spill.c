@@ -19,6 +19,7 @@ struct rs__spill {
     uv_loop_t *loop;
     uv_file fd;
     int level, with_normals;
+    int named;                 /* a file of a work directory (rs__spill_create_file), not unlinked */
     atomic_uint_fast64_t end;  /* bytes reserved so far */
     atomic_int failed;         /* set by the first failed read or write, which then writes error */
     char path[4096];           /* for messages (unlinked once open) */
@@ -141,7 +142,7 @@ static int spill_open_named(rs__spill **out, void *loop, const char *path, int c
         free(s);
         return RS_EIO;
     }
-    s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0;
+    s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0, s->named = 1;
     atomic_init(&s->end, (uint_fast64_t)size);
     atomic_init(&s->failed, 0);
     snprintf(s->path, sizeof s->path, "%s", path);
@@ -187,7 +188,7 @@ uint64_t rs__spill_size(const rs__spill *s) { return atomic_load(&((rs__spill *)
 const char *rs__spill_error(rs__spill *s)
 {
     if (!atomic_load(&s->failed))
-        snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): I/O error", s->path);
+        snprintf(s->error, sizeof s->error, "%.300s%s: I/O error", s->path, s->named ? "" : " (temporary, unlinked)");
     return s->error;
 }
 
@@ -195,8 +196,8 @@ const char *rs__spill_error(rs__spill *s)
 static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
 {
     if (atomic_exchange(&s->failed, 1)) return RS_EIO;
-    snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): %s of %zu bytes at byte %llu: %.100s", s->path,
-             writing ? "write" : "read", len, (unsigned long long)off,
+    snprintf(s->error, sizeof s->error, "%.300s%s: %s of %zu bytes at byte %llu: %.100s", s->path,
+             s->named ? "" : " (temporary, unlinked)", writing ? "write" : "read", len, (unsigned long long)off,
              r < 0 ? uv_strerror(r) : writing ? "nothing written" : "unexpected end of file");
     return RS_EIO;
 }

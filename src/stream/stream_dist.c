@@ -115,9 +115,9 @@ static int file_get(rs_dist *d, const char *name, unsigned char **out, size_t *s
     return 0;
 }
 
-/* Remove what an earlier partition left in the work directory: its tile results (and temporaries),
- * its record, its tile file. */
-static int clear_dir(rs_dist *d)
+/* Remove what an earlier partition left in the work directory: its tile results, its record, its
+ * tile file, and the temporaries of writes cut short (only those if tmp_only). */
+static int clear_dir(rs_dist *d, int tmp_only)
 {
     DIR *dh = opendir(d->dir);
     if (!dh) return sys_fail(d, RS_EIO, d->dir, "cannot list", errno);
@@ -126,6 +126,7 @@ static int clear_dir(rs_dist *d)
         const char *n = e->d_name;
         if (strncmp(n, "tile-", 5) && strncmp(n, "part.bin", 8) && strncmp(n, "tiles.zst", 9) && strncmp(n, "manifest", 8))
             continue;
+        if (tmp_only && !strstr(n, ".tmp")) continue;
         if (dir_path(d, path, sizeof path, n) == 0 && unlink(path) < 0 && errno != ENOENT) {
             int err = errno;
             closedir(dh);
@@ -233,7 +234,7 @@ static int partition(rs_dist *d, const char *in_path, const char *manifest)
 {
     rs__run *R = d->R;
     char tmp[4096], path[4096];
-    RS_TRY(clear_dir(d));
+    RS_TRY(clear_dir(d, 0));
     dir_path(d, tmp, sizeof tmp, "tiles.zst.tmp");
     dir_path(d, path, sizeof path, "tiles.zst");
     R->tiles_path = tmp;
@@ -312,6 +313,7 @@ int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
     }
     free(old);
     rc = d->resumed ? load_part(d) : partition(d, in_path, manifest);
+    if (rc == 0 && d->resumed) rc = clear_dir(d, 1);   /* no other rank runs yet */
     if (rc == 0 && d->resumed) rc = georef_again(d, in_path);
     if (rc == 0 && R->part.grid.tile_count) rc = run_failed(d, rs__run_tiles_init(R));
     return rc;

@@ -1,0 +1,103 @@
+#!/bin/sh
+# mpi.sh - resplat-mpi under mpirun (3 ranks, oversubscribed) on a 1M-point cloud of 40 tiles:
+#   - output byte-identical to resplat's with the same --tile-points, from a file and from stdin;
+#   - a rerun with the same --work-dir reuses the partition and every tile result;
+#   - a worker rank killed with SIGKILL mid-run: mpirun fails, no output; the rerun runs only the
+#     tiles without a result (counted: the results on disk = the tiles it reports as done before),
+#     and its output is byte-identical;
+#   - a truncated input: one line from resplat-mpi naming the file, exit non-zero, no output, no
+#     finished partition; a damaged tile file: one line naming the rank and the tile, no output;
+#   - other arguments against a used work directory: refused with one line.
+# Skipped (exit 77) where bin/resplat-mpi was not built (no mpicc) or mpirun is missing.
+# Run from the repository root with $BIN = directory of the programs (default bin).
+BIN=${BIN:-bin}
+[ -x "$BIN/resplat-mpi" ] || { echo "mpi: skipped: no mpicc (bin/resplat-mpi not built)"; exit 77; }
+command -v mpirun >/dev/null 2>&1 || { echo "mpi: skipped: no mpirun"; exit 77; }
+T=$(mktemp -d "${TMPDIR:-/tmp}/mpi.XXXXXX") || exit 1
+bg=
+trap '[ -n "$bg" ] && kill -KILL "$bg" 2>/dev/null; rm -rf "$T"' EXIT
+fails=0
+fail() { echo "FAIL: $*"; fails=$((fails + 1)); }
+# Open MPI in a container: shared memory and loopback only, no single-copy mechanism (no CMA across
+# namespaces), no warnings about a missing network or about being root.
+OMPI_MCA_btl=self,vader
+OMPI_MCA_btl_vader_single_copy_mechanism=none
+OMPI_MCA_rmaps_base_oversubscribe=1
+OMPI_MCA_btl_base_warn_component_unused=0
+export OMPI_MCA_btl OMPI_MCA_btl_vader_single_copy_mechanism OMPI_MCA_rmaps_base_oversubscribe \
+       OMPI_MCA_btl_base_warn_component_unused
+mpi() { mpirun --allow-run-as-root --oversubscribe -np "$@"; }
+TP=25000   # 1M points of the scene: 40 tiles or more
+
+"$BIN/resplat-gen" scene -n 1000000 --seed 5 -o "$T/in.ply" || fail "resplat-gen"
+"$BIN/resplat" "$T/in.ply" --tile-points $TP -o "$T/ref.ply" -v -v 2>"$T/ref.err" || fail "resplat: $(cat "$T/ref.err")"
+tiles=$(sed -n 's/^resplat: \([0-9]*\) tiles, partition.*/\1/p' "$T/ref.err")
+[ "${tiles:-0}" -ge 32 ] || fail "the reference run has ${tiles:-no} tiles (want 32 or more)"
+
+# from stdin, -j 2: the whole run in one go
+mpi 3 "$BIN/resplat-mpi" - --tile-points $TP -j 2 -o "$T/b.ply" --work-dir "$T/w2" <"$T/in.ply" 2>"$T/err" ||
+    fail "stdin: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/ref.ply" "$T/b.ply" || fail "stdin: output differs from resplat's"
+
+# from a file: a worker killed with SIGKILL after a few of its tiles (its -v lines give its pid)
+mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -v -o "$T/c.ply" --work-dir "$T/w3" </dev/null 2>"$T/kill.err" &
+bg=$!
+victim=
+for i in $(seq 600); do
+    victim=$(sed -n 's/^resplat-mpi: rank 1 (pid \([0-9]*\)): tile .* done.*/\1/p' "$T/kill.err" | sed -n 3p)
+    [ -n "$victim" ] && break
+    kill -0 "$bg" 2>/dev/null || break
+    sleep 0.1
+done
+[ -n "$victim" ] && kill -KILL "$victim"
+wait "$bg"; st=$?
+bg=
+[ -n "$victim" ] || fail "kill: no rank 1 finished 3 tiles: $(cat "$T/kill.err")"
+[ "$st" -ne 0 ] || fail "kill: mpirun exited 0 after a rank was killed"
+[ -e "$T/c.ply" ] && fail "kill: output left after the killed run"
+ls -A "$T" | grep -q '^\.c\.ply' && fail "kill: temporary output left: $(ls -A "$T")"
+done_before=$(ls "$T/w3" | grep -c '^tile-[0-9]*\.res$')
+[ "$done_before" -gt 0 ] && [ "$done_before" -lt "$tiles" ] || fail "kill: $done_before of $tiles tiles done before the kill"
+mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -o "$T/c.ply" --work-dir "$T/w3" </dev/null 2>"$T/err" ||
+    fail "resume: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/ref.ply" "$T/c.ply" || fail "resume: output differs from resplat's"
+grep -q "$tiles tiles on 3 ranks: $((tiles - done_before)) run now, $done_before done by an earlier run in .* (partition reused)" "$T/err" ||
+    fail "resume: counts (want $((tiles - done_before)) run now, $done_before reused): $(cat "$T/err")"
+ls "$T/w3" | grep -q '\.tmp' && fail "resume: temporaries left in the work directory: $(ls "$T/w3")"
+
+# the same again: the partition and every result reused
+rm -f "$T/c.ply"
+mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -o "$T/c.ply" --work-dir "$T/w3" </dev/null 2>"$T/err" ||
+    fail "rerun: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/ref.ply" "$T/c.ply" || fail "rerun: output differs from resplat's"
+grep -q "0 run now, $tiles done by an earlier run in .* (partition reused)" "$T/err" || fail "rerun: counts: $(cat "$T/err")"
+
+# other arguments against that work directory: refused, nothing written
+mpi 2 "$BIN/resplat-mpi" "$T/in.ply" --tile-points 30000 -o "$T/other.ply" --work-dir "$T/w3" </dev/null 2>"$T/err" &&
+    fail "other arguments: accepted"
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q "holds another run" "$T/err" ||
+    fail "other arguments: message: $(cat "$T/err")"
+[ -e "$T/other.ply" ] && fail "other arguments: output written"
+
+# a truncated input, read by rank 0: one line naming the file, no output, no finished partition
+head -c 6000000 "$T/in.ply" >"$T/cut.ply"
+mpi 3 "$BIN/resplat-mpi" "$T/cut.ply" --tile-points $TP -o "$T/d.ply" --work-dir "$T/w4" </dev/null 2>"$T/err" &&
+    fail "truncated input: mpirun exited 0"
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q '^resplat-mpi: .*cut.ply' "$T/err" ||
+    fail "truncated input: not one line naming the file: $(cat "$T/err")"
+[ -e "$T/d.ply" ] && fail "truncated input: output written"
+[ -e "$T/w4/manifest" ] && fail "truncated input: the partition is marked finished"
+
+# a damaged tile file (cut in half) under a finished partition with no results: the ranks that read
+# past its end fail; one line names the rank, the tile and the file; no output
+rm -f "$T/w3"/tile-*.res
+size=$(wc -c <"$T/w3/tiles.zst")
+truncate -s $((size / 2)) "$T/w3/tiles.zst"
+mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -o "$T/e.ply" --work-dir "$T/w3" </dev/null 2>"$T/err" &&
+    fail "damaged tile file: mpirun exited 0"
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q '^resplat-mpi: rank [12]: tile [0-9]*: .*tiles.zst' "$T/err" ||
+    fail "damaged tile file: not one line naming the rank, the tile and the file: $(cat "$T/err")"
+[ -e "$T/e.ply" ] && fail "damaged tile file: output written"
+
+[ "$fails" -eq 0 ] || exit 1
+echo "mpi: ok ($tiles tiles; the resumed run reused $done_before)"

@@ -7,7 +7,9 @@
 #   src/*.c  (shared: params, errors, allocation, the tile pipeline) no io/, stream/ or eval/ headers
 #            other than the pool's prototype in internal.h; no <uv.h>, <zstd.h>
 #   <uv.h> only in stream/, <png.h> nowhere in src/.
-#   tools/   the public headers only (resplat.h, resplat_tools.h); <png.h> only in resplat-render.c
+#   tools/   the public headers only (resplat.h, resplat_tools.h); <png.h> only in resplat-render.c;
+#            <mpi.h> only in resplat-mpi.c, which alone may include another tool, "resplat.c" (the CLI)
+#   <mpi.h>  nowhere in src/
 # Usage: check_deps.sh [SRC_DIR [TOOLS_DIR]]. Prints one line per broken rule; exits 1 if there is any.
 src=${1:-src}
 tools=${2:-$(dirname "$src")/tools}
@@ -33,6 +35,7 @@ for f in "$src"/*.[ch] "$src"/*/*.[ch]; do
         '<uv.h>') [ "$layer" = stream ] || fail "$rel" "$i" "only stream/ uses libuv" ;;
         '<zstd.h>') [ "$rel" = stream/spill.c ] || [ "$rel" = io/io_read.c ] || fail "$rel" "$i" "only stream/spill.c and io/io_read.c use zstd" ;;
         '<png.h>') fail "$rel" "$i" "only tools/resplat-render.c uses libpng" ;;
+        '<mpi.h>') fail "$rel" "$i" "only tools/resplat-mpi.c uses MPI" ;;
         esac
     done
 done
@@ -42,7 +45,9 @@ for f in "$tools"/*.c; do
     for i in $(sed -n 's/^[[:space:]]*#[[:space:]]*include[[:space:]]*\([<"][^>"]*[>"]\).*/\1/p' "$f"); do
         case "$i" in
         '"resplat.h"'|'"resplat_tools.h"') ;;
+        '"resplat.c"') [ "$rel" = tools/resplat-mpi.c ] || fail "$rel" "$i" "only tools/resplat-mpi.c builds on the CLI's source" ;;
         '"'*) fail "$rel" "$i" "tools/ use the public headers only" ;;
+        '<mpi.h>') [ "$rel" = tools/resplat-mpi.c ] || fail "$rel" "$i" "only tools/resplat-mpi.c uses MPI" ;;
         '<png.h>') [ "$rel" = tools/resplat-render.c ] || fail "$rel" "$i" "only tools/resplat-render.c uses libpng" ;;
         esac
     done

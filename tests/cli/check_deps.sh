@@ -1,6 +1,6 @@
 #!/bin/sh
 # check_deps.sh - `make check-deps` (tests/check_deps.sh) catches a broken layering rule: on a copy of
-# src/, an include of <stdio.h>, and separately of "io/io.h", planted in a core/ file makes it fail
+# src/, an include of <stdio.h>, and separately of "io/io.h" and of <mpi.h>, planted in a core/ file makes it fail
 # with a line naming that file; the pristine copy passes. Run from the repository root.
 T=$(mktemp -d "${TMPDIR:-/tmp}/check-deps.XXXXXX") || exit 1
 trap 'rm -rf "$T"' EXIT
@@ -27,6 +27,7 @@ plant() {
 }
 plant '<stdio.h>'
 plant '"io/io.h"'
+plant '<mpi.h>'
 
 [ "$fails" -eq 0 ] || { echo "check_deps.sh: $fails failures"; exit 1; }
 echo "check_deps.sh: ok"

@@ -42,26 +42,42 @@ static void bcast_i64(int64_t *v)
     wait_for(&r);
 }
 
+/* Peak resident memory of this process, MiB. */
+static double peak_rss_mib(void)
+{
+    struct rusage ru;
+    memset(&ru, 0, sizeof ru);
+    getrusage(RUSAGE_SELF, &ru);
+    return (double)ru.ru_maxrss / 1024.0;
+}
+
 /* ---- the other ranks: ask for a tile, run it, report, until told to stop ------------------------- */
 static int worker(cli *c, rs_ctx *ctx, rs_dist *d, int rank)
 {
     msg m;
     memset(&m, 0, sizeof m);
     m.tile = -1;
-    for (;;) {
+    double busy = 0;
+    for (uint64_t count = 0;; count++) {
         MPI_Request r;
         int64_t t = -1;
         MPI_Send(&m, (int)sizeof m, MPI_BYTE, 0, TAG_READY, MPI_COMM_WORLD);
         MPI_Irecv(&t, 1, MPI_INT64_T, 0, TAG_ASSIGN, MPI_COMM_WORLD, &r);
         wait_for(&r);
-        if (t < 0) return 0;   /* stop: rank 0 tells the user why, if anything failed */
+        if (t < 0) {   /* stop: rank 0 tells the user why, if anything failed */
+            if (c->verbosity >= 3)
+                fprintf(stderr, "%s: rank %d: %llu tiles in %.3f s, peak RSS %.1f MiB\n", c->prog, rank,
+                        (unsigned long long)count, busy, peak_rss_mib());
+            return 0;
+        }
         double t0 = now_seconds();
         m.tile = t;
         m.status = rs_dist_tile_run(d, (size_t)t);
         m.text[0] = 0;
         if (m.status < 0) snprintf(m.text, sizeof m.text, "%s", rs_ctx_last_error(ctx));
-        else if (c->verbosity >= 3)
-            fprintf(stderr, "%s: rank %d (pid %ld): tile %lld done in %.2f s\n", c->prog, rank, (long)getpid(),
+        busy += now_seconds() - t0;
+        if (m.status == 0 && c->verbosity >= 3)
+            fprintf(stderr, "%s: rank %d (pid %ld): tile %lld done in %.3f s\n", c->prog, rank, (long)getpid(),
                     (long long)t, now_seconds() - t0);
     }
 }
@@ -72,6 +88,7 @@ typedef struct coord {
     rs_dist *d;
     size_t tiles, next;        /* next tile to hand out */
     uint64_t run_now, reused;  /* tiles run in this run, results found from an earlier one */
+    double commit_seconds;     /* rank 0's commits (reading the results, merging, writing) */
     char failure[800];         /* the first failure: "rank R: tile T: message" */
 } coord;
 
@@ -85,7 +102,10 @@ static int64_t next_tile(coord *k)
 /* Commit what is ready; a failure becomes the run's. */
 static void commit(coord *k, rs_ctx *ctx)
 {
-    if (k->failure[0] || rs_dist_commit_ready(k->d, NULL) == 0) return;
+    double t0 = now_seconds();
+    int rc = k->failure[0] ? 0 : rs_dist_commit_ready(k->d, NULL);
+    k->commit_seconds += now_seconds() - t0;
+    if (rc == 0) return;
     snprintf(k->failure, sizeof k->failure, "rank 0: %s", rs_ctx_last_error(ctx));
 }
 
@@ -147,10 +167,13 @@ static int coordinator(cli *c, rs_ctx *ctx, rs_dist *d, int ranks)
     if (rs_dist_finish(d, &st) < 0) return fail(c, "%s", rs_ctx_last_error(ctx));
     if (c->verbosity >= 2) {
         summary(c, &st);
-        fprintf(stderr, "%s: %llu tiles on %d ranks: %llu run now, %llu done by an earlier run in %s%s\n", c->prog,
-                (unsigned long long)k.tiles, ranks, (unsigned long long)k.run_now, (unsigned long long)k.reused,
+        fprintf(stderr, "%s: %llu tiles on %d rank%s: %llu run now, %llu done by an earlier run in %s%s\n", c->prog,
+                (unsigned long long)k.tiles, ranks, ranks == 1 ? "" : "s", (unsigned long long)k.run_now, (unsigned long long)k.reused,
                 c->work_dir, rs_dist_resumed(d) ? " (partition reused)" : "");
     }
+    if (c->verbosity >= 3)
+        fprintf(stderr, "%s: rank 0: partition %.3f s, commits %.3f s, peak RSS %.1f MiB\n", c->prog,
+                st.partition_seconds, k.commit_seconds, peak_rss_mib());
     int status = 0;
     if (c->stats_late && stats_temp(c) < 0) status = fail(c, "--stats: %s: %s", c->stats_path, strerror(errno));
     if (c->stats) stats_write(c, rs_ctx_params(ctx), &st);

@@ -113,10 +113,14 @@ static void commit(coord *k, rs_ctx *ctx)
 static void alone(coord *k, rs_ctx *ctx)
 {
     for (int64_t t; !k->failure[0] && (t = next_tile(k)) >= 0; k->run_now++) {
+        double t0 = now_seconds();
         if (rs_dist_tile_run(k->d, (size_t)t) < 0) {
             snprintf(k->failure, sizeof k->failure, "rank 0: %s", rs_ctx_last_error(ctx));
             return;
         }
+        if (k->c->verbosity >= 3)
+            fprintf(stderr, "%s: rank 0 (pid %ld): tile %lld done in %.3f s\n", k->c->prog, (long)getpid(),
+                    (long long)t, now_seconds() - t0);
         commit(k, ctx);
     }
 }

@@ -26,6 +26,11 @@ OMPI_MCA_rmaps_base_oversubscribe=1
 OMPI_MCA_btl_base_warn_component_unused=0
 export OMPI_MCA_btl OMPI_MCA_btl_vader_single_copy_mechanism OMPI_MCA_rmaps_base_oversubscribe \
        OMPI_MCA_btl_base_warn_component_unused
+# Under make asan: Open MPI's own allocations (MPI_Init's, its plugins') are still held at exit and
+# LeakSanitizer would fail every rank; the library's part is leak-checked by test_wire and
+# test_stream, the rest of AddressSanitizer's checks stay on here.
+ASAN_OPTIONS=${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0
+export ASAN_OPTIONS
 mpi() { mpirun --allow-run-as-root --oversubscribe -np "$@"; }
 TP=25000   # 1M points of the scene: 40 tiles or more
 

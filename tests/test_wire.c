@@ -1,0 +1,178 @@
+/* test_wire.c - a distributed run's records (stream/stream_wire.c): a tile result and the partition's
+ * metadata come back field for field; every prefix of a record, a changed byte, another tile's or
+ * another partition's record are refused, leaving nothing allocated. */
+#include "stream/stream_run.h"
+#include "test.h"
+
+/* A result with every kind of field filled: 2 final splats, 2 border clusters, a band of 5 points,
+ * 3 adjacent tiles, times and counts. */
+static int make_result(rs__tile_result *r)
+{
+    memset(r, 0, sizeof *r);
+    r->splat_count = 2;
+    r->splats = calloc(2, sizeof *r->splats);
+    r->border_count = 2;
+    r->border = calloc(2, sizeof *r->border);
+    if (!r->splats || !r->border || rs__band_alloc(&r->band, 5) < 0) return -1;
+    for (size_t i = 0; i < 2; i++) {
+        r->splats[i].center[0] = 1.5 + (double)i, r->splats[i].radius = 0.25f, r->splats[i].point_count = 7 + (uint32_t)i;
+        rs__bclus *c = &r->border[i];
+        if (rs__bclus_alloc(c, 3 + (uint32_t)i, 1 + (uint32_t)i) < 0) return -1;
+        for (uint32_t a = 0; a < c->n; a++) {
+            c->tile[a] = 4, c->bidx[a] = a;
+            for (int d = 0; d < 3; d++) c->mpos[3 * a + d] = 0.1 * a + d, c->mnrm[3 * a + d] = (float)d;
+        }
+        for (uint32_t a = 0; a < c->touch_n; a++) c->touch[a] = 5 + a;
+        c->tentative = r->splats[i];
+        c->has_tentative = (int)i;
+        c->seq = 40 + i;
+    }
+    for (size_t i = 0; i < 5; i++) {
+        for (int d = 0; d < 3; d++) r->band.xyz[3 * i + d] = 1e6 + (double)i / 3 + d, r->band.nrm[3 * i + d] = 0.5f;
+        r->band.h[i] = 0.01f * (float)i, r->band.rk[i] = 0.02f * (float)i;
+    }
+    r->adj_count = 3;
+    r->adj = malloc(3 * sizeof *r->adj);
+    if (!r->adj) return -1;
+    r->adj[0] = 3, r->adj[1] = 5, r->adj[2] = 6;
+    r->times.differential = 1.25, r->times.iteration = 0.5, r->times.clustering = 0.75;
+    r->core = 1000, r->halo = 200, r->reach_violations = 1, r->halo_width = 0.125;
+    return 0;
+}
+
+static void test_tile_round_trip(void)
+{
+    rs__tile_result a, b;
+    rs__wire w = {0};
+    ASSERT_EQ(make_result(&a), 0);
+    ASSERT_EQ(rs__wire_put_tile(&w, &a, 4, 0x1234), 0);
+    ASSERT_EQ(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8), 0);
+    ASSERT_EQ(b.done, 1);
+    ASSERT_EQ(b.splat_count, 2);
+    ASSERT_TRUE(!memcmp(a.splats, b.splats, 2 * sizeof *a.splats));
+    ASSERT_EQ(b.border_count, 2);
+    for (size_t i = 0; i < 2; i++) {
+        const rs__bclus *x = &a.border[i], *y = &b.border[i];
+        ASSERT_EQ(y->n, x->n);
+        ASSERT_EQ(y->touch_n, x->touch_n);
+        ASSERT_EQ(y->has_tentative, x->has_tentative);
+        ASSERT_EQ(y->seq, x->seq);
+        ASSERT_TRUE(!memcmp(&x->tentative, &y->tentative, sizeof x->tentative));
+        ASSERT_TRUE(!memcmp(x->mpos, y->mpos, rs__bclus_block_bytes(x)));
+        ASSERT_EQ(y->touch[y->touch_n - 1], 5 + i);
+    }
+    ASSERT_EQ(b.band.n, 5);
+    ASSERT_TRUE(!memcmp(a.band.xyz, b.band.xyz, 15 * sizeof(double)));
+    ASSERT_TRUE(!memcmp(a.band.nrm, b.band.nrm, 15 * sizeof(float)));
+    ASSERT_TRUE(!memcmp(a.band.h, b.band.h, 5 * sizeof(float)) && !memcmp(a.band.rk, b.band.rk, 5 * sizeof(float)));
+    ASSERT_EQ(b.adj_count, 3);
+    ASSERT_EQ(b.adj[2], 6);
+    ASSERT_TRUE(!memcmp(&a.times, &b.times, sizeof a.times));
+    ASSERT_EQ(b.core, 1000);
+    ASSERT_EQ(b.halo, 200);
+    ASSERT_EQ(b.reach_violations, 1);
+    ASSERT_TRUE(b.halo_width == 0.125);
+    rs__tile_result_free(&b);
+    /* every prefix, another tile, another partition, a tile index beyond the grid, a changed byte */
+    for (size_t n = 0; n < w.n; n++) {
+        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, n, 4, 0x1234, 8) < 0);
+        ASSERT_TRUE(!b.splats && !b.border && !b.band.xyz && !b.adj);
+    }
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 3, 0x1234, 8) < 0);
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1235, 8) < 0);
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 6) < 0);
+    for (size_t i = 0; i < w.n; i += 5) {
+        w.p[i] ^= 0x10;
+        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8) < 0);
+        w.p[i] ^= 0x10;
+    }
+    rs__tile_result_free(&a);
+    rs__wire_free(&w);
+}
+
+/* A partition of 4096 points of a plane into tiles of at most 1000, with made-up streams. */
+static int make_part(rs__run *R)
+{
+    memset(R, 0, sizeof *R);
+    rs__part *p = &R->part;
+    double *xyz = malloc(4096 * 3 * sizeof *xyz);
+    if (!xyz) return -1;
+    for (size_t i = 0; i < 4096; i++) xyz[3 * i] = (double)(i % 64), xyz[3 * i + 1] = (double)(i / 64), xyz[3 * i + 2] = 0;
+    p->bbox = rs__box_empty();
+    rs__box_add(&p->bbox, xyz, 4096);
+    p->points = 4096, p->with_normals = 1, p->weight_floor = 0.5, p->shell_width = 2.5;
+    int rc = rs__grid_build(&p->grid, &p->bbox, xyz, 4096, 1.0, 1000, NULL);
+    free(xyz);
+    size_t tiles = p->grid.tile_count;
+    p->smaps = calloc(tiles, sizeof *p->smaps);
+    p->streams = calloc(2 * tiles, sizeof *p->streams);
+    p->tile_mass = calloc(tiles, sizeof *p->tile_mass);
+    if (rc < 0 || !p->smaps || !p->streams || !p->tile_mass) return -1;
+    for (size_t t = 0; t < tiles; t++) {
+        if (rs__rmap_init(&p->smaps[t], rs__grid_box(&p->grid, (uint32_t)t), 8) < 0) return -1;
+        p->smaps[t].r[t % p->smaps[t].cells] = 0.75f;
+        p->tile_mass[t] = 1.0 + (double)t;
+        rs__pstream *s = &p->streams[2 * t + t % 2];
+        s->chunks = calloc(2, sizeof *s->chunks);
+        if (!s->chunks) return -1;
+        s->chunk_count = s->chunk_cap = 2;
+        s->chunks[0] = (rs__chunk){100 * t, 50, 30}, s->chunks[1] = (rs__chunk){100 * t + 50, 40, 12};
+        s->points = 42;
+    }
+    R->tile_points = 1000;
+    return 0;
+}
+
+static void test_part_round_trip(void)
+{
+    rs__run a, b;
+    rs__wire w = {0};
+    rs__wire_info ia = {0x77, 1000, 1.5, 3, 1, "ply"}, ib;
+    ASSERT_EQ(make_part(&a), 0);
+    size_t tiles = a.part.grid.tile_count;
+    ASSERT_TRUE(tiles >= 4);
+    ASSERT_EQ(rs__wire_put_part(&w, &a, &ia), 0);
+    memset(&b, 0, sizeof b);
+    ASSERT_EQ(rs__wire_get_part(&b, &ib, w.p, w.n), 0);
+    ASSERT_TRUE(!memcmp(&ia, &ib, sizeof ia));
+    ASSERT_EQ(b.part.points, 4096);
+    ASSERT_EQ(b.part.with_normals, 1);
+    ASSERT_TRUE(b.part.weight_floor == 0.5 && b.part.shell_width == 2.5);
+    ASSERT_TRUE(!memcmp(&a.part.bbox, &b.part.bbox, sizeof a.part.bbox));
+    ASSERT_EQ(b.part.grid.tile_count, tiles);
+    ASSERT_EQ(b.part.grid.node_count, a.part.grid.node_count);
+    ASSERT_TRUE(!memcmp(a.part.grid.nodes, b.part.grid.nodes, a.part.grid.node_count * sizeof *a.part.grid.nodes));
+    ASSERT_TRUE(!memcmp(a.part.grid.tile_node, b.part.grid.tile_node, tiles * sizeof *a.part.grid.tile_node));
+    double q[3] = {10.5, 40.5, 0};
+    ASSERT_EQ(rs__grid_locate(&b.part.grid, q), rs__grid_locate(&a.part.grid, q));
+    for (size_t t = 0; t < tiles; t++) {
+        ASSERT_EQ(b.part.smaps[t].cells, a.part.smaps[t].cells);
+        ASSERT_TRUE(!memcmp(a.part.smaps[t].r, b.part.smaps[t].r, a.part.smaps[t].cells * sizeof(float)));
+        ASSERT_TRUE(b.part.smaps[t].cell == a.part.smaps[t].cell && b.part.tile_mass[t] == a.part.tile_mass[t]);
+        for (size_t s = 2 * t; s < 2 * t + 2; s++) {
+            ASSERT_EQ(b.part.streams[s].points, a.part.streams[s].points);
+            ASSERT_EQ(b.part.streams[s].chunk_count, a.part.streams[s].chunk_count);
+            if (a.part.streams[s].chunk_count)
+                ASSERT_TRUE(!memcmp(a.part.streams[s].chunks, b.part.streams[s].chunks, 2 * sizeof(rs__chunk)));
+        }
+    }
+    rs__part_free(&b.part);
+    for (size_t n = 0; n < w.n; n += 3) {
+        memset(&b, 0, sizeof b);
+        ASSERT_TRUE(rs__wire_get_part(&b, &ib, w.p, n) < 0);
+        rs__part_free(&b.part);
+    }
+    w.p[w.n / 2] ^= 1;
+    memset(&b, 0, sizeof b);
+    ASSERT_TRUE(rs__wire_get_part(&b, &ib, w.p, w.n) < 0);
+    rs__part_free(&b.part);
+    rs__part_free(&a.part);
+    rs__wire_free(&w);
+}
+
+int main(int argc, char **argv)
+{
+    RUN_TEST(test_tile_round_trip);
+    RUN_TEST(test_part_round_trip);
+    return rs_test_finish(argv[0]);
+}

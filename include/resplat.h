@@ -138,6 +138,43 @@ typedef struct rs_stage_times {
     double clustering;     /* hierarchical splitting + splat fitting */
 } rs_stage_times;
 
+/* ---- attributes carried per splat ---------------------------------------------------------------- */
+/* What the input's points carry besides position and normal (colour, intensity, classification, GPS
+ * time, other PLY properties, LAS extra bytes, named text columns), as rows: one row of `stride`
+ * bytes a point or a splat, value i a float or a double at attr[i].offset (aligned to its size).
+ * A splat's value is the mean of its cluster's points' values (RS_ATTR_MEAN) or the most frequent
+ * value among them, ties to the lowest (RS_ATTR_MAJORITY: classification, return_number,
+ * number_of_returns, point_source_id). Names are the input's, lower case, with these spellings
+ * made common: red green blue (PLY red/diffuse_red/..., LAS RGB, text r/g/b), nir, alpha, intensity,
+ * classification, return_number, number_of_returns, scan_angle (degrees), user_data,
+ * point_source_id, gps_time (double); a PLY "scalar_" prefix is dropped. Colours are on the 8-bit
+ * scale (0-255) whatever the input: LAS's 16-bit values are divided by 257. */
+#define RS_ATTR_MAX 32
+#define RS_ATTR_NAME 32
+typedef enum rs_attr_kind { RS_ATTR_MEAN = 0, RS_ATTR_MAJORITY } rs_attr_kind;
+typedef enum rs_attr_type { RS_ATTR_F32 = 0, RS_ATTR_F64 } rs_attr_type;
+typedef struct rs_attr {
+    char name[RS_ATTR_NAME];
+    rs_attr_kind kind;
+    rs_attr_type type;
+    uint32_t offset;       /* of the value in a row, bytes */
+} rs_attr;
+typedef struct rs_attr_schema {
+    unsigned count;        /* attributes (0: rows are empty, stride 0) */
+    uint32_t stride;       /* bytes a row */
+    rs_attr attr[RS_ATTR_MAX];
+} rs_attr_schema;
+/* Value i of a row of s (borrowed), as a double. Thread-safe. */
+RS_API double rs_attr_get(const rs_attr_schema *s, const void *row, unsigned i);
+/* Set value i of a row of s (a float attribute gets the value rounded to float). Thread-safe. */
+RS_API void rs_attr_set(const rs_attr_schema *s, void *row, unsigned i, double v);
+/* Index of the attribute named name in s, or -1. Thread-safe. */
+RS_API int rs_attr_find(const rs_attr_schema *s, const char *name);
+/* Append an attribute (name copied, cut at RS_ATTR_NAME - 1 bytes) and lay the rows out again
+ * (offsets: doubles first, then floats, in the order added). RS_EPARAM if s is full, the name is
+ * empty or already there. Thread-safe (on distinct schemas). */
+RS_API int rs_attr_add(rs_attr_schema *s, const char *name, rs_attr_kind kind, rs_attr_type type);
+
 /* ---- in-memory resampling (the core; one tile) ------------------------------------------------- */
 /* A tile: points[0, core_count) are core points, points[core_count, count) halo points. Halo points
  * are neighbours only: they shape normals and the mean-shift of core points but join no cluster. */
@@ -152,12 +189,19 @@ typedef struct rs_result {
     size_t splat_count;
     uint32_t *labels;        /* per core point: index of its splat */
     rs_stage_times times;
+    void *attrs;             /* rs_resample_attrs: splat_count rows of its schema (NULL otherwise) */
 } rs_result;
 
 /* Resample one tile with ctx's parameters, using their `threads` workers. tile is borrowed for the
  * call; out is filled only on success and then owned by the caller until rs_result_free(out).
  * One thread per ctx. */
 RS_API int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out);
+/* rs_resample, and each splat's attributes from the core points' rows: attrs (borrowed for the call)
+ * holds at least tile->core_count rows of schema (borrowed), one per point in the tile's order; out->attrs
+ * gets splat_count rows of the same schema (NULL if schema->count is 0). The splats are those of
+ * rs_resample. One thread per ctx. */
+RS_API int rs_resample_attrs(rs_ctx *ctx, const rs_tile *tile, const rs_attr_schema *schema, const void *attrs,
+                             rs_result *out);
 /* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
 RS_API void rs_result_free(rs_result *r);
 
@@ -188,6 +232,19 @@ RS_API int rs_reader_open_memory(rs_ctx *ctx, const void *data, size_t size, con
  * floats (zero if the input has none). *out_count = n; 0 at end of input. A failure is sticky: every
  * later read returns it. One thread per ctx. */
 RS_API int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count);
+/* The attributes of the input's points (see rs_attr_schema), as selected (all of them until
+ * rs_reader_select_attributes): owned by r until rs_reader_free. One thread per ctx. */
+RS_API const rs_attr_schema *rs_reader_attributes(const rs_reader *r);
+/* Keep only some attributes, before the first read: spec (borrowed for the call) is "all", "none" or
+ * a comma-separated list of names ("red,green,blue,intensity"; "rgb" names the three colours); names
+ * the input does not have are an error (RS_EPARAM) naming the first of them and those it has. Every
+ * attribute the points carry but the schema does not (and what the reader cannot carry: list
+ * properties, LAS flag bits) is named in one reader warning at the first read. One thread per ctx. */
+RS_API int rs_reader_select_attributes(rs_reader *r, const char *spec);
+/* rs_reader_read, and the points' attribute rows into attrs (n rows of rs_reader_attributes(r);
+ * may be NULL: then none are decoded, at the speed of rs_reader_read). One thread per ctx. */
+RS_API int rs_reader_read_attrs(rs_reader *r, double *xyz, float *normals, void *attrs, size_t cap,
+                                size_t *out_count);
 /* 1 if the input carries normals. One thread per ctx. */
 RS_API int rs_reader_has_normals(const rs_reader *r);
 /* Number of points declared by the header, or 0 if unknown (XYZ, OBJ, stdin of unknown length).
@@ -244,6 +301,22 @@ RS_API int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n);
 /* Append n points (content POINTS), borrowed for the call; normals may be NULL (zeros are written if
  * the writer writes normals: see rs_writer_set_normals). A failure is sticky. One thread per ctx. */
 RS_API int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size_t n);
+/* The attributes of the rows to come (copied), before the first write (default: none). PLY gets them
+ * after the splat (or point) properties, named as viewers expect: red green blue alpha as uchar
+ * (rounded, clamped to 0-255), intensity float, classification uchar, every other one scalar_NAME
+ * (float, or double for a double attribute). XYZ text gets them as named columns. LAS gets its own
+ * fields for those it has (intensity, return numbers, classification, scan angle, user data, point
+ * source ID, GPS time; red green blue make it point format 7, with nir 8; values rounded and clamped
+ * to the field), the others as extra bytes. One thread per ctx. */
+RS_API int rs_writer_set_attributes(rs_writer *w, const rs_attr_schema *schema);
+/* rs_writer_splats with n attribute rows (borrowed for the call; NULL: zeros). One thread per ctx. */
+RS_API int rs_writer_splats_attrs(rs_writer *w, const rs_splat *s, const void *attrs, size_t n);
+/* rs_writer_points with n attribute rows (borrowed for the call; NULL: zeros). One thread per ctx. */
+RS_API int rs_writer_points_attrs(rs_writer *w, const double *xyz, const float *normals, const void *attrs,
+                                  size_t n);
+/* A callback for the writer's warnings (such as a LAS scale coarser than 0.1 mm forced by the extent),
+ * called on the writing thread with a message "path: what" borrowed for the call. One thread per ctx. */
+RS_API void rs_writer_set_warning(rs_writer *w, void (*warning)(void *user, const char *message), void *user);
 /* For content POINTS: whether nx ny nz are written (default 1). Call before the first write.
  * One thread per ctx. */
 RS_API void rs_writer_set_normals(rs_writer *w, int with_normals);
@@ -267,6 +340,8 @@ typedef struct rs_stream_opts {
     double tile_points;            /* 0: derived from the budget; else target core points per tile */
     rs_format format;              /* output format */
     const char *columns;           /* text input: its columns declared (rs_reader_open_columns), or NULL */
+    const char *attributes;        /* attributes carried per splat (rs_reader_select_attributes): NULL or
+                                      "all" (default), "none", or a list of names */
     volatile const int *cancel;    /* if not NULL and *cancel != 0, the run stops with RS_EINTERRUPTED */
     void (*progress)(void *user, uint64_t points_read, uint64_t tiles_done, uint64_t tiles_total);
     void *progress_user;
@@ -288,6 +363,7 @@ typedef struct rs_stream_stats {
     int input_normals;             /* 1 if the input carried normals */
     uint64_t warnings;             /* the reader's warnings, all counted (see rs_stream_opts.warning) */
     double tile_points;            /* target core points per tile in force (given or derived) */
+    rs_attr_schema attributes;     /* the attributes carried per splat (those written) */
 } rs_stream_stats;
 
 /* The defaults above. Thread-safe. */

@@ -118,4 +118,14 @@ int rs__out_commit(rs__outfile *o, const char *path);
 /* Close o and remove its temporary name, if any; nothing if o->tmp is NULL (never created). */
 void rs__out_abandon(rs__outfile *o);
 
+/* ---- attribute rows (attr.c) ---------------------------------------------------------------------- */
+/* Offsets and stride of s from its attributes' types: doubles first, then floats, in order. */
+void rs__attr_layout(rs_attr_schema *s);
+/* RS_ATTR_MAJORITY for the categorical names (classification, return_number, number_of_returns,
+ * point_source_id), else RS_ATTR_MEAN. */
+rs_attr_kind rs__attr_kind_of(const char *name);
+/* The splat's row out (s->stride bytes) from its cluster's m rows rows[0..m): per attribute the mean,
+ * or the most frequent value with ties to the lowest. scratch holds m doubles. */
+void rs__attr_reduce(const rs_attr_schema *s, void *out, const unsigned char *const *rows, size_t m, double *scratch);
+
 #endif /* RS_INTERNAL_H */

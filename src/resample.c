@@ -20,8 +20,40 @@ static int resample_pooled(rs_ctx *ctx, const rs_tile *tile, rs__tile_out *t, rs
     return rc;
 }
 
+/* Each splat's attribute row from its cluster's core points' rows (in the caller's order: perm). */
+static int splat_attrs(const rs__tile_out *t, const rs_attr_schema *schema, const unsigned char *attrs, void **out)
+{
+    size_t most = 0;
+    for (size_t c = 0; c < t->count; c++) most = RS_MAX(most, (size_t)(t->starts[c + 1] - t->starts[c]));
+    unsigned char *rows = rs__malloc_array(RS_MAX(t->count, (size_t)1), schema->stride);
+    const unsigned char **mem = rs__malloc_array(RS_MAX(most, (size_t)1), sizeof *mem);
+    double *scratch = rs__malloc_array(RS_MAX(most, (size_t)1), sizeof *scratch);
+    int rc = rows && mem && scratch ? 0 : RS_ENOMEM;
+    for (size_t c = 0; rc == 0 && c < t->count; c++) {
+        size_t m = 0;
+        for (uint32_t k = t->starts[c]; k < t->starts[c + 1]; k++) mem[m++] = attrs + (size_t)t->perm[t->order[k]] * schema->stride;
+        rs__attr_reduce(schema, rows + c * schema->stride, mem, m, scratch);
+    }
+    free(mem);
+    free(scratch);
+    if (rc < 0) free(rows);
+    else *out = rows;
+    return rc;
+}
+
 int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
 {
+    return rs_resample_attrs(ctx, tile, NULL, NULL, out);
+}
+
+int rs_resample_attrs(rs_ctx *ctx, const rs_tile *tile, const rs_attr_schema *schema, const void *attrs,
+                      rs_result *out)
+{
+    if (!ctx) return RS_EPARAM;
+    if (!tile || !out) return rs__ctx_fail(ctx, RS_EPARAM, "rs_resample: NULL argument");
+    int with_attrs = schema && schema->count;
+    if (with_attrs && (!attrs || schema->count > RS_ATTR_MAX))
+        return rs__ctx_fail(ctx, RS_EPARAM, "rs_resample_attrs: attribute rows missing or schema too large");
     rs__tile_out t;
     rs_result r;
     memset(&r, 0, sizeof r);
@@ -39,6 +71,11 @@ int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
     }
     for (size_t c = 0; c < t.count; c++)
         for (uint32_t m = t.starts[c]; m < t.starts[c + 1]; m++) r.labels[t.perm[t.order[m]]] = (uint32_t)c;
+    if (with_attrs && splat_attrs(&t, schema, attrs, &r.attrs) < 0) {
+        free(r.labels);
+        rs__tile_out_free(&t);
+        return rs__ctx_fail(ctx, RS_ENOMEM, "tile of %zu points: %s", tile->points.count, rs_strerror(RS_ENOMEM));
+    }
     r.splats = t.splats, r.splat_count = t.count;
     t.splats = NULL;
     rs__tile_out_free(&t);
@@ -49,6 +86,6 @@ int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out)
 void rs_result_free(rs_result *r)
 {
     if (!r) return;
-    free(r->splats), free(r->labels);
+    free(r->splats), free(r->labels), free(r->attrs);
     memset(r, 0, sizeof *r);
 }

@@ -84,7 +84,9 @@ static void usage(FILE *f)
             "  --zstd-level N      compression level of tile files                 (1)\n"
             "input:\n"
             "  --columns LIST      text input's columns, e.g. x,y,z,intensity,red,green,blue\n"
-            "                      (x y z needed; nx ny nz are the normals; other names ignored)\n"
+            "                      (x y z needed; nx ny nz are the normals; other names are attributes)\n"
+            "  --attributes A      attributes carried per splat: all, none, or a list such as\n"
+            "                      red,green,blue,intensity (rgb = the three colours)   (all)\n"
             "output:\n"
             "  -o OUT              output file, '-' for stdout                     (-)\n"
             "  --format F          ply (binary LE), ply-ascii, ply-be, xyz, las    (from the\n"
@@ -318,6 +320,8 @@ static int parse_valued(cli *c, const char *f, const char *v)
     if (!strcmp(f, "-o")) return (c->out = v) ? 0 : fail(c, "-o: missing output path");
     if (!strcmp(f, "--stats")) return (c->stats_path = v) ? 0 : fail(c, "--stats: missing file ('-' for stdout)");
     if (!strcmp(f, "--columns")) return (c->stream.columns = v) ? 0 : fail(c, "--columns: missing column names");
+    if (!strcmp(f, "--attributes"))
+        return (c->stream.attributes = v) && *v ? 0 : fail(c, "--attributes: missing value (all, none or a list of names)");
     return -1;
 }
 
@@ -574,8 +578,13 @@ static void stats_write(const cli *c, const rs_params *p, const rs_stream_stats 
     json_str(f, c->in);
     fputs(",\n    \"format\": ", f);
     json_str(f, st->input_format ? st->input_format : "");
-    fprintf(f, ",\n    \"points\": %llu,\n    \"attributes\": [\"position\"%s]\n  },\n",
+    fprintf(f, ",\n    \"points\": %llu,\n    \"attributes\": [\"position\"%s",
             (unsigned long long)st->points_in, st->input_normals ? ", \"normal\"" : "");
+    for (unsigned i = 0; i < st->attributes.count; i++) {
+        fputs(", ", f);
+        json_str(f, st->attributes.attr[i].name);
+    }
+    fputs("]\n  },\n", f);
     fputs("  \"output\": {\n    \"path\": ", f);
     json_str(f, c->out);
     fprintf(f, ",\n    \"format\": \"%s\",\n    \"splats\": %llu,\n    \"ratio\": %.17g\n  },\n",

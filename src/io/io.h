@@ -70,7 +70,10 @@ typedef struct rs__las_geo {
 /* 1 if a (E)VLR of user ID uid (16 bytes) and record ID rid describes the coordinate system. */
 int rs__las_crs_record(const unsigned char *uid, unsigned rid);
 
-typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out_count);
+/* A format module's read: up to cap points into xyz (nrm if not NULL and has_normals) and, if attr is
+ * not NULL, their rows of r->attr (the selected attributes: rs__attr_put). */
+typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap,
+                           size_t *out_count);
 
 struct rs_reader {
     rs_ctx *ctx;               /* borrowed: receives the messages of failures */
@@ -89,7 +92,30 @@ struct rs_reader {
     size_t warning_count;
     const rs__las_geo *las_geo; /* a LAS input's georeference (owned by state), else NULL */
     const char *columns;       /* declared text columns ("x,y,z,intensity"), borrowed while opening */
+    /* Attributes: the module registers every one it can decode (rs__reader_attr: index j in
+     * attr_all), and what it cannot carry in attr_dropped; rs_reader_select_attributes picks attr
+     * from attr_all (attr_sel[j]: index in attr, or -1). */
+    rs_attr_schema attr_all, attr;
+    int attr_sel[RS_ATTR_MAX];
+    char attr_where[96];       /* "header line 12: vertex properties", for the warning of what is dropped */
+    char attr_dropped[256];    /* ", "-separated names the points carry but no attribute can hold */
+    int attr_warned;           /* the warning of what is dropped was given (at the first read) */
 };
+
+/* Register attribute `name` (normalised by the caller) of type type: its index j in r->attr_all, or
+ * -1 if there is no room or the name is taken (it is then named as dropped). */
+int rs__reader_attr(rs_reader *r, const char *name, rs_attr_type type);
+/* Name a property the points carry that no attribute holds (for the warning at the first read). */
+void rs__reader_drop(rs_reader *r, const char *name);
+/* The common spelling of an attribute name (rs_attr_schema): lower case, a "scalar_" prefix, quotes
+ * and "//" dropped, r g b diffuse_* red green blue, into out (RS_ATTR_NAME bytes); n bytes of s. */
+void rs__attr_name(char *out, const char *s, size_t n);
+/* Value v for registered attribute j into the row (if j is selected). */
+static inline void rs__attr_put(const rs_reader *r, unsigned char *row, int j, double v)
+{
+    int k = j >= 0 ? r->attr_sel[j] : -1;
+    if (k >= 0) rs_attr_set(&r->attr, row, (unsigned)k, v);
+}
 
 /* rs_reader_open with the declared text columns (NULL: none), which the XYZ module reads at open. */
 int rs__reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns);
@@ -127,8 +153,14 @@ typedef struct rs__las_out rs__las_out;
 int rs__las_out_open(rs__las_out **out, rs_ctx *ctx, const char *name, int splats, const char *tmp_dir);
 /* Take g's scale, offset, system identifier and CRS records (copied). 0 or RS_ENOMEM. */
 int rs__las_out_geo(rs__las_out *o, const rs__las_geo *g);
-int rs__las_out_splats(rs__las_out *o, const rs_splat *s, size_t n);
-int rs__las_out_points(rs__las_out *o, const double *xyz, const float *nrm, size_t n);
+/* The rows' attributes (copied), before the first row: LAS fields for the names it has (red green
+ * blue together make point format 7, with nir 8), extra bytes for the others. 0 or <0. */
+int rs__las_out_attrs(rs__las_out *o, const rs_attr_schema *s);
+/* Where the warning of a scale coarser than 0.1 mm goes (NULL: nowhere). */
+void rs__las_out_warning(rs__las_out *o, void (*warning)(void *user, const char *message), void *user);
+/* Rows with their attribute rows (attr: n rows of the schema, NULL for zeros). */
+int rs__las_out_splats(rs__las_out *o, const rs_splat *s, const unsigned char *attr, size_t n);
+int rs__las_out_points(rs__las_out *o, const double *xyz, const float *nrm, const unsigned char *attr, size_t n);
 /* Write the whole file to fd (at its current position); points get nx ny nz if with_normals.
  * 0 or <0 with the message set. */
 int rs__las_out_finish(rs__las_out *o, int fd, int with_normals);

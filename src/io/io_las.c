@@ -6,12 +6,25 @@
  * records (VLRs, and the 1.4 EVLRs after the points), scale, offset and system identifier are kept in
  * r->las_geo for a LAS output. */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "io/io.h"
 
 #define LAS_HEADER_MIN 227
+
+/* A field of the point record carried as an attribute: the value at byte `at` of type `type` (the
+ * extra-bytes numbering: 1 uchar, 2 char, 3 ushort, 4 short, 5 ulong, 6 long, 7 uint64, 8 int64,
+ * 9 float, 10 double; BITS: (byte >> shift) & mask), times scale plus offset. */
+#define BITS 11
+#define FIELDS_MAX 48
+typedef struct las_field {
+    int attr;                  /* the reader's attribute index */
+    unsigned char type, shift, mask;
+    size_t at;
+    double scale, offset;
+} las_field;
 
 typedef struct las {
     double scale[3], offset[3];
@@ -22,6 +35,8 @@ typedef struct las {
     uint32_t evlr_count;
     int evlr_done;
     size_t nrm_at[3];          /* offsets of float extra bytes nx ny nz in a record, if has_normals */
+    las_field field[FIELDS_MAX];   /* the attributes' sources */
+    size_t field_count;
 } las;
 
 #define VLR_HEADER 54
@@ -68,7 +83,42 @@ static int las_normals(rs_reader *r, const las *l, const unsigned char *s, size_
     return 0;
 }
 
-static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
+/* Value of field f in the record at s. */
+static double field_value(const las_field *f, const unsigned char *s)
+{
+    const unsigned char *p = s + f->at;
+    double v;
+    switch (f->type) {
+    case 1: v = p[0]; break;
+    case 2: v = (int8_t)p[0]; break;
+    case 3: v = le16(p); break;
+    case 4: v = (int16_t)le16(p); break;
+    case 5: v = le32(p); break;
+    case 6: v = (int32_t)le32(p); break;
+    case 7: v = (double)le64(p); break;
+    case 8: v = (double)(int64_t)le64(p); break;
+    case 9: {
+        uint32_t u = le32(p);
+        float f32;
+        memcpy(&f32, &u, sizeof f32);
+        v = f32;
+        break;
+    }
+    case 10: v = led(p); break;
+    default: v = (p[0] >> f->shift) & f->mask; break;
+    }
+    return v * f->scale + f->offset;
+}
+
+/* The attribute rows of the records at s. */
+static void las_attrs(rs_reader *r, const las *l, const unsigned char *s, size_t rows, unsigned char *attr)
+{
+    for (size_t i = 0; i < rows; i++, s += l->record_length, attr += r->attr.stride)
+        for (size_t k = 0; k < l->field_count; k++)
+            rs__attr_put(r, attr, l->field[k].attr, field_value(&l->field[k], s));
+}
+
+static int las_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap, size_t *out)
 {
     las *l = r->state;
     size_t n = 0, rl = l->record_length;
@@ -88,6 +138,7 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
             for (int k = 0; k < 3; k++)
                 xyz[3 * (n + i) + k] = (double)(int32_t)le32(s + 4 * k) * l->scale[k] + l->offset[k];
         if (nrm && r->has_normals) RS_TRY(las_normals(r, l, r->in.buf + r->in.pos, rows, nrm + 3 * n));
+        if (attr) las_attrs(r, l, r->in.buf + r->in.pos, rows, attr + n * r->attr.stride);
         r->in.pos += rows * rl;
         l->done += rows;
         n += rows;
@@ -116,6 +167,41 @@ static int las_axis(rs_reader *r, las *l, const unsigned char *s, int k)
     return 0;
 }
 
+/* Field f of the record as attribute name, or nothing if the reader has no room for it. */
+static void add_field(rs_reader *r, las *l, const char *name, rs_attr_type t, las_field f)
+{
+    if (l->field_count == FIELDS_MAX) {
+        rs__reader_drop(r, name);
+        return;
+    }
+    f.attr = rs__reader_attr(r, name, t);
+    if (f.attr >= 0) l->field[l->field_count++] = f;
+}
+
+/* The fields of point format fmt as attributes (LAS 1.4 tables 7-17): colours on the 8-bit scale,
+ * the 1.4 scan angle in degrees; the flag bits are named as dropped. */
+static void las_base_fields(rs_reader *r, las *l, unsigned fmt)
+{
+    int legacy = fmt <= 5, gps = fmt == 1 || fmt >= 3;
+    int rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10, nir = fmt == 8 || fmt == 10;
+    size_t gps_at = legacy ? 20 : 22, rgb_at = fmt == 2 ? 20 : legacy ? 28 : 30;
+    snprintf(r->attr_where, sizeof r->attr_where, "header: point format %u: fields", fmt);
+    add_field(r, l, "intensity", RS_ATTR_F32, (las_field){0, 3, 0, 0, 12, 1, 0});
+    add_field(r, l, "return_number", RS_ATTR_F32, (las_field){0, BITS, 0, legacy ? 7 : 15, 14, 1, 0});
+    add_field(r, l, "number_of_returns", RS_ATTR_F32, (las_field){0, BITS, legacy ? 3 : 4, legacy ? 7 : 15, 14, 1, 0});
+    add_field(r, l, "classification", RS_ATTR_F32, legacy ? (las_field){0, BITS, 0, 31, 15, 1, 0} : (las_field){0, 1, 0, 0, 16, 1, 0});
+    add_field(r, l, "scan_angle", RS_ATTR_F32, legacy ? (las_field){0, 2, 0, 0, 16, 1, 0} : (las_field){0, 4, 0, 0, 18, 0.006, 0});
+    add_field(r, l, "user_data", RS_ATTR_F32, (las_field){0, 1, 0, 0, 17, 1, 0});
+    add_field(r, l, "point_source_id", RS_ATTR_F32, (las_field){0, 3, 0, 0, legacy ? 18 : 20, 1, 0});
+    if (gps) add_field(r, l, "gps_time", RS_ATTR_F64, (las_field){0, 10, 0, 0, gps_at, 1, 0});
+    static const char *const colour[3] = {"red", "green", "blue"};
+    for (int c = 0; rgb && c < 3; c++) add_field(r, l, colour[c], RS_ATTR_F32, (las_field){0, 3, 0, 0, rgb_at + 2 * (size_t)c, 1.0 / 257, 0});
+    if (nir) add_field(r, l, "nir", RS_ATTR_F32, (las_field){0, 3, 0, 0, 36, 1.0 / 257, 0});
+    rs__reader_drop(r, legacy ? "scan direction, edge of flight line, synthetic, key-point and withheld flags"
+                              : "classification flags, scanner channel, scan direction, edge of flight line");
+    if (fmt == 4 || fmt == 5 || fmt == 9 || fmt == 10) rs__reader_drop(r, "wave packets");
+}
+
 /* Header fields after the 227 common bytes have been read (s = header start). */
 static int las_parse(rs_reader *r, las *l, const unsigned char *s, size_t *header_size, uint64_t *data_at)
 {
@@ -139,10 +225,7 @@ static int las_parse(rs_reader *r, las *l, const unsigned char *s, size_t *heade
         return rs__reader_fail(r, RS_EFORMAT, "header: point record length %zu (byte 105) too short for point "
                                "format %u", l->record_length, fmt);
     for (int k = 0; k < 3; k++) RS_TRY(las_axis(r, l, s, k));
-    int gps = fmt == 1 || fmt >= 3, rgb = fmt == 2 || fmt == 3 || fmt == 5 || fmt == 7 || fmt == 8 || fmt == 10;
-    rs__reader_warn(r, "header: point format %u: intensity, return numbers, classification, scan angle, user data, "
-                    "point source ID%s%s%s ignored (splats carry position and normal only)", fmt, gps ? ", GPS time" : "",
-                    rgb ? ", RGB" : "", fmt == 8 || fmt == 10 ? ", NIR" : "");
+    las_base_fields(r, l, fmt);
     return 0;
 }
 
@@ -217,7 +300,8 @@ static size_t extra_size(unsigned type, unsigned options)
 }
 
 /* A LASF_Spec 4 record (extra-bytes descriptors, 192 bytes each): float extra bytes named nx, ny and
- * nz (without scale or offset) are the points' normals. */
+ * nz (without scale or offset) are the points' normals; every other scalar one (with its scale and
+ * offset) is an attribute, 64-bit ones as doubles; arrays and undocumented bytes are dropped. */
 static void las_extra_bytes(rs_reader *r, las *l, const unsigned char *d, size_t len, unsigned fmt)
 {
     static const size_t base[11] = {20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67};
@@ -226,7 +310,7 @@ static void las_extra_bytes(rs_reader *r, las *l, const unsigned char *d, size_t
     for (size_t i = 0; i + 192 <= len; i += 192) {
         unsigned type = d[i + 2], options = d[i + 3];
         size_t size = extra_size(type, options);
-        if (size == 0) return;
+        if (size == 0) break;
         for (int k = 0; k < 3; k++)
             if (type == 9 && !(options & 0x18) && strncmp((const char *)d + i + 4, names[k], 32) == 0 &&
                 at + 4 <= l->record_length)
@@ -234,6 +318,26 @@ static void las_extra_bytes(rs_reader *r, las *l, const unsigned char *d, size_t
         at += size;
     }
     r->has_normals = found == 7;
+    at = base[fmt];
+    for (size_t i = 0; i + 192 <= len; i += 192) {
+        unsigned type = d[i + 2], options = d[i + 3];
+        size_t size = extra_size(type, options);
+        if (size == 0) break;
+        char raw[33], name[RS_ATTR_NAME];
+        memcpy(raw, d + i + 4, 32);
+        raw[32] = 0;
+        rs__attr_name(name, raw, strlen(raw));
+        int normal = r->has_normals && (at == l->nrm_at[0] || at == l->nrm_at[1] || at == l->nrm_at[2]);
+        if (!normal && (type == 0 || type > 10 || at + size > l->record_length || !name[0])) {
+            rs__reader_drop(r, name[0] ? name : "unnamed extra bytes");
+        } else if (!normal) {
+            double scale = options & 0x08 ? led(d + i + 112) : 1, offset = options & 0x10 ? led(d + i + 136) : 0;
+            if (!isfinite(scale) || !isfinite(offset)) scale = 1, offset = 0;
+            add_field(r, l, name, type == 7 || type == 8 || type == 10 ? RS_ATTR_F64 : RS_ATTR_F32,
+                      (las_field){0, (unsigned char)type, 0, 0, at, scale, offset});
+        }
+        at += size;
+    }
 }
 
 /* The VLRs between the header and the point data: CRS records kept, extra bytes described. A VLR

@@ -19,7 +19,7 @@
 #define LAS_HEADER 375            /* LAS 1.4 header */
 #define VLR_HEADER 54
 #define EXTRA_DESC 192            /* one extra-bytes descriptor */
-#define PF6_LEN 30                /* point data format 6 without extra bytes */
+#define PF6_LEN 30                /* point data format 6 without extra bytes (7: 36, 8: 38) */
 #define FINE_SCALE 1e-4
 #define INT32_SPAN 2147483000.0   /* |X| allowed, a little inside the int32 range */
 
@@ -37,6 +37,12 @@ static const extra_field fields[12] = {
     {"axis_minor", "minor semi-axis", 9}, {"k1", "principal curvature k1", 9},
     {"k2", "principal curvature k2", 9}, {"point_count", "input points in the splat", 6}};
 
+/* The LAS fields that attributes of these names go to (else extra bytes). */
+enum { LF_INTENSITY, LF_RETURN, LF_NRETURNS, LF_CLASS, LF_USER, LF_ANGLE, LF_SOURCE, LF_GPS, LF_RED, LF_GREEN,
+       LF_BLUE, LF_NIR, LF_COUNT, LF_EXTRA = -1 };
+static const char *const field_names[LF_COUNT] = {"intensity", "return_number", "number_of_returns",
+    "classification", "user_data", "scan_angle", "point_source_id", "gps_time", "red", "green", "blue", "nir"};
+
 struct rs__las_out {
     rs_ctx *ctx;                  /* borrowed: receives the messages */
     const char *name;             /* borrowed from the writer: the output's name for messages */
@@ -50,6 +56,14 @@ struct rs__las_out {
     int have_geo;
     rs__las_geo geo;              /* copied from a LAS input (its arrays owned here) */
     double scale[3], offset[3];   /* chosen at finish */
+    rs_attr_schema attr;          /* the rows' attributes */
+    int field_of[RS_ATTR_MAX];    /* per attribute: its LAS field (LF_*), or LF_EXTRA */
+    int attr_of[LF_COUNT];        /* per LAS field: the attribute written there, or -1 */
+    unsigned fmt;                 /* point data format: 6, 7 (RGB), 8 (RGB and NIR) */
+    size_t base_entry;            /* bytes of a spooled row before its attribute row */
+    uint64_t by_return[15];       /* records of return number 1..15 */
+    void (*warning)(void *user, const char *message);
+    void *warning_user;
 };
 
 static int lfail(rs__las_out *o, int status, const char *fmt, ...)
@@ -91,7 +105,9 @@ int rs__las_out_open(rs__las_out **out, rs_ctx *ctx, const char *name, int splat
     o->ctx = ctx;
     o->name = name;
     o->splats = splats;
-    o->entry = splats ? sizeof(rs_splat) : 3 * sizeof(double) + 3 * sizeof(float);
+    o->entry = o->base_entry = splats ? sizeof(rs_splat) : 3 * sizeof(double) + 3 * sizeof(float);
+    o->fmt = 6;
+    for (int f = 0; f < LF_COUNT; f++) o->attr_of[f] = -1;
     o->spool = rs__tmp_anon(tmp_dir, "resplat-las", 1);
     if (o->spool < 0) {
         int rc = lfail(o, RS_EIO, "spool file in %s: %s", tmp_dir, strerror(-o->spool));
@@ -138,15 +154,57 @@ int rs__las_out_geo(rs__las_out *o, const rs__las_geo *g)
     return 0;
 }
 
-/* Append one raw row to the spool, widening the bounds by its centre. */
-static int spool_row(rs__las_out *o, const void *row, const double *xyz)
+int rs__las_out_attrs(rs__las_out *o, const rs_attr_schema *s)
+{
+    if (o->count) return lfail(o, RS_EPARAM, "attributes set after the first row");
+    o->attr = *s;
+    o->entry = o->base_entry + s->stride;
+    for (int f = 0; f < LF_COUNT; f++) o->attr_of[f] = -1;
+    for (unsigned i = 0; i < s->count; i++) {
+        o->field_of[i] = LF_EXTRA;
+        for (int f = 0; f < LF_COUNT; f++)
+            if (strcmp(s->attr[i].name, field_names[f]) == 0) o->field_of[i] = f, o->attr_of[f] = (int)i;
+    }
+    /* colours only as a whole (format 7), NIR only with them (format 8): else extra bytes */
+    int rgb = o->attr_of[LF_RED] >= 0 && o->attr_of[LF_GREEN] >= 0 && o->attr_of[LF_BLUE] >= 0;
+    for (int f = LF_RED; f <= LF_NIR; f++)
+        if (!rgb && o->attr_of[f] >= 0) o->field_of[o->attr_of[f]] = LF_EXTRA, o->attr_of[f] = -1;
+    o->fmt = !rgb ? 6 : o->attr_of[LF_NIR] >= 0 ? 8 : 7;
+    return 0;
+}
+
+void rs__las_out_warning(rs__las_out *o, void (*warning)(void *user, const char *message), void *user)
+{
+    o->warning = warning, o->warning_user = user;
+}
+
+/* Value of LAS field f in attribute row a (def if no attribute goes there). */
+static double field_value(const rs__las_out *o, const unsigned char *a, int f, double def)
+{
+    return o->attr_of[f] >= 0 && a ? rs_attr_get(&o->attr, a, (unsigned)o->attr_of[f]) : def;
+}
+
+/* v rounded and clamped to [lo, hi] (NaN: lo). */
+static long long clampi(double v, double lo, double hi)
+{
+    v = round(v);
+    return (long long)(v >= hi ? hi : v > lo ? v : lo);
+}
+
+/* Append one raw row (and its attribute row a, NULL for zeros) to the spool, widening the bounds by
+ * its centre and counting its return number. */
+static int spool_row(rs__las_out *o, const void *row, const double *xyz, const unsigned char *a)
 {
     if (LAS_BUF - o->len < o->entry) {
         RS_TRY(write_all(o, o->spool, o->buf, o->len, "spool file"));
         o->len = 0;
     }
-    memcpy(o->buf + o->len, row, o->entry);
+    memcpy(o->buf + o->len, row, o->base_entry);
+    if (o->attr.stride && a) memcpy(o->buf + o->len + o->base_entry, a, o->attr.stride);
+    else if (o->attr.stride) memset(o->buf + o->len + o->base_entry, 0, o->attr.stride);
     o->len += o->entry;
+    long long rn = clampi(field_value(o, a, LF_RETURN, 1), 0, 15);
+    if (rn >= 1) o->by_return[rn - 1]++;
     for (int k = 0; k < 3; k++) {
         if (xyz[k] < o->lo[k]) o->lo[k] = xyz[k];
         if (xyz[k] > o->hi[k]) o->hi[k] = xyz[k];
@@ -155,20 +213,20 @@ static int spool_row(rs__las_out *o, const void *row, const double *xyz)
     return 0;
 }
 
-int rs__las_out_splats(rs__las_out *o, const rs_splat *s, size_t n)
+int rs__las_out_splats(rs__las_out *o, const rs_splat *s, const unsigned char *attr, size_t n)
 {
-    for (size_t i = 0; i < n; i++) RS_TRY(spool_row(o, &s[i], s[i].center));
+    for (size_t i = 0; i < n; i++) RS_TRY(spool_row(o, &s[i], s[i].center, attr ? attr + i * o->attr.stride : NULL));
     return 0;
 }
 
-int rs__las_out_points(rs__las_out *o, const double *xyz, const float *nrm, size_t n)
+int rs__las_out_points(rs__las_out *o, const double *xyz, const float *nrm, const unsigned char *attr, size_t n)
 {
     static const float zero[3] = {0, 0, 0};
     unsigned char row[3 * sizeof(double) + 3 * sizeof(float)];
     for (size_t i = 0; i < n; i++) {
         memcpy(row, xyz + 3 * i, 3 * sizeof(double));
         memcpy(row + 3 * sizeof(double), nrm ? nrm + 3 * i : zero, 3 * sizeof(float));
-        RS_TRY(spool_row(o, row, xyz + 3 * i));
+        RS_TRY(spool_row(o, row, xyz + 3 * i, attr ? attr + i * o->attr.stride : NULL));
     }
     return 0;
 }
@@ -206,6 +264,24 @@ static size_t extra_count(const rs__las_out *o)
     return o->splats ? 12 : o->with_normals ? 3 : 0;
 }
 
+/* Attributes written as extra bytes, and their bytes in a record. */
+static size_t attr_extra_count(const rs__las_out *o, size_t *bytes)
+{
+    size_t n = 0, b = 0;
+    for (unsigned i = 0; i < o->attr.count; i++)
+        if (o->field_of[i] == LF_EXTRA) n++, b += o->attr.attr[i].type == RS_ATTR_F64 ? 8 : 4;
+    if (bytes) *bytes = b;
+    return n;
+}
+
+/* Bytes of a record of the chosen format, its extra bytes included. */
+static size_t record_bytes(const rs__las_out *o)
+{
+    size_t ab = 0;
+    attr_extra_count(o, &ab);
+    return (o->fmt == 8 ? 38 : o->fmt == 7 ? 36 : PF6_LEN) + 4 * extra_count(o) + ab;
+}
+
 /* The scale and offset: the input's, or FINE_SCALE (coarsened by tens until the extent fits 32 bits)
  * with whole-unit offsets at the middle of the bounds. */
 static void choose_scale(rs__las_out *o)
@@ -222,6 +298,12 @@ static void choose_scale(rs__las_out *o)
     }
     while (half / s > INT32_SPAN) s *= 10;
     for (int k = 0; k < 3; k++) o->scale[k] = s;
+    if (s > FINE_SCALE * 1.5 && o->warning) {
+        char msg[600];
+        snprintf(msg, sizeof msg, "%.300s: LAS scale %g used (the extent, %.6g from the middle, does not fit "
+                 "32-bit coordinates at 0.0001)", o->name, s, half);
+        o->warning(o->warning_user, msg);
+    }
 }
 
 /* X for coordinate v of axis k, or an error if it does not fit 32 bits. The bounds are checked
@@ -260,7 +342,7 @@ static int put_header(rs__las_out *o, unsigned char *h, uint32_t vlrs, uint64_t 
     put16(h + 94, LAS_HEADER);
     put32(h + 96, (uint32_t)data_at);
     put32(h + 100, vlrs);
-    h[104] = 6;
+    h[104] = (unsigned char)o->fmt;
     put16(h + 105, (unsigned)record_length);
     unsigned char *p = h + 131;
     for (int k = 0; k < 3; k++) p = putd(p, o->scale[k]);
@@ -273,18 +355,18 @@ static int put_header(rs__las_out *o, unsigned char *h, uint32_t vlrs, uint64_t 
     put64(h + 235, evlr_at);
     put32(h + 243, g ? g->evlr_count : 0);
     put64(h + 247, o->count);
-    put64(h + 255, o->count);
+    for (int r = 0; r < 15; r++) put64(h + 255 + 8 * (size_t)r, o->by_return[r]);
     return 0;
 }
 
 /* The LASF_Spec 4 record: one 192-byte descriptor per extra-bytes field. */
 static size_t put_extra_vlr(const rs__las_out *o, unsigned char *d)
 {
-    size_t n = extra_count(o);
-    memset(d, 0, VLR_HEADER + n * EXTRA_DESC);
+    size_t n = extra_count(o), na = attr_extra_count(o, NULL);
+    memset(d, 0, VLR_HEADER + (n + na) * EXTRA_DESC);
     memcpy(d + 2, "LASF_Spec", 9);
     put16(d + 18, 4);
-    put16(d + 20, (unsigned)(n * EXTRA_DESC));
+    put16(d + 20, (unsigned)((n + na) * EXTRA_DESC));
     memcpy(d + 22, "Extra Bytes", 11);
     for (size_t i = 0; i < n; i++) {
         unsigned char *e = d + VLR_HEADER + i * EXTRA_DESC;
@@ -292,7 +374,46 @@ static size_t put_extra_vlr(const rs__las_out *o, unsigned char *d)
         memcpy(e + 4, fields[i].name, strlen(fields[i].name));
         memcpy(e + 160, fields[i].description, strlen(fields[i].description));
     }
-    return VLR_HEADER + n * EXTRA_DESC;
+    unsigned char *e = d + VLR_HEADER + n * EXTRA_DESC;
+    for (unsigned i = 0; i < o->attr.count; i++) {
+        if (o->field_of[i] != LF_EXTRA) continue;
+        const rs_attr *a = &o->attr.attr[i];
+        const char *what = a->kind == RS_ATTR_MAJORITY ? "majority of the splat's points" : "mean of the splat's points";
+        e[2] = a->type == RS_ATTR_F64 ? 10 : 9;
+        memcpy(e + 4, a->name, RS_MIN(strlen(a->name), (size_t)32));
+        memcpy(e + 160, what, strlen(what));
+        e += EXTRA_DESC;
+    }
+    return VLR_HEADER + (n + na) * EXTRA_DESC;
+}
+
+/* The attributes of a record: its LAS fields (format 6-8 layout) at d, the extra ones at p. */
+static void put_attrs(const rs__las_out *o, unsigned char *d, unsigned char *p, const unsigned char *a)
+{
+    long long rn = clampi(field_value(o, a, LF_RETURN, 1), 0, 15);
+    long long nr = clampi(field_value(o, a, LF_NRETURNS, (double)RS_MAX(rn, 1)), 0, 15);
+    put16(d + 12, (unsigned)clampi(field_value(o, a, LF_INTENSITY, 0), 0, 65535));
+    d[14] = (unsigned char)(rn | nr << 4);
+    d[16] = (unsigned char)clampi(field_value(o, a, LF_CLASS, 0), 0, 255);
+    d[17] = (unsigned char)clampi(field_value(o, a, LF_USER, 0), 0, 255);
+    put16(d + 18, (unsigned)(uint16_t)(int16_t)clampi(field_value(o, a, LF_ANGLE, 0) / 0.006, -30000, 30000));
+    put16(d + 20, (unsigned)clampi(field_value(o, a, LF_SOURCE, 0), 0, 65535));
+    putd(d + 22, field_value(o, a, LF_GPS, 0));
+    for (int c = 0; o->fmt >= 7 && c < 3; c++)
+        put16(d + 30 + 2 * c, (unsigned)clampi(257.0 * field_value(o, a, LF_RED + c, 0), 0, 65535));
+    if (o->fmt == 8) put16(d + 36, (unsigned)clampi(257.0 * field_value(o, a, LF_NIR, 0), 0, 65535));
+    for (unsigned i = 0; i < o->attr.count; i++) {
+        if (o->field_of[i] != LF_EXTRA) continue;
+        double v = rs_attr_get(&o->attr, a, i);
+        if (o->attr.attr[i].type == RS_ATTR_F64) {
+            p = putd(p, v);
+        } else {
+            float f = (float)v;
+            uint32_t u;
+            memcpy(&u, &f, 4);
+            p = put32(p, u);
+        }
+    }
 }
 
 /* One point format 6 record with its extra bytes. */
@@ -300,14 +421,16 @@ static int put_record(rs__las_out *o, unsigned char *d, const unsigned char *row
 {
     double xyz[3];
     memcpy(xyz, row, sizeof xyz);
-    memset(d, 0, PF6_LEN);
+    size_t base = o->fmt == 8 ? 38 : o->fmt == 7 ? 36 : PF6_LEN;
+    memset(d, 0, base);
     for (int k = 0; k < 3; k++) {
         int32_t q;
         RS_TRY(quantize(o, xyz[k], k, &q));
         put32(d + 4 * k, (uint32_t)q);
     }
     d[14] = 0x11;                                 /* return 1 of 1 */
-    unsigned char *p = d + PF6_LEN;
+    unsigned char *p = d + base;
+    if (o->attr.count) put_attrs(o, d, p + 4 * extra_count(o), row + o->base_entry);
     if (o->splats) {
         rs_splat s;
         memcpy(&s, row, sizeof s);
@@ -361,8 +484,8 @@ int rs__las_out_finish(rs__las_out *o, int fd, int with_normals)
     RS_TRY(write_all(o, o->spool, o->buf, o->len, "spool file"));
     o->len = 0;
     choose_scale(o);
-    size_t record_length = PF6_LEN + 4 * extra_count(o);
-    size_t extra = extra_count(o);
+    size_t record_length = record_bytes(o);
+    size_t extra = extra_count(o) + attr_extra_count(o, NULL);
     size_t vlr_bytes = (o->have_geo ? o->geo.vlr_bytes : 0) + (extra ? VLR_HEADER + extra * EXTRA_DESC : 0);
     uint64_t data_at = LAS_HEADER + vlr_bytes;
     if (data_at > LAS_BUF) return lfail(o, RS_EUNSUPPORTED, "coordinate records too large (%zu bytes)", vlr_bytes);

@@ -31,6 +31,8 @@ typedef struct ply_prop {
     int type, count_type;      /* count_type < 0: scalar */
     int role;                  /* 0..5: x y z nx ny nz, ROLE_INDEX, ROLE_NONE */
     size_t offset;             /* byte offset in a fixed-size binary row */
+    int attr;                  /* vertex: the reader's attribute index (rs__reader_attr), or -1 */
+    double attr_scale;         /* applied to its values (1/257 for 16-bit colours) */
 } ply_prop;
 
 typedef struct ply_elem {
@@ -254,24 +256,32 @@ static int check_counts(rs_reader *r, const ply *p)
     return 0;
 }
 
-/* One warning naming the vertex properties the points do not carry (colour, intensity, ...; the
- * normals too when only some of nx ny nz are present). */
-static void warn_ignored(rs_reader *r, const ply *p, const ply_elem *v)
+/* Every vertex property the points do not use for position and normal: a scalar one is an attribute
+ * (rs__reader_attr; 16-bit colours scaled to 8 bits, 32-bit and double values kept as doubles; so
+ * are nx ny nz when not all three are there), a list is named as dropped (warned at the first read). */
+static void register_attrs(rs_reader *r, ply *p, ply_elem *v)
 {
-    char list[256] = "", qb[64];
-    size_t len = 0, more = 0;
+    char qb[64];
+    snprintf(r->attr_where, sizeof r->attr_where, "header line %llu: vertex properties", (unsigned long long)v->line);
     for (size_t j = 0; j < v->prop_count; j++) {
-        int role = v->props[j].role;
+        ply_prop *q = &v->props[j];
+        int role = q->role;
         int used = role >= 0 && role < 3 ? 1 : role >= 3 && role < 6 ? r->has_normals : 0;
-        if (used && v->props[j].count_type < 0 && p->role_prop[role] == (int)j) continue;
-        const char *q = rs__quote_str(qb, sizeof qb, v->props[j].name);
-        if (len + strlen(q) + 3 < sizeof list - 8) len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", q);
-        else more++;
+        q->attr = -1;
+        q->attr_scale = 1;
+        if (used && q->count_type < 0 && p->role_prop[role] == (int)j) continue;
+        if (q->count_type >= 0) {
+            rs__reader_drop(r, rs__quote_str(qb, sizeof qb, q->name));
+            continue;
+        }
+        char name[RS_ATTR_NAME];
+        rs__attr_name(name, q->name, strlen(q->name));
+        int wide = q->type == T_F64 || q->type == T_I32 || q->type == T_U32;
+        q->attr = rs__reader_attr(r, name, wide ? RS_ATTR_F64 : RS_ATTR_F32);
+        int colour = !strcmp(name, "red") || !strcmp(name, "green") || !strcmp(name, "blue") || !strcmp(name, "alpha") ||
+                     !strcmp(name, "nir");
+        if (colour && q->type == T_U16) q->attr_scale = 1.0 / 257.0;
     }
-    if (!len) return;
-    if (more) snprintf(list + len, sizeof list - len, " and %zu more", more);
-    rs__reader_warn(r, "header line %llu: vertex properties %s ignored (splats carry position and normal only)",
-                    (unsigned long long)v->line, list);
 }
 
 /* Row sizes, the vertex element and its x y z (nx ny nz) properties. */
@@ -300,7 +310,7 @@ static int header_finish(rs_reader *r, ply *p)
         return rs__reader_fail(r, RS_EFORMAT, "header line %llu: element vertex has no x y z properties",
                                (unsigned long long)v->line);
     r->has_normals = p->role_prop[3] >= 0 && p->role_prop[4] >= 0 && p->role_prop[5] >= 0;
-    warn_ignored(r, p, v);
+    register_attrs(r, p, &p->elems[p->vertex]);
     p->vertex_count = v->count;
     r->count_hint = v->count;
     return check_counts(r, p);
@@ -484,8 +494,9 @@ static int list_prop(rs_reader *r, ply *p, const ply_prop *q, int kind, int coll
     return 0;
 }
 
-/* Decode one row of elems[cur] generically; vertex roles land in vals[0..5]. */
-static int row_generic(rs_reader *r, ply *p, double vals[6])
+/* Decode one row of elems[cur] generically; vertex roles land in vals[0..5], attributes in the row
+ * attr (if not NULL). */
+static int row_generic(rs_reader *r, ply *p, double vals[6], unsigned char *attr)
 {
     const ply_elem *e = &p->elems[p->cur];
     const char *s = NULL;
@@ -499,6 +510,7 @@ static int row_generic(rs_reader *r, ply *p, double vals[6])
         double v;
         RS_TRY(next_value(r, p, &s, q->type, &v));
         if (q->role >= 0 && q->role < 6) vals[q->role] = v;
+        if (attr && q->attr >= 0) rs__attr_put(r, attr, q->attr, v * q->attr_scale);
     }
     return p->fmt == F_ASCII ? ascii_row_end(r, p, s) : 0;
 }
@@ -520,7 +532,7 @@ static int elem_pass(rs_reader *r, ply *p)
         return 0;
     }
     double vals[6];
-    for (; p->row < e->count; p->row++) RS_TRY(row_generic(r, p, vals));
+    for (; p->row < e->count; p->row++) RS_TRY(row_generic(r, p, vals, NULL));
     return 0;
 }
 
@@ -593,10 +605,26 @@ static size_t first_beyond(const double *v, size_t n, double lim)
         if (!(fabs(v[i]) <= lim)) return i;
 }
 
-/* Decode rows whole rows at src into xyz / nrm (from point 0 of each); nscratch holds 3*rows. */
-static int decode_rows(rs_reader *r, ply *p, const unsigned char *src, size_t rows, double *xyz, float *nrm)
+/* The attribute rows of rows binary vertex rows at src (attr: rows rows of r->attr). */
+static void decode_attrs(rs_reader *r, const ply *p, const unsigned char *src, size_t rows, unsigned char *attr)
 {
     const ply_elem *e = &p->elems[p->vertex];
+    size_t stride = r->attr.stride;
+    for (size_t j = 0; j < e->prop_count; j++) {
+        const ply_prop *q = &e->props[j];
+        if (q->attr < 0 || r->attr_sel[q->attr] < 0) continue;
+        const unsigned char *s = src + q->offset;
+        for (size_t i = 0; i < rows; i++, s += e->row_size)
+            rs__attr_put(r, attr + i * stride, q->attr, get_bin(s, q->type, p->swap) * q->attr_scale);
+    }
+}
+
+/* Decode rows whole rows at src into xyz / nrm / attr (from point 0 of each); scratch holds 3*rows. */
+static int decode_rows(rs_reader *r, ply *p, const unsigned char *src, size_t rows, double *xyz, float *nrm,
+                       unsigned char *attr)
+{
+    const ply_elem *e = &p->elems[p->vertex];
+    if (attr) decode_attrs(r, p, src, rows, attr);
     for (int k = 0; k < 3; k++) {
         const ply_prop *q = &e->props[p->role_prop[k]];
         column(xyz + k, src + q->offset, rows, e->row_size, q->type, p->swap);
@@ -621,7 +649,8 @@ static int decode_rows(rs_reader *r, ply *p, const unsigned char *src, size_t ro
 }
 
 /* Bulk decoder for fixed-size binary vertex rows: as many whole rows as the buffer holds. */
-static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, size_t cap, size_t *out)
+static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, unsigned char *attr, size_t cap,
+                          size_t *out)
 {
     const ply_elem *e = &p->elems[p->vertex];
     size_t rs = e->row_size, n = 0;
@@ -631,7 +660,8 @@ static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, size_t 
         if (rc == 0) return row_fail(r, p, RS_ETRUNCATED, "row truncated");
         size_t rows = RS_MIN((r->in.len - r->in.pos) / rs, RS_MIN(cap - n, (size_t)SCRATCH_ROWS));
         if ((uint64_t)rows > e->count - p->row) rows = (size_t)(e->count - p->row);
-        RS_TRY(decode_rows(r, p, r->in.buf + r->in.pos, rows, xyz + 3 * n, nrm ? nrm + 3 * n : NULL));
+        RS_TRY(decode_rows(r, p, r->in.buf + r->in.pos, rows, xyz + 3 * n, nrm ? nrm + 3 * n : NULL,
+                           attr ? attr + n * r->attr.stride : NULL));
         r->in.pos += rows * rs;
         p->row += rows;
         n += rows;
@@ -640,13 +670,14 @@ static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, size_t 
     return 0;
 }
 
-static int vertices_generic(rs_reader *r, ply *p, double *xyz, float *nrm, size_t cap, size_t *out)
+static int vertices_generic(rs_reader *r, ply *p, double *xyz, float *nrm, unsigned char *attr, size_t cap,
+                            size_t *out)
 {
     const ply_elem *e = &p->elems[p->vertex];
     size_t n = 0;
     for (; n < cap && p->row < e->count; n++, p->row++) {
         double vals[6] = {0, 0, 0, 0, 0, 0};
-        RS_TRY(row_generic(r, p, vals));
+        RS_TRY(row_generic(r, p, vals, attr ? attr + n * r->attr.stride : NULL));
         RS_TRY(check_finite(r, p, vals, r->has_normals ? 6 : 3));
         put_point(r, vals, xyz, nrm, n);
     }
@@ -673,15 +704,15 @@ static int trailing_text(const rs__in *in)
     return 0;
 }
 
-static int ply_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
+static int ply_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap, size_t *out)
 {
     ply *p = r->state;
     RS_TRY(pass_until(r, p, p->vertex));
     if (p->cur == p->vertex) {
         const ply_elem *e = &p->elems[p->vertex];
         size_t n = 0;
-        if (p->fmt != F_ASCII && e->row_size) RS_TRY(vertices_fixed(r, p, xyz, nrm, cap, &n));
-        else RS_TRY(vertices_generic(r, p, xyz, nrm, cap, &n));
+        if (p->fmt != F_ASCII && e->row_size) RS_TRY(vertices_fixed(r, p, xyz, nrm, attr, cap, &n));
+        else RS_TRY(vertices_generic(r, p, xyz, nrm, attr, cap, &n));
         if (n > 0) {
             *out = n;
             return 0;

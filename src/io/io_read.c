@@ -340,6 +340,8 @@ static int reader_open(rs_ctx *ctx, rs_reader **out, const char *path, const voi
     if (rc < 0) rs__reader_fail(r, rc, "%s", rc == RS_ENOMEM ? "out of memory" : r->in.why);
     else rc = detect(r);
     r->columns = NULL;
+    r->attr = r->attr_all;   /* every attribute until rs_reader_select_attributes */
+    for (unsigned j = 0; j < r->attr_all.count; j++) r->attr_sel[j] = (int)j;
     if (rc < 0) {
         rs_reader_free(r);
         return rc;
@@ -367,14 +369,31 @@ int rs_reader_open_memory(rs_ctx *ctx, const void *data, size_t size, const char
     return reader_open(ctx, out, name ? name : "<memory>", data ? data : "", size, NULL);
 }
 
-int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count)
+/* The one warning naming what the points carry and the splats will not: the attributes not
+ * selected and what no attribute can hold. */
+static void warn_dropped(rs_reader *r)
+{
+    char list[320] = "";
+    size_t len = 0;
+    r->attr_warned = 1;
+    for (unsigned j = 0; j < r->attr_all.count; j++)
+        if (r->attr_sel[j] < 0 && len + RS_ATTR_NAME + 3 < sizeof list)
+            len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", r->attr_all.attr[j].name);
+    if (r->attr_dropped[0] && len + 3 < sizeof list)
+        snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", r->attr_dropped);
+    if (list[0]) rs__reader_warn(r, "%s %s not carried per splat", r->attr_where[0] ? r->attr_where : "input:", list);
+}
+
+int rs_reader_read_attrs(rs_reader *r, double *xyz, float *normals, void *attrs, size_t cap, size_t *out_count)
 {
     if (!r) return RS_EPARAM;
     if (!xyz || !out_count) return rs__ctx_fail(r->ctx, RS_EPARAM, "rs_reader_read: NULL argument");
     if (r->status < 0) return r->status;
+    if (!r->attr_warned) warn_dropped(r);
     r->in.cancel = r->ctx->cancel;
     size_t n = 0;
-    int rc = cap ? r->read(r, xyz, normals, cap, &n) : 0;
+    unsigned char *rows = r->attr.count ? attrs : NULL;
+    int rc = cap ? r->read(r, xyz, normals, rows, cap, &n) : 0;
     if (rc < 0) {
         if (r->status == 0) rs__reader_fail(r, rc, "point %llu: %s", (unsigned long long)r->delivered, rs_strerror(rc));
         return rc;
@@ -383,6 +402,106 @@ int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t
     r->delivered += n;
     *out_count = n;
     return 0;
+}
+
+int rs_reader_read(rs_reader *r, double *xyz, float *normals, size_t cap, size_t *out_count)
+{
+    return rs_reader_read_attrs(r, xyz, normals, NULL, cap, out_count);
+}
+
+const rs_attr_schema *rs_reader_attributes(const rs_reader *r)
+{
+    static const rs_attr_schema none;
+    return r ? &r->attr : &none;
+}
+
+/* 1 if name (n bytes) is the name of attribute j, or "rgb" and j is a colour. */
+static int spec_names(const rs_reader *r, unsigned j, const char *name, size_t n)
+{
+    const char *a = r->attr_all.attr[j].name;
+    if (n == 3 && memcmp(name, "rgb", 3) == 0) return !strcmp(a, "red") || !strcmp(a, "green") || !strcmp(a, "blue");
+    char norm[RS_ATTR_NAME];
+    rs__attr_name(norm, name, n);
+    return strcmp(norm, a) == 0;
+}
+
+int rs_reader_select_attributes(rs_reader *r, const char *spec)
+{
+    if (!r) return RS_EPARAM;
+    if (!spec || r->delivered || r->attr_warned)
+        return rs__ctx_fail(r->ctx, RS_EPARAM, "rs_reader_select_attributes: %s", spec ? "after the first read" : "NULL spec");
+    int all = strcmp(spec, "all") == 0, none = strcmp(spec, "none") == 0;
+    int sel[RS_ATTR_MAX];
+    for (unsigned j = 0; j < r->attr_all.count; j++) sel[j] = all;
+    for (const char *s = spec; !all && !none && *s;) {
+        size_t n = strcspn(s, ",");
+        int found = 0;
+        for (unsigned j = 0; j < r->attr_all.count; j++)
+            if (n && spec_names(r, j, s, n)) sel[j] = 1, found = 1;
+        if (!found) {
+            char have[400] = "";
+            size_t len = 0;
+            for (unsigned j = 0; j < r->attr_all.count && len + RS_ATTR_NAME + 3 < sizeof have; j++)
+                len += (size_t)snprintf(have + len, sizeof have - len, "%s%s", j ? " " : "", r->attr_all.attr[j].name);
+            return rs__reader_fail(r, RS_EPARAM, "--attributes: '%.*s' is not an attribute of the input (it has: %s)",
+                                   (int)RS_MIN(n, (size_t)40), s, len ? have : "none");
+        }
+        s += n;
+        if (*s == ',') s++;
+    }
+    memset(&r->attr, 0, sizeof r->attr);
+    for (unsigned j = 0; j < r->attr_all.count; j++) {
+        r->attr_sel[j] = sel[j] ? (int)r->attr.count : -1;
+        if (sel[j]) r->attr.attr[r->attr.count++] = r->attr_all.attr[j];
+    }
+    rs__attr_layout(&r->attr);
+    return 0;
+}
+
+int rs__reader_attr(rs_reader *r, const char *name, rs_attr_type type)
+{
+    if (rs_attr_add(&r->attr_all, name, rs__attr_kind_of(name), type) < 0) {
+        rs__reader_drop(r, name);
+        return -1;
+    }
+    return (int)r->attr_all.count - 1;
+}
+
+void rs__reader_drop(rs_reader *r, const char *name)
+{
+    size_t len = strlen(r->attr_dropped);
+    if (len + strlen(name) + 3 < sizeof r->attr_dropped - 12)
+        snprintf(r->attr_dropped + len, sizeof r->attr_dropped - len, "%s%s", len ? ", " : "", name);
+    else if (!strstr(r->attr_dropped, " and more"))
+        snprintf(r->attr_dropped + len, sizeof r->attr_dropped - len, " and more");
+}
+
+void rs__attr_name(char *out, const char *s, size_t n)
+{
+    static const char *const alias[][2] = {{"r", "red"}, {"g", "green"}, {"b", "blue"}, {"diffuse_red", "red"},
+                                           {"diffuse_green", "green"}, {"diffuse_blue", "blue"}, {"a", "alpha"},
+                                           {"diffuse_alpha", "alpha"}, {"gpstime", "gps_time"}, {"time", "gps_time"},
+                                           {"classification", "classification"}, {"class", "classification"},
+                                           {"returnnumber", "return_number"}, {"numberofreturns", "number_of_returns"},
+                                           {"scanangle", "scan_angle"}, {"scananglerank", "scan_angle"},
+                                           {"userdata", "user_data"}, {"pointsourceid", "point_source_id"},
+                                           {"infrared", "nir"}};
+    if (n >= 2 && s[0] == '/' && s[1] == '/') s += 2, n -= 2;
+    if (n >= 2 && (s[0] == '"' || s[0] == '\'') && s[n - 1] == s[0]) s++, n -= 2;
+    if (n > 7 && (memcmp(s, "scalar_", 7) == 0 || memcmp(s, "Scalar_", 7) == 0)) s += 7, n -= 7;
+    size_t k = 0;
+    for (size_t i = 0; i < n && k + 1 < RS_ATTR_NAME; i++) {
+        char c = s[i];
+        if (c >= 'A' && c <= 'Z') c = (char)(c - 'A' + 'a');
+        if (c == ' ') c = '_';
+        out[k++] = c;
+    }
+    out[k] = 0;
+    for (size_t i = 0; i < sizeof alias / sizeof *alias; i++)
+        if (strcmp(out, alias[i][0]) == 0) {
+            snprintf(out, RS_ATTR_NAME, "%s", alias[i][1]);
+            return;
+        }
 }
 
 int rs_reader_has_normals(const rs_reader *r)

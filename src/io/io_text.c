@@ -34,6 +34,8 @@ typedef struct text {
     uint64_t pts_count, pts_line, pts_seen; /* the current section: its count, its line, points so far */
     int pending;               /* pend holds the first data line, not yet delivered */
     double pend[COLS_MAX];
+    int attr_col[COLS_MAX];    /* the attributes' columns: attribute j is column attr_col[j] */
+    int attr_count;
 } text;
 
 static int is_sep(char c)
@@ -112,6 +114,16 @@ static int name_role(const char *s, size_t n)
     return ROLES;
 }
 
+/* Float for the attributes known to fit one (colours, intensity, classes, returns), else double. */
+static rs_attr_type text_attr_type(const char *name)
+{
+    static const char *const small[] = {"red", "green", "blue", "alpha", "nir", "intensity", "classification",
+                                        "return_number", "number_of_returns", "user_data", "scan_angle"};
+    for (size_t i = 0; i < sizeof small / sizeof *small; i++)
+        if (strcmp(name, small[i]) == 0) return RS_ATTR_F32;
+    return RS_ATTR_F64;
+}
+
 /* The layout from a list of names (a header line or the caller's --columns): 1 if it names x y z
  * (and all or none of nx ny nz), 0 if it names none of them, <0 (message set) if it names some only or
  * one twice. what names the source in messages. */
@@ -119,6 +131,8 @@ static int layout_from_names(rs_reader *r, text *t, const char *s, const char *w
 {
     static const char *const role_names[ROLES] = {"x", "y", "z", "nx", "ny", "nz"};
     int at[ROLES], col = 0, found = 0;
+    char names[COLS_MAX][RS_ATTR_NAME];
+    memset(names, 0, sizeof names);
     for (int i = 0; i < ROLES; i++) at[i] = -1;
     for (s = skip_seps(s); *s; s = skip_seps(s)) {
         size_t n = strcspn(s, " \t,;");
@@ -130,6 +144,7 @@ static int layout_from_names(rs_reader *r, text *t, const char *s, const char *w
         if (role < ROLES && at[role] >= 0)
             return rs__reader_fail(r, RS_EFORMAT, "%s: column '%s' named twice", what, role_names[role]);
         if (role < ROLES) at[role] = col, found++;
+        else if (col < COLS_MAX) rs__attr_name(names[col], s, n);
         s += n;
         col++;
     }
@@ -142,9 +157,11 @@ static int layout_from_names(rs_reader *r, text *t, const char *s, const char *w
     for (int i = 0; i < ROLES; i++)
         if (at[i] >= COLS_MAX)
             return rs__reader_fail(r, RS_EUNSUPPORTED, "%s: column '%s' beyond the %dth", what, role_names[i], COLS_MAX);
-    if (col > found)
-        rs__reader_warn(r, "%s: %d column%s other than x y z%s ignored (splats carry position and normal only)", what,
-                        col - found, col - found > 1 ? "s" : "", nrm ? " nx ny nz" : "");
+    /* the other columns are attributes: the reader's index j is the place of the column in attr_col */
+    for (int c = 0; c < RS_MIN(col, COLS_MAX); c++)
+        if (names[c][0] && rs__reader_attr(r, names[c], text_attr_type(names[c])) >= 0) t->attr_col[t->attr_count++] = c;
+    snprintf(r->attr_where, sizeof r->attr_where, "%s: columns", what);
+    if (col > COLS_MAX) rs__reader_drop(r, "those beyond the 64th");
     memcpy(t->at, at, sizeof at);
     t->need = RS_MIN(col, COLS_MAX);    /* every named column must be there */
     t->declared = 1;
@@ -159,10 +176,20 @@ static int layout_from_count(rs_reader *r, text *t, const double *v, int k)
     if (k < 3)
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: %d number%s fit%s no layout (tried: %s)",
                                (unsigned long long)t->line, k, k == 1 ? "" : "s", k == 1 ? "s" : "", LAYOUTS);
+    if (t->pts && (k == 4 || k >= 7)) {   /* PTS: x y z intensity [r g b] */
+        static const char *const names[4] = {"intensity", "red", "green", "blue"};
+        for (int c = 0; c < (k == 4 ? 1 : 4); c++)
+            if (rs__reader_attr(r, names[c], RS_ATTR_F32) >= 0) t->attr_col[t->attr_count++] = 3 + c;
+        t->need = k == 4 ? 4 : 7;
+        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", (unsigned long long)t->line);
+        if (k > 7) rs__reader_drop(r, "8 and after");
+        return 0;
+    }
     if (k != 6 || t->pts) {
-        if (k > 3)
-            rs__reader_warn(r, "line %llu: column%s 4%s%.0d ignored (splats carry position and normal only)",
-                            (unsigned long long)t->line, k > 4 ? "s" : "", k > 4 ? "-" : "", k > 4 ? k : 0);
+        char cols[32];
+        snprintf(cols, sizeof cols, "%d%s%.0d", 4, k > 4 ? "-" : "", k > 4 ? k : 0);
+        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", (unsigned long long)t->line);
+        if (k > 3) rs__reader_drop(r, cols);   /* without names, nothing says what they are */
         return 0;
     }
     double len = sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5]);
@@ -190,11 +217,13 @@ static int pts_section_end(rs_reader *r, text *t)
                            (unsigned long long)t->pts_count, (unsigned long long)t->pts_seen);
 }
 
-/* Store the point of the numbers v of a line: x y z, and the normal if the layout has one (a normal
- * component beyond the float range is an error). */
-static int put_point(rs_reader *r, const text *t, double *xyz, float *nrm, size_t i, const double *v)
+/* Store the point of the numbers v of a line: x y z, the attributes (if attr), and the normal if the
+ * layout has one (a normal component beyond the float range is an error). */
+static int put_point(rs_reader *r, const text *t, double *xyz, float *nrm, unsigned char *attr, size_t i,
+                     const double *v)
 {
     for (int k = 0; k < 3; k++) xyz[3 * i + k] = v[t->at[k]];
+    for (int j = 0; attr && j < t->attr_count; j++) rs__attr_put(r, attr + i * r->attr.stride, j, v[t->attr_col[j]]);
     if (t->at[COL_NX] < 0) return 0;
     for (int k = 0; k < 3; k++) {
         double c = v[t->at[COL_NX + k]];
@@ -230,12 +259,12 @@ static int next_point(rs_reader *r, text *t, double *v)
     }
 }
 
-static int xyz_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
+static int xyz_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap, size_t *out)
 {
     text *t = r->state;
     size_t n = 0;
     if (t->pending && cap > 0) {
-        RS_TRY(put_point(r, t, xyz, nrm, n++, t->pend));
+        RS_TRY(put_point(r, t, xyz, nrm, attr, n++, t->pend));
         t->pending = 0;
     }
     double v[COLS_MAX];
@@ -243,7 +272,7 @@ static int xyz_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *o
         int rc = next_point(r, t, v);
         if (rc < 0) return rc;
         if (rc == 0) break;
-        RS_TRY(put_point(r, t, xyz, nrm, n++, v));
+        RS_TRY(put_point(r, t, xyz, nrm, attr, n++, v));
     }
     t->points += n;
     *out = n;
@@ -370,9 +399,9 @@ static int obj_face(rs_reader *r, const text *t, const char *s)
     return 0;
 }
 
-static int obj_read(rs_reader *r, double *xyz, float *nrm, size_t cap, size_t *out)
+static int obj_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap, size_t *out)
 {
-    (void)nrm;
+    (void)nrm, (void)attr;
     text *t = r->state;
     size_t n = 0;
     while (n < cap) {

@@ -17,7 +17,7 @@
 #include "io/io.h"
 
 #define OUT_CAP ((size_t)1 << 20)
-#define ROW_MAX 1024 /* longest text row */
+#define ROW_MAX 4096 /* longest text row (the splat and 32 attributes of 26 characters at most) */
 #define PAD_MAX 21   /* header padding characters when the count is 0 (20 digits max) */
 
 struct rs_writer {
@@ -37,7 +37,33 @@ struct rs_writer {
     unsigned char *buf;
     size_t len;
     rs__las_out *las;          /* LAS output (io_las_write.c), which spools its rows itself */
+    rs_attr_schema attr;       /* the rows' attributes (rs_writer_set_attributes) */
+    void (*warning)(void *user, const char *message);
+    void *warning_user;
 };
+
+/* How an attribute is written to PLY: 'u' uchar (colours, classification), 'f' float, 'd' double. */
+static char ply_attr_type(const rs_attr *a)
+{
+    static const char *const uchar_names[] = {"red", "green", "blue", "alpha", "classification"};
+    for (size_t i = 0; i < sizeof uchar_names / sizeof *uchar_names; i++)
+        if (strcmp(a->name, uchar_names[i]) == 0) return 'u';
+    return a->type == RS_ATTR_F64 ? 'd' : 'f';
+}
+
+/* The PLY (and XYZ) name of an attribute: the viewers' own for colours, intensity and classification,
+ * else scalar_NAME (CloudCompare's scalar fields). */
+static void ply_attr_name(char *out, size_t size, const rs_attr *a)
+{
+    int own = ply_attr_type(a) == 'u' || strcmp(a->name, "intensity") == 0;
+    snprintf(out, size, "%s%s", own ? "" : "scalar_", a->name);
+}
+
+/* An attribute value as a uchar: rounded, clamped to 0-255 (NaN: 0). */
+static unsigned char to_uchar(double v)
+{
+    return v >= 255 ? 255 : v > 0 ? (unsigned char)(v + 0.5) : 0;
+}
 
 static int wfail(rs_writer *w, int status, const char *fmt, ...)
 #if defined(__GNUC__)
@@ -132,21 +158,39 @@ static size_t make_header(const rs_writer *w, uint64_t count, int pad, char *out
         snprintf(line, sizeof line, "property %s\n", splat_props[i]);
         hput(out, &len, line);
     }
+    for (unsigned i = 0; i < w->attr.count; i++) {
+        char t = ply_attr_type(&w->attr.attr[i]), name[RS_ATTR_NAME + 8];
+        ply_attr_name(name, sizeof name, &w->attr.attr[i]);
+        snprintf(line, sizeof line, "property %s %s\n", t == 'u' ? "uchar" : t == 'd' ? "double" : "float", name);
+        hput(out, &len, line);
+    }
     hput(out, &len, "end_header\n");
     return len;
+}
+
+/* The first line of an XYZ output naming its columns (splats, or points with attributes). */
+static void xyz_names(rs_writer *w)
+{
+    static const char splat_names[] = "x y z nx ny nz radius scalar_major_x scalar_major_y scalar_major_z "
+                                      "scalar_axis_major scalar_axis_minor scalar_k1 scalar_k2 scalar_count";
+    const char *base = w->content == RS_CONTENT_SPLATS ? splat_names : w->with_normals ? "x y z nx ny nz" : "x y z";
+    size_t n = strlen(base);
+    memcpy(w->buf, base, n);
+    for (unsigned i = 0; i < w->attr.count; i++) {
+        char name[RS_ATTR_NAME + 8];
+        ply_attr_name(name, sizeof name, &w->attr.attr[i]);
+        n += (size_t)snprintf((char *)w->buf + n, OUT_CAP - n, " %s", name);
+    }
+    w->buf[n++] = '\n';
+    w->len = n;
 }
 
 /* Write the header (or decide to spool) before the first row. */
 static int start(rs_writer *w)
 {
     w->started = 1;
-    if (w->fmt == RS_FMT_XYZ && w->content == RS_CONTENT_SPLATS) {
-        /* a first line naming the columns, so that readers (ours, PDAL, CloudCompare) take the normals */
-        static const char names[] = "x y z nx ny nz radius scalar_major_x scalar_major_y scalar_major_z "
-                                    "scalar_axis_major scalar_axis_minor scalar_k1 scalar_k2 scalar_count\n";
-        memcpy(w->buf, names, sizeof names - 1);
-        w->len = sizeof names - 1;
-    }
+    /* a first line naming the columns, so that readers (ours, PDAL, CloudCompare) take the normals */
+    if (w->fmt == RS_FMT_XYZ && (w->content == RS_CONTENT_SPLATS || w->attr.count)) xyz_names(w);
     if (w->fmt == RS_FMT_XYZ || w->fmt == RS_FMT_LAS) return 0;
     if (w->hint == 0 && !w->out.tmp) {
         w->spool = rs__tmp_anon(w->tmp_dir, "resplat-spool", 1);
@@ -235,6 +279,40 @@ static size_t point_text(char *d, const double *x, const float *nrm, int with_no
     return n > 0 ? (size_t)n : 0;
 }
 
+/* The attribute values of one row (row: NULL for zeros) after a binary row at d; bytes written. */
+static size_t attr_bin(const rs_writer *w, unsigned char *d, const unsigned char *row)
+{
+    unsigned char *p = d;
+    for (unsigned i = 0; i < w->attr.count; i++) {
+        double v = row ? rs_attr_get(&w->attr, row, i) : 0;
+        char t = ply_attr_type(&w->attr.attr[i]);
+        if (t == 'u') {
+            *p++ = to_uchar(v);
+        } else if (t == 'd') {
+            p = put8(p, &v, 1, w->swap);
+        } else {
+            float f = (float)v;
+            p = put4(p, &f, 1, w->swap);
+        }
+    }
+    return (size_t)(p - d);
+}
+
+/* The same as text, replacing the '\n' that ends the row at d[-1]; bytes added. */
+static size_t attr_text(const rs_writer *w, char *d, const unsigned char *row)
+{
+    char *p = d - 1;
+    for (unsigned i = 0; i < w->attr.count; i++) {
+        double v = row ? rs_attr_get(&w->attr, row, i) : 0;
+        char t = ply_attr_type(&w->attr.attr[i]);
+        int k = t == 'u' ? snprintf(p, 8, " %u", (unsigned)to_uchar(v))
+                : t == 'd' ? snprintf(p, 32, " %.17g", v) : snprintf(p, 32, " %.9g", (double)(float)v);
+        p += k > 0 ? k : 0;
+    }
+    *p++ = '\n';
+    return (size_t)(p - d);
+}
+
 /* The LAS module's result, made sticky. */
 static int las_status(rs_writer *w, int rc)
 {
@@ -252,18 +330,31 @@ static int begin_rows(rs_writer *w, rs_content want)
 
 int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n)
 {
+    return rs_writer_splats_attrs(w, s, NULL, n);
+}
+
+int rs_writer_splats_attrs(rs_writer *w, const rs_splat *s, const void *attrs, size_t n)
+{
     if (!w) return RS_EPARAM;
     if (!s && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_splats: NULL splats");
     RS_TRY(begin_rows(w, RS_CONTENT_SPLATS));
+    const unsigned char *a = w->attr.count ? attrs : NULL;
     if (w->las) {
-        RS_TRY(las_status(w, rs__las_out_splats(w->las, s, n)));
+        RS_TRY(las_status(w, rs__las_out_splats(w->las, s, a, n)));
         w->count += n;
         return 0;
     }
     int text = w->fmt == RS_FMT_PLY_ASCII || w->fmt == RS_FMT_XYZ;
     for (size_t i = 0; i < n; i++) {
         if (OUT_CAP - w->len < ROW_MAX) RS_TRY(flush(w));
-        w->len += text ? splat_text((char *)w->buf + w->len, &s[i]) : splat_bin(w->buf + w->len, &s[i], w->swap);
+        const unsigned char *row = a ? a + i * w->attr.stride : NULL;
+        if (text) {
+            w->len += splat_text((char *)w->buf + w->len, &s[i]);
+            if (w->attr.count) w->len += attr_text(w, (char *)w->buf + w->len, row);
+        } else {
+            w->len += splat_bin(w->buf + w->len, &s[i], w->swap);
+            if (w->attr.count) w->len += attr_bin(w, w->buf + w->len, row);
+        }
     }
     w->count += n;
     return 0;
@@ -271,11 +362,17 @@ int rs_writer_splats(rs_writer *w, const rs_splat *s, size_t n)
 
 int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size_t n)
 {
+    return rs_writer_points_attrs(w, xyz, normals, NULL, n);
+}
+
+int rs_writer_points_attrs(rs_writer *w, const double *xyz, const float *normals, const void *attrs, size_t n)
+{
     if (!w) return RS_EPARAM;
     if (!xyz && n) return rs__ctx_fail(w->ctx, RS_EPARAM, "rs_writer_points: NULL points");
     RS_TRY(begin_rows(w, RS_CONTENT_POINTS));
+    const unsigned char *a = w->attr.count ? attrs : NULL;
     if (w->las) {
-        RS_TRY(las_status(w, rs__las_out_points(w->las, xyz, normals, n)));
+        RS_TRY(las_status(w, rs__las_out_points(w->las, xyz, normals, a, n)));
         w->count += n;
         return 0;
     }
@@ -283,11 +380,35 @@ int rs_writer_points(rs_writer *w, const double *xyz, const float *normals, size
     for (size_t i = 0; i < n; i++) {
         if (OUT_CAP - w->len < ROW_MAX) RS_TRY(flush(w));
         const float *nr = normals ? normals + 3 * i : NULL;
-        w->len += text ? point_text((char *)w->buf + w->len, xyz + 3 * i, nr, w->with_normals)
-                       : point_bin(w->buf + w->len, xyz + 3 * i, nr, w->with_normals, w->swap);
+        const unsigned char *row = a ? a + i * w->attr.stride : NULL;
+        if (text) {
+            w->len += point_text((char *)w->buf + w->len, xyz + 3 * i, nr, w->with_normals);
+            if (w->attr.count) w->len += attr_text(w, (char *)w->buf + w->len, row);
+        } else {
+            w->len += point_bin(w->buf + w->len, xyz + 3 * i, nr, w->with_normals, w->swap);
+            if (w->attr.count) w->len += attr_bin(w, w->buf + w->len, row);
+        }
     }
     w->count += n;
     return 0;
+}
+
+int rs_writer_set_attributes(rs_writer *w, const rs_attr_schema *schema)
+{
+    if (!w) return RS_EPARAM;
+    if (w->status < 0) return w->status;
+    if (w->started) return wfail(w, RS_EPARAM, "rs_writer_set_attributes: after the first write");
+    if (!schema || schema->count > RS_ATTR_MAX) return wfail(w, RS_EPARAM, "rs_writer_set_attributes: bad schema");
+    w->attr = *schema;
+    if (w->las) RS_TRY(las_status(w, rs__las_out_attrs(w->las, &w->attr)));
+    return 0;
+}
+
+void rs_writer_set_warning(rs_writer *w, void (*warning)(void *user, const char *message), void *user)
+{
+    if (!w) return;
+    w->warning = warning, w->warning_user = user;
+    if (w->las) rs__las_out_warning(w->las, warning, user);
 }
 
 void rs_writer_set_normals(rs_writer *w, int with_normals)

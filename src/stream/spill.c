@@ -2,7 +2,8 @@
  * and read through libuv's file API.
  *
  * A chunk is the byte-shuffled structure of arrays of its points (x[], y[], z[] as doubles, then
- * nx[], ny[], nz[] as floats): byte plane b of every value together, so the sign, exponent and high
+ * nx[], ny[], nz[] as floats if the spill has normals, then the attribute rows as stride byte planes
+ * if it has attributes: byte b of every point's row together): byte plane b of every value together, so the sign, exponent and high
  * mantissa bytes, nearly constant inside a tile, compress well even at zstd's fastest levels. Writers
  * reserve their offset with an atomic add, so any number of threads append to one file at once. */
 #include <stdatomic.h>
@@ -19,6 +20,7 @@ struct rs__spill {
     uv_loop_t *loop;
     uv_file fd;
     int level, with_normals;
+    size_t attr_stride;        /* bytes of a point's attribute row (0: none) */
     atomic_uint_fast64_t end;  /* bytes reserved so far */
     atomic_int failed;         /* set by the first failed read or write, which then writes error */
     char path[4096];           /* for messages (unlinked once open) */
@@ -26,14 +28,19 @@ struct rs__spill {
 };
 
 /* Raw (unshuffled, unpacked) bytes of count points. */
-static size_t raw_bytes(size_t count, int with_normals)
+static size_t raw_bytes(size_t count, int with_normals, size_t attr_stride)
 {
-    return count * (3 * sizeof(double) + (with_normals ? 3 * sizeof(float) : 0));
+    return count * (3 * sizeof(double) + (with_normals ? 3 * sizeof(float) : 0) + attr_stride);
 }
 
 uint64_t rs__coder_bytes(int with_normals)
 {
-    size_t raw = raw_bytes(RS__CHUNK_MAX, with_normals);
+    return rs__coder_bytes_attrs(with_normals, 0);
+}
+
+uint64_t rs__coder_bytes_attrs(int with_normals, size_t attr_stride)
+{
+    size_t raw = raw_bytes(RS__CHUNK_MAX, with_normals, attr_stride);
     /* two raw-sized buffers and the zstd contexts of a fast level (about 1.5 MiB together) */
     return (uint64_t)raw + ZSTD_compressBound(raw) + ((uint64_t)3 << 19);
 }
@@ -122,6 +129,8 @@ void rs__spill_close(rs__spill *s)
 
 int rs__spill_has_normals(const rs__spill *s) { return s->with_normals; }
 
+void rs__spill_set_attrs(rs__spill *s, size_t attr_stride) { s->attr_stride = attr_stride; }
+
 uint64_t rs__spill_size(const rs__spill *s) { return atomic_load(&((rs__spill *)s)->end); }
 
 const char *rs__spill_error(rs__spill *s)
@@ -159,8 +168,14 @@ static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint
 int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, size_t count,
                     rs__chunk *out)
 {
-    if (count == 0 || count > RS__CHUNK_MAX) return RS_EPARAM;
-    size_t raw = raw_bytes(count, s->with_normals);
+    return rs__spill_write_attrs(s, c, xyz, nrm, NULL, count, out);
+}
+
+int rs__spill_write_attrs(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, const void *attr,
+                          size_t count, rs__chunk *out)
+{
+    if (count == 0 || count > RS__CHUNK_MAX || (s->attr_stride && !attr)) return RS_EPARAM;
+    size_t raw = raw_bytes(count, s->with_normals, s->attr_stride);
     RS_TRY(coder_reserve(c, raw));
     if (!c->cctx && !(c->cctx = ZSTD_createCCtx())) return RS_ENOMEM;
     unsigned char *d = c->raw;
@@ -168,6 +183,7 @@ int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *
         d = shuffle(d, (const unsigned char *)(xyz + a), count, sizeof(double), 3 * sizeof(double));
     for (int a = 0; s->with_normals && a < 3; a++)
         d = shuffle(d, (const unsigned char *)(nrm + a), count, sizeof(float), 3 * sizeof(float));
+    if (s->attr_stride) d = shuffle(d, attr, count, s->attr_stride, s->attr_stride);
     size_t z = ZSTD_compressCCtx(c->cctx, c->packed, c->packed_cap, c->raw, raw, s->level);
     if (ZSTD_isError(z)) return RS_ENOMEM;
     uint64_t off = atomic_fetch_add(&s->end, (uint_fast64_t)z);
@@ -178,7 +194,12 @@ int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *
 
 int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm)
 {
-    size_t count = ch->count, raw = raw_bytes(count, s->with_normals);
+    return rs__spill_read_attrs(s, c, ch, xyz, nrm, NULL);
+}
+
+int rs__spill_read_attrs(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm, void *attr)
+{
+    size_t count = ch->count, raw = raw_bytes(count, s->with_normals, s->attr_stride);
     if (count == 0 || count > RS__CHUNK_MAX || ch->bytes > ZSTD_compressBound(raw)) return RS_EFORMAT;
     RS_TRY(coder_reserve(c, raw));
     if (!c->dctx && !(c->dctx = ZSTD_createDCtx())) return RS_ENOMEM;
@@ -188,13 +209,11 @@ int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz,
     const unsigned char *p = c->raw;
     for (int a = 0; a < 3; a++)
         p = unshuffle((unsigned char *)(xyz + a), p, count, sizeof(double), 3 * sizeof(double));
-    if (!nrm) return 0;
-    if (!s->with_normals) {
-        memset(nrm, 0, 3 * count * sizeof *nrm);
-        return 0;
-    }
-    for (int a = 0; a < 3; a++)
-        p = unshuffle((unsigned char *)(nrm + a), p, count, sizeof(float), 3 * sizeof(float));
+    if (nrm && !s->with_normals) memset(nrm, 0, 3 * count * sizeof *nrm);
+    for (int a = 0; s->with_normals && a < 3; a++)
+        p = nrm ? unshuffle((unsigned char *)(nrm + a), p, count, sizeof(float), 3 * sizeof(float))
+                : p + count * sizeof(float);
+    if (attr && s->attr_stride) unshuffle(attr, p, count, s->attr_stride, s->attr_stride);
     return 0;
 }
 

@@ -27,14 +27,19 @@
 
 /* ---- budget -------------------------------------------------------------------------------------- */
 /* Bytes per point of a tile in a worker, measured (about 200 with k = 16): input copy, kd-tree,
- * normals, kNN rows, bandwidths, modes, the splitting's scratch, the splats, with a margin. */
-static uint64_t tile_point_bytes(const rs_params *p) { return 160 + 4 * (uint64_t)p->k; }
+ * normals, kNN rows, bandwidths, modes, the splitting's scratch, the splats, with a margin; with
+ * attribute rows of attr_stride bytes, a row and the sort's permutation (4 bytes) besides. */
+static uint64_t tile_point_bytes(const rs_params *p, size_t attr_stride)
+{
+    return 160 + 4 * (uint64_t)p->k + (attr_stride ? attr_stride + 4 : 0);
+}
 
 /* Memory of the tile phase besides the tiles: each slot's coder and chunk buffer, the output, the
  * border state (bands and pending clusters of the next commits, the parking buffer), allocator slack. */
-static uint64_t fixed_bytes(void)
+static uint64_t fixed_bytes(size_t attr_stride)
 {
-    return ((uint64_t)16 << 20) + TILE_SLOTS * (rs__coder_bytes(1) + (uint64_t)RS__CHUNK_MAX * 36);
+    return ((uint64_t)16 << 20) +
+           TILE_SLOTS * (rs__coder_bytes_attrs(1, attr_stride) + (uint64_t)RS__CHUNK_MAX * (36 + attr_stride));
 }
 
 rs_stream_opts rs_stream_opts_default(void)
@@ -50,26 +55,26 @@ rs_stream_opts rs_stream_opts_default(void)
 uint64_t rs_estimate_memory(const rs_ctx *ctx)
 {
     rs_params p = ctx ? ctx->params : rs_params_default();
-    double tile = (double)MIN_TILE_POINTS * RS__HALO_FACTOR * (double)tile_point_bytes(&p) * TILE_SLOTS;
-    double need = RS_MAX((double)fixed_bytes() + tile, (double)rs__part_bytes());
+    double tile = (double)MIN_TILE_POINTS * RS__HALO_FACTOR * (double)tile_point_bytes(&p, 0) * TILE_SLOTS;
+    double need = RS_MAX((double)fixed_bytes(0) + tile, (double)rs__part_bytes(0));
     return (uint64_t)ceil(need / 0.8);
 }
 
 /* Target core points per tile for the budget (0 if the budget is too small): TILE_SLOTS tiles with
  * their halo in memory whatever the thread count, so the tiling, hence the output, depends only on
  * the input and the budget. */
-static double budget_tile_points(uint64_t budget, const rs_params *p)
+static double budget_tile_points(uint64_t budget, const rs_params *p, size_t attr_stride)
 {
-    double usable = (double)budget * 0.8 - (double)fixed_bytes();
-    double tp = usable / ((double)TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p));
-    return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes() ? tp : 0;
+    double usable = (double)budget * 0.8 - (double)fixed_bytes(attr_stride);
+    double tp = usable / ((double)TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p, attr_stride));
+    return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes(attr_stride) ? tp : 0;
 }
 
 /* Address space for a tile's scratch: the planned tile with its halo, twice (a tile may come out
  * larger than planned, and the arena then maps another block). */
 static size_t tile_scratch_bytes(const rs__run *R)
 {
-    double b = 2.0 * R->tile_points * RS__HALO_FACTOR * (double)tile_point_bytes(&R->ctx->params);
+    double b = 2.0 * R->tile_points * RS__HALO_FACTOR * (double)tile_point_bytes(&R->ctx->params, 0);
     return b < (double)((size_t)1 << 40) ? (size_t)b : (size_t)1 << 40;
 }
 
@@ -301,7 +306,7 @@ static int plan_run(rs__run *R)
     char msg[256];
     if (R->o.zstd_level < -50 || R->o.zstd_level > 22)
         return rs__run_fail(R, RS_EPARAM, "zstd level must be in -50..22");
-    double tp = budget_tile_points(R->o.memory_bytes, p);
+    double tp = budget_tile_points(R->o.memory_bytes, p, 0);
     if (tp == 0) {
         snprintf(msg, sizeof msg, "memory budget of %llu bytes is below the minimum of %llu bytes",
                  (unsigned long long)R->o.memory_bytes, (unsigned long long)rs_estimate_memory(R->ctx));
@@ -315,6 +320,28 @@ static int plan_run(rs__run *R)
     }
     R->tile_points = R->o.tile_points > 0 ? R->o.tile_points : tp;
     R->threads = RS_MIN(TILE_SLOTS, RS_MAX(1u, p->threads));
+    return 0;
+}
+
+/* With attributes, known once the input is open, a tile holds its core points' rows and the sort's
+ * permutation too: the tile size is derived from the budget again (a size given by the caller must
+ * still fit), so that the budget holds whatever the input carries. */
+static int plan_attrs(rs__run *R)
+{
+    size_t stride = R->part.attr.stride;
+    if (stride == 0) return 0;
+    double tp = budget_tile_points(R->o.memory_bytes, &R->ctx->params, stride);
+    char msg[256];
+    if (tp == 0 || R->o.tile_points > tp) {
+        if (tp == 0)
+            snprintf(msg, sizeof msg, "memory budget of %llu bytes is too small for the %u attributes carried (give more "
+                     "memory or fewer attributes)", (unsigned long long)R->o.memory_bytes, R->part.attr.count);
+        else
+            snprintf(msg, sizeof msg, "tiles of %.0f points with %u attributes do not fit the memory budget (at most %.0f)",
+                     R->o.tile_points, R->part.attr.count, tp);
+        return rs__run_fail(R, RS_EBUDGET, msg);
+    }
+    if (R->o.tile_points == 0) R->tile_points = tp;
     return 0;
 }
 
@@ -387,7 +414,9 @@ static int run_passes(stream_run *S, const char *in_path, const char *out_path)
     }
     int rc = rs_writer_open(R->ctx, &R->w, out_path, R->o.format, RS_CONTENT_SPLATS, 0, R->o.tmp_dir);
     if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    if (R->w) rs_writer_set_warning(R->w, R->o.warning, R->o.warning_user);
     RS_TRY(rs__part_spool(R, in_path));
+    RS_TRY(plan_attrs(R));
     if (R->part.points) RS_TRY(rs__part_bin(R));
     R->st.partition_seconds = rs__now() - t0;
     if (R->part.points) RS_TRY(run_tiles(S));

@@ -26,8 +26,10 @@ typedef struct rs__coder {
     size_t raw_cap, packed_cap;
 } rs__coder;
 void rs__coder_free(rs__coder *c);
-/* Bytes a coder holds after coding chunks of up to RS__CHUNK_MAX points (for the budget). */
+/* Bytes a coder holds after coding chunks of up to RS__CHUNK_MAX points (for the budget); the same
+ * with attribute rows of attr_stride bytes. */
 uint64_t rs__coder_bytes(int with_normals);
+uint64_t rs__coder_bytes_attrs(int with_normals, size_t attr_stride);
 
 /* Create the spill file in dir with no name on disk (O_TMPFILE, or dir/name-XXXXXX unlinked at once),
  * so nothing is left whatever happens to the process; the data lives until rs__spill_close; dir/name
@@ -39,6 +41,9 @@ int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *nam
 void rs__spill_close(rs__spill *s);
 /* 1 if the chunks carry normals. */
 int rs__spill_has_normals(const rs__spill *s);
+/* Give every chunk written from now an attribute row of attr_stride bytes a point (0: none; the
+ * default), after the coordinates and normals as attr_stride byte planes; set before the first write. */
+void rs__spill_set_attrs(rs__spill *s, size_t attr_stride);
 /* Bytes written so far. */
 uint64_t rs__spill_size(const rs__spill *s);
 /* The message of the first failed read or write: the file's path, the transfer and the system's
@@ -52,6 +57,11 @@ int rs__spill_write(rs__spill *s, rs__coder *c, const double *xyz, const float *
 /* Read chunk ch back into xyz (3 * ch->count) and nrm (3 * ch->count, or NULL to skip them; zeros if
  * the spill has none). Thread-safe with one coder each. */
 int rs__spill_read(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm);
+/* The same with the points' attribute rows (count rows; required if the spill has attributes). */
+int rs__spill_write_attrs(rs__spill *s, rs__coder *c, const double *xyz, const float *nrm, const void *attr,
+                          size_t count, rs__chunk *out);
+/* rs__spill_read and the attribute rows into attr (ch->count rows; NULL to skip them). */
+int rs__spill_read_attrs(rs__spill *s, rs__coder *c, const rs__chunk *ch, double *xyz, float *nrm, void *attr);
 /* Compress size (1..UINT32_MAX) bytes of data, unshuffled, and append them like rs__spill_write; the
  * chunk's count is the size in bytes. Thread-safe with one coder each. */
 int rs__spill_put(rs__spill *s, rs__coder *c, const void *data, size_t size, rs__chunk *out);

@@ -201,10 +201,25 @@ static int group_flatten(const rs__run *R, group *g)
     return R->part.with_normals ? 0 : orient_group(g);
 }
 
-/* One cluster of the re-split: final (written to *out) if it touches no uncommitted tile, else
- * pending again. Unchanged clusters keep the splat fitted in their tile. */
+/* The attribute row of a final border cluster: the reduction of its members' rows in their bands. */
+static int merged_attrs(const rs__run *R, const uint32_t *tile, const uint32_t *bidx, uint32_t m, unsigned char *out)
+{
+    const rs_attr_schema *s = &R->part.attr;
+    const unsigned char **rows = rs__malloc_array(RS_MAX(m, 1u), sizeof *rows);
+    double *scratch = rs__malloc_array(RS_MAX(m, 1u), sizeof *scratch);
+    int rc = rows && scratch ? 0 : RS_ENOMEM;
+    for (uint32_t a = 0; rc == 0 && a < m; a++) rows[a] = R->tiles.res[tile[a]].band.attr + (size_t)bidx[a] * s->stride;
+    if (rc == 0) rs__attr_reduce(s, out, rows, m, scratch);
+    free(rows);
+    free(scratch);
+    return rc;
+}
+
+/* One cluster of the re-split: final (written to *out, its attribute row to out_attr if not NULL) if
+ * it touches no uncommitted tile, else pending again. Unchanged clusters keep the splat fitted in
+ * their tile. */
 static int settle_cluster(rs__run *R, uint32_t t, group *g, const uint32_t *mem, uint32_t m, support *s,
-                          rs_splat *out, int *final)
+                          rs_splat *out, unsigned char *out_attr, int *final)
 {
     uint32_t o = g->origin[mem[0]], tn = 0;
     int same = m == g->src[o].n;
@@ -220,6 +235,7 @@ static int settle_cluster(rs__run *R, uint32_t t, group *g, const uint32_t *mem,
     if (rc == 0 && tn == 0) {
         if (same && src->has_tentative) *out = src->tentative;
         else rc = fit_merged(R, s, mt, mb, m, out);
+        if (rc == 0 && out_attr) rc = merged_attrs(R, mt, mb, m, out_attr);
     } else if (rc == 0) {
         rs__bclus c;
         rc = rs__bclus_alloc(&c, m, tn);
@@ -296,16 +312,20 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &(rs__quota_in){0},
                            &starts, &count));
     int rc = rs__size_controlled(&R->ctx->params) ? bound_group(R, t, g, &starts, &count, &s) : 0;
+    size_t stride = R->part.attr.stride;
     rs_splat *out = rc == 0 ? rs__malloc_array(count, sizeof *out) : NULL;
-    if (rc == 0 && !out) rc = RS_ENOMEM;
+    unsigned char *out_attr = rc == 0 && stride ? rs__malloc_array(RS_MAX(count, (size_t)1), stride) : NULL;
+    if (rc == 0 && (!out || (stride && !out_attr))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < count; c++) {
         int final = 0;
-        rc = settle_cluster(R, t, g, g->order + starts[c], starts[c + 1] - starts[c], &s, &out[nout], &final);
+        rc = settle_cluster(R, t, g, g->order + starts[c], starts[c + 1] - starts[c], &s, &out[nout],
+                            out_attr ? out_attr + nout * stride : NULL, &final);
         nout += (size_t)final;
     }
-    if (rc == 0 && nout && R->w) rc = rs_writer_splats(R->w, out, nout);
+    if (rc == 0 && nout && R->w) rc = rs_writer_splats_attrs(R->w, out, out_attr, nout);
     R->st.splats_out += nout;
     free(out);
+    free(out_attr);
     free(starts);
     rs__pbuf_free(&s.p);
     free(s.h);
@@ -369,6 +389,7 @@ static int shrink_band(rs__run *R, uint32_t t)
         memmove(&r->band.xyz[3 * k], &r->band.xyz[3 * i], 3 * sizeof(double));
         memmove(&r->band.nrm[3 * k], &r->band.nrm[3 * i], 3 * sizeof(float));
         r->band.h[k] = r->band.h[i], r->band.rk[k] = r->band.rk[i];
+        if (r->band.attr) memmove(r->band.attr + k * R->part.attr.stride, r->band.attr + i * R->part.attr.stride, R->part.attr.stride);
         map[i] = (uint32_t)k++;
     }
     for (size_t c = 0; c < R->commit.pending_count; c++)
@@ -386,6 +407,10 @@ static int shrink_band(rs__run *R, uint32_t t)
     if (n) r->band.nrm = n;
     if (h) r->band.h = h;
     if (q) r->band.rk = q;
+    if (r->band.attr) {
+        unsigned char *a = rs__realloc_array(r->band.attr, k, R->part.attr.stride);
+        if (a) r->band.attr = a;
+    }
     return 0;
 }
 
@@ -476,10 +501,11 @@ int rs__commit_tile(rs__run *R, uint32_t t)
     memset(&g, 0, sizeof g);
     int rc = load_commit_bands(R, t);
     if (rc == 0 && !R->part.with_normals) orient_tile(R, t);
-    if (rc == 0 && r->splat_count && R->w) rc = rs_writer_splats(R->w, r->splats, r->splat_count);
+    if (rc == 0 && r->splat_count && R->w) rc = rs_writer_splats_attrs(R->w, r->splats, r->splat_attr, r->splat_count);
     R->st.splats_out += r->splat_count;
     free(r->splats);
-    r->splats = NULL;
+    free(r->splat_attr);
+    r->splats = NULL, r->splat_attr = NULL;
     if (rc == 0) rc = gather_group(R, t, &g);
     for (size_t i = 0; i < r->border_count; i++) rs__bclus_free(&r->border[i]);   /* moved ones are zeroed */
     free(r->border);

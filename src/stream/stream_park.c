@@ -12,7 +12,7 @@
 
 #define PARK_AHEAD 2               /* bands a commit this near may read stay in memory */
 #define PARK_MIN 64                /* smaller bands are not worth a write */
-#define BAND_POINT_BYTES (3 * sizeof(double) + 5 * sizeof(float))
+#define BAND_POINT_BYTES (3 * sizeof(double) + 5 * sizeof(float))   /* and the attribute row */
 
 /* Fail the run for a parking read or write that returned rc < 0 (the message names the tile file). */
 static int park_fail(rs__run *R, int rc, int writing)
@@ -35,15 +35,16 @@ static int band_park(rs__run *R, uint32_t x)
 {
     rs__band *b = &R->tiles.res[x].band;
     rs__park_tile *pt = &R->park.tiles[x];
-    size_t n = b->n;
+    size_t n = b->n, stride = R->part.attr.stride, bytes = n * (BAND_POINT_BYTES + stride);
     if (!pt->stored) {
-        RS_TRY(park_reserve(&R->park, n * BAND_POINT_BYTES));
+        RS_TRY(park_reserve(&R->park, bytes));
         unsigned char *m = R->park.buf;
         memcpy(m, b->xyz, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
         memcpy(m, b->nrm, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
         memcpy(m, b->h, n * sizeof(float)), m += n * sizeof(float);
-        memcpy(m, b->rk, n * sizeof(float));
-        int rc = rs__spill_put(R->part.tiles_spill, &R->park.coder, R->park.buf, n * BAND_POINT_BYTES, &pt->band);
+        memcpy(m, b->rk, n * sizeof(float)), m += n * sizeof(float);
+        if (stride) memcpy(m, b->attr, n * stride);
+        int rc = rs__spill_put(R->part.tiles_spill, &R->park.coder, R->park.buf, bytes, &pt->band);
         if (rc < 0) return park_fail(R, rc, 1);
         pt->stored = 1;
     }
@@ -59,16 +60,17 @@ int rs__park_band_load(rs__run *R, uint32_t x)
     rs__band *b = &R->tiles.res[x].band;
     rs__park_tile *pt = &R->park.tiles[x];
     if (!pt->parked) return 0;
-    size_t n = b->n;
-    RS_TRY(park_reserve(&R->park, n * BAND_POINT_BYTES));
+    size_t n = b->n, stride = R->part.attr.stride;
+    RS_TRY(park_reserve(&R->park, n * (BAND_POINT_BYTES + stride)));
     int rc = rs__spill_get(R->part.tiles_spill, &R->park.coder, &pt->band, R->park.buf);
     if (rc < 0) return park_fail(R, rc, 0);
-    RS_TRY(rs__band_alloc(b, n));   /* on failure rs__band_free frees */
+    RS_TRY(rs__band_alloc(b, n, stride));   /* on failure rs__band_free frees */
     const unsigned char *m = R->park.buf;
     memcpy(b->xyz, m, n * 3 * sizeof(double)), m += n * 3 * sizeof(double);
     memcpy(b->nrm, m, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
     memcpy(b->h, m, n * sizeof(float)), m += n * sizeof(float);
-    memcpy(b->rk, m, n * sizeof(float));
+    memcpy(b->rk, m, n * sizeof(float)), m += n * sizeof(float);
+    if (stride) memcpy(b->attr, m, n * stride);
     pt->parked = 0;
     return 0;
 }

@@ -21,6 +21,7 @@ typedef struct fslot {         /* a compress-and-write job of the partition pass
     rs__coder coder;
     double *xyz;
     float *nrm;
+    unsigned char *attr;       /* the points' attribute rows (R->part.attr), or NULL */
     size_t count;
     rs__pstream *dest;
     size_t chunk_index;
@@ -40,10 +41,11 @@ struct rs__part_work {
 
 /* Memory of the partition pass at its smallest: the compress and read-back jobs' coders and buffers,
  * the sample (with its kNN rows of at most 8 neighbours), the read batch, 4 MiB of fill buffers. */
-uint64_t rs__part_bytes(void)
+uint64_t rs__part_bytes(size_t attr_stride)
 {
-    return (uint64_t)(FLUSH_SLOTS + BIN_SLOTS) * (rs__coder_bytes(1) + 2 * (uint64_t)RS__CHUNK_MAX * 36) +
-           SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * 36 + ((uint64_t)4 << 20);
+    uint64_t point = 36 + (uint64_t)attr_stride;
+    return (uint64_t)(FLUSH_SLOTS + BIN_SLOTS) * (rs__coder_bytes_attrs(1, attr_stride) + 2 * (uint64_t)RS__CHUNK_MAX * point) +
+           SAMPLE_CAP * (28 + 8 * 4 + 8) + READ_BATCH * point + ((uint64_t)4 << 20);
 }
 
 int rs__part_init(rs__part *p)
@@ -83,7 +85,7 @@ void rs__part_free(rs__part *p)
 static void flush_work(rs__task *t)
 {
     fslot *s = (fslot *)t;
-    s->status = rs__spill_write(s->spill, &s->coder, s->xyz, s->nrm, s->count, &s->chunk);
+    s->status = rs__spill_write_attrs(s->spill, &s->coder, s->xyz, s->nrm, s->attr, s->count, &s->chunk);
 }
 
 static void flush_done(rs__task *t)
@@ -115,8 +117,9 @@ static int flush_stream(rs__run *R, rs__spill *spill, rs__pstream *st)
         return rs__run_fail(R, RS_ENOMEM, "out of memory");
     double *x = s->xyz;
     float *n = s->nrm;
-    s->xyz = st->xyz, s->nrm = st->nrm, s->count = st->fill;
-    st->xyz = x, st->nrm = n;
+    unsigned char *a = s->attr;
+    s->xyz = st->xyz, s->nrm = st->nrm, s->attr = st->attr, s->count = st->fill;
+    st->xyz = x, st->nrm = n, st->attr = a;
     st->points += st->fill;
     st->fill = 0;
     s->spill = spill, s->dest = st, s->chunk_index = st->chunk_count++, s->busy = 1, s->R = R;
@@ -134,21 +137,23 @@ static int flush_wait(rs__run *R)
 }
 
 /* Fill buffers of cap points for the flush slots and (lazily) the streams. */
-static int alloc_buffer(rs__run *R, double **xyz, float **nrm)
+static int alloc_buffer(rs__run *R, double **xyz, float **nrm, unsigned char **attr)
 {
     rs__part_work *W = R->part.work;
+    size_t stride = R->part.attr.stride;
     if (*xyz) return 0;
     *xyz = rs__malloc_array(W->stream_cap, 3 * sizeof(double));
     *nrm = R->part.with_normals ? rs__malloc_array(W->stream_cap, 3 * sizeof(float)) : NULL;
-    if (!*xyz || (R->part.with_normals && !*nrm)) return rs__run_fail(R, RS_ENOMEM, "out of memory");
+    *attr = stride ? rs__malloc_array(W->stream_cap, stride) : NULL;
+    if (!*xyz || (R->part.with_normals && !*nrm) || (stride && !*attr)) return rs__run_fail(R, RS_ENOMEM, "out of memory");
     return 0;
 }
 
 static void free_slot_buffers(rs__part_work *W)
 {
     for (unsigned i = 0; i < FLUSH_SLOTS; i++) {
-        free(W->slots[i].xyz), free(W->slots[i].nrm);
-        W->slots[i].xyz = NULL, W->slots[i].nrm = NULL;
+        free(W->slots[i].xyz), free(W->slots[i].nrm), free(W->slots[i].attr);
+        W->slots[i].xyz = NULL, W->slots[i].nrm = NULL, W->slots[i].attr = NULL;
     }
 }
 
@@ -158,16 +163,18 @@ static int set_stream_cap(rs__run *R, size_t cap)
     rs__part_work *W = R->part.work;
     free_slot_buffers(W);
     W->stream_cap = cap;
-    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &W->slots[i].xyz, &W->slots[i].nrm));
+    for (unsigned i = 0; i < FLUSH_SLOTS; i++) RS_TRY(alloc_buffer(R, &W->slots[i].xyz, &W->slots[i].nrm, &W->slots[i].attr));
     return 0;
 }
 
-/* Append point i of (xyz, nrm) to stream st of spill, flushing a full buffer. */
-static int stream_push(rs__run *R, rs__spill *spill, rs__pstream *st, const double *xyz, const float *nrm)
+/* Append the point (xyz, nrm, attribute row attr) to stream st of spill, flushing a full buffer. */
+static int stream_push(rs__run *R, rs__spill *spill, rs__pstream *st, const double *xyz, const float *nrm,
+                       const unsigned char *attr)
 {
-    RS_TRY(alloc_buffer(R, &st->xyz, &st->nrm));
+    RS_TRY(alloc_buffer(R, &st->xyz, &st->nrm, &st->attr));
     memcpy(&st->xyz[3 * st->fill], xyz, 3 * sizeof(double));
     if (R->part.with_normals) memcpy(&st->nrm[3 * st->fill], nrm, 3 * sizeof(float));
+    if (st->attr) memcpy(&st->attr[st->fill * R->part.attr.stride], attr, R->part.attr.stride);
     if (++st->fill == R->part.work->stream_cap) return flush_stream(R, spill, st);
     return 0;
 }
@@ -177,6 +184,7 @@ static void pstream_free(rs__pstream *st)
     free(st->chunks);
     free(st->xyz);
     free(st->nrm);
+    free(st->attr);
     memset(st, 0, sizeof *st);
 }
 
@@ -210,16 +218,31 @@ int rs__part_spool(rs__run *R, const char *in_path)
     R->part.with_normals = rs_reader_has_normals(rd);
     R->st.input_format = rs_reader_format(rd);
     R->st.input_normals = R->part.with_normals;
+    rc = rs_reader_select_attributes(rd, R->o.attributes ? R->o.attributes : "all");
+    if (rc < 0) rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    R->part.attr = *rs_reader_attributes(rd);
+    R->st.attributes = R->part.attr;
+    size_t stride = R->part.attr.stride;
+    if (rc == 0 && rs__part_bytes(stride) > R->o.memory_bytes / 10 * 8) {
+        snprintf(err, sizeof err, "memory budget of %llu bytes is too small for the %u attributes of %.200s (the "
+                 "partition needs %llu bytes; give more memory or fewer attributes)",
+                 (unsigned long long)R->o.memory_bytes, R->part.attr.count, in_path,
+                 (unsigned long long)(rs__part_bytes(stride) / 8 * 10));
+        rc = rs__run_fail(R, RS_EBUDGET, err);
+    }
+    if (rc == 0 && R->w && (rc = rs_writer_set_attributes(R->w, &R->part.attr)) < 0) rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     double *xyz = rs__malloc_array(READ_BATCH, 3 * sizeof(double));
     float *nrm = rs__malloc_array(READ_BATCH, 3 * sizeof(float));
-    rc = xyz && nrm ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
+    unsigned char *attr = stride ? rs__malloc_array(READ_BATCH, stride) : NULL;
+    if (rc == 0) rc = xyz && nrm && (attr || !stride) ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
     if (rc == 0) rc = rs__spill_open(&W->spool, R->loop, R->tmp_dir, "spool.zst", R->o.zstd_level,
                                      R->part.with_normals, err, sizeof err);
     if (rc < 0 && R->status == 0) rs__run_fail(R, rc, err);
+    if (rc == 0) rs__spill_set_attrs(W->spool, stride);
     if (rc == 0) rc = set_stream_cap(R, RS__CHUNK_MAX);
     while (rc == 0) {
         size_t n = 0;
-        rc = rs_reader_read(rd, xyz, R->part.with_normals ? nrm : NULL, READ_BATCH, &n);
+        rc = rs_reader_read_attrs(rd, xyz, R->part.with_normals ? nrm : NULL, attr, READ_BATCH, &n);
         if (rc < 0) {
             rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
             break;
@@ -234,7 +257,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
                 break;
             }
         for (size_t i = 0; rc == 0 && i < n; i++)
-            rc = stream_push(R, W->spool, &W->spool_stream, &xyz[3 * i], &nrm[3 * i]);
+            rc = stream_push(R, W->spool, &W->spool_stream, &xyz[3 * i], &nrm[3 * i], attr ? attr + i * stride : NULL);
         rs__box_add(&R->part.bbox, xyz, n);
         for (size_t i = 0; i < n; i++)
             if (R->part.points + i == 0 || xyz[3 * i] > W->seed[0]) memcpy(W->seed, &xyz[3 * i], sizeof W->seed);
@@ -251,6 +274,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     R->ctx->cancel = cancel;
     free(xyz);
     free(nrm);
+    free(attr);
     return rc < 0 ? rc : wrc;
 }
 
@@ -421,6 +445,7 @@ typedef struct bslot {
     rs__coder coder;
     double *xyz;
     float *nrm;
+    unsigned char *attr;
     uint32_t *dest;
     int status, busy;
 } bslot;
@@ -431,7 +456,7 @@ static void locate_work(rs__task *task)
     rs__run *R = b->R;
     rs__part_work *W = R->part.work;
     const rs__chunk *ch = &W->spool_stream.chunks[b->chunk];
-    b->status = rs__spill_read(W->spool, &b->coder, ch, b->xyz, R->part.with_normals ? b->nrm : NULL);
+    b->status = rs__spill_read_attrs(W->spool, &b->coder, ch, b->xyz, R->part.with_normals ? b->nrm : NULL, b->attr);
     for (size_t i = 0; b->status == 0 && i < ch->count; i++) {
         const double *q = &b->xyz[3 * i];
         uint32_t t = rs__grid_locate(&R->part.grid, q);
@@ -470,18 +495,21 @@ int rs__part_bin(rs__run *R)
     size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = W->spool_stream.chunk_count;
     R->part.streams = rs__calloc_array(ns, sizeof *R->part.streams);
     if (!R->part.streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");
-    size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / 36);
+    size_t stride = R->part.attr.stride;
+    size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / (36 + stride));
     RS_TRY(set_stream_cap(R, RS_MAX((size_t)256, RS_MIN((size_t)RS__CHUNK_MAX, per))));
     int rc = rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
                             R->part.with_normals, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
+    rs__spill_set_attrs(R->part.tiles_spill, stride);
     bslot bs[BIN_SLOTS];
     memset(bs, 0, sizeof bs);
     for (unsigned i = 0; rc == 0 && i < BIN_SLOTS; i++) {
         bs[i].xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
         bs[i].nrm = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(float));
         bs[i].dest = rs__malloc_array(RS__CHUNK_MAX, sizeof(uint32_t));
-        if (!bs[i].xyz || !bs[i].nrm || !bs[i].dest) rc = rs__run_fail(R, RS_ENOMEM, "out of memory");
+        bs[i].attr = stride ? rs__malloc_array(RS__CHUNK_MAX, stride) : NULL;
+        if (!bs[i].xyz || !bs[i].nrm || !bs[i].dest || (stride && !bs[i].attr)) rc = rs__run_fail(R, RS_ENOMEM, "out of memory");
     }
     for (size_t c = 0; rc == 0 && c < RS_MIN(chunks, (size_t)BIN_SLOTS); c++) rc = locate_queue(R, &bs[c], c);
     for (size_t c = 0; rc == 0 && c < chunks; c++) {
@@ -490,7 +518,8 @@ int rs__part_bin(rs__run *R)
         if (b->status < 0)
             rc = rs__run_fail(R, b->status, b->status == RS_EIO ? rs__spill_error(W->spool) : "cannot read back the temporary spool");
         for (size_t i = 0; rc == 0 && i < W->spool_stream.chunks[c].count; i++)
-            rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i]);
+            rc = stream_push(R, R->part.tiles_spill, &R->part.streams[b->dest[i]], &b->xyz[3 * i], &b->nrm[3 * i],
+                             b->attr ? b->attr + i * stride : NULL);
         if (rc == 0 && rs__run_cancelled(R)) rc = R->status;
         if (rc == 0 && c + BIN_SLOTS < chunks) rc = locate_queue(R, b, c + BIN_SLOTS);
     }
@@ -499,14 +528,14 @@ int rs__part_bin(rs__run *R)
     for (size_t s = 0; rc == 0 && s < ns; s++) rc = flush_stream(R, R->part.tiles_spill, &R->part.streams[s]);
     int wrc = flush_wait(R);
     for (size_t s = 0; s < ns; s++) {
-        free(R->part.streams[s].xyz), free(R->part.streams[s].nrm);
-        R->part.streams[s].xyz = NULL, R->part.streams[s].nrm = NULL;
+        free(R->part.streams[s].xyz), free(R->part.streams[s].nrm), free(R->part.streams[s].attr);
+        R->part.streams[s].xyz = NULL, R->part.streams[s].nrm = NULL, R->part.streams[s].attr = NULL;
     }
     free_slot_buffers(W);
     for (unsigned i = 0; i < FLUSH_SLOTS; i++) rs__coder_free(&W->slots[i].coder);
     for (unsigned i = 0; i < BIN_SLOTS; i++) {
         rs__coder_free(&bs[i].coder);
-        free(bs[i].xyz), free(bs[i].nrm), free(bs[i].dest);
+        free(bs[i].xyz), free(bs[i].nrm), free(bs[i].dest), free(bs[i].attr);
     }
     rs__spill_close(W->spool);
     W->spool = NULL;

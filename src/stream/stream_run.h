@@ -21,6 +21,7 @@ typedef struct rs__pstream {   /* one stream of chunks in a spill file */
     uint64_t points;
     double *xyz;               /* fill buffer during the passes */
     float *nrm;
+    unsigned char *attr;       /* its attribute rows (rs__part.attr), or NULL */
     size_t fill;
 } rs__pstream;
 
@@ -28,6 +29,8 @@ typedef struct rs__part_work rs__part_work;   /* the passes' own buffers and job
 
 typedef struct rs__part {      /* what the partition passes leave for the tiles */
     int with_normals;          /* the input has normals */
+    rs_attr_schema attr;       /* the attributes carried per point and splat (stride 0: none); every
+                                  spill chunk and band holds a row of attr.stride bytes a point */
     uint64_t points;           /* points read */
     rs__box bbox;              /* of the input */
     rs__grid grid;             /* the tiles */
@@ -41,8 +44,9 @@ typedef struct rs__part {      /* what the partition passes leave for the tiles 
 } rs__part;
 int rs__part_init(rs__part *p);
 void rs__part_free(rs__part *p);
-/* Bytes the partition passes hold at their smallest (for the budget). */
-uint64_t rs__part_bytes(void);
+/* Bytes the partition passes hold at their smallest (for the budget), with attribute rows of
+ * attr_stride bytes. */
+uint64_t rs__part_bytes(size_t attr_stride);
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
 int rs__part_spool(rs__run *R, const char *in_path);
 /* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
@@ -77,11 +81,13 @@ void rs__bclus_free(rs__bclus *c);
 typedef struct rs__band {      /* a tile's core points near neighbours and border cluster members */
     double *xyz;               /* 3n */
     float *nrm, *h, *rk;       /* 3n normals, n bandwidths, n kNN radii */
+    unsigned char *attr;       /* n attribute rows (rs__part.attr), or NULL without attributes */
     size_t n;                  /* kept while the arrays are parked */
     rs__kdtree *kd;            /* built on demand */
 } rs__band;
-/* Arrays for n points (b->n = n). 0 or RS_ENOMEM (then rs__band_free frees what was made). */
-int rs__band_alloc(rs__band *b, size_t n);
+/* Arrays for n points (b->n = n), with attribute rows of attr_stride bytes if not 0. 0 or RS_ENOMEM
+ * (then rs__band_free frees what was made). */
+int rs__band_alloc(rs__band *b, size_t n, size_t attr_stride);
 /* Free the arrays and the kd-tree; n = 0. */
 void rs__band_free(rs__band *b);
 
@@ -89,6 +95,9 @@ typedef struct rs__tile_result {   /* a tile's result, from its job to its commi
     int done, status;
     rs_splat *splats;          /* clusters touching no neighbour, final */
     size_t splat_count;
+    unsigned char *splat_attr; /* their attribute rows (splat_count rows of rs__part.attr), or NULL; a
+                                  border cluster's row is made at its commit from the band rows of its
+                                  members (tile[a], bidx[a]), so rs__bclus carries none */
     rs__bclus *border;
     size_t border_count;
     rs__band band;

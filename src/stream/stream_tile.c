@@ -124,7 +124,7 @@ static double probes_radius(const probes *pr, const double q[3])
  * estimate on the point's side (theirs). A single width for the tile would be set by its sparsest
  * part and drag a dense neighbour's points in by the million (a statue beside a sparse floor). */
 static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs__box *near, const probes *pr,
-                       const rs__rmap *theirs)
+                       const rs__rmap *theirs, unsigned char *attr)
 {
     rs__run *R = j->R;
     const rs_params *p = &R->ctx->params;
@@ -134,9 +134,11 @@ static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs
         const rs__chunk *ch = &st->chunks[c];
         if (rs__cancelled(&j->w->wctx)) return RS_EINTERRUPTED;
         RS_TRY(rs__pbuf_reserve(b, b->n + ch->count, wn));
-        if (!near) {
-            RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL));
+        if (!near) {   /* core points: with their attribute rows (attr: rows for the points from b->n on) */
+            RS_TRY(rs__spill_read_attrs(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL,
+                                        attr));
             b->n += ch->count;
+            if (attr) attr += (size_t)ch->count * R->part.attr.stride;
             continue;
         }
         RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
@@ -156,15 +158,17 @@ static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs
     return 0;
 }
 
-/* Core points of tile t, then the halo from the neighbours (tile order) within the largest halo
- * width: their shells, or everything if that width exceeds the shell width. */
-static int load_tile(tile_job *j, rs__pbuf *b, double *w, uint32_t **adj, size_t *adj_count)
+/* Core points of tile t (with their attribute rows into core_attr, if not NULL), then the halo from
+ * the neighbours (tile order) within the largest halo width: their shells, or everything if that
+ * width exceeds the shell width. Halo points need no attributes: they join no cluster. */
+static int load_tile(tile_job *j, rs__pbuf *b, unsigned char *core_attr, double *w, uint32_t **adj, size_t *adj_count)
 {
     rs__run *R = j->R;
     uint32_t t = j->tile;
     RS_TRY(rs__pbuf_reserve(b, R->part.streams[2 * t].points + R->part.streams[2 * t + 1].points, R->part.with_normals));
-    RS_TRY(read_stream(j, &R->part.streams[2 * t], b, NULL, NULL, NULL));
-    RS_TRY(read_stream(j, &R->part.streams[2 * t + 1], b, NULL, NULL, NULL));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t], b, NULL, NULL, NULL, core_attr));
+    RS_TRY(read_stream(j, &R->part.streams[2 * t + 1], b, NULL, NULL, NULL,
+                       core_attr ? core_attr + b->n * R->part.attr.stride : NULL));
     *w = 0, *adj = NULL, *adj_count = 0;
     if (R->part.grid.tile_count == 1 || b->n == 0) return 0;
     probes pr;
@@ -186,8 +190,8 @@ static int load_tile(tile_job *j, rs__pbuf *b, double *w, uint32_t **adj, size_t
         rc = 0;
         for (size_t i = 0; rc == 0 && i < *adj_count; i++) {
             uint32_t nb = (*adj)[i];
-            if (*w > R->part.shell_width) rc = read_stream(j, &R->part.streams[2 * nb], b, box, &pr, &R->part.smaps[nb]);
-            if (rc == 0) rc = read_stream(j, &R->part.streams[2 * nb + 1], b, box, &pr, &R->part.smaps[nb]);
+            if (*w > R->part.shell_width) rc = read_stream(j, &R->part.streams[2 * nb], b, box, &pr, &R->part.smaps[nb], NULL);
+            if (rc == 0) rc = read_stream(j, &R->part.streams[2 * nb + 1], b, box, &pr, &R->part.smaps[nb], NULL);
         }
         if (rc == 1) pr.scale *= 0.7, j->w->narrowed++;
     }
@@ -237,26 +241,28 @@ size_t rs__bclus_block_bytes(const rs__bclus *c)
            (size_t)c->touch_n * sizeof(uint32_t);
 }
 
-int rs__band_alloc(rs__band *b, size_t n)
+int rs__band_alloc(rs__band *b, size_t n, size_t attr_stride)
 {
     b->xyz = rs__malloc_array(n, 3 * sizeof(double));
     b->nrm = rs__malloc_array(n, 3 * sizeof(float));
     b->h = rs__malloc_array(n, sizeof(float));
     b->rk = rs__malloc_array(n, sizeof(float));
+    b->attr = attr_stride ? rs__malloc_array(RS_MAX(n, (size_t)1), attr_stride) : NULL;
     b->n = n;
-    return b->xyz && b->nrm && b->h && b->rk ? 0 : RS_ENOMEM;
+    return b->xyz && b->nrm && b->h && b->rk && (b->attr || !attr_stride) ? 0 : RS_ENOMEM;
 }
 
 void rs__band_free(rs__band *b)
 {
     rs__kd_free(b->kd);
-    free(b->xyz), free(b->nrm), free(b->h), free(b->rk);
+    free(b->xyz), free(b->nrm), free(b->h), free(b->rk), free(b->attr);
     memset(b, 0, sizeof *b);
 }
 
 void rs__tile_result_free(rs__tile_result *r)
 {
     free(r->splats);
+    free(r->splat_attr);
     for (size_t i = 0; i < r->border_count; i++) rs__bclus_free(&r->border[i]);
     free(r->border);
     rs__band_free(&r->band);
@@ -292,6 +298,7 @@ typedef struct tile_hook {
     const rs__tile_result *r;  /* adj, adj_count */
     rs__pbuf *in;              /* the loaded points, freed once sorted */
     float *rk;                 /* per core point: kNN radius (malloc'd by knn_radii) */
+    const unsigned char *attr; /* the core points' attribute rows in loaded order, or NULL */
 } tile_hook;
 
 static void free_loaded(void *user)
@@ -344,7 +351,8 @@ static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, con
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
  * cluster, with their normals and bandwidths; band_of[i] = band index of core point i, or
  * UINT32_MAX. */
-static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, uint32_t *band_of)
+static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const unsigned char *attr,
+                      uint32_t *band_of)
 {
     rs__run *R = j->R;
     size_t core = r->core;
@@ -357,7 +365,8 @@ static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, co
     size_t bn = 0;
     for (size_t i = 0; i < core; i++) bn += band_of[i];
     rs__band *band = &r->band;
-    RS_TRY(rs__band_alloc(band, bn));
+    size_t stride = R->part.attr.stride;
+    RS_TRY(rs__band_alloc(band, bn, attr ? stride : 0));
     for (size_t i = 0, k = 0; i < core; i++) {
         if (!band_of[i]) {
             band_of[i] = UINT32_MAX;
@@ -367,9 +376,32 @@ static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, co
         memcpy(&band->nrm[3 * k], &t->a.nrm[3 * i], 3 * sizeof(float));
         band->h[k] = t->a.h[i];
         band->rk[k] = rk[i];
+        if (attr) memcpy(band->attr + k * stride, attr + (size_t)t->perm[i] * stride, stride);
         band_of[i] = (uint32_t)k++;
     }
     return 0;
+}
+
+/* The attribute rows of the final splats: each the reduction of its cluster's core points' rows
+ * (attr in loaded order: perm maps the sorted members back), in the order of r->splats. */
+static int final_attrs(const rs__run *R, rs__tile_result *r, const rs__tile_out *t, const unsigned char *attr)
+{
+    const rs_attr_schema *s = &R->part.attr;
+    size_t most = 1, k = 0;
+    for (size_t c = 0; c < t->count; c++) most = RS_MAX(most, (size_t)(t->starts[c + 1] - t->starts[c]));
+    r->splat_attr = rs__malloc_array(RS_MAX(r->splat_count, (size_t)1), s->stride);
+    const unsigned char **rows = rs__malloc_array(most, sizeof *rows);
+    double *scratch = rs__malloc_array(most, sizeof *scratch);
+    int rc = r->splat_attr && rows && scratch ? 0 : RS_ENOMEM;
+    for (size_t c = 0; rc == 0 && c < t->count; c++) {
+        if (t->flags[c] & CLUSTER_BORDER) continue;
+        size_t m = 0;
+        for (uint32_t a = t->starts[c]; a < t->starts[c + 1]; a++) rows[m++] = attr + (size_t)t->perm[t->order[a]] * s->stride;
+        rs__attr_reduce(s, r->splat_attr + k++ * s->stride, rows, m, scratch);
+    }
+    free(rows);
+    free(scratch);
+    return rc;
 }
 
 /* Border cluster records (members in band indices, their modes, the tentative splat) and the final
@@ -379,7 +411,7 @@ static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t,
     rs__run *R = j->R;
     size_t nb = 0, ni = 0;
     for (size_t c = 0; c < t->count; c++) nb += t->flags[c] & CLUSTER_BORDER;
-    r->splats = rs__malloc_array(t->count - nb, sizeof *r->splats);
+    r->splats = rs__malloc_array(RS_MAX(t->count - nb, (size_t)1), sizeof *r->splats);
     r->border = rs__calloc_array(nb, sizeof *r->border);
     uint32_t *touch = rs__malloc_array(r->adj_count, sizeof *touch);
     if (!r->splats || !r->border || !touch) {
@@ -415,13 +447,14 @@ static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t,
     return 0;
 }
 
-/* The loaded tile b through the pipeline (b is freed once sorted), then its results: final splats,
- * band and border clusters. */
-static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
+/* The loaded tile b through the pipeline (b is freed once sorted), then its results: final splats
+ * (with their attribute rows from attr, the core's rows in loaded order, if not NULL), band and border
+ * clusters. */
+static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b, const unsigned char *attr)
 {
     rs__run *R = j->R;
-    tile_hook h = {R, j->tile, r, b, NULL};
-    rs__tile_opts opts = {0, &h, free_loaded, knn_radii, classify_cluster};
+    tile_hook h = {R, j->tile, r, b, NULL, attr};
+    rs__tile_opts opts = {attr != NULL, &h, free_loaded, knn_radii, classify_cluster};
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     uint32_t *band_of = NULL;
@@ -430,8 +463,9 @@ static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b)
     double t0 = rs__now();
     if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
-    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, band_of);
+    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, attr, band_of);
     if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);
+    if (rc == 0 && attr) rc = final_attrs(R, r, &t, attr);
     r->times.clustering += rs__now() - t0;
     rs__tile_out_free(&t);
     free(band_of);
@@ -445,12 +479,16 @@ static int process_tile(tile_job *j, rs__tile_result *r)
     rs__run *R = j->R;
     rs__pbuf b = {0};
     double w = 0;
-    int rc = load_tile(j, &b, &w, &r->adj, &r->adj_count);
-    r->core = R->part.streams[2 * j->tile].points + R->part.streams[2 * j->tile + 1].points;
+    size_t core = (size_t)(R->part.streams[2 * j->tile].points + R->part.streams[2 * j->tile + 1].points);
+    size_t stride = R->part.attr.stride;
+    unsigned char *attr = stride ? rs__malloc_array(RS_MAX(core, (size_t)1), stride) : NULL;   /* core rows */
+    int rc = stride && !attr ? RS_ENOMEM : load_tile(j, &b, attr, &w, &r->adj, &r->adj_count);
+    r->core = core;
     r->halo = b.n - r->core;
     r->halo_width = w;
-    if (rc == 0 && r->core) rc = resample_tile(j, r, &b);
+    if (rc == 0 && r->core) rc = resample_tile(j, r, &b, attr);
     rs__pbuf_free(&b);
+    free(attr);
     return rc;
 }
 

@@ -115,11 +115,13 @@ static unsigned char *make_las14(size_t n, size_t *size, size_t crs_vlr[2], size
     return b;
 }
 
-/* Resample in to out in format fmt with the default parameters. */
+/* Resample in to out in format fmt with the default parameters, without attributes (the geometry
+ * checks of check_las_output; test_las_attributes has them). */
 static int run(const char *in, const char *out, rs_format fmt)
 {
     rs_stream_opts o = rs_stream_opts_default();
     o.format = fmt;
+    o.attributes = "none";
     o.memory_bytes = 256u << 20;
     return rs_stream_run(rs_test_ctx(), in, out, &o, NULL);
 }

@@ -100,22 +100,26 @@ double rs_test_gauss(unsigned long long *s)
 }
 
 /* Splats of a binary PLY written by rs_writer (72-byte records: centre, normal, radius, major, axes,
- * curvatures, count). Returns the count or -1; *out malloc'd. */
+ * curvatures, count; the attribute properties after them skipped). Returns the count or -1; *out
+ * malloc'd. */
 long rs_test_read_splats(const char *path, rs_splat **out)
 {
     FILE *f = fopen(path, "rb");
     if (!f) return -1;
-    char line[256];
+    char line[256], type[32];
     long n = -1;
+    size_t row = 0;
     while (fgets(line, sizeof line, f)) {
         sscanf(line, "element vertex %ld", &n);
+        if (sscanf(line, "property %31s", type) == 1)
+            row += !strcmp(type, "double") ? 8 : !strcmp(type, "uchar") ? 1 : 4;
         if (strcmp(line, "end_header\n") == 0) break;
     }
-    rs_splat *s = n >= 0 ? calloc((size_t)n + 1, sizeof *s) : NULL;
+    rs_splat *s = n >= 0 && row >= 72 && row <= 1024 ? calloc((size_t)n + 1, sizeof *s) : NULL;
     for (long i = 0; s && i < n; i++) {
-        unsigned char r[72];
+        unsigned char r[1024];
         float v[11];
-        if (fread(r, 1, sizeof r, f) != sizeof r) {
+        if (fread(r, 1, row, f) != row) {
             free(s);
             s = NULL;
             break;

@@ -119,19 +119,30 @@ awk 'NR == 2 { for (i = 1; i <= 105; i++) print "bye" i } { print }' "$T/a.ply" 
 [ "$(grep -c "^resplat: warning: .*unknown keyword 'bye[0-9]*' skipped$" "$T/err")" -eq 100 ] &&
     grep -q "^resplat: warning: 5 more warnings not shown$" "$T/err" || fail "105 warnings: $(tail -n 3 "$T/err")"
 
-# attributes the splats do not carry are named once: PLY properties, text columns, LAS fields
-awk '/^property [a-z0-9]* z$/ { print; print "property uchar red"; next } /^end_header$/ { print; body = 1; next }
-     body { print $0, 7; next } { print }' "$T/a.ply" >"$T/red.ply"
+# attributes the splats do not carry are named once, and only those: what --attributes leaves out,
+# unnamed text columns, LAS flag bits; the others reach the output
+awk '/^property [a-z0-9]* z$/ { print; print "property uchar red"; print "property list uchar int idx"; next }
+     /^end_header$/ { print; body = 1; next } body { print $0, 7, 1, 3; next } { print }' "$T/a.ply" >"$T/red.ply"
 "$R" "$T/red.ply" -o "$T/b.ply" 2>"$T/err" || fail "red.ply: $(cat "$T/err")"
-[ "$(grep -c "^resplat: warning: .*red.ply: header line [0-9]*: vertex properties red ignored (splats carry position and normal only)$" "$T/err")" -eq 1 ] ||
-    fail "ignored PLY property not named: $(cat "$T/err")"
+[ "$(grep -c "^resplat: warning: .*red.ply: header line [0-9]*: vertex properties idx not carried per splat$" "$T/err")" -eq 1 ] &&
+    grep -q "^property uchar red$" "$T/b.ply" || fail "PLY list property not named, or red not carried: $(cat "$T/err")"
+"$R" --attributes none "$T/red.ply" -o "$T/b.ply" 2>"$T/err" || fail "red.ply --attributes none: $(cat "$T/err")"
+[ "$(grep -c "^resplat: warning: .*red.ply: header line [0-9]*: vertex properties red, idx not carried per splat$" "$T/err")" -eq 1 ] &&
+    ! grep -q "^property uchar red$" "$T/b.ply" || fail "--attributes none: red not named as dropped: $(cat "$T/err")"
 printf '0 0 0 5\n1 0 0 5\n0 1 0 5\n' >"$T/four.xyz"
-"$R" "$T/four.xyz" -o "$T/b.ply" 2>"$T/err" && grep -q "^resplat: warning: .*four.xyz: line 1: column 4 ignored" "$T/err" ||
-    fail "ignored text column not named: $(cat "$T/err")"
+"$R" "$T/four.xyz" -o "$T/b.ply" 2>"$T/err" && grep -q "^resplat: warning: .*four.xyz: line 1: columns 4 not carried per splat" "$T/err" ||
+    fail "unnamed text column not named: $(cat "$T/err")"
 if [ -r "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" ]; then
     "$R" "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" -o "$T/b.ply" 2>"$T/err" &&
-        grep -q "^resplat: warning: .*autzen_trim.las: header: point format 3: intensity, .*, GPS time, RGB ignored" "$T/err" ||
-        fail "ignored LAS fields not named: $(cat "$T/err")"
+        grep -q "^resplat: warning: .*autzen_trim.las: header: point format 3: fields scan direction, edge of flight line, synthetic, key-point and withheld flags not carried per splat$" "$T/err" ||
+        fail "dropped LAS flags not named: $(cat "$T/err")"
+    "$R" --attributes rgb,classification "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" -o "$T/b.ply" 2>"$T/err" &&
+        grep -q "^resplat: warning: .*point format 3: fields intensity, return_number, number_of_returns, scan_angle, user_data, point_source_id, gps_time, scan direction" "$T/err" ||
+        fail "LAS fields left out by --attributes not named: $(cat "$T/err")"
+    "$R" --attributes red,nosuch "${RS_SHARED_DATA:-../shared/data}/lidar/autzen_trim.las" -o "$T/b.ply" 2>"$T/err" &&
+        fail "--attributes nosuch accepted"
+    [ "$(wc -l <"$T/err")" -eq 1 ] && grep -q "'nosuch' is not an attribute of the input (it has: intensity" "$T/err" ||
+        fail "--attributes nosuch: $(cat "$T/err")"
 fi
 
 # resplat-eval --json: one document with the inputs, the settings, the measures and the costs

@@ -6,18 +6,23 @@
 # (resplat-gen scene -n 1M and 10M --seed 1), each with -j1 and -j2, read from the file and through
 # stdin, at the default tiling and with --tile-points 20000 (many tiles), and cmp's each pair of
 # outputs; the generated clouds themselves are compared as well. One line per case, then a summary.
-# Usage: sh bench/compare.sh [--quick] COMMIT     (--quick leaves out the 10M cloud)
+# Usage: sh bench/compare.sh [--quick] [--new-args ARGS] COMMIT
+#   --quick leaves out the 10M cloud; --new-args gives this tree's resplat extra arguments (split on
+#   spaces), e.g. --new-args "--attributes none" against a commit from before attributes existed.
 # Exits 0 if every case is identical, 1 if any differs or fails, 2 on bad usage.
-usage() { echo "usage: sh bench/compare.sh [--quick] COMMIT" >&2; exit 2; }
+usage() { echo "usage: sh bench/compare.sh [--quick] [--new-args ARGS] COMMIT" >&2; exit 2; }
 quick=0
 commit=
-for a in "$@"; do
-    case $a in
+new_args=
+while [ $# -gt 0 ]; do
+    case $1 in
     --quick) quick=1 ;;
-    -h | --help) sed -n '2,10s/^# \{0,1\}//p' "$0"; exit 0 ;;
+    --new-args) [ $# -ge 2 ] || usage; new_args=$2; shift ;;
+    -h | --help) sed -n '2,12s/^# \{0,1\}//p' "$0"; exit 0 ;;
     -*) usage ;;
-    *) [ -z "$commit" ] || usage; commit=$a ;;
+    *) [ -z "$commit" ] || usage; commit=$1 ;;
     esac
+    shift
 done
 [ -n "$commit" ] || usage
 root=$(cd "$(dirname "$0")/.." && pwd) || exit 2
@@ -81,7 +86,8 @@ cases() {
                 [ "$tiling" = default ] || set -- "$@" --tile-points "$tiling"
                 label="$(printf '%-40s' "$name") -j$j $mode tiles=$tiling"
                 run "$OLD" "$W/old.ply" "$mode" "$in" "$@"; rc_old=$?
-                run "$NEW" "$W/new.ply" "$mode" "$in" "$@"; rc_new=$?
+                # shellcheck disable=SC2086 # new_args split on spaces on purpose
+                run "$NEW" "$W/new.ply" "$mode" "$in" "$@" $new_args; rc_new=$?
                 if [ "$rc_old" -ne 0 ] || [ "$rc_new" -ne 0 ]; then
                     failed=$((failed + 1))
                     echo "FAILED     $label: exit $rc_old (reference), $rc_new (this tree): $(cat "$W/old.ply.err" "$W/new.ply.err" | head -n 1)"
@@ -94,7 +100,7 @@ cases() {
     done
 }
 
-echo "compare: $commit ($(git rev-parse --short "$rev")) against this tree ($(git rev-parse --short HEAD)$(git diff --quiet HEAD 2>/dev/null || echo ' + uncommitted changes'))"
+echo "compare: $commit ($(git rev-parse --short "$rev")) against this tree ($(git rev-parse --short HEAD)$(git diff --quiet HEAD 2>/dev/null || echo ' + uncommitted changes'))${new_args:+, this tree with $new_args}"
 if [ -z "$data" ]; then
     failed=$((failed + 1)); echo "FAILED     shared data: no folder ${RS_SHARED_DATA:-../shared/data}"
 fi

@@ -249,8 +249,18 @@ static void test_autzen_las_out(void)
     check_las_output(in, out, ply, crs, evlr);
 }
 
+/* The writer's warnings, kept for the checks. */
+static char warned[600];
+static int warn_count;
+static void on_warning(void *user, const char *msg)
+{
+    (void)user;
+    snprintf(warned, sizeof warned, "%s", msg);
+    warn_count++;
+}
+
 /* Points from a non-LAS source: scale 0.0001 and whole-unit offsets; an extent beyond 2^32 * 0.0001
- * gets the finest power of ten that fits (0.001 for 1e6). */
+ * gets the finest power of ten that fits (0.001 for 1e6), with a warning naming it. */
 static void test_las_scale_from_extent(void)
 {
     const double spans[2] = {100.0, 1e6}, want[2] = {1e-4, 1e-3};
@@ -265,8 +275,12 @@ static void test_las_scale_from_extent(void)
         const char *path = rs_test_tmp("pts.las");
         rs_writer *w;
         ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 0, NULL), 0);
+        rs_writer_set_warning(w, on_warning, NULL);
+        warn_count = 0;
         ASSERT_EQ(rs_writer_points(w, xyz, nrm, 50), 0);
         ASSERT_EQ(rs_writer_finish(w), 0);
+        ASSERT_EQ(warn_count, t);
+        if (t) ASSERT_TRUE(strstr(warned, "pts.las: LAS scale 0.001 used (the extent") != NULL);
         size_t len = 0;
         unsigned char *b = read_bytes(path, &len);
         ASSERT_TRUE(b && len == 375 + 54 + 3 * 192 + 50 * (30 + 12));
@@ -287,6 +301,61 @@ static void test_las_scale_from_extent(void)
         free(got);
         free(gn);
     }
+}
+
+/* Points with attributes: LAS names to their fields (format 8 for red green blue nir), the others to
+ * extra bytes; read back as the same attributes; the by-return counts from return_number. */
+static void test_las_attributes(void)
+{
+    static const char *const names[] = {"red", "green", "blue", "nir", "intensity", "classification", "return_number",
+                                        "number_of_returns", "gps_time", "foo", "bar"};
+    rs_attr_schema s;
+    memset(&s, 0, sizeof s);
+    for (int i = 0; i < 11; i++)
+        ASSERT_EQ(rs_attr_add(&s, names[i], i == 5 || i == 6 || i == 7 ? RS_ATTR_MAJORITY : RS_ATTR_MEAN,
+                              i == 8 || i == 10 ? RS_ATTR_F64 : RS_ATTR_F32), 0);
+    double xyz[3 * 10];
+    float nrm[3 * 10];
+    unsigned char rows[10][64];
+    ASSERT_TRUE(s.stride <= sizeof rows[0]);
+    for (int p = 0; p < 10; p++) {
+        for (int k = 0; k < 3; k++) xyz[3 * p + k] = p + 0.1 * k, nrm[3 * p + k] = (float)(k == 2);
+        const double v[11] = {p * 20, 255 - p, 7, 100 + p, 1000 * p, p % 3 + 1, p % 4 + 1, 4, 4e8 + p * 0.125, p * 0.5, 1e10 + p};
+        for (int i = 0; i < 11; i++) rs_attr_set(&s, rows[p], (unsigned)i, v[i]);
+    }
+    unsigned char packed[10 * 64];
+    for (int p = 0; p < 10; p++) memcpy(packed + (size_t)p * s.stride, rows[p], s.stride);
+    const char *path = rs_test_tmp("attrs.las");
+    rs_writer *w;
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, RS_FMT_LAS, RS_CONTENT_POINTS, 10, NULL), 0);
+    ASSERT_EQ(rs_writer_set_attributes(w, &s), 0);
+    ASSERT_EQ(rs_writer_points_attrs(w, xyz, nrm, packed, 10), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    size_t len = 0;
+    unsigned char *b = read_bytes(path, &len);
+    ASSERT_TRUE(b && b[104] == 8 && le16(b + 105) == 38 + 12 + 4 + 8);
+    ASSERT_EQ(le64(b + 255), 3);   /* return numbers 1 2 3 4 1 2 3 4 1 2 */
+    ASSERT_EQ(le64(b + 263), 3);
+    ASSERT_EQ(le64(b + 271), 2);
+    ASSERT_EQ(le64(b + 279), 2);
+    free(b);
+    rs_reader *r = NULL;
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
+    const rs_attr_schema *g = rs_reader_attributes(r);
+    double back[30];
+    unsigned char got[10 * 128];
+    size_t n = 0;
+    ASSERT_TRUE(g->stride <= 128);
+    ASSERT_EQ(rs_reader_read_attrs(r, back, NULL, got, 10, &n), 0);
+    ASSERT_EQ(n, 10);
+    for (int p = 0; p < 10; p++)
+        for (int i = 0; i < 11; i++) {
+            int j = rs_attr_find(g, names[i]);
+            ASSERT_TRUE(j >= 0);
+            ASSERT_TRUE(g->attr[j].kind == s.attr[i].kind);
+            ASSERT_NEAR(rs_attr_get(g, got + (size_t)p * g->stride, (unsigned)j), rs_attr_get(&s, rows[p], (unsigned)i), 1e-9);
+        }
+    rs_reader_free(r);
 }
 
 /* Points without normals: format 6 records of 30 bytes, no extra-bytes record. */
@@ -390,6 +459,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_autzen_las_out);
     RUN_TEST(test_las_scale_from_extent);
     RUN_TEST(test_las_points_plain);
+    RUN_TEST(test_las_attributes);
     RUN_TEST(test_las_coarse_scale);
     RUN_TEST(test_las_reader_hostile);
     return rs_test_finish(argv[0]);

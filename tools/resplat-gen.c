@@ -507,19 +507,21 @@ typedef struct opts {
     const char *shape, *out;
     uint64_t count, seed;
     double noise;
-    int normals, force;
+    int normals, force, colour;
     rs_format fmt;
 } opts;
 
 /* Print the usage text to f. */
 static void usage(FILE *f)
 {
-    fprintf(f, "usage: resplat-gen SHAPE [-n COUNT] [--seed S] [--noise SIGMA] [--normals]\n"
+    fprintf(f, "usage: resplat-gen SHAPE [-n COUNT] [--seed S] [--noise SIGMA] [--normals] [--colour]\n"
                "                   [--format ply|ply-ascii|ply-be|xyz] [-f] [-o OUT|-]\n"
                "Writes COUNT points (default 100000; suffixes k M G) sampled uniformly by area on SHAPE.\n"
                "  --seed S       random seed (default 1); output is byte-identical for equal arguments\n"
                "  --noise SIGMA  Gaussian displacement along the normal, std SIGMA model units (default 0)\n"
                "  --normals      write the exact outward unit normals (nx ny nz)\n"
+               "  --colour       write red green blue (uchar, smooth in the position) and intensity\n"
+               "                 (float, from the normal); the positions are those without it\n"
                "  --format F     ply (binary little-endian, default), ply-ascii, ply-be, xyz\n"
                "  -o OUT         output file, - for stdout (default); -f writes binary to a terminal\n"
                "shapes:\n");
@@ -600,6 +602,7 @@ static int parse_args(int argc, char **argv, opts *o, char *err, size_t err_size
         } else if (strcmp(a, "--") == 0) only_pos = 1;
         else if (strcmp(a, "-h") == 0 || strcmp(a, "--help") == 0) return 1;
         else if (strcmp(a, "--normals") == 0) o->normals = 1;
+        else if (strcmp(a, "--colour") == 0 || strcmp(a, "--color") == 0) o->colour = 1;
         else if (strcmp(a, "-f") == 0 || strcmp(a, "--force") == 0) o->force = 1;
         else if (strcmp(a, "-n") == 0 || strcmp(a, "--count") == 0 || strcmp(a, "--seed") == 0 ||
                  strcmp(a, "--noise") == 0 || strcmp(a, "--format") == 0 || strcmp(a, "-o") == 0) {
@@ -641,25 +644,48 @@ static void gen_free(gen *g)
     free(g->tri_nrm);
 }
 
+/* The colour and intensity attributes of n points (--colour): red green blue smooth in the position
+ * (period about 2 model units), intensity from the normal's z, whole numbers; no random draw, so the
+ * points are those of a run without them. */
+static void fill_colour(const rs_attr_schema *s, unsigned char *rows, const double *xyz, const float *nrm, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        unsigned char *row = rows + i * s->stride;
+        for (unsigned k = 0; k < 3; k++) rs_attr_set(s, row, k, floor(127.5 + 127.5 * sin(3.0 * xyz[3 * i + k] + k)));
+        rs_attr_set(s, row, 3, floor(500.0 + 499.0 * nrm[3 * i + 2]));
+    }
+}
+
 /* Generate and write all points. 0, or -1 with a message in err. */
 static int run(gen *g, const opts *o, rs_ctx *ctx, char *err, size_t err_size)
 {
     rs_writer *w = NULL;
+    rs_attr_schema s;
+    memset(&s, 0, sizeof s);
+    if (o->colour) {
+        rs_attr_add(&s, "red", RS_ATTR_MEAN, RS_ATTR_F32);
+        rs_attr_add(&s, "green", RS_ATTR_MEAN, RS_ATTR_F32);
+        rs_attr_add(&s, "blue", RS_ATTR_MEAN, RS_ATTR_F32);
+        rs_attr_add(&s, "intensity", RS_ATTR_MEAN, RS_ATTR_F32);
+    }
     double *xyz = malloc(3 * BATCH * sizeof *xyz);
     float *nrm = malloc(3 * BATCH * sizeof *nrm);
+    unsigned char *rows = o->colour ? malloc(BATCH * s.stride) : NULL;
     int rc = -1;
-    if (!xyz || !nrm) {
+    if (!xyz || !nrm || (o->colour && !rows)) {
         snprintf(err, err_size, "out of memory");
         goto done;
     }
     if (rs_writer_open(ctx, &w, o->out, o->fmt, RS_CONTENT_POINTS, o->count, NULL) < 0) goto done_api;
     rs_writer_set_normals(w, o->normals);
+    if (o->colour && rs_writer_set_attributes(w, &s) < 0) goto fail_write;
     rng r;
     rng_seed(&r, o->seed);
     for (uint64_t done = 0; done < o->count;) {
         size_t n = o->count - done < BATCH ? (size_t)(o->count - done) : BATCH;
         gen_fill(g, &r, xyz, nrm, n);
-        if (rs_writer_points(w, xyz, o->normals ? nrm : NULL, n) < 0) goto fail_write;
+        if (rows) fill_colour(&s, rows, xyz, nrm, n);
+        if (rs_writer_points_attrs(w, xyz, o->normals ? nrm : NULL, rows, n) < 0) goto fail_write;
         done += n;
     }
     rc = rs_writer_finish(w);
@@ -669,6 +695,7 @@ fail_write:
 done_api:
     if (rc < 0) snprintf(err, err_size, "%s", rs_ctx_last_error(ctx));
 done:
+    free(rows);
     free(nrm);
     free(xyz);
     return rc < 0 ? -1 : 0;

@@ -209,8 +209,9 @@ RS_API void rs_result_free(rs_result *r);
 /* Formats are detected from content: PLY (ascii, binary LE/BE), LAS 1.0-1.4, OBJ (v lines),
  * XYZ text (spaces, tabs or commas, '#' comments; columns from a first line of names such as
  * "x y z nx ny nz red" or "//X,Y,Z", else 3-5 numbers x y z, 6 x y z nx ny nz, 7 or more x y z and
- * ignored columns; normals only from columns named so), PTS (a count line, then x y z intensity r g b);
- * zstd-compressed input of any of them is decompressed on the fly. */
+ * ignored columns; normals only from columns named so, other named columns are attributes), PTS (a
+ * count line, then x y z intensity r g b: attributes); zstd-compressed input of any of them is
+ * decompressed on the fly. */
 typedef struct rs_reader rs_reader;
 
 /* Open path ("-" = stdin; path borrowed for the call) and read its header. *out is owned by the
@@ -219,7 +220,7 @@ typedef struct rs_reader rs_reader;
 RS_API int rs_reader_open(rs_ctx *ctx, rs_reader **out, const char *path);
 /* rs_reader_open for text input whose columns are declared: columns (borrowed for the call) lists the
  * names of the columns in order, comma-separated ("x,y,z,intensity,red,green,blue"); x y z must be
- * named, nx ny nz all or none, any other name is an ignored column. A first line of names in the file
+ * named, nx ny nz all or none, any other name is an attribute (rs_reader_attributes). A first line of names in the file
  * is then skipped. RS_EPARAM if the input is not text. One thread per ctx. */
 RS_API int rs_reader_open_columns(rs_ctx *ctx, rs_reader **out, const char *path, const char *columns);
 /* As rs_reader_open, on the size bytes at data instead of a file: data is borrowed until rs_reader_free
@@ -278,10 +279,12 @@ typedef enum rs_format {
     RS_FMT_PLY_ASCII,
     RS_FMT_PLY_BE,         /* binary_big_endian PLY */
     RS_FMT_XYZ,            /* text: x y z nx ny nz (points) or the splat properties in PLY order */
-    RS_FMT_LAS             /* LAS 1.4, point data format 6; the splat properties (a point's normal) as
-                              extra bytes nx ny nz radius major_x major_y major_z axis_major axis_minor
-                              k1 k2 (float) point_count (int32); scale 0.0001 unless the input was LAS
-                              (rs_writer_copy_georef) */
+    RS_FMT_LAS             /* LAS 1.4, point data format 6 (7 with red green blue attributes, 8 with
+                              nir too); the splat properties (a point's normal) as extra bytes nx ny nz
+                              radius major_x major_y major_z axis_major axis_minor k1 k2 (float)
+                              point_count (int32), then the attributes without a LAS field; scale
+                              0.0001 (coarser if the extent needs it: rs_writer_set_warning) unless the
+                              input was LAS (rs_writer_copy_georef) */
 } rs_format;
 
 typedef enum rs_content { RS_CONTENT_SPLATS = 0, RS_CONTENT_POINTS } rs_content;

@@ -4,8 +4,10 @@
 #include "stream/stream_run.h"
 #include "test.h"
 
-/* A result with every kind of field filled: 2 final splats, 2 border clusters, a band of 5 points,
- * 3 adjacent tiles, times and counts. */
+#define STRIDE 12   /* attribute rows of the made-up result: a double and a float */
+
+/* A result with every kind of field filled: 2 final splats with attribute rows, 2 border clusters,
+ * a band of 5 points with rows, 3 adjacent tiles, times and counts. */
 static int make_result(rs__tile_result *r)
 {
     memset(r, 0, sizeof *r);
@@ -13,7 +15,10 @@ static int make_result(rs__tile_result *r)
     r->splats = calloc(2, sizeof *r->splats);
     r->border_count = 2;
     r->border = calloc(2, sizeof *r->border);
-    if (!r->splats || !r->border || rs__band_alloc(&r->band, 5) < 0) return -1;
+    r->splat_attr = malloc(2 * STRIDE);
+    if (!r->splats || !r->border || !r->splat_attr || rs__band_alloc(&r->band, 5, STRIDE) < 0) return -1;
+    for (size_t i = 0; i < 2 * STRIDE; i++) r->splat_attr[i] = (unsigned char)(7 * i + 1);
+    for (size_t i = 0; i < 5 * STRIDE; i++) r->band.attr[i] = (unsigned char)(3 * i + 2);
     for (size_t i = 0; i < 2; i++) {
         r->splats[i].center[0] = 1.5 + (double)i, r->splats[i].radius = 0.25f, r->splats[i].point_count = 7 + (uint32_t)i;
         rs__bclus *c = &r->border[i];
@@ -45,8 +50,8 @@ static void test_tile_round_trip(void)
     rs__tile_result a, b;
     rs__wire w = {0};
     ASSERT_EQ(make_result(&a), 0);
-    ASSERT_EQ(rs__wire_put_tile(&w, &a, 4, 0x1234), 0);
-    ASSERT_EQ(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8), 0);
+    ASSERT_EQ(rs__wire_put_tile(&w, &a, 4, 0x1234, STRIDE), 0);
+    ASSERT_EQ(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8, STRIDE), 0);
     ASSERT_EQ(b.done, 1);
     ASSERT_EQ(b.splat_count, 2);
     ASSERT_TRUE(!memcmp(a.splats, b.splats, 2 * sizeof *a.splats));
@@ -65,6 +70,8 @@ static void test_tile_round_trip(void)
     ASSERT_TRUE(!memcmp(a.band.xyz, b.band.xyz, 15 * sizeof(double)));
     ASSERT_TRUE(!memcmp(a.band.nrm, b.band.nrm, 15 * sizeof(float)));
     ASSERT_TRUE(!memcmp(a.band.h, b.band.h, 5 * sizeof(float)) && !memcmp(a.band.rk, b.band.rk, 5 * sizeof(float)));
+    ASSERT_TRUE(b.splat_attr && !memcmp(a.splat_attr, b.splat_attr, 2 * STRIDE));
+    ASSERT_TRUE(b.band.attr && !memcmp(a.band.attr, b.band.attr, 5 * STRIDE));
     ASSERT_EQ(b.adj_count, 3);
     ASSERT_EQ(b.adj[2], 6);
     ASSERT_TRUE(!memcmp(&a.times, &b.times, sizeof a.times));
@@ -75,15 +82,15 @@ static void test_tile_round_trip(void)
     rs__tile_result_free(&b);
     /* every prefix, another tile, another partition, a tile index beyond the grid, a changed byte */
     for (size_t n = 0; n < w.n; n++) {
-        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, n, 4, 0x1234, 8) < 0);
-        ASSERT_TRUE(!b.splats && !b.border && !b.band.xyz && !b.adj);
+        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, n, 4, 0x1234, 8, STRIDE) < 0);
+        ASSERT_TRUE(!b.splats && !b.border && !b.band.xyz && !b.adj && !b.splat_attr && !b.band.attr);
     }
-    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 3, 0x1234, 8) < 0);
-    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1235, 8) < 0);
-    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 6) < 0);
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 3, 0x1234, 8, STRIDE) < 0);
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1235, 8, STRIDE) < 0);
+    ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 6, STRIDE) < 0);
     for (size_t i = 0; i < w.n; i += 5) {
         w.p[i] ^= 0x10;
-        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8) < 0);
+        ASSERT_TRUE(rs__wire_get_tile(&b, w.p, w.n, 4, 0x1234, 8, STRIDE) < 0);
         w.p[i] ^= 0x10;
     }
     rs__tile_result_free(&a);

@@ -156,11 +156,11 @@ static int manifest_text(const rs_dist *d, const char *in_path, char *buf, size_
                      "resplat work directory, version 1 (delete it to start again)\n%s\n"
                      "params k %u cone %.17g sigma_pos %.17g sigma_normal %.17g threshold %.17g weights %.17g %.17g "
                      "max_cluster %u max_iter %u tolerance %.17g raw_centroid %d target %llu ratio %.17g max_error "
-                     "%.17g relative %d\nengine memory %llu tile_points %.17g columns %.500s\n",
+                     "%.17g relative %d\nengine memory %llu tile_points %.17g columns %.500s attributes %.500s\n",
                      input, p->k, p->cone_deg, p->sigma_pos, p->sigma_normal, p->threshold, p->w_pos, p->w_normal,
                      p->max_cluster, p->max_iter, p->tolerance, p->raw_centroid, (unsigned long long)p->target_count,
                      p->target_ratio, p->max_error, p->max_error_relative, (unsigned long long)d->o.memory_bytes,
-                     d->o.tile_points, d->o.columns ? d->o.columns : "-");
+                     d->o.tile_points, d->o.columns ? d->o.columns : "-", d->o.attributes ? d->o.attributes : "all");
     return n > 0 && (size_t)n < size ? 0 : RS_EPARAM;
 }
 
@@ -218,6 +218,8 @@ static int load_part(rs_dist *d)
     rc = rs__wire_get_part(R, &d->info, buf, size);
     free(buf);
     if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s: %s", path, rc == RS_ENOMEM ? "out of memory" : "damaged or written by another build");
+    R->st.attributes = R->part.attr;
+    if (rs__run_plan_attrs(R) < 0) return run_failed(d, R->status);
     if (d->info.tile_points != R->tile_points)
         return rs__ctx_fail(d->ctx, RS_EFORMAT, "%s: tiles of %.0f points, this run plans %.0f", path, d->info.tile_points, R->tile_points);
     R->st.input_normals = d->info.input_normals;
@@ -225,7 +227,9 @@ static int load_part(rs_dist *d)
     if (R->part.grid.tile_count == 0) return 0;
     dir_path(d, path, sizeof path, "tiles.zst");
     rc = rs__spill_open_file(&R->part.tiles_spill, R->loop, path, d->o.zstd_level, R->part.with_normals, err, sizeof err);
-    return rc < 0 ? rs__ctx_fail(d->ctx, rc, "%s", err) : 0;
+    if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s", err);
+    rs__spill_set_attrs(R->part.tiles_spill, R->part.attr.stride);
+    return 0;
 }
 
 /* Partition the input as rs_stream_run does, into the work directory: the tile file, the record,
@@ -240,6 +244,7 @@ static int partition(rs_dist *d, const char *in_path, const char *manifest)
     R->tiles_path = tmp;
     double t0 = rs__now();
     int rc = rs__part_spool(R, in_path);
+    if (rc == 0) rc = rs__run_plan_attrs(R);   /* as rs_stream_run: the rows count in the tile size */
     if (rc == 0 && R->part.points) rc = rs__part_bin(R);
     R->tiles_path = NULL;
     if (rc == 0 && R->part.tiles_spill && rs__spill_sync(R->part.tiles_spill) < 0)
@@ -314,6 +319,7 @@ int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
     free(old);
     rc = d->resumed ? load_part(d) : partition(d, in_path, manifest);
     if (rc == 0 && d->resumed) rc = clear_dir(d, 1);   /* no other rank runs yet */
+    if (rc == 0 && d->resumed && R->part.attr.count) rc = rs_writer_set_attributes(R->w, &R->part.attr);
     if (rc == 0 && d->resumed) rc = georef_again(d, in_path);
     if (rc == 0 && R->part.grid.tile_count) rc = run_failed(d, rs__run_tiles_init(R));
     return rc;
@@ -356,7 +362,7 @@ int rs_dist_tile_run(rs_dist *d, size_t t)
         char name[64];
         rs__wire wire = {0};
         tile_name(name, sizeof name, t);
-        rc = rs__wire_put_tile(&wire, res, (uint32_t)t, d->info.run_id);
+        rc = rs__wire_put_tile(&wire, res, (uint32_t)t, d->info.run_id, R->part.attr.stride);
         if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
         if (rc == 0) rc = file_put(d, name, wire.p, wire.n);
         rs__wire_free(&wire);
@@ -383,7 +389,7 @@ int rs_dist_commit_ready(rs_dist *d, size_t *committed)
         }
         if (rc < 0) break;
         rs__tile_result *res = &R->tiles.res[t];
-        rc = rs__wire_get_tile(res, buf, size, (uint32_t)t, d->info.run_id, tiles);
+        rc = rs__wire_get_tile(res, buf, size, (uint32_t)t, d->info.run_id, tiles, R->part.attr.stride);
         free(buf);
         if (rc < 0) {
             rc = rs__ctx_fail(d->ctx, rc, "%s: %s", path, rc == RS_ENOMEM ? "out of memory" : "damaged, or not of this partition");

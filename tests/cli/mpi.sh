@@ -104,5 +104,18 @@ mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -o "$T/e.ply" --work-dir 
     fail "damaged tile file: not one line naming the rank, the tile and the file: $(cat "$T/err")"
 [ -e "$T/e.ply" ] && fail "damaged tile file: output written"
 
+# attributes (colour and intensity): carried through the tile results, fresh and resumed
+"$BIN/resplat-gen" scene -n 200000 --seed 3 --colour -o "$T/col.ply" || fail "resplat-gen --colour"
+"$BIN/resplat" "$T/col.ply" --tile-points 10000 -o "$T/col-ref.ply" 2>"$T/err" || fail "resplat colour: $(cat "$T/err")"
+grep -aq '^property uchar red' "$T/col-ref.ply" || fail "colour: the reference has no red"
+mpi 3 "$BIN/resplat-mpi" "$T/col.ply" --tile-points 10000 -o "$T/col-mpi.ply" --work-dir "$T/w5" </dev/null 2>"$T/err" ||
+    fail "colour: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/col-ref.ply" "$T/col-mpi.ply" || fail "colour: output differs from resplat's"
+rm -f "$T/col-mpi.ply" "$T/w5"/tile-00000[0-4].res
+mpi 2 "$BIN/resplat-mpi" "$T/col.ply" --tile-points 10000 -o "$T/col-mpi.ply" --work-dir "$T/w5" </dev/null 2>"$T/err" ||
+    fail "colour resumed: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/col-ref.ply" "$T/col-mpi.ply" || fail "colour resumed: output differs from resplat's"
+grep -q " 5 run now, .* (partition reused)" "$T/err" || fail "colour resumed: counts: $(cat "$T/err")"
+
 [ "$fails" -eq 0 ] || exit 1
 echo "mpi: ok ($tiles tiles; the resumed run reused $done_before)"

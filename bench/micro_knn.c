@@ -1,5 +1,6 @@
 /* micro_knn.c - checks rs__kd_knn_leaves against rs__kd_knn on random, degenerate and real clouds, and
- * times kd build, per-point kNN and leaf-batched kNN (minimum of repeated runs).
+ * times kd build, per-point kNN and leaf-batched kNN (minimum of repeated runs, in CPU seconds of the
+ * process, which a shared machine's other work inflates less than the wall clock).
  * Build: gcc -O2 -std=c11 -D_POSIX_C_SOURCE=200809L -Iinclude -Isrc bench/micro_knn.c \
  *        build/perf/libresplat.a $(pkg-config --libs libzstd libuv libpng) -lm -lpthread -o build/perf/micro_knn
  * Run:   build/perf/micro_knn [cloud.ply [reps [a|p|l|b]]]   (a: checks + all timings) */
@@ -7,8 +8,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "core/core.h"
+
+/* CPU seconds of this (single-threaded) process. */
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static unsigned long long rng = 88172645463325252ull;
 static double urand(void)
@@ -93,18 +103,18 @@ static void timing(const double *xyz, size_t n, size_t k, int reps, char mode)
     double *kth = malloc(n * sizeof *kth), d2[RS__KNN_MAX];
     for (int r = 0; r < reps; r++) {
         rs__kdtree *kd;
-        double t0 = rs__now();
+        double t0 = cpu_now();
         rs__kd_build(&kd, xyz, n);
-        double t1 = rs__now();
+        double t1 = cpu_now();
         const uint32_t *ord = rs__kd_order(kd);
         for (size_t t = 0; t < n && (mode == 'a' || mode == 'p'); t++) rs__kd_knn(kd, &xyz[3 * (size_t)ord[t]], k, &nbr[ord[t] * k], d2);
-        double t2 = rs__now();
+        double t2 = cpu_now();
         if (mode == 'a' || mode == 'l') rs__kd_knn_leaves(kd, k, 0, rs__kd_leaf_count(kd), nbr, kth, NULL);
-        double t3 = rs__now();
+        double t3 = cpu_now();
         tb = RS_MIN(tb, t1 - t0), tq = RS_MIN(tq, t2 - t1), tl = RS_MIN(tl, t3 - t2);
         rs__kd_free(kd);
     }
-    printf("n %zu k %zu: build %.4f s, per-point knn %.4f s, leaf knn %.4f s\n", n, k, tb, tq, tl);
+    printf("n %zu k %zu (CPU s): build %.4f s, per-point knn %.4f s, leaf knn %.4f s\n", n, k, tb, tq, tl);
     free(nbr), free(kth);
 }
 

@@ -428,8 +428,14 @@ static void batch_leaf(batch_state *s, size_t ni)
                 double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
                 d[j] = dx * dx + dy * dy + dz * dz;
             }
-            for (size_t j = 0; j < m; j++)
-                if (d[j] <= s->worst[qi]) batch_insert(s, qi, d[j], nd->begin + (uint32_t)j);
+            /* The candidates within the k-th distance on entry, gathered without a branch (about
+             * a third pass, in no pattern a predictor learns); the test again at insertion drops
+             * those that the leaf's earlier insertions put beyond it. */
+            uint32_t c[LEAF_SIZE], nc = 0;
+            double worst = s->worst[qi];
+            for (size_t j = 0; j < m; j++) c[nc] = (uint32_t)j, nc += d[j] <= worst;
+            for (uint32_t a = 0; a < nc; a++)
+                if (d[c[a]] <= s->worst[qi]) batch_insert(s, qi, d[c[a]], nd->begin + c[a]);
         }
     }
     batch_bound(s);

@@ -420,23 +420,31 @@ static void batch_leaf(batch_state *s, size_t ni)
     const kd_node *nd = &s->kd->nodes[ni];
     const double *p = &s->kd->pts[3 * (size_t)nd->begin], *b = &s->kd->box[6 * ni];
     size_t m = nd->end - nd->begin;
+    /* The queries whose k-th distance reaches the box (under half of them), gathered without a
+     * branch on the outcome; a tie on the box distance, rare, reads the query's k-th index. */
+    uint32_t qs[LEAF_SIZE], nq = 0;
     for (size_t qi = 0; qi < s->m; qi++) {
+        double g = point_gap2(&s->q[3 * qi], b);
+        int take = g < s->worst[qi];
+        if (g == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
+        qs[nq] = (uint32_t)qi, nq += (uint32_t)take;
+    }
+    for (uint32_t a0 = 0; a0 < nq; a0++) {
+        size_t qi = qs[a0];
         const double *q = &s->q[3 * qi];
-        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2], g = point_gap2(q, b);
-        if (g < s->worst[qi] || (g == s->worst[qi] && s->kd->min_idx[ni] < query_tie(s, qi))) {
-            for (size_t j = 0; j < m; j++) {
-                double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
-                d[j] = dx * dx + dy * dy + dz * dz;
-            }
-            /* The candidates within the k-th distance on entry, gathered without a branch (about
-             * a third pass, in no pattern a predictor learns); the test again at insertion drops
-             * those that the leaf's earlier insertions put beyond it. */
-            uint32_t c[LEAF_SIZE], nc = 0;
-            double worst = s->worst[qi];
-            for (size_t j = 0; j < m; j++) c[nc] = (uint32_t)j, nc += d[j] <= worst;
-            for (uint32_t a = 0; a < nc; a++)
-                if (d[c[a]] <= s->worst[qi]) batch_insert(s, qi, d[c[a]], nd->begin + c[a]);
+        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
+        for (size_t j = 0; j < m; j++) {
+            double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
+            d[j] = dx * dx + dy * dy + dz * dz;
         }
+        /* The candidates within the k-th distance on entry, gathered the same way (about a third
+         * pass, in no pattern a predictor learns); the test again at insertion drops those that
+         * the leaf's earlier insertions put beyond it. */
+        uint32_t c[LEAF_SIZE], nc = 0;
+        double worst = s->worst[qi];
+        for (size_t j = 0; j < m; j++) c[nc] = (uint32_t)j, nc += d[j] <= worst;
+        for (uint32_t a = 0; a < nc; a++)
+            if (d[c[a]] <= s->worst[qi]) batch_insert(s, qi, d[c[a]], nd->begin + c[a]);
     }
     batch_bound(s);
 }

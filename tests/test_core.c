@@ -112,6 +112,11 @@ static void test_knn_random(void)
     for (size_t i = 0; i < 3 * n; i++) xyz[i] = rs_test_rand(&s) * 10 - 5;
     ASSERT_EQ(knn_matches(xyz, n, 16), 0);
     ASSERT_EQ(knn_matches(xyz, 5, 16), 0);   /* fewer points than k */
+    /* k = 1 and 3 shrink a query's k-th distance inside a leaf scan (the candidates gathered on
+     * entry must be tested again at insertion); k = 40 fills lists from several leaves */
+    ASSERT_EQ(knn_matches(xyz, n, 1), 0);
+    ASSERT_EQ(knn_matches(xyz, n, 3), 0);
+    ASSERT_EQ(knn_matches(xyz, n, 40), 0);
     free(xyz);
 }
 
@@ -126,6 +131,8 @@ static void test_knn_degenerate(void)
         for (size_t c = 0; c < 6; c++) memcpy(&xyz[3 * (i * 6 + c)], p, sizeof p);
     }
     ASSERT_EQ(knn_matches(xyz, n, 16), 0);
+    ASSERT_EQ(knn_matches(xyz, n, 1), 0);   /* ties at distance 0 decided by index inside a leaf */
+    ASSERT_EQ(knn_matches(xyz, n, 3), 0);
     /* coplanar integer grid: many exact distance ties */
     for (size_t i = 0; i < n; i++) xyz[3 * i] = (double)(i % 40), xyz[3 * i + 1] = (double)(i / 40), xyz[3 * i + 2] = 0;
     ASSERT_EQ(knn_matches(xyz, n, 16), 0);

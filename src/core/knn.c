@@ -336,6 +336,7 @@ typedef struct batch_state {
     double box[6];                     /* the query leaf's tight box */
     double bound;
     uint32_t tie;                      /* the largest index a point at exactly bound could beat */
+    uint32_t qbegin;                   /* the query leaf's first tree position */
 } batch_state;
 
 /* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. */
@@ -462,8 +463,11 @@ static void batch_node(batch_state *s, size_t ni)
     }
     size_t a = nd->child, b = nd->child + 1;
     double ga = box_gap2(&kd->box[6 * a], s->box), gb = box_gap2(&kd->box[6 * b], s->box);
-    /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node. */
-    if (gb < ga || (gb == ga && ga == s->bound && kd->min_idx[b] < kd->min_idx[a])) {
+    /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node;
+     * at another tie (both boxes touch the query leaf's, so at 0), the child that holds the query
+     * leaf, whose points fill the lists with near candidates sooner. */
+    int own_b = kd->nodes[b].begin <= s->qbegin && s->qbegin < kd->nodes[b].end;
+    if (gb < ga || (gb == ga && (ga == s->bound ? kd->min_idx[b] < kd->min_idx[a] : own_b))) {
         size_t t = a;
         double tg = ga;
         a = b, b = t, ga = gb, gb = tg;
@@ -499,7 +503,7 @@ static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, 
     const double *q = &kd->pts[3 * (size_t)nd->begin];
     double worst[LEAF_SIZE];
     if (seeded) seed_bounds(s, q, m, worst);
-    s->kd = kd, s->k = k, s->m = m;
+    s->kd = kd, s->k = k, s->m = m, s->qbegin = nd->begin;
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
     memcpy(s->q, q, m * 3 * sizeof(double));
     for (size_t qi = 0; qi < m; qi++) s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;

@@ -336,6 +336,7 @@ typedef struct batch_state {
     double box[6];                     /* the query leaf's tight box */
     double bound;
     uint32_t tie;                      /* the largest index a point at exactly bound could beat */
+    uint32_t qbegin;                   /* the query leaf's first tree position */
 } batch_state;
 
 /* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. */
@@ -420,17 +421,31 @@ static void batch_leaf(batch_state *s, size_t ni)
     const kd_node *nd = &s->kd->nodes[ni];
     const double *p = &s->kd->pts[3 * (size_t)nd->begin], *b = &s->kd->box[6 * ni];
     size_t m = nd->end - nd->begin;
+    /* The queries whose k-th distance reaches the box (under half of them), gathered without a
+     * branch on the outcome; a tie on the box distance, rare, reads the query's k-th index. */
+    uint32_t qs[LEAF_SIZE], nq = 0;
     for (size_t qi = 0; qi < s->m; qi++) {
+        double g = point_gap2(&s->q[3 * qi], b);
+        int take = g < s->worst[qi];
+        if (g == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
+        qs[nq] = (uint32_t)qi, nq += (uint32_t)take;
+    }
+    for (uint32_t a0 = 0; a0 < nq; a0++) {
+        size_t qi = qs[a0];
         const double *q = &s->q[3 * qi];
-        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2], g = point_gap2(q, b);
-        if (g < s->worst[qi] || (g == s->worst[qi] && s->kd->min_idx[ni] < query_tie(s, qi))) {
-            for (size_t j = 0; j < m; j++) {
-                double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
-                d[j] = dx * dx + dy * dy + dz * dz;
-            }
-            for (size_t j = 0; j < m; j++)
-                if (d[j] <= s->worst[qi]) batch_insert(s, qi, d[j], nd->begin + (uint32_t)j);
+        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
+        for (size_t j = 0; j < m; j++) {
+            double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
+            d[j] = dx * dx + dy * dy + dz * dz;
         }
+        /* The candidates within the k-th distance on entry, gathered the same way (about a third
+         * pass, in no pattern a predictor learns); the test again at insertion drops those that
+         * the leaf's earlier insertions put beyond it. */
+        uint32_t c[LEAF_SIZE], nc = 0;
+        double worst = s->worst[qi];
+        for (size_t j = 0; j < m; j++) c[nc] = (uint32_t)j, nc += d[j] <= worst;
+        for (uint32_t a = 0; a < nc; a++)
+            if (d[c[a]] <= s->worst[qi]) batch_insert(s, qi, d[c[a]], nd->begin + c[a]);
     }
     batch_bound(s);
 }
@@ -448,8 +463,11 @@ static void batch_node(batch_state *s, size_t ni)
     }
     size_t a = nd->child, b = nd->child + 1;
     double ga = box_gap2(&kd->box[6 * a], s->box), gb = box_gap2(&kd->box[6 * b], s->box);
-    /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node. */
-    if (gb < ga || (gb == ga && ga == s->bound && kd->min_idx[b] < kd->min_idx[a])) {
+    /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node;
+     * at another tie (both boxes touch the query leaf's, so at 0), the child that holds the query
+     * leaf, whose points fill the lists with near candidates sooner. */
+    int own_b = kd->nodes[b].begin <= s->qbegin && s->qbegin < kd->nodes[b].end;
+    if (gb < ga || (gb == ga && (ga == s->bound ? kd->min_idx[b] < kd->min_idx[a] : own_b))) {
         size_t t = a;
         double tg = ga;
         a = b, b = t, ga = gb, gb = tg;
@@ -485,7 +503,7 @@ static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, 
     const double *q = &kd->pts[3 * (size_t)nd->begin];
     double worst[LEAF_SIZE];
     if (seeded) seed_bounds(s, q, m, worst);
-    s->kd = kd, s->k = k, s->m = m;
+    s->kd = kd, s->k = k, s->m = m, s->qbegin = nd->begin;
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
     memcpy(s->q, q, m * 3 * sizeof(double));
     for (size_t qi = 0; qi < m; qi++) s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;

@@ -430,8 +430,8 @@ static void batch_leaf(batch_state *s, size_t ni)
         if (g == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
         qs[nq] = (uint32_t)qi, nq += (uint32_t)take;
     }
-    for (uint32_t a0 = 0; a0 < nq; a0++) {
-        size_t qi = qs[a0];
+    for (uint32_t u = 0; u < nq; u++) {
+        size_t qi = qs[u];
         const double *q = &s->q[3 * qi];
         double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
         for (size_t j = 0; j < m; j++) {
@@ -464,8 +464,8 @@ static void batch_node(batch_state *s, size_t ni)
     size_t a = nd->child, b = nd->child + 1;
     double ga = box_gap2(&kd->box[6 * a], s->box), gb = box_gap2(&kd->box[6 * b], s->box);
     /* At a tie on the bound (coincident points: all at 0), the smaller index first, as in knn_node;
-     * at another tie (both boxes touch the query leaf's, so at 0), the child that holds the query
-     * leaf, whose points fill the lists with near candidates sooner. */
+     * at another tie, the child that holds the query leaf if one does (both boxes then touch the
+     * query leaf's, at 0): its points fill the lists with near candidates sooner. */
     int own_b = kd->nodes[b].begin <= s->qbegin && s->qbegin < kd->nodes[b].end;
     if (gb < ga || (gb == ga && (ga == s->bound ? kd->min_idx[b] < kd->min_idx[a] : own_b))) {
         size_t t = a;

@@ -371,7 +371,9 @@ typedef struct rs_stream_stats {
 
 /* The defaults above. Thread-safe. */
 RS_API rs_stream_opts rs_stream_opts_default(void);
-/* Minimum memory budget for ctx's parameters (bytes). One thread per ctx. */
+/* Minimum memory budget for ctx's parameters (bytes), without attributes: a run that carries them
+ * needs more (their rows count in the budget) and fails with RS_EBUDGET, naming them, once the input
+ * is open if the budget cannot hold them. One thread per ctx. */
 RS_API uint64_t rs_estimate_memory(const rs_ctx *ctx);
 /* Resample in_path ("-" = stdin) into out_path ("-" = stdout) within opts->memory_bytes, with ctx's
  * parameters (threads workers). Paths, opts (NULL: the defaults) and what it points to are borrowed

@@ -142,7 +142,7 @@ static int run_attrs(const char *in, const char *out, double tile_points, const 
     o.memory_bytes = 256u << 20;
     rs__stream_diag d;
     int rc = rs__stream_run_diag(ctx, in, out, &o, NULL, &d);
-    if (rc < 0) fprintf(stderr, "stream run: %s\n", rs_ctx_last_error(ctx));
+    if (rc < 0 && getenv("RS_TEST_VERBOSE")) fprintf(stderr, "stream run: %s\n", rs_ctx_last_error(ctx));
     if (rc == 0 && dg) *dg = d;
     if (rc == 0) free(d.boxes);
     rs_ctx_free(ctx);

@@ -36,4 +36,10 @@ done
 grep -q "LASzip" "$T/err" || fail ".laz: the message does not say why: $(cat "$T/err")"
 "$BIN/resplat" "$T/in.ply" --format las -o "$T/out/z.laz" 2>/dev/null && fail "--format las -o z.laz accepted"
 [ -z "$(ls -A "$T/out")" ] || fail "--format las -o z.laz: left $(ls -A "$T/out")"
+# an extent that 32 bits at 0.1 mm cannot hold: a coarser scale, named in a warning
+awk 'BEGIN { for (i = 0; i < 3000; i++) printf "%.3f %.3f 0\n", (i % 2) * 1e7 + (i % 50) * 0.1, int(i / 50) * 0.1 }' >"$T/far.xyz"
+"$BIN/resplat" "$T/far.xyz" -o "$T/out/far.las" 2>"$T/err" || fail "far.las: $(cat "$T/err")"
+grep -q "^resplat: warning: .*far.las: LAS scale 0.01 used (the extent" "$T/err" || fail "far.las: no scale warning: $(cat "$T/err")"
+"$BIN/resplat" "$T/in.ply" -o "$T/out/near.las" 2>"$T/err" || fail "near.las: $(cat "$T/err")"
+! grep -q "LAS scale" "$T/err" || fail "near.las: a scale warning at 0.0001: $(cat "$T/err")"
 echo "las_out: ok"

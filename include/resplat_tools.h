@@ -32,6 +32,25 @@ RS_API int rs_mesh_load(rs_ctx *ctx, const char *path, rs_mesh *out);
 /* Free the arrays of a mesh and zero it; accepts NULL. Thread-safe (on distinct meshes). */
 RS_API void rs_mesh_free(rs_mesh *m);
 
+/* ---- splat files (src/io/splat_load.c) --------------------------------------------------------- */
+/* Load the splats of the splat PLY path (borrowed for the call): resplat's PLY output or any PLY whose
+ * first element is `vertex` with scalar properties only, scalar_axis_major among them; ascii or binary
+ * of either byte order, zstd-compressed too. Fills center, normal, radius, major, axis_major,
+ * axis_minor, k1, k2, point_count from x y z nx ny nz radius scalar_major_{x,y,z} scalar_axis_major
+ * scalar_axis_minor scalar_k1 scalar_k2 scalar_count; other properties are skipped, missing ones are
+ * 0. The header's count is checked against the bytes the file holds before it sizes anything (an
+ * ascii row takes at least two bytes a property), the rows against the count, and each value against
+ * its field (finite centre, float fields within the float range, scalar_count a 32-bit count).
+ * Returns 0 with *out (owned by the caller until rs_splats_free) and *out_count set; 1 if path is not
+ * a splat PLY (a point cloud, a PLY of other properties, a header of no splats, "-": stdin is read
+ * once) and should be read as points (nothing allocated, no message); or <0: RS_ETRUNCATED (a count
+ * the data cannot hold, rows missing), RS_EFORMAT (a bad count, a duplicate property, a value out of
+ * range), RS_EIO, RS_ENOMEM, with a message naming path and the place (header line, splat, byte or
+ * line). One thread per ctx. */
+RS_API int rs_splats_load(rs_ctx *ctx, const char *path, rs_splat **out, size_t *out_count);
+/* Free what rs_splats_load returned; accepts NULL. Thread-safe. */
+RS_API void rs_splats_free(rs_splat *splats);
+
 /* ---- quality measurement (src/eval/eval.c) ----------------------------------------------------- */
 /* The geometric error of the paper's section 5.3: for a point q of the original S, d(q, S') = |q - P(q)|,
  * P the "almost orthogonal" MLS projection (Alexa & Adamson 2004) onto the surface of the simplified
@@ -200,6 +219,44 @@ RS_API int rs_baseline_run(rs_ctx *ctx, rs_baseline_method m, const rs_points *i
                            const rs_baseline_opts *opts, rs_baseline_result *out);
 /* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
 RS_API void rs_baseline_result_free(rs_baseline_result *r);
+
+/* ---- distributed runs (src/stream/stream_dist.c) ----------------------------------------------- */
+/* rs_stream_run spread over processes (tools/resplat-mpi.c: MPI ranks) that share a work directory.
+ * One process calls rs_dist_begin: it partitions the input exactly as rs_stream_run would (or, if the
+ * directory already holds the partition of the same input and parameters, reuses it) and opens the
+ * output; the others then call rs_dist_attach. Any process runs tiles with rs_dist_tile_run, each tile
+ * once, into a result file of the directory; the first process commits them in tile order with
+ * rs_dist_commit_ready and ends with rs_dist_finish. The output is rs_stream_run's for the same
+ * input, parameters, memory and tile size, byte for byte, whichever process ran which tile. Every
+ * file of the directory is written under a temporary name and renamed, so after a crash a rerun with
+ * the same arguments skips the partition and every tile whose result exists. One thread per ctx;
+ * one rs_dist per process. */
+typedef struct rs_dist rs_dist;
+/* A distributed run with ctx's parameters (ctx borrowed until rs_dist_free) in work_dir (created by
+ * rs_dist_begin if missing) with opts (copied; its pointers borrowed; progress is not called). */
+RS_API int rs_dist_create(rs_ctx *ctx, rs_dist **out, const char *work_dir, const rs_stream_opts *opts);
+/* Free the run; an output not finished is removed. Accepts NULL. */
+RS_API void rs_dist_free(rs_dist *d);
+/* The first process: open out_path, then partition in_path ("-" = stdin) into the work directory,
+ * or reuse its partition if its manifest matches (RS_EPARAM if it holds another run's). */
+RS_API int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path);
+/* Every other process, once rs_dist_begin has returned 0: load the partition of the directory. */
+RS_API int rs_dist_attach(rs_dist *d);
+/* Tiles of the partition (after rs_dist_begin or rs_dist_attach). */
+RS_API size_t rs_dist_tile_count(const rs_dist *d);
+/* 1 if rs_dist_begin reused an earlier partition. */
+RS_API int rs_dist_resumed(const rs_dist *d);
+/* 1 if the result of tile t is in the work directory. */
+RS_API int rs_dist_tile_done(const rs_dist *d, size_t t);
+/* Run tile t (below rs_dist_tile_count) on ctx's threads within the memory budget and write its
+ * result to the work directory. A failure's message names the tile. */
+RS_API int rs_dist_tile_run(rs_dist *d, size_t t);
+/* The first process: commit, in tile order, every next tile whose result is there; *committed (may
+ * be NULL) = tiles committed so far. */
+RS_API int rs_dist_commit_ready(rs_dist *d, size_t *committed);
+/* The first process, every tile committed: put the output in place and fill stats (may be NULL; its
+ * input_format is owned by d). */
+RS_API int rs_dist_finish(rs_dist *d, rs_stream_stats *stats);
 
 #ifdef __cplusplus
 }

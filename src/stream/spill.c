@@ -21,6 +21,7 @@ struct rs__spill {
     uv_file fd;
     int level, with_normals;
     size_t attr_stride;        /* bytes of a point's attribute row (0: none) */
+    int named;                 /* a file of a work directory (rs__spill_create_file), not unlinked */
     atomic_uint_fast64_t end;  /* bytes reserved so far */
     atomic_int failed;         /* set by the first failed read or write, which then writes error */
     char path[4096];           /* for messages (unlinked once open) */
@@ -118,6 +119,66 @@ int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *nam
     return 0;
 }
 
+/* A spill on the named file path (distributed runs, stream_dist.c): create (truncating), or open an
+ * existing one whose data then starts at its current size. */
+static int spill_open_named(rs__spill **out, void *loop, const char *path, int create, int level, int with_normals,
+                            char *err, size_t err_size)
+{
+    if (strlen(path) >= sizeof((rs__spill *)0)->path) {
+        snprintf(err, err_size, "%.300s: path too long", path);
+        return RS_EPARAM;
+    }
+    rs__spill *s = calloc(1, sizeof *s);
+    if (!s) return RS_ENOMEM;
+    uv_fs_t req;
+    int fd = uv_fs_open(loop, &req, path, create ? UV_FS_O_RDWR | UV_FS_O_CREAT | UV_FS_O_TRUNC : UV_FS_O_RDWR, 0644, NULL);
+    uv_fs_req_cleanup(&req);
+    int64_t size = 0;
+    if (fd >= 0 && !create) {
+        int r = uv_fs_fstat(loop, &req, fd, NULL);
+        size = r < 0 ? r : (int64_t)req.statbuf.st_size;
+        uv_fs_req_cleanup(&req);
+        if (r < 0) {
+            uv_fs_close(loop, &req, fd, NULL);
+            uv_fs_req_cleanup(&req);
+            fd = r;
+        }
+    }
+    if (fd < 0) {
+        snprintf(err, err_size, "%.300s: cannot %s: %s", path, create ? "create" : "open", uv_strerror(fd));
+        free(s);
+        return RS_EIO;
+    }
+    s->loop = loop, s->fd = fd, s->level = level, s->with_normals = with_normals != 0, s->named = 1;
+    atomic_init(&s->end, (uint_fast64_t)size);
+    atomic_init(&s->failed, 0);
+    snprintf(s->path, sizeof s->path, "%s", path);
+    *out = s;
+    return 0;
+}
+
+int rs__spill_create_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                          size_t err_size)
+{
+    return spill_open_named(out, loop, path, 1, level, with_normals, err, err_size);
+}
+
+int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                        size_t err_size)
+{
+    return spill_open_named(out, loop, path, 0, level, with_normals, err, err_size);
+}
+
+int rs__spill_sync(rs__spill *s)
+{
+    uv_fs_t req;
+    int r = uv_fs_fsync(s->loop, &req, s->fd, NULL);
+    uv_fs_req_cleanup(&req);
+    if (r < 0 && !atomic_exchange(&s->failed, 1))
+        snprintf(s->error, sizeof s->error, "%.300s: fsync: %.100s", s->path, uv_strerror(r));
+    return r < 0 ? RS_EIO : 0;
+}
+
 void rs__spill_close(rs__spill *s)
 {
     if (!s) return;
@@ -136,7 +197,7 @@ uint64_t rs__spill_size(const rs__spill *s) { return atomic_load(&((rs__spill *)
 const char *rs__spill_error(rs__spill *s)
 {
     if (!atomic_load(&s->failed))
-        snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): I/O error", s->path);
+        snprintf(s->error, sizeof s->error, "%.300s%s: I/O error", s->path, s->named ? "" : " (temporary, unlinked)");
     return s->error;
 }
 
@@ -144,8 +205,8 @@ const char *rs__spill_error(rs__spill *s)
 static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
 {
     if (atomic_exchange(&s->failed, 1)) return RS_EIO;
-    snprintf(s->error, sizeof s->error, "%.300s (temporary, unlinked): %s of %zu bytes at byte %llu: %.100s", s->path,
-             writing ? "write" : "read", len, (unsigned long long)off,
+    snprintf(s->error, sizeof s->error, "%.300s%s: %s of %zu bytes at byte %llu: %.100s", s->path,
+             s->named ? "" : " (temporary, unlinked)", writing ? "write" : "read", len, (unsigned long long)off,
              r < 0 ? uv_strerror(r) : writing ? "nothing written" : "unexpected end of file");
     return RS_EIO;
 }

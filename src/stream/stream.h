@@ -37,6 +37,15 @@ uint64_t rs__coder_bytes_attrs(int with_normals, size_t attr_stride);
  * loop is handed to libuv's synchronous file calls. Message in err on failure. */
 int rs__spill_open(rs__spill **out, void *loop, const char *dir, const char *name, int level,
                    int with_normals, char *err, size_t err_size);
+/* The same on the named file path, which stays (a distributed run's tile file in its work directory,
+ * stream_dist.c): created (truncated) by rs__spill_create_file; opened read-write by
+ * rs__spill_open_file, appends going after its current end. Message in err on failure. */
+int rs__spill_create_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                          size_t err_size);
+int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
+                        size_t err_size);
+/* fsync the file (before it is renamed into place). 0 or RS_EIO (message: rs__spill_error). */
+int rs__spill_sync(rs__spill *s);
 /* Close (frees the disk space); accepts NULL. */
 void rs__spill_close(rs__spill *s);
 /* 1 if the chunks carry normals. */
@@ -111,7 +120,15 @@ typedef struct rs__grid {
     uint32_t *tile_node;   /* tile -> node index */
     size_t tile_count, tile_cap;
     rs__box bbox;
+    double origin[3];      /* rs__grid_origin of bbox: the grid's and the border refits' arithmetic is relative to it */
 } rs__grid;
+
+/* The origin of a box's arithmetic (as pipeline.c's tile origin): per axis the box centre rounded to a
+ * multiple of u, the power of two in (2s, 4s] for the box's largest side s, and 0 where that multiple
+ * is -u, 0 or u. A point p of the box (or within u/4 of it) gives p - o exactly (Sterbenz), and a box
+ * moved by a multiple of u moves o alone, so what is computed on p - o does not depend on where the
+ * cloud lies. */
+void rs__grid_origin(const rs__box *b, double o[3]);
 
 /* Split bbox at the sample mean along the axis of largest sample spread of each node until a node's estimated count
  * (sample points * scale) is at most tile_points, or its sample points cannot be separated. The sample

@@ -275,6 +275,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
     free(xyz);
     free(nrm);
     free(attr);
+    if (rc == 0 && wrc == 0) rc = rs__run_plan_attrs(R);
     return rc < 0 ? rc : wrc;
 }
 
@@ -498,8 +499,10 @@ int rs__part_bin(rs__run *R)
     size_t stride = R->part.attr.stride;
     size_t per = (size_t)((uint64_t)R->o.memory_bytes / 8 / (uint64_t)(ns + FLUSH_SLOTS) / (36 + stride));
     RS_TRY(set_stream_cap(R, RS_MAX((size_t)256, RS_MIN((size_t)RS__CHUNK_MAX, per))));
-    int rc = rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
-                            R->part.with_normals, err, sizeof err);
+    int rc = R->tiles_path ? rs__spill_create_file(&R->part.tiles_spill, R->loop, R->tiles_path, R->o.zstd_level,
+                                                   R->part.with_normals, err, sizeof err)
+                           : rs__spill_open(&R->part.tiles_spill, R->loop, R->tmp_dir, "tiles.zst", R->o.zstd_level,
+                                            R->part.with_normals, err, sizeof err);
     if (rc < 0) return rs__run_fail(R, rc, err);
     rs__spill_set_attrs(R->part.tiles_spill, stride);
     bslot bs[BIN_SLOTS];

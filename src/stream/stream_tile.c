@@ -484,6 +484,7 @@ static int process_tile(tile_job *j, rs__tile_result *r)
     unsigned char *attr = stride ? rs__malloc_array(RS_MAX(core, (size_t)1), stride) : NULL;   /* core rows */
     int rc = stride && !attr ? RS_ENOMEM : load_tile(j, &b, attr, &w, &r->adj, &r->adj_count);
     r->core = core;
+    r->attr_stride = stride;
     r->halo = b.n - r->core;
     r->halo_width = w;
     if (rc == 0 && r->core) rc = resample_tile(j, r, &b, attr);

@@ -166,7 +166,8 @@ typedef struct rs_attr_schema {
 } rs_attr_schema;
 /* Value i of a row of s (borrowed), as a double. Thread-safe. */
 RS_API double rs_attr_get(const rs_attr_schema *s, const void *row, unsigned i);
-/* Set value i of a row of s (a float attribute gets the value rounded to float). Thread-safe. */
+/* Set value i of a row of s (a float attribute gets the value rounded to float, infinite beyond the
+ * float range). Thread-safe. */
 RS_API void rs_attr_set(const rs_attr_schema *s, void *row, unsigned i, double v);
 /* Index of the attribute named name in s, or -1. Thread-safe. */
 RS_API int rs_attr_find(const rs_attr_schema *s, const char *name);

@@ -1,6 +1,8 @@
 /* attr.c - attribute rows (rs_attr_schema): layout, access, and the reduction of a cluster's rows to
  * its splat's row (the mean, or the majority with ties to the lowest value). Shared by the readers,
  * the writers, rs_resample_attrs and the streaming engine. */
+#include <float.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -20,6 +22,11 @@ double rs_attr_get(const rs_attr_schema *s, const void *row, unsigned i)
     return f;
 }
 
+float rs__attr_f32(double v)
+{
+    return v > FLT_MAX ? HUGE_VALF : v < -FLT_MAX ? -HUGE_VALF : (float)v;   /* out of range: UB as a cast */
+}
+
 void rs_attr_set(const rs_attr_schema *s, void *row, unsigned i, double v)
 {
     unsigned char *p = (unsigned char *)row + s->attr[i].offset;
@@ -27,7 +34,7 @@ void rs_attr_set(const rs_attr_schema *s, void *row, unsigned i, double v)
         memcpy(p, &v, sizeof v);
         return;
     }
-    float f = (float)v;
+    float f = rs__attr_f32(v);
     memcpy(p, &f, sizeof f);
 }
 

@@ -119,6 +119,8 @@ int rs__out_commit(rs__outfile *o, const char *path);
 void rs__out_abandon(rs__outfile *o);
 
 /* ---- attribute rows (attr.c) ---------------------------------------------------------------------- */
+/* v as a float, infinite beyond the float range (where a cast is undefined). */
+float rs__attr_f32(double v);
 /* Offsets and stride of s from its attributes' types: doubles first, then floats, in order. */
 void rs__attr_layout(rs_attr_schema *s);
 /* RS_ATTR_MAJORITY for the categorical names (classification, return_number, number_of_returns,

@@ -408,7 +408,7 @@ static void put_attrs(const rs__las_out *o, unsigned char *d, unsigned char *p, 
         if (o->attr.attr[i].type == RS_ATTR_F64) {
             p = putd(p, v);
         } else {
-            float f = (float)v;
+            float f = rs__attr_f32(v);
             uint32_t u;
             memcpy(&u, &f, 4);
             p = put32(p, u);

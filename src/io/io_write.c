@@ -291,7 +291,7 @@ static size_t attr_bin(const rs_writer *w, unsigned char *d, const unsigned char
         } else if (t == 'd') {
             p = put8(p, &v, 1, w->swap);
         } else {
-            float f = (float)v;
+            float f = rs__attr_f32(v);
             p = put4(p, &f, 1, w->swap);
         }
     }
@@ -306,7 +306,7 @@ static size_t attr_text(const rs_writer *w, char *d, const unsigned char *row)
         double v = row ? rs_attr_get(&w->attr, row, i) : 0;
         char t = ply_attr_type(&w->attr.attr[i]);
         int k = t == 'u' ? snprintf(p, 8, " %u", (unsigned)to_uchar(v))
-                : t == 'd' ? snprintf(p, 32, " %.17g", v) : snprintf(p, 32, " %.9g", (double)(float)v);
+                : t == 'd' ? snprintf(p, 32, " %.17g", v) : snprintf(p, 32, " %.9g", (double)rs__attr_f32(v));
         p += k > 0 ? k : 0;
     }
     *p++ = '\n';

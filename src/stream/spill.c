@@ -20,8 +20,8 @@ struct rs__spill {
     uv_loop_t *loop;
     uv_file fd;
     int level, with_normals;
-    size_t attr_stride;        /* bytes of a point's attribute row (0: none) */
     int named;                 /* a file of a work directory (rs__spill_create_file), not unlinked */
+    size_t attr_stride;        /* bytes of a point's attribute row (0: none) */
     atomic_uint_fast64_t end;  /* bytes reserved so far */
     atomic_int failed;         /* set by the first failed read or write, which then writes error */
     char path[4096];           /* for messages (unlinked once open) */

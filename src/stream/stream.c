@@ -332,6 +332,9 @@ static int plan_run(rs__run *R)
     return 0;
 }
 
+/* With attributes, known once the input is open, a tile holds its core points' rows and the sort's
+ * permutation too: the tile size is derived from the budget again (a size given by the caller must
+ * still fit), so that the budget holds whatever the input carries. */
 int rs__run_plan_attrs(rs__run *R)
 {
     size_t stride = R->part.attr.stride;
@@ -443,6 +446,7 @@ static int run_passes(stream_run *S, const char *in_path, const char *out_path)
     if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     if (R->w) rs_writer_set_warning(R->w, R->o.warning, R->o.warning_user);
     RS_TRY(rs__part_spool(R, in_path));
+    RS_TRY(rs__run_plan_attrs(R));
     if (R->part.points) RS_TRY(rs__part_bin(R));
     R->st.partition_seconds = rs__now() - t0;
     if (R->part.points) RS_TRY(run_tiles(S));

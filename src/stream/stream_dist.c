@@ -218,7 +218,8 @@ static int load_part(rs_dist *d)
     rc = rs__wire_get_part(R, &d->info, buf, size);
     free(buf);
     if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s: %s", path, rc == RS_ENOMEM ? "out of memory" : "damaged or written by another build");
-    if (rs__run_plan_attrs(R) < 0) return run_failed(d, R->status);   /* the tile size with the attributes' rows */
+    R->st.attributes = R->part.attr;
+    if (rs__run_plan_attrs(R) < 0) return run_failed(d, R->status);
     if (d->info.tile_points != R->tile_points)
         return rs__ctx_fail(d->ctx, RS_EFORMAT, "%s: tiles of %.0f points, this run plans %.0f", path, d->info.tile_points, R->tile_points);
     R->st.input_normals = d->info.input_normals;
@@ -243,6 +244,7 @@ static int partition(rs_dist *d, const char *in_path, const char *manifest)
     R->tiles_path = tmp;
     double t0 = rs__now();
     int rc = rs__part_spool(R, in_path);
+    if (rc == 0) rc = rs__run_plan_attrs(R);   /* as rs_stream_run: the rows count in the tile size */
     if (rc == 0 && R->part.points) rc = rs__part_bin(R);
     R->tiles_path = NULL;
     if (rc == 0 && R->part.tiles_spill && rs__spill_sync(R->part.tiles_spill) < 0)
@@ -303,7 +305,6 @@ int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
     rs__run *R = d->R;
     int rc = rs_writer_open(d->ctx, &R->w, out_path, d->o.format, RS_CONTENT_SPLATS, 0, d->o.tmp_dir);
     RS_TRY(rc);
-    rs_writer_set_warning(R->w, d->o.warning, d->o.warning_user);
     unsigned char *old = NULL;
     size_t old_size = 0;
     rc = file_get(d, "manifest", &old, &old_size);
@@ -318,8 +319,8 @@ int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
     free(old);
     rc = d->resumed ? load_part(d) : partition(d, in_path, manifest);
     if (rc == 0 && d->resumed) rc = clear_dir(d, 1);   /* no other rank runs yet */
+    if (rc == 0 && d->resumed && R->part.attr.count) rc = rs_writer_set_attributes(R->w, &R->part.attr);
     if (rc == 0 && d->resumed) rc = georef_again(d, in_path);
-    if (rc == 0 && d->resumed) rc = rs_writer_set_attributes(R->w, &R->part.attr);   /* the partition's, from its record */
     if (rc == 0 && R->part.grid.tile_count) rc = run_failed(d, rs__run_tiles_init(R));
     return rc;
 }
@@ -361,7 +362,7 @@ int rs_dist_tile_run(rs_dist *d, size_t t)
         char name[64];
         rs__wire wire = {0};
         tile_name(name, sizeof name, t);
-        rc = rs__wire_put_tile(&wire, res, (uint32_t)t, d->info.run_id);
+        rc = rs__wire_put_tile(&wire, res, (uint32_t)t, d->info.run_id, R->part.attr.stride);
         if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
         if (rc == 0) rc = file_put(d, name, wire.p, wire.n);
         rs__wire_free(&wire);
@@ -388,17 +389,10 @@ int rs_dist_commit_ready(rs_dist *d, size_t *committed)
         }
         if (rc < 0) break;
         rs__tile_result *res = &R->tiles.res[t];
-        rc = rs__wire_get_tile(res, buf, size, (uint32_t)t, d->info.run_id, tiles);
+        rc = rs__wire_get_tile(res, buf, size, (uint32_t)t, d->info.run_id, tiles, R->part.attr.stride);
         free(buf);
         if (rc < 0) {
             rc = rs__ctx_fail(d->ctx, rc, "%s: %s", path, rc == RS_ENOMEM ? "out of memory" : "damaged, or not of this partition");
-            break;
-        }
-        if (res->attr_stride != R->part.attr.stride) {
-            size_t stride = res->attr_stride;
-            rs__tile_result_free(res);
-            rc = rs__ctx_fail(d->ctx, RS_EFORMAT, "%s: attribute rows of %zu bytes, the partition's are %u", path, stride,
-                              (unsigned)R->part.attr.stride);
             break;
         }
         rs__run_fold(R, res);
@@ -429,7 +423,6 @@ int rs_dist_finish(rs_dist *d, rs_stream_stats *stats)
         stats->input_normals = d->info.input_normals;
         stats->warnings = d->info.warnings;
         stats->tile_points = R->tile_points;
-        stats->attributes = R->part.attr;
     }
     return 0;
 }

@@ -275,7 +275,6 @@ int rs__part_spool(rs__run *R, const char *in_path)
     free(xyz);
     free(nrm);
     free(attr);
-    if (rc == 0 && wrc == 0) rc = rs__run_plan_attrs(R);
     return rc < 0 ? rc : wrc;
 }
 

@@ -95,7 +95,6 @@ typedef struct rs__tile_result {   /* a tile's result, from its job to its commi
     int done, status;
     rs_splat *splats;          /* clusters touching no neighbour, final */
     size_t splat_count;
-    size_t attr_stride;        /* bytes of an attribute row (rs__part.attr.stride; 0: none) */
     unsigned char *splat_attr; /* their attribute rows (splat_count rows of rs__part.attr), or NULL; a
                                   border cluster's row is made at its commit from the band rows of its
                                   members (tile[a], bidx[a]), so rs__bclus carries none */
@@ -202,6 +201,9 @@ struct rs__run {
     rs__commit commit;
     rs__park park;
 };
+/* With the input's attributes known (R->part.attr, after pass 1 or a partition record), derive the
+ * tile size from the budget again with their rows counted (stream.c); a failure is the run's. */
+int rs__run_plan_attrs(rs__run *R);
 /* Record the first failure of the run with its message; returns status. */
 int rs__run_fail(rs__run *R, int status, const char *msg);
 /* 1 (and the run failed with RS_EINTERRUPTED) once the caller's cancel flag is set. */
@@ -216,11 +218,6 @@ void rs__run_progress(rs__run *R, int force);
 int rs__run_create(rs__run **out, rs_ctx *ctx, const rs_stream_opts *opts);
 /* Free every stage's state and the run; accepts NULL. The output, if still open, is dropped. */
 void rs__run_free(rs__run *R);
-/* With attributes (R->part.attr, known once the input is open: rs__part_spool calls this, and so does
- * a distributed run that loads a partition), a tile holds its core points' rows and the sort's
- * permutation too: the tile size is derived from the budget again (a size given by the caller must
- * still fit). 0, or RS_EBUDGET as a failure of the run. */
-int rs__run_plan_attrs(rs__run *R);
 /* After the partition: the tile phase's state (results, R->threads workers with the tile parameters
  * and the sample's curvedness floor, quotas, commit and parking state). 0 or a failure of the run. */
 int rs__run_tiles_init(rs__run *R);
@@ -250,11 +247,12 @@ int rs__wire_put_part(rs__wire *w, const rs__run *R, const rs__wire_info *info);
  * is damaged or from another build; R->part is freed by rs__part_free either way. */
 int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t size);
 /* Append tile `tile`'s result (every field of rs__tile_result but done, status and the band's
- * kd-tree) for the partition run_id. */
-int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, uint64_t run_id);
+ * kd-tree, the splats' and band's attribute rows of attr_stride bytes included) for the partition
+ * run_id. */
+int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, uint64_t run_id, size_t attr_stride);
 /* Decode a record of rs__wire_put_tile into res (done = 1), checking that it is tile `tile` of
  * partition run_id and names tiles below `tiles` only; on failure res is left empty. */
 int rs__wire_get_tile(rs__tile_result *res, const void *data, size_t size, uint32_t tile, uint64_t run_id,
-                      size_t tiles);
+                      size_t tiles, size_t attr_stride);
 
 #endif

@@ -9,7 +9,7 @@
 
 #include "stream/stream_run.h"
 
-#define WIRE_VERSION 2u            /* 2: the attribute schema, the splats' and the band's attribute rows */
+#define WIRE_VERSION 2u   /* 2: the attribute schema, the splats' and the band's attribute rows */
 static const char PART_MAGIC[8] = "RSPART\0\1", TILE_MAGIC[8] = "RSTILE\0\1";
 
 /* ---- byte buffers ------------------------------------------------------------------------------- */
@@ -42,12 +42,21 @@ static uint64_t fnv1a(const unsigned char *p, size_t n)
     return h;
 }
 
+/* The version and the sizes of the structs stored whole, as a record's header holds them. */
+#define HEADER_SIZES 7
+static void header_sizes(uint32_t out[HEADER_SIZES])
+{
+    const uint32_t v[HEADER_SIZES] = {WIRE_VERSION, sizeof(rs_splat), sizeof(rs__gnode), sizeof(rs__chunk),
+                                      sizeof(rs__box), sizeof(rs_stage_times), sizeof(rs_attr_schema)};
+    memcpy(out, v, sizeof v);
+}
+
 /* The record's header: magic, version, the sizes of the structs stored whole. */
 static void put_header(rs__wire *w, const char magic[8])
 {
     put(w, magic, 8);
-    uint32_t sizes[6] = {WIRE_VERSION, sizeof(rs_splat), sizeof(rs__gnode), sizeof(rs__chunk), sizeof(rs__box),
-                         sizeof(rs_stage_times)};
+    uint32_t sizes[HEADER_SIZES];
+    header_sizes(sizes);
     put(w, sizes, sizeof sizes);
 }
 
@@ -109,36 +118,19 @@ static int open_record(reader *r, const void *data, size_t size, const char magi
 {
     r->p = data, r->n = size, r->off = 0, r->bad = 0;
     uint64_t h;
-    if (size < 8 + 6 * sizeof(uint32_t) + sizeof h) return RS_EFORMAT;
+    if (size < 8 + HEADER_SIZES * sizeof(uint32_t) + sizeof h) return RS_EFORMAT;
     memcpy(&h, r->p + size - sizeof h, sizeof h);
     if (fnv1a(r->p, size - sizeof h) != h) return RS_EFORMAT;
     r->n = size - sizeof h;
     char m[8];
-    uint32_t sizes[6], want[6] = {WIRE_VERSION, sizeof(rs_splat), sizeof(rs__gnode), sizeof(rs__chunk),
-                                  sizeof(rs__box), sizeof(rs_stage_times)};
+    uint32_t sizes[HEADER_SIZES], want[HEADER_SIZES];
+    header_sizes(want);
     get(r, m, 8);
     get(r, sizes, sizeof sizes);
     return memcmp(m, magic, 8) || memcmp(sizes, want, sizeof sizes) ? RS_EFORMAT : 0;
 }
 
 /* ---- the partition's metadata -------------------------------------------------------------------- */
-/* An attribute schema as rs_attr_add makes them: count in range, names terminated, kinds and types
- * known, and the layout rs__attr_layout gives. */
-static int schema_valid(const rs_attr_schema *s)
-{
-    if (s->count > RS_ATTR_MAX) return 0;
-    rs_attr_schema c = *s;
-    for (unsigned i = 0; i < s->count; i++)
-        if (memchr(s->attr[i].name, 0, sizeof s->attr[i].name) == NULL || (unsigned)s->attr[i].kind > RS_ATTR_MAJORITY ||
-            (unsigned)s->attr[i].type > RS_ATTR_F64)
-            return 0;
-    rs__attr_layout(&c);
-    if (c.stride != s->stride) return 0;
-    for (unsigned i = 0; i < s->count; i++)
-        if (c.attr[i].offset != s->attr[i].offset) return 0;
-    return 1;
-}
-
 int rs__wire_put_part(rs__wire *w, const rs__run *R, const rs__wire_info *info)
 {
     const rs__part *p = &R->part;
@@ -202,6 +194,21 @@ static int get_part_tiles(reader *r, rs__part *p, size_t tiles)
     return r->bad ? RS_EFORMAT : 0;
 }
 
+/* The schema's count within RS_ATTR_MAX, every value inside the row, the names terminated. */
+static int schema_valid(const rs_attr_schema *s)
+{
+    if (s->count > RS_ATTR_MAX || (s->count == 0) != (s->stride == 0) || s->stride > RS_ATTR_MAX * sizeof(double))
+        return 0;
+    for (unsigned i = 0; i < s->count; i++) {
+        const rs_attr *a = &s->attr[i];
+        size_t size = a->type == RS_ATTR_F64 ? sizeof(double) : sizeof(float);
+        if ((a->type != RS_ATTR_F32 && a->type != RS_ATTR_F64) || (a->kind != RS_ATTR_MEAN && a->kind != RS_ATTR_MAJORITY) ||
+            a->offset > s->stride || size > s->stride - a->offset || !memchr(a->name, 0, sizeof a->name))
+            return 0;
+    }
+    return 1;
+}
+
 /* Every node's child and tile index in range, every tile's node a leaf of that tile. */
 static int grid_valid(const rs__grid *g)
 {
@@ -226,7 +233,7 @@ int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t 
     info->input_format[sizeof info->input_format - 1] = 0;
     p->with_normals = get_u64(&r) != 0;
     get(&r, &p->attr, sizeof p->attr);
-    if (!r.bad && !schema_valid(&p->attr)) return RS_EFORMAT;
+    if (r.bad || !schema_valid(&p->attr)) return RS_EFORMAT;
     p->points = get_u64(&r);
     get(&r, &p->bbox, sizeof p->bbox);
     RS_TRY(get_array(&r, (void **)&p->grid.nodes, &p->grid.node_count, sizeof *p->grid.nodes, (uint64_t)1 << 32));
@@ -242,14 +249,12 @@ int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t 
 /* ---- a tile's result ----------------------------------------------------------------------------- */
 /* Every field of rs__tile_result but done and status (only a finished, successful tile is written)
  * and the band's kd-tree (built again on demand). */
-int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, uint64_t run_id)
+int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, uint64_t run_id, size_t attr_stride)
 {
     put_header(w, TILE_MAGIC);
     put_u64(w, run_id);
     put_u64(w, tile);
     put_array(w, res->splats, res->splat_count, sizeof *res->splats);
-    put_u64(w, res->attr_stride);
-    if (res->attr_stride) put(w, res->splat_attr, res->splat_count * res->attr_stride);
     put_u64(w, res->border_count);
     for (size_t i = 0; i < res->border_count; i++) {
         const rs__bclus *c = &res->border[i];
@@ -265,7 +270,12 @@ int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, ui
     put(w, b->nrm, bn * 3 * sizeof *b->nrm);
     put(w, b->h, bn * sizeof *b->h);
     put(w, b->rk, bn * sizeof *b->rk);
-    if (res->attr_stride) put(w, b->attr, bn * res->attr_stride);
+    /* the attribute rows (rs__part.attr): each array flagged, since a result may have none */
+    int sa = attr_stride && res->splat_attr && res->splat_count, ba = attr_stride && b->attr && bn;
+    put_u64(w, (uint64_t)sa);
+    if (sa) put(w, res->splat_attr, res->splat_count * attr_stride);
+    put_u64(w, (uint64_t)ba);
+    if (ba) put(w, b->attr, bn * attr_stride);
     put_array(w, res->adj, res->adj_count, sizeof *res->adj);
     put(w, &res->times, sizeof res->times);
     uint64_t counts[3] = {res->core, res->halo, res->reach_violations};
@@ -302,33 +312,37 @@ static int get_border(reader *r, rs__tile_result *res, size_t tiles)
     return r->bad ? RS_EFORMAT : 0;
 }
 
+/* Attribute rows of count points (flagged by rs__wire_put_tile) from r into *out (malloc'd), if flagged. */
+static int get_rows(reader *r, unsigned char **out, size_t count, size_t stride)
+{
+    uint64_t flag = get_u64(r);
+    if (r->bad || flag > 1 || (flag && (!stride || !count || count > (r->n - r->off) / stride))) return RS_EFORMAT;
+    if (!flag) return 0;
+    if (!*out && !(*out = rs__malloc_array(count, stride))) return RS_ENOMEM;
+    get(r, *out, count * stride);
+    return r->bad ? RS_EFORMAT : 0;
+}
+
 int rs__wire_get_tile(rs__tile_result *res, const void *data, size_t size, uint32_t tile, uint64_t run_id,
-                      size_t tiles)
+                      size_t tiles, size_t attr_stride)
 {
     reader r;
     memset(res, 0, sizeof *res);
     int rc = open_record(&r, data, size, TILE_MAGIC);
     if (rc == 0 && (get_u64(&r) != run_id || get_u64(&r) != tile)) rc = RS_EFORMAT;
     if (rc == 0) rc = get_array(&r, (void **)&res->splats, &res->splat_count, sizeof *res->splats, UINT64_MAX);
-    uint64_t stride = rc == 0 ? get_u64(&r) : 0;
-    if (rc == 0 && (r.bad || stride > (uint64_t)RS_ATTR_MAX * 8 ||
-                    (stride && res->splat_count > (r.n - r.off) / stride)))
-        rc = RS_EFORMAT;
-    res->attr_stride = (size_t)stride;
-    if (rc == 0 && stride && !(res->splat_attr = rs__malloc_array(RS_MAX(res->splat_count, (size_t)1), (size_t)stride)))
-        rc = RS_ENOMEM;
-    if (rc == 0 && stride) get(&r, res->splat_attr, res->splat_count * (size_t)stride);
     if (rc == 0) rc = get_border(&r, res, tiles);
     uint64_t bn = rc == 0 ? get_u64(&r) : 0;
     if (rc == 0 && (r.bad || bn > (r.n - r.off) / (3 * sizeof(double)))) rc = RS_EFORMAT;
-    if (rc == 0 && bn) rc = rs__band_alloc(&res->band, (size_t)bn, (size_t)stride);
+    if (rc == 0 && bn) rc = rs__band_alloc(&res->band, (size_t)bn, 0);   /* rows: get_rows below */
     if (rc == 0 && bn) {
         get(&r, res->band.xyz, (size_t)bn * 3 * sizeof *res->band.xyz);
         get(&r, res->band.nrm, (size_t)bn * 3 * sizeof *res->band.nrm);
         get(&r, res->band.h, (size_t)bn * sizeof *res->band.h);
         get(&r, res->band.rk, (size_t)bn * sizeof *res->band.rk);
-        if (stride) get(&r, res->band.attr, (size_t)bn * (size_t)stride);
     }
+    if (rc == 0) rc = get_rows(&r, &res->splat_attr, res->splat_count, attr_stride);
+    if (rc == 0) rc = get_rows(&r, &res->band.attr, res->band.n, attr_stride);
     if (rc == 0) rc = get_array(&r, (void **)&res->adj, &res->adj_count, sizeof *res->adj, tiles);
     for (size_t i = 0; rc == 0 && i < res->adj_count; i++)
         if (res->adj[i] >= tiles) rc = RS_EFORMAT;

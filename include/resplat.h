@@ -166,7 +166,8 @@ typedef struct rs_attr_schema {
 } rs_attr_schema;
 /* Value i of a row of s (borrowed), as a double. Thread-safe. */
 RS_API double rs_attr_get(const rs_attr_schema *s, const void *row, unsigned i);
-/* Set value i of a row of s (a float attribute gets the value rounded to float). Thread-safe. */
+/* Set value i of a row of s (a float attribute gets the value rounded to float, infinite beyond the
+ * float range). Thread-safe. */
 RS_API void rs_attr_set(const rs_attr_schema *s, void *row, unsigned i, double v);
 /* Index of the attribute named name in s, or -1. Thread-safe. */
 RS_API int rs_attr_find(const rs_attr_schema *s, const char *name);
@@ -371,7 +372,9 @@ typedef struct rs_stream_stats {
 
 /* The defaults above. Thread-safe. */
 RS_API rs_stream_opts rs_stream_opts_default(void);
-/* Minimum memory budget for ctx's parameters (bytes). One thread per ctx. */
+/* Minimum memory budget for ctx's parameters (bytes), without attributes: a run that carries them
+ * needs more (their rows count in the budget) and fails with RS_EBUDGET, naming them, once the input
+ * is open if the budget cannot hold them. One thread per ctx. */
 RS_API uint64_t rs_estimate_memory(const rs_ctx *ctx);
 /* Resample in_path ("-" = stdin) into out_path ("-" = stdout) within opts->memory_bytes, with ctx's
  * parameters (threads workers). Paths, opts (NULL: the defaults) and what it points to are borrowed

@@ -483,6 +483,22 @@ static int run_sized(const char *in, const char *out, double tile_points, int si
     return rc;
 }
 
+/* How many of the n splats b[i] equal a[i] moved by T in every field but the centre (bit for bit);
+ * *worst: the largest relative difference of a centre from a[i]'s plus T. */
+static long moved_splats(const rs_splat *a, const rs_splat *b, long n, const double T[3], double *worst)
+{
+    long same = 0;
+    for (long i = 0; i < n; i++) {
+        rs_splat x = a[i], y = b[i];
+        for (int d = 0; d < 3; d++) {
+            *worst = RS_MAX(*worst, fabs(y.center[d] - (x.center[d] + T[d])) / fabs(y.center[d]));
+            x.center[d] = y.center[d] = 0;
+        }
+        same += memcmp(&x, &y, sizeof x) == 0;
+    }
+    return same;
+}
+
 /* A cloud moved by T = (500000, 5000000, 100), whose coordinates (multiples of 2^-24) stay exact
  * there, gives the same splats moved by T in a run of many tiles, with the paper's rule and with size
  * control: the partition grid and the border re-splits and refits work relative to the grid's origin
@@ -512,16 +528,8 @@ static void test_translation_tiles(void)
         long na = rs_test_read_splats(path_in("here_s.ply"), &a), nb = rs_test_read_splats(path_in("there_s.ply"), &b);
         ASSERT_TRUE(na > 100);
         ASSERT_EQ(na, nb);
-        long same = 0;
         double worst = 0;
-        for (long i = 0; i < na && i < nb; i++) {
-            rs_splat x = a[i], y = b[i];
-            for (int d = 0; d < 3; d++) {
-                worst = RS_MAX(worst, fabs(y.center[d] - (x.center[d] + T[d])) / fabs(y.center[d]));
-                x.center[d] = y.center[d] = 0;
-            }
-            same += memcmp(&x, &y, sizeof x) == 0;
-        }
+        long same = moved_splats(a, b, RS_MIN(na, nb), T, &worst);
         free(a), free(b);
         ASSERT_EQ(same, na);
         ASSERT_TRUE(worst <= 1e-15);
@@ -561,16 +569,8 @@ static void test_translation_utm_plane(void)
         long na = rs_test_read_splats(path_in("plane0_s.ply"), &a), nb = rs_test_read_splats(path_in("plane_utm_s.ply"), &b);
         ASSERT_TRUE(na > 1000);
         ASSERT_EQ(na, nb);
-        long same = 0;
         double worst = 0;
-        for (long i = 0; i < na && i < nb; i++) {
-            rs_splat x = a[i], y = b[i];
-            for (int d = 0; d < 3; d++) {
-                worst = RS_MAX(worst, fabs(y.center[d] - (x.center[d] + T[d])) / fabs(y.center[d]));
-                x.center[d] = y.center[d] = 0;
-            }
-            same += memcmp(&x, &y, sizeof x) == 0;
-        }
+        long same = moved_splats(a, b, RS_MIN(na, nb), T, &worst);
         free(a), free(b);
         ASSERT_EQ(same, na);
         ASSERT_TRUE(worst <= 1e-9);

@@ -403,18 +403,30 @@ static void close_run(stream_run *S)
     }
 }
 
-int rs__run_create(rs__run **out, rs_ctx *ctx, const rs_stream_opts *opts)
+/* A new run of ctx with opts (NULL: the defaults), planned and opened (the plan's or the opening's
+ * failure in *rc); NULL if out of memory (ctx says so). Free with rs__run_free. */
+static stream_run *run_new(rs_ctx *ctx, const rs_stream_opts *opts, int *rc)
 {
     stream_run *S = calloc(1, sizeof *S);
-    *out = NULL;
-    if (!S) return rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
+    if (!S) {
+        *rc = rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
+        return NULL;
+    }
     rs__run *R = &S->R;
     R->ctx = ctx;
     R->o = opts ? *opts : rs_stream_opts_default();
     R->part.bbox = rs__box_empty();
-    *out = R;
-    int rc = plan_run(R);
-    return rc < 0 ? rc : open_run(S);
+    *rc = plan_run(R);
+    if (*rc == 0) *rc = open_run(S);
+    return S;
+}
+
+int rs__run_create(rs__run **out, rs_ctx *ctx, const rs_stream_opts *opts)
+{
+    int rc;
+    stream_run *S = run_new(ctx, opts, &rc);
+    *out = S ? &S->R : NULL;
+    return rc;
 }
 
 void rs__run_free(rs__run *R)
@@ -476,15 +488,11 @@ int rs__stream_run_diag(rs_ctx *ctx, const char *in_path, const char *out_path,
 {
     if (!ctx) return RS_EPARAM;
     if (!in_path || !out_path) return rs__ctx_fail(ctx, RS_EPARAM, "rs_stream_run: NULL path");
-    stream_run *S = calloc(1, sizeof *S);
-    if (!S) return rs__ctx_fail(ctx, RS_ENOMEM, "out of memory");
-    rs__run *R = &S->R;
-    R->ctx = ctx;
-    R->o = opts ? *opts : rs_stream_opts_default();
-    R->part.bbox = rs__box_empty();
     double t0 = rs__now();
-    int rc = plan_run(R);
-    if (rc == 0) rc = open_run(S);
+    int rc;
+    stream_run *S = run_new(ctx, opts, &rc);
+    if (!S) return rc;
+    rs__run *R = &S->R;
     if (rc == 0) rc = run_passes(S, in_path, out_path);
     if (rc == 0 && rs__run_cancelled(R)) rc = RS_EINTERRUPTED;
     rc = R->status < 0 ? R->status : rc;

@@ -32,7 +32,7 @@ bad() {
     return 0
 }
 # entries DIR: e = the names in DIR (hidden ones too), found without starting a process or a
-# subshell (the suite runs about 170 cases: processes are most of its time).
+# subshell (the suite runs about 180 cases: processes are most of its time).
 entries() {
     e=
     for f in "$1"/* "$1"/.[!.]* "$1"/..?*; do

@@ -165,7 +165,7 @@ static void mutate_corpus(const char *name, unsigned long long *s, int *runs, in
     snprintf(dir, sizeof dir, "%s/%s", corpus_root(), name);
     size_t count;
     char **files = names_of(dir, &count);
-    const rs_fuzz_opts opts = {1, 1, NULL};
+    const rs_fuzz_opts opts = {1, 1, NULL, 0};
     for (size_t i = 0; i < count; i++) {
         char path[768];
         snprintf(path, sizeof path, "%s/%s", dir, files[i]);

@@ -32,6 +32,7 @@ typedef struct rs_fuzz_opts {
     int mesh;              /* collect PLY faces / OBJ f lines, as rs_mesh_load does */
     int exact_count;       /* a successful read delivers the header's count, if it gives one */
     const char *format;    /* if not NULL: read only when the detected format starts with this */
+    uint64_t max_points;   /* stop after about this many points, unchecked (0: read to the end) */
 } rs_fuzz_opts;
 
 /* Open data with rs_reader_open_memory and read it to the end in small batches, checking the

@@ -32,6 +32,7 @@ static int drain(rs_reader *r, const rs_fuzz_opts *opts)
         }
         RS_FUZZ_CHECK(n <= BATCH, "more points than asked for");
         if (n == 0) break;
+        if (opts->max_points && r->delivered >= opts->max_points) return 0;   /* no end to check */
         for (size_t i = 0; i < 3 * n; i++) {
             RS_FUZZ_CHECK(isfinite(xyz[i]), "a coordinate is not finite");
             RS_FUZZ_CHECK(isfinite(nrm[i]), "a normal is not finite");

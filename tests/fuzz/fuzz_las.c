@@ -7,6 +7,6 @@
 RS_FUZZ_TARGET(las)
 {
     if (size < 4 || memcmp(data, "LASF", 4) != 0) return -1;
-    const rs_fuzz_opts opts = {0, 1, "las"};
+    const rs_fuzz_opts opts = {0, 1, "las", 0};
     return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

@@ -7,6 +7,6 @@ RS_FUZZ_TARGET(obj)
     size_t i = 0;
     while (i < size && (data[i] == ' ' || data[i] == '\t' || data[i] == '\n' || data[i] == '\r')) i++;
     if (i == size || data[i] < 'a' || data[i] > 'z') return -1;   /* not OBJ: the text target's */
-    const rs_fuzz_opts opts = {1, 0, "obj"};
+    const rs_fuzz_opts opts = {1, 0, "obj", 0};
     return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

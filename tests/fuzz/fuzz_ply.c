@@ -7,6 +7,6 @@
 RS_FUZZ_TARGET(ply)
 {
     if (size < 4 || memcmp(data, "ply", 3) != 0) return -1;   /* -1: not kept in the corpus */
-    const rs_fuzz_opts opts = {1, 1, "ply"};
+    const rs_fuzz_opts opts = {1, 1, "ply", 0};
     return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

@@ -40,6 +40,6 @@ RS_FUZZ_TARGET(text)
     memcpy(s, data, n);
     s[n] = '\0';
     check_numbers(s);
-    const rs_fuzz_opts opts = {0, 0, "xyz"};
+    const rs_fuzz_opts opts = {0, 0, "xyz", 0};
     return rs_fuzz_reader(data, size, &opts) == RS_FUZZ_OTHER ? -1 : 0;
 }

@@ -31,11 +31,14 @@ stop() {
     [ "$rc" -eq 2 ] || fail "$name: exit $rc, expected 2"
     awk -v t="$took" -v l="$LIMIT" 'BEGIN { exit !(t <= l) }' || fail "$name: stopped $took s after SIGTERM (limit $LIMIT s)"
     [ -z "$(ls -A "$T/out")" ] && [ -z "$(ls -A "$T/tmp")" ] || fail "$name: left $(ls -A "$T/out" "$T/tmp")"
+    rm -rf "$T/out" "$T/tmp" && mkdir "$T/out" "$T/tmp"   # a failed case does not fail the next
 }
 
 stop "one tile, kNN" 2 "$T/sphere.ply" --memory 2G
-stop "one tile, later stages" 5 "$T/sphere.ply" --memory 2G
-stop "many tiles, two threads" 3 "$T/sphere.ply" -j2 --tile-points 50000
+# The delays stay below the runs' length on an idle machine (5.2 s and 2.9 s on the 2-core one of
+# bench/results.md: 5 and 3 once let the run end before the signal).
+stop "one tile, later stages" 3.5 "$T/sphere.ply" --memory 2G
+stop "many tiles, two threads" 1.5 "$T/sphere.ply" -j2 --tile-points 50000
 stop "identical points" 1 "$T/same.xyz"
 [ "$fails" -eq 0 ] && echo "cancel: ok"
 [ "$fails" -eq 0 ]

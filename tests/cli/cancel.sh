@@ -33,6 +33,7 @@ stop() {
     [ "$rc" -eq 2 ] || fail "$name: exit $rc, expected 2"
     awk -v t="$took" -v l="$LIMIT" 'BEGIN { exit !(t <= l) }' || fail "$name: stopped $took s after SIGTERM (limit $LIMIT s)"
     [ -z "$(ls -A "$T/out")" ] && [ -z "$(ls -A "$T/tmp")" ] || fail "$name: left $(ls -A "$T/out" "$T/tmp")"
+    rm -rf "$T/out" "$T/tmp" && mkdir "$T/out" "$T/tmp"   # a failed case does not fail the next
 }
 
 stop "one tile, kNN" 2 "$T/sphere.ply" --memory 2G

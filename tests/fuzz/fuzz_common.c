@@ -1,5 +1,6 @@
 /* fuzz_common.c - what every reader target does (fuzz.h): the input through rs_reader_open_memory and
- * rs_reader_read to its end, each promise of resplat.h about what comes out checked. */
+ * rs_reader_read_attrs to its end (attribute rows included), each promise of resplat.h about what comes
+ * out checked. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,20 +17,30 @@ void rs_fuzz_fail(const char *file, int line, const char *what)
     abort();
 }
 
-/* Read r to its end; the first failure's status, or 0. */
+/* Read r to its end, with its attribute rows when it has any (rs_reader_read_attrs: the decoders
+ * of PLY properties, LAS fields and extra bytes and text columns run, and every value is read back
+ * through rs_attr_get); the first failure's status, or 0. */
 static int drain(rs_reader *r, const rs_fuzz_opts *opts)
 {
     double xyz[3 * BATCH];
     float nrm[3 * BATCH];
+    unsigned char rows[BATCH * RS_ATTR_MAX * sizeof(double)];   /* the widest rows a schema can have */
+    const rs_attr_schema *s = rs_reader_attributes(r);
+    RS_FUZZ_CHECK(s->count <= RS_ATTR_MAX && s->stride <= RS_ATTR_MAX * sizeof(double), "a schema beyond its bounds");
+    void *attrs = s->count ? rows : NULL;
     int with_normals = rs_reader_has_normals(r);
     for (;;) {
         size_t n = (size_t)-1;
-        int rc = rs_reader_read(r, xyz, nrm, BATCH, &n);
+        int rc = rs_reader_read_attrs(r, xyz, nrm, attrs, BATCH, &n);
         if (rc < 0) {
             size_t m;
-            RS_FUZZ_CHECK(rs_reader_read(r, xyz, nrm, BATCH, &m) == rc, "a read failure is not sticky");
+            RS_FUZZ_CHECK(rs_reader_read_attrs(r, xyz, nrm, attrs, BATCH, &m) == rc, "a read failure is not sticky");
             return rc;
         }
+        volatile double sink = 0;
+        for (size_t i = 0; attrs && i < n && i < BATCH; i++)
+            for (unsigned a = 0; a < s->count; a++) sink += rs_attr_get(s, rows + i * s->stride, a);
+        (void)sink;
         RS_FUZZ_CHECK(n <= BATCH, "more points than asked for");
         if (n == 0) break;
         if (opts->max_points && r->delivered >= opts->max_points) return 0;   /* no end to check */

@@ -1,6 +1,7 @@
-/* attr.c - attribute rows (rs_attr_schema): layout, access, and the reduction of a cluster's rows to
- * its splat's row (the mean, or the majority with ties to the lowest value). Shared by the readers,
- * the writers, rs_resample_attrs and the streaming engine. */
+/* attr.c - attribute rows (rs_attr_schema): layout, access, the reduction of a cluster's rows to its
+ * splat's row (the mean, or the majority with ties to the lowest value), and the class keys that keep
+ * clusters class-pure. Shared by the readers, the writers, rs_resample_attrs and the streaming
+ * engine. */
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -116,4 +117,31 @@ void rs__attr_reduce(const rs_attr_schema *s, void *out, const unsigned char *co
         for (size_t a = 0; a < m; a++) sum += scratch[a] - base;
         rs_attr_set(s, out, i, base + sum / (double)m);
     }
+}
+
+int rs__attr_class_index(const rs_attr_schema *s)
+{
+    return rs_attr_find(s, "classification");
+}
+
+uint32_t rs__attr_class_key(const rs_attr_schema *s, const void *row, int a)
+{
+    float f = rs__attr_f32(rs_attr_get(s, row, (unsigned)a));
+    if (f != f) return UINT32_MAX;   /* NaN */
+    if (f == 0) f = 0;               /* -0 */
+    uint32_t b;
+    memcpy(&b, &f, sizeof b);
+    return b & 0x80000000u ? ~b : b | 0x80000000u;   /* the float order as an unsigned order */
+}
+
+int rs__attr_class_keys(const rs_attr_schema *s, const unsigned char *rows, size_t n, uint32_t **out)
+{
+    int a = rs__attr_class_index(s);
+    *out = NULL;
+    if (a < 0) return 0;
+    uint32_t *k = rs__malloc_array(RS_MAX(n, (size_t)1), sizeof *k);
+    if (!k) return RS_ENOMEM;
+    for (size_t i = 0; i < n; i++) k[i] = rs__attr_class_key(s, rows + i * s->stride, a);
+    *out = k;
+    return 0;
 }

@@ -129,5 +129,14 @@ rs_attr_kind rs__attr_kind_of(const char *name);
 /* The splat's row out (s->stride bytes) from its cluster's m rows rows[0..m): per attribute the mean,
  * or the most frequent value with ties to the lowest. scratch holds m doubles. */
 void rs__attr_reduce(const rs_attr_schema *s, void *out, const unsigned char *const *rows, size_t m, double *scratch);
+/* The attribute whose values are classes that no splat may mix ("classification"): its index in s, or
+ * -1 (s may be NULL). */
+int rs__attr_class_index(const rs_attr_schema *s);
+/* The class key of a row's attribute a (rs__attr_class_index): equal keys for equal values as floats
+ * (-0 as 0, every NaN alike), ordered as the values. */
+uint32_t rs__attr_class_key(const rs_attr_schema *s, const void *row, int a);
+/* The class keys of the n rows rows[0..n) into *out (malloc'd, owned by the caller), or *out NULL
+ * when s has no class attribute. 0 or RS_ENOMEM. */
+int rs__attr_class_keys(const rs_attr_schema *s, const unsigned char *rows, size_t n, uint32_t **out);
 
 #endif /* RS_INTERNAL_H */

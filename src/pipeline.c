@@ -368,14 +368,15 @@ static void tile_shift(rs__tile_out *t, const double o[3])
 /* t's copy of in with its core and its halo each in Morton order (order.c), relative to the tile's
  * origin (t->origin): the stages' neighbour reads then hit the cache whatever order the points came
  * in, and their arithmetic does not depend on where the tile lies. */
-static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *cancel)
+static int sorted_copy(rs__tile_out *t, const rs_tile *in, const uint32_t *classes, volatile const int *cancel)
 {
     size_t n = in->points.count, core = in->core_count;
     const float *sn = in->points.normals;
     t->xyz = rs__arena_array(t->arena, n, 3 * sizeof *t->xyz);
     t->nrm = sn ? rs__arena_array(t->arena, n, 3 * sizeof *t->nrm) : NULL;
     t->perm = rs__arena_array(t->arena, n, sizeof *t->perm);
-    if (!t->xyz || (sn && !t->nrm) || !t->perm) return RS_ENOMEM;
+    t->cls = classes ? rs__arena_array(t->arena, RS_MAX(core, (size_t)1), sizeof *t->cls) : NULL;
+    if (!t->xyz || (sn && !t->nrm) || !t->perm || (classes && !t->cls)) return RS_ENOMEM;
     RS_TRY(rs__spatial_order(t->perm, in->points.xyz, 0, core, cancel));
     RS_TRY(rs__spatial_order(t->perm + core, in->points.xyz, core, n, cancel));
     tile_origin(t->origin, in->points.xyz, n);
@@ -383,6 +384,7 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *c
         for (int d = 0; d < 3; d++) t->xyz[3 * i + d] = in->points.xyz[3 * (size_t)t->perm[i] + d] - t->origin[d];
         if (sn) memcpy(&t->nrm[3 * i], &sn[3 * (size_t)t->perm[i]], 3 * sizeof *t->nrm);
     }
+    for (size_t i = 0; classes && i < core; i++) t->cls[i] = classes[t->perm[i]];
     t->tile.points.xyz = t->xyz;
     t->tile.points.normals = t->nrm;
     t->tile.points.count = n;
@@ -393,7 +395,8 @@ static int sorted_copy(rs__tile_out *t, const rs_tile *in, volatile const int *c
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
                     size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count)
 {
-    if (!rs__size_controlled(p)) return rs__cluster(order, n, out_starts, out_count, pos, nrm, p, qin ? qin->cancel : NULL);
+    if (!rs__size_controlled(p))
+        return rs__cluster(order, n, out_starts, out_count, pos, nrm, p, qin ? qin->cls : NULL, qin ? qin->cancel : NULL);
     return rs__cluster_quota(order, n, quota, out_starts, out_count, pos, qin);
 }
 
@@ -422,7 +425,7 @@ static int tile_clusters(rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts
     t->order = rs__arena_array(t->arena, core, sizeof *t->order);
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
-    RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->order, &t->starts, &t->splats, &t->count));
+    RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->cls, t->order, &t->starts, &t->splats, &t->count));
     tile_shift(t, t->origin);
     t->flags = rs__arena_calloc(t->arena, t->count, 1);
     if (!t->flags) return RS_ENOMEM;
@@ -438,7 +441,7 @@ int rs__tile_resample(rs_ctx *ctx, const rs_tile *in, const rs__tile_opts *opts,
     memset(out, 0, sizeof *out);
     out->arena = ctx->arena;
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
-    int rc = sorted_copy(out, in, ctx->cancel);
+    int rc = sorted_copy(out, in, opts ? opts->classes : NULL, ctx->cancel);
     if (rc < 0) {
         rs__tile_out_free(out);
         return rs__ctx_fail(ctx, rc, "tile of %zu points: %s", n, rs_strerror(rc));
@@ -466,6 +469,7 @@ void rs__tile_out_free(rs__tile_out *t)
     if (!t) return;
     rs__arena *ar = t->arena;
     rs__arena_release(ar, t->xyz), rs__arena_release(ar, t->nrm), rs__arena_release(ar, t->perm);
+    rs__arena_release(ar, t->cls);
     rs__analysis_free(&t->a);
     rs__arena_release(ar, t->order), free(t->starts);
     free(t->splats), rs__arena_release(ar, t->flags);

@@ -35,7 +35,7 @@ void rs__analysis_free(rs__analysis *a);
  * criteria: the one place that calls it, for the core of a tile and for the streaming engine's
  * re-split of the clusters at a tile border, so both split alike. order is permuted, *out_starts
  * (malloc'd) holds *out_count + 1 offsets. qin: the size control's inputs and, for either rule, the
- * cancel flag (qin may be NULL under the paper's rule). */
+ * cancel flag and the class keys (qin may be NULL under the paper's rule). */
 int rs__split_modes(uint32_t *order, size_t n, const double *pos, const float *nrm, const rs_params *p,
                     size_t quota, const rs__quota_in *qin, uint32_t **out_starts, size_t *out_count);
 
@@ -46,6 +46,7 @@ typedef struct rs__tile_out {
     double *xyz;         /* 3n: the input points, the core and the halo each in Morton order */
     float *nrm;          /* 3n: their input normals, or NULL */
     uint32_t *perm;      /* n: perm[t] = index in the input tile of sorted point t (if keep_perm) */
+    uint32_t *cls;       /* core: class key of sorted core point t (opts->classes), or NULL */
     rs__analysis a;      /* of the sorted tile (kd-tree, normals, kNN rows, bandwidths, modes) */
     uint32_t *order;     /* core: the sorted core indices, each cluster contiguous */
     uint32_t *starts;    /* count + 1 offsets into order */
@@ -71,6 +72,9 @@ typedef struct rs__tile_opts {
      * threads, concurrently for distinct clusters; the value is kept in t->flags[c]. */
     uint8_t (*fitted)(void *user, const rs__tile_out *t, size_t c, const uint32_t *mem, size_t m,
                       const rs_splat *s);
+    /* Each core point's class key in the input tile's order (rs__attr_class_keys), or NULL: the
+     * clusters are then class-pure. Borrowed for the call. */
+    const uint32_t *classes;
 } rs__tile_opts;
 
 /* One tile through every stage: a copy with its core [0, core_count) and its halo each in Morton

@@ -2,7 +2,9 @@
  * controlled one (issue 10): the core modes are split by weight mass until the tile holds its quota,
  * the clusters are fitted, and, under a maximum error, any cluster with a member farther than the
  * bound from its own splat's disc is split and refitted, round after round. Every per-point and
- * per-cluster result is written in place, so the output does not depend on the thread count. */
+ * per-cluster result is written in place, so the output does not depend on the thread count. Given
+ * class keys, every stage keeps the clusters class-pure (cluster.c, relax.c; a plane cut of a pure
+ * cluster is pure). */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -205,11 +207,11 @@ static void relax_range(void *user, size_t b, size_t e) { rs__relax_assign(user,
 
 /* Relax the clusters order/starts (count) of the core points in place (relax.c). */
 static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const float *r,
-                          uint32_t *order, uint32_t *starts, size_t count)
+                          const uint32_t *cls, uint32_t *order, uint32_t *starts, size_t count)
 {
     if (count < 2) return 0;
     size_t core = a->core;
-    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
+    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, NULL, NULL, NULL, NULL, NULL, NULL, NULL, cls};
     R.label = rs__malloc_array(core, sizeof *R.label);
     R.next = rs__malloc_array(core, sizeof *R.next);
     R.centre = rs__malloc_array(3 * count, sizeof *R.centre);
@@ -238,34 +240,34 @@ static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__anal
     return rc;
 }
 
-int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
-                     uint32_t **out_starts, size_t *out_count)
+int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
+                     uint32_t *order, uint32_t **out_starts, size_t *out_count)
 {
     const rs_params *p = &ctx->params;
     if (!rs__size_controlled(p))
-        return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0, &(rs__quota_in){.cancel = ctx->cancel},
-                               out_starts, out_count);
+        return rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, 0,
+                               &(rs__quota_in){.cancel = ctx->cancel, .cls = cls}, out_starts, out_count);
     double *w = rs__malloc_array(a->core, sizeof *w);
     float *r = rs__malloc_array(a->core, sizeof *r);
     int rc = w && r ? rs__tile_weights(ctx, a, w, r) : RS_ENOMEM;
-    rs__quota_in in = {w, tile->points.xyz, r, a->k, ctx->cancel};
+    rs__quota_in in = {w, tile->points.xyz, r, a->k, ctx->cancel, cls};
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,
                              out_starts, out_count);
-    if (rc == 0) rc = relax_clusters(ctx, tile, a, r, order, *out_starts, *out_count);
+    if (rc == 0) rc = relax_clusters(ctx, tile, a, r, cls, order, *out_starts, *out_count);
     free(w);
     free(r);
     return rc;
 }
 
-int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, uint32_t *order,
-                      uint32_t **out_starts, rs_splat **out_splats, size_t *out_count)
+int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
+                      uint32_t *order, uint32_t **out_starts, rs_splat **out_splats, size_t *out_count)
 {
     const rs_params *p = &ctx->params;
     size_t count = 0;
     uint32_t *starts = NULL;
     rs_splat *splats = NULL;
-    int rc = rs__tile_cluster(ctx, tile, a, order, &starts, &count);
+    int rc = rs__tile_cluster(ctx, tile, a, cls, order, &starts, &count);
     if (rc == 0) rc = (splats = rs__malloc_array(count, sizeof *splats)) ? 0 : RS_ENOMEM;
     if (rc == 0) rc = fit_some(ctx, a, tile, order, starts, NULL, count, splats);
     double bound = p->max_error > 0 ? error_bound(p, tile) : 0;

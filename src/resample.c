@@ -1,5 +1,6 @@
 /* resample.c - rs_resample, the public API of one tile: the tile through rs__tile_resample
- * (pipeline.c), its splats, and each core point's cluster label in the caller's point order. */
+ * (pipeline.c), its splats, each core point's cluster label in the caller's point order, and with
+ * rs_resample_attrs each splat's attribute row (class-pure clusters where a classification is given). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -8,9 +9,10 @@
 
 /* The tile through the pipeline on ctx's threads: workers started for this call (the caller works
  * too), or the pool ctx already has. */
-static int resample_pooled(rs_ctx *ctx, const rs_tile *tile, rs__tile_out *t, rs_stage_times *times)
+static int resample_pooled(rs_ctx *ctx, const rs_tile *tile, const uint32_t *classes, rs__tile_out *t,
+                           rs_stage_times *times)
 {
-    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL};
+    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL, classes};
     if (ctx->pool || ctx->params.threads <= 1) return rs__tile_resample(ctx, tile, &opts, t, times);
     if (rs__pool_create(&ctx->pool, ctx->params.threads - 1, NULL, NULL) < 0)
         return rs__ctx_fail(ctx, RS_ENOMEM, "cannot start %u threads", ctx->params.threads);
@@ -63,7 +65,13 @@ int rs_resample_attrs(rs_ctx *ctx, const rs_tile *tile, const rs_attr_schema *sc
         if (!(fabs(tile->points.xyz[i]) <= RS_COORD_MAX))   /* NaN too */
             return rs__ctx_fail(ctx, RS_ERANGE, "tile: point %zu: coordinate %g is not finite or beyond 1e18",
                                 i / 3, tile->points.xyz[i]);
-    RS_TRY(resample_pooled(ctx, tile, &t, &r.times));
+    /* A classification among the attributes keeps the clusters class-pure (pipeline.h). */
+    uint32_t *classes = NULL;
+    if (with_attrs && rs__attr_class_keys(schema, attrs, tile->core_count, &classes) < 0)
+        return rs__ctx_fail(ctx, RS_ENOMEM, "tile of %zu points: %s", tile->points.count, rs_strerror(RS_ENOMEM));
+    int rc = resample_pooled(ctx, tile, classes, &t, &r.times);
+    free(classes);
+    RS_TRY(rc);
     r.labels = rs__malloc_array(tile->core_count, sizeof *r.labels);
     if (!r.labels) {
         rs__tile_out_free(&t);

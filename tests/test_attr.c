@@ -1,7 +1,8 @@
 /* test_attr.c - attributes carried per splat: the reduction (mean, majority with ties to the lowest),
  * rs_resample_attrs against the labels, the streaming engine over many tiles (border merges and
- * parking) against the clusters' centroids, the splat geometry unchanged by attributes, LAS and PLY
- * output fields, and on the shared data: horse.ply's mean colour and autzen's class histogram kept. */
+ * parking) against the clusters' centroids, the splat geometry unchanged by attributes other than a
+ * classification, LAS and PLY output fields, and on the shared data: horse.ply's mean colour and
+ * autzen's class histogram kept. */
 #include <stdint.h>
 #include <unistd.h>
 
@@ -54,7 +55,9 @@ static void test_resample_attrs(void)
     rs_attr_schema s;
     memset(&s, 0, sizeof s);
     ASSERT_EQ(rs_attr_add(&s, "v", RS_ATTR_MEAN, RS_ATTR_F32), 0);
-    ASSERT_EQ(rs_attr_add(&s, "classification", RS_ATTR_MAJORITY, RS_ATTR_F32), 0);
+    /* a majority that is not a class: a classification would make the clusters class-pure
+     * (test_refine's test_classes_pure) and change the geometry */
+    ASSERT_EQ(rs_attr_add(&s, "return_number", RS_ATTR_MAJORITY, RS_ATTR_F32), 0);
     ASSERT_EQ(rs_attr_add(&s, "t", RS_ATTR_MEAN, RS_ATTR_F64), 0);
     unsigned char *rows = malloc(n * s.stride);
     for (size_t i = 0; i < n; i++) {
@@ -175,8 +178,9 @@ static long read_attrs(const char *path, double **xyz, unsigned char **rows, rs_
 }
 
 /* Many tiles, border merges, parked bands: each splat's attributes are its cluster's mean (against
- * the centroid, its centre here) and majority (the class of its side, where its disc lies on one
- * side), the count-weighted sums are the input's, and the splats are those of --attributes none. */
+ * the centroid, its centre here) and class (no cluster crosses the class boundary at x = 0.5, so the
+ * count-weighted class histogram is the input's exactly), the count-weighted sums are the input's,
+ * and without the classification the splats are those of --attributes none. */
 static void test_stream_attrs(void)
 {
     size_t n = 60000;
@@ -195,7 +199,7 @@ static void test_stream_attrs(void)
     int cl = rs_attr_find(&s, "classification"), cnt = rs_attr_find(&s, "count"), rad = rs_attr_find(&s, "radius");
     ASSERT_TRUE(ax >= 0 && ay >= 0 && t >= 0 && cl >= 0 && cnt >= 0 && rad >= 0);
     ASSERT_TRUE(s.attr[t].type == RS_ATTR_F64);   /* written as double: 1000 + z keeps its digits */
-    double wsum = 0, xsum = 0, one_side = 0;
+    double wsum = 0, xsum = 0, one_side = 0, wlow = 0;
     for (long i = 0; i < ns; i++) {
         const unsigned char *row = rows + (size_t)i * s.stride;
         const double *p = &c[3 * i];
@@ -204,6 +208,7 @@ static void test_stream_attrs(void)
         ASSERT_NEAR(rs_attr_get(&s, row, (unsigned)t), 1000 + p[2], 1e-9);
         double k = rs_attr_get(&s, row, (unsigned)cnt), r = rs_attr_get(&s, row, (unsigned)rad);
         wsum += k, xsum += k * rs_attr_get(&s, row, (unsigned)ax);
+        wlow += rs_attr_get(&s, row, (unsigned)cl) == 2 ? k : 0;
         if (fabs(p[0] - 0.5) > 1.01 * r) {   /* every member within the radius: all on one side */
             ASSERT_EQ(rs_attr_get(&s, row, (unsigned)cl), p[0] < 0.5 ? 2 : 7);
             one_side++;
@@ -214,14 +219,16 @@ static void test_stream_attrs(void)
     unsigned char *rin = NULL;
     rs_attr_schema sin;
     ASSERT_EQ(read_attrs(in, &pin, &rin, &sin), (long)n);
-    double xin = 0;
-    for (size_t i = 0; i < n; i++) xin += pin[3 * i];
+    double xin = 0, low = 0;
+    for (size_t i = 0; i < n; i++) xin += pin[3 * i], low += pin[3 * i] < 0.5;
+    ASSERT_EQ(wlow, low);
     ASSERT_NEAR(xsum, xin, 1e-6 * xin);
     ASSERT_TRUE(one_side > 0.8 * (double)ns);
     free(pin), free(rin), free(c), free(rows);
-    /* the geometry is the same without attributes, under either size rule */
+    /* the geometry is the same without attributes as with those that are not classes, under either
+     * size rule */
     for (int raw = 1; raw >= 0; raw--) {
-        if (!raw) ASSERT_EQ(run_attrs(in, out, 700, "all", 0, NULL), 0);
+        ASSERT_EQ(run_attrs(in, out, 700, "ax,ay,t", raw, NULL), 0);
         ASSERT_EQ(run_attrs(in, bare, 700, "none", raw, NULL), 0);
         rs_splat *a = NULL, *b = NULL;
         long na = rs_test_read_splats(out, &a), nb = rs_test_read_splats(bare, &b);
@@ -337,12 +344,11 @@ static int memory_shares(const char *path, double share[32], double input[32])
     return rc;
 }
 
-/* autzen_trim.las: the count-weighted class histogram of the streamed splats (PLY and LAS out) is that
- * of the majorities of the in-memory clusters within 2%. (Not the input's: its ground points (class 2,
- * 24%) are interleaved with unclassified ones, 1766 of its 5501 clusters hold 10-50% of them, and a
- * majority keeps 8% of the points as ground; the mean of the points' classes per splat would keep
- * the share but name no class.) LAS out is point format 7 with RGB, classification, intensity, return
- * numbers and GPS time in their own fields, read back by the reader as those attributes. */
+/* autzen_trim.las: the count-weighted class histogram of the streamed splats (PLY and LAS out) and of
+ * the in-memory ones is the input's (the issue asks 2%; class-pure clusters keep it exactly, where a
+ * majority over mixed clusters kept 7.8% of the points as ground against 23.7%). LAS out is point
+ * format 7 with RGB, classification, intensity, return numbers and GPS time in their own fields, read
+ * back by the reader as those attributes. */
 static void test_autzen_attrs(void)
 {
     const char *in = rs_test_data("lidar/autzen_trim.las");
@@ -367,7 +373,8 @@ static void test_autzen_attrs(void)
     for (int c = 0; c < 32; c++) {
         classes += got[c] > 0.01;
         ASSERT_NEAR(in_shares[c], input[c], 1e-9);
-        ASSERT_NEAR(got[c], want[c], 0.02);
+        ASSERT_NEAR(want[c], in_shares[c], 1e-9);
+        ASSERT_NEAR(got[c], in_shares[c], 1e-9);
     }
     ASSERT_TRUE(classes >= 2);
     /* LAS: format 7, the fields read back as the input's attributes (classification by its field) */

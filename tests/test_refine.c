@@ -1,10 +1,12 @@
 /* test_refine.c - size control (issue 10): quotas met exactly, the maximum-error guarantee checked
  * point by point, curvature still right, thread-count independence, noise not turned into splits,
- * no stray splats on the shared models at the defaults, and the streaming engine's per-tile ratio. */
+ * no stray splats on the shared models at the defaults, the streaming engine's per-tile ratio, and
+ * class-pure clusters where a classification is given (in memory and over many tiles). */
 #include <unistd.h>
 
 #include "core/core.h"
 #include "shapes.h"
+#include "stream/stream.h"
 #include "test.h"
 
 #define PI 3.14159265358979323846
@@ -129,7 +131,7 @@ static void test_quota_split_exact(void)
         w[i] = 1 + 10 * xyz[3 * i] * xyz[3 * i];   /* ten times the weight at one end */
         r[i] = 0.01f;
     }
-    rs__quota_in ins[3] = {{NULL, NULL, NULL, 16, NULL}, {w, NULL, NULL, 16, NULL}, {w, xyz, r, 16, NULL}};
+    rs__quota_in ins[3] = {{NULL, NULL, NULL, 16, NULL, NULL}, {w, NULL, NULL, 16, NULL, NULL}, {w, xyz, r, 16, NULL, NULL}};
     size_t quotas[6] = {0, 1, 2, 777, n, n + 5}, want[6] = {1, 1, 2, 777, n, n};
     for (int v = 0; v < 3; v++)
         for (int q = 0; q < 6; q++) {
@@ -411,7 +413,7 @@ static void test_relax_compact(void)
     }
     starts[C] = N;
     double before = mean_reach(xyz, order, starts, C);
-    rs__relax R = {N, K, C, xyz, nrm, nbr, r, label, next, centre, cnrm, size2, mass, anchor};
+    rs__relax R = {N, K, C, xyz, nrm, nbr, r, label, next, centre, cnrm, size2, mass, anchor, NULL};
     rs__relax_init(&R, order, starts);
     for (int t = 0; t < 4; t++) {
         rs__relax_centres(&R);
@@ -605,6 +607,193 @@ static void test_tiny_sized(void)
         }
 }
 
+
+/* ---- class-pure clusters ------------------------------------------------------------------------ */
+
+/* The class of point i of a plane of side 1 at x: ground (2) interleaved with unclassified (1), one
+ * point in four by a hash of i, where x < 0.5, a building (6) beyond: two interleaved classes and a
+ * class boundary. */
+static int plane_class(size_t i, double x)
+{
+    uint64_t h = (uint64_t)i * 0x9E3779B97F4A7C15ull;
+    return x >= 0.5 ? 6 : (h >> 61) < 2 ? 2 : 1;
+}
+
+/* A plane of n points with plane_class's classes as a "classification" attribute (rows of *s). */
+static unsigned char *class_plane(double *xyz, size_t n, rs_attr_schema *s)
+{
+    shape_plane(xyz, n, 1.0, 21);
+    memset(s, 0, sizeof *s);
+    rs_attr_add(s, "classification", RS_ATTR_MAJORITY, RS_ATTR_F32);
+    unsigned char *rows = malloc(n * s->stride);
+    for (size_t i = 0; rows && i < n; i++) rs_attr_set(s, rows + i * s->stride, 0, plane_class(i, xyz[3 * i]));
+    return rows;
+}
+
+/* Clusters holding two classes among r's (labels of the n points, classes from rows), or -1 if a
+ * splat's classification is not its members'. */
+static long mixed_clusters(const rs_result *r, const rs_attr_schema *s, const unsigned char *rows, size_t n)
+{
+    int *cls = malloc(r->splat_count * sizeof *cls);
+    long mixed = 0;
+    for (size_t c = 0; c < r->splat_count; c++) cls[c] = -1;
+    for (size_t i = 0; i < n; i++) {
+        int k = (int)rs_attr_get(s, rows + i * s->stride, 0), *c = &cls[r->labels[i]];
+        if (*c >= 0 && *c != k && *c != 99) mixed++, *c = 99;
+        if (*c < 0) *c = k;
+    }
+    for (size_t c = 0; r->attrs && c < r->splat_count; c++)
+        if (cls[c] != 99 && rs_attr_get(s, (const unsigned char *)r->attrs + c * s->stride, 0) != cls[c]) mixed = -1;
+    free(cls);
+    return mixed;
+}
+
+/* In memory: with a classification every cluster is class-pure (through the labels) under every size
+ * rule, the target and the ratio within 3%, the maximum error still holds, -j1 = -j2; without it
+ * (rs_resample) the same cloud has mixed clusters, which is what the classes change. */
+static void test_classes_pure(void)
+{
+    size_t n = 8000;
+    double *xyz = shape_alloc(n);
+    rs_attr_schema s;
+    unsigned char *rows = class_plane(xyz, n, &s);
+    ASSERT_TRUE(rows != NULL);
+    rs_params ps[4] = {sized(0, 0.05, 0, 0, 2), sized(250, 0, 0, 0, 2), sized(0, 0.05, 0.004, 0, 2), rs_params_default()};
+    ps[3].target_ratio = 0, ps[3].threads = 2;   /* the paper's rule */
+    const double want[4] = {400, 250, 0, 0};
+    for (int k = 0; k < 4; k++) {
+        rs_ctx *ctx = ctx_of(&ps[k]);
+        ASSERT_TRUE(ctx != NULL);
+        rs_tile t = {{xyz, NULL, n}, n};
+        rs_result r, plain, one;
+        ASSERT_EQ(rs_resample_attrs(ctx, &t, &s, rows, &r), 0);
+        ASSERT_EQ(rs_resample(ctx, &t, &plain), 0);
+        ASSERT_TRUE(partition_ok(&r, n));
+        ASSERT_EQ(mixed_clusters(&r, &s, rows, n), 0);
+        ASSERT_TRUE(mixed_clusters(&plain, &s, rows, n) > 0);
+        if (want[k] > 0) ASSERT_TRUE(fabs((double)r.splat_count - want[k]) <= 0.03 * want[k]);
+        if (k == 2) ASSERT_TRUE(worst_own_disc(&r, xyz, n) <= 0.004);
+        rs_ctx_free(ctx);
+        ps[k].threads = 1;
+        ctx = ctx_of(&ps[k]);
+        ASSERT_EQ(rs_resample_attrs(ctx, &t, &s, rows, &one), 0);
+        ASSERT_TRUE(one.splat_count == r.splat_count && memcmp(one.splats, r.splats, r.splat_count * sizeof *r.splats) == 0);
+        rs_ctx_free(ctx);
+        rs_result_free(&r), rs_result_free(&plain), rs_result_free(&one);
+    }
+    free(rows);
+    free(xyz);
+}
+
+/* Count-weighted points of each class 0..7 among the splats of path (weights: "count"), or among its
+ * points when it has no count; the total into *total. 0, or -1 without a classification. */
+static int class_counts(const char *path, double counts[8], double *total)
+{
+    rs_reader *r = NULL;
+    if (rs_reader_open(rs_test_ctx(), &r, path) < 0) return -1;
+    const rs_attr_schema *s = rs_reader_attributes(r);
+    int a = rs_attr_find(s, "classification"), k = rs_attr_find(s, "count");
+    size_t cap = 4096, got = 0;
+    double *xyz = malloc(cap * 3 * sizeof *xyz);
+    unsigned char *rows = malloc(cap * (s->stride ? s->stride : 1));
+    int rc = a >= 0 && xyz && rows ? 0 : -1;
+    memset(counts, 0, 8 * sizeof *counts);
+    *total = 0;
+    while (rc == 0 && (rc = rs_reader_read_attrs(r, xyz, NULL, rows, cap, &got)) == 0 && got)
+        for (size_t i = 0; i < got; i++) {
+            double c = rs_attr_get(s, rows + i * s->stride, (unsigned)a), m = k >= 0 ? rs_attr_get(s, rows + i * s->stride, (unsigned)k) : 1;
+            counts[(int)c & 7] += m;
+            *total += m;
+        }
+    free(xyz), free(rows);
+    rs_reader_free(r);
+    return rc < 0 ? -1 : 0;
+}
+
+/* Streamed over 64+ tiles with border merges and parked bands: the count-weighted class histogram of
+ * the splats is the input's exactly (no splat mixes classes) under the ratio, a target, a maximum
+ * error and the paper's rule; the target within 3%; -j1 = -j2; and attributes without the
+ * classification give the geometry of none. */
+static void test_classes_stream(void)
+{
+    size_t n = 40000;
+    double *xyz = shape_alloc(n);
+    rs_attr_schema s;
+    unsigned char *rows = class_plane(xyz, n, &s);
+    ASSERT_TRUE(rows != NULL);
+    rs_attr_add(&s, "ax", RS_ATTR_MEAN, RS_ATTR_F32);   /* an attribute that is not a class */
+    unsigned char *rows2 = malloc(n * s.stride);
+    for (size_t i = 0; i < n; i++) {
+        rs_attr_set(&s, rows2 + i * s.stride, (unsigned)rs_attr_find(&s, "classification"), plane_class(i, xyz[3 * i]));
+        rs_attr_set(&s, rows2 + i * s.stride, (unsigned)rs_attr_find(&s, "ax"), xyz[3 * i]);
+    }
+    const char *in = rs_test_tmp("classes_in.ply"), *o1 = rs_test_tmp("classes_1.ply"), *o2 = rs_test_tmp("classes_2.ply");
+    rs_writer *w = NULL;
+    ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, in, RS_FMT_PLY_BIN, RS_CONTENT_POINTS, n, NULL), 0);
+    rs_writer_set_normals(w, 0);
+    ASSERT_EQ(rs_writer_set_attributes(w, &s), 0);
+    ASSERT_EQ(rs_writer_points_attrs(w, xyz, NULL, rows2, n), 0);
+    ASSERT_EQ(rs_writer_finish(w), 0);
+    double want[8], total = 0;
+    ASSERT_EQ(class_counts(in, want, &total), 0);
+    ASSERT_TRUE(total == (double)n && want[2] > 0.1 * (double)n && want[1] > 0.3 * (double)n && want[6] > 0.3 * (double)n);
+    rs_params ps[4] = {sized(0, 0.05, 0, 0, 2), sized(1500, 0, 0, 0, 2), sized(0, 0, 0.004, 0, 2), rs_params_default()};
+    ps[3].target_ratio = 0, ps[3].threads = 2;
+    for (int k = 0; k < 4; k++) {
+        rs_ctx *ctx = ctx_of(&ps[k]);
+        ASSERT_TRUE(ctx != NULL);
+        rs_stream_opts o = rs_stream_opts_default();
+        o.tile_points = 600;
+        rs__stream_diag dg;
+        rs_stream_stats st;
+        ASSERT_EQ(rs__stream_run_diag(ctx, in, o1, &o, &st, &dg), 0);
+        free(dg.boxes);
+        rs_ctx_free(ctx);
+        ASSERT_TRUE(dg.tiles >= 40 && dg.merged_clusters > 0 && dg.parked_bands > 0);
+        double got[8];
+        ASSERT_EQ(class_counts(o1, got, &total), 0);
+        ASSERT_EQ(total, (double)n);
+        for (int c = 0; c < 8; c++) ASSERT_EQ(got[c], want[c]);
+        if (k == 0) ASSERT_TRUE(fabs((double)st.splats_out - 2000) <= 0.03 * 2000);
+        if (k == 1) ASSERT_TRUE(fabs((double)st.splats_out - 1500) <= 0.03 * 1500);
+        if (k == 2) {
+            rs_splat *sp = NULL;
+            long ns = rs_test_read_splats(o1, &sp);
+            ASSERT_TRUE(ns > 0 && coverage(xyz, n, sp, ns) <= 0.004);
+            free(sp);
+        }
+        if (k != 1) continue;
+        uint64_t c1 = 0;   /* -j1 writes the same bytes */
+        ps[k].threads = 1;
+        ctx = ctx_of(&ps[k]);
+        rs_stream_opts o1j = rs_stream_opts_default();
+        o1j.tile_points = 600;
+        rs_stream_stats st1;
+        ASSERT_EQ(rs_stream_run(ctx, in, o2, &o1j, &st1), 0);
+        rs_ctx_free(ctx);
+        c1 = st1.splats_out;
+        ASSERT_EQ(c1, st.splats_out);
+        ASSERT_TRUE(same_file(o1, o2));
+    }
+    /* attributes without the classification: the splats of --attributes none */
+    const char *specs[2] = {"ax", "none"};
+    rs_splat *sp[2] = {NULL, NULL};
+    long ns[2];
+    for (int k = 0; k < 2; k++) {
+        rs_ctx *ctx = ctx_of(&ps[0]);
+        rs_stream_opts o = rs_stream_opts_default();
+        o.tile_points = 600;
+        o.attributes = specs[k];
+        ASSERT_EQ(rs_stream_run(ctx, in, o1, &o, NULL), 0);
+        rs_ctx_free(ctx);
+        ns[k] = rs_test_read_splats(o1, &sp[k]);
+    }
+    ASSERT_TRUE(ns[0] > 1000 && ns[0] == ns[1] && memcmp(sp[0], sp[1], (size_t)ns[0] * sizeof *sp[0]) == 0);
+    free(sp[0]), free(sp[1]);
+    unlink(in), unlink(o1), unlink(o2);
+    free(rows), free(rows2), free(xyz);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_quota_split_exact);
@@ -618,5 +807,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_defaults_shared);
     RUN_TEST(test_stream_sized);
     RUN_TEST(test_tiny_sized);
+    RUN_TEST(test_classes_pure);
+    RUN_TEST(test_classes_stream);
     return rs_test_finish(argv[0]);
 }

@@ -6,7 +6,9 @@
  * per axis (l0 <= l1 <= l2 eigenvalues of the position covariance; 0 flat, 1 isotropic clump);
  * D_nrm = sqrt(tr C_n / 2) = sqrt((1 - |mean normal|^2) / 2), the RMS tilt of the unit normals per
  * tangent axis in radians (0 parallel, 1/sqrt 2 cancelling). README.md gives the measurements behind
- * these scales. A set is cut by the plane through its centroid normal to its major axis. */
+ * these scales. A set is cut by the plane through its centroid normal to its major axis. Where the
+ * modes carry class keys (a LiDAR classification) the sets start class-pure, one per class, so no
+ * cluster mixes ground with a roof or a tree. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -88,21 +90,62 @@ static size_t split_set(uint32_t *idx, uint32_t *tmp, double *proj, size_t n, co
     return left;
 }
 
+/* ---- class-pure sets ------------------------------------------------------------------------- */
+typedef struct keyed {
+    uint32_t key, at;      /* class key, position in order */
+} keyed;
+
+static int cmp_keyed(const void *x, const void *y)
+{
+    const keyed *a = x, *b = y;
+    if (a->key != b->key) return a->key > b->key ? 1 : -1;
+    return (a->at > b->at) - (a->at < b->at);
+}
+
+int rs__class_split(uint32_t *order, size_t n, const uint32_t *cls, uint32_t **out_starts, size_t *out_count)
+{
+    size_t mixed = 0, count = n > 0;
+    for (size_t a = 1; a < n && !mixed; a++) mixed = cls[order[a]] != cls[order[0]];
+    keyed *k = mixed ? rs__malloc_array(n, sizeof *k) : NULL;
+    if (mixed && !k) return RS_ENOMEM;
+    for (size_t a = 0; mixed && a < n; a++) k[a] = (keyed){cls[order[a]], (uint32_t)a};
+    if (mixed) qsort(k, n, sizeof *k, cmp_keyed);   /* (key, position): stable, deterministic */
+    for (size_t a = 1; mixed && a < n; a++) count += k[a].key != k[a - 1].key;
+    uint32_t *starts = rs__malloc_array(count + 1, sizeof *starts), *tmp = mixed ? rs__malloc_array(n, sizeof *tmp) : NULL;
+    if (!starts || (mixed && !tmp)) {
+        free(k), free(starts), free(tmp);
+        return RS_ENOMEM;
+    }
+    starts[0] = 0, starts[count] = (uint32_t)n;
+    for (size_t a = 0, c = 0; mixed && a < n; a++) {
+        if (a > 0 && k[a].key != k[a - 1].key) starts[++c] = (uint32_t)a;
+        tmp[a] = order[k[a].at];
+    }
+    if (mixed) memcpy(order, tmp, n * sizeof *order);
+    free(k), free(tmp);
+    *out_starts = starts;
+    *out_count = count;
+    return 0;
+}
+
 typedef struct span {
     size_t b, e;
 } span;
 
 int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
-                const double *pos, const float *nrm, const rs_params *p, volatile const int *cancel)
+                const double *pos, const float *nrm, const rs_params *p, const uint32_t *cls,
+                volatile const int *cancel)
 {
     uint32_t *tmp = rs__malloc_array(n, sizeof *tmp);
     double *proj = rs__malloc_array(n, sizeof *proj);
     span *stack = rs__malloc_array(n + 1, sizeof *stack);
-    uint32_t *starts = NULL;
-    size_t starts_cap = 0, count = 0, top = 0;
+    uint32_t *starts = NULL, *runs = NULL;
+    size_t starts_cap = 0, count = 0, top = 0, nruns = 0;
     int rc = RS_ENOMEM;
     if (!tmp || !proj || !stack) goto done;
-    if (n) stack[top++] = (span){0, n};
+    if (cls && rs__class_split(order, n, cls, &runs, &nruns) < 0) goto done;
+    for (size_t c = nruns; c > 0; c--) stack[top++] = (span){runs[c - 1], runs[c]};   /* the first class first */
+    if (n && !cls) stack[top++] = (span){0, n};
     while (top) {
         if (cancel && *cancel) {
             rc = RS_EINTERRUPTED;
@@ -133,6 +176,7 @@ done:
     free(proj);
     free(stack);
     free(starts);
+    free(runs);
     return rc;
 }
 
@@ -225,14 +269,21 @@ int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_st
                       const double *pos, const rs__quota_in *in)
 {
     quota = RS_MIN(RS_MAX(quota, (size_t)1), RS_MAX(n, (size_t)1));
+    uint32_t *runs = NULL;
+    size_t nruns = 0;
+    if (in->cls) RS_TRY(rs__class_split(order, n, in->cls, &runs, &nruns));
+    size_t cap = RS_MAX(quota, nruns);   /* more classes than quota: one cluster per class */
     uint32_t *tmp = rs__malloc_array(n, sizeof *tmp);
     double *proj = rs__malloc_array(n, sizeof *proj);
-    qspan *heap = rs__malloc_array(quota + 1, sizeof *heap);
-    uint32_t *starts = rs__malloc_array(quota + 1, sizeof *starts);
+    qspan *heap = rs__malloc_array(cap + 1, sizeof *heap);
+    uint32_t *starts = rs__malloc_array(cap + 1, sizeof *starts);
     int rc = RS_ENOMEM;
     size_t count = 0;
     if (!tmp || !proj || !heap || !starts) goto done;
-    if (n) heap_push(heap, &count, span_priority(order, 0, n, in));
+    /* Class-pure sets from the start: a plane cut of a pure set is pure, and each class's share of
+     * the quota then follows its weight mass like any other set's. */
+    for (size_t c = 0; c < nruns; c++) heap_push(heap, &count, span_priority(order + runs[c], runs[c], runs[c + 1] - runs[c], in));
+    if (n && !in->cls) heap_push(heap, &count, span_priority(order, 0, n, in));
     while (count > 0 && count < quota && heap[0].e - heap[0].b > 1) {
         if (in->cancel && *in->cancel) {
             rc = RS_EINTERRUPTED;
@@ -255,6 +306,7 @@ done:
     free(proj);
     free(heap);
     free(starts);
+    free(runs);
     return rc;
 }
 

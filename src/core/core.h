@@ -157,10 +157,15 @@ double rs__variation(const double *pos, const float *nrm, const uint32_t *idx, s
 /* Split the set order[0..n) top-down (binary, by the plane through the centroid normal to the major
  * axis) while a set holds more than max_cluster modes or its variation exceeds threshold. On return
  * order is permuted so each cluster is contiguous and *out_starts (malloc'd, owned by the caller) holds
- * *out_count + 1 offsets. Deterministic.
+ * *out_count + 1 offsets. cls (NULL: one class) gives each mode's class key: the set is first split
+ * by class (rs__class_split), so no cluster holds two classes. Deterministic.
  * RS_EINTERRUPTED once *cancel is set (polled at every split; cancel may be NULL). */
 int rs__cluster(uint32_t *order, size_t n, uint32_t **out_starts, size_t *out_count,
-                const double *pos, const float *nrm, const rs_params *p, volatile const int *cancel);
+                const double *pos, const float *nrm, const rs_params *p, const uint32_t *cls,
+                volatile const int *cancel);
+/* Stable partition of order[0..n) by the class keys cls[order[a]], ascending: the runs' starts into
+ * *out_starts (malloc'd, *out_count + 1 offsets; one run when every key is equal). 0 or RS_ENOMEM. */
+int rs__class_split(uint32_t *order, size_t n, const uint32_t *cls, uint32_t **out_starts, size_t *out_count);
 
 /* What the size-controlled splitting weighs: per-point weights (NULL: 1 each) and, for the stretch
  * term, the points' positions and kNN radii (xyz NULL: no stretch term), k the kNN count of r. */
@@ -170,13 +175,16 @@ typedef struct rs__quota_in {
     const float *r;
     size_t k;
     volatile const int *cancel;   /* polled at every split: RS_EINTERRUPTED once set (NULL: never) */
+    const uint32_t *cls;          /* per mode: class key (NULL: one class); no set mixes two */
 } rs__quota_in;
 /* Size-controlled splitting (rs_params target_count / target_ratio / max_error): starting from the
  * whole set order[0..n), split the set of highest priority (first the sets with a member farther
  * than 2.75 mean kNN radii from their centroid, then by weight mass, times the square of the stretch
  * where the members spread more than twice as far as compact ones would; ties: more modes, then the
  * smaller start) by the same plane as rs__cluster until quota sets exist or none can be
- * split. Output as rs__cluster's (clusters in order of their first offset). Deterministic. */
+ * split. With in->cls the start is one set per class (rs__class_split), which uses up quota (more
+ * classes than quota: one cluster per class). Output as rs__cluster's (clusters in order of their
+ * first offset). Deterministic. */
 int rs__cluster_quota(uint32_t *order, size_t n, size_t quota, uint32_t **out_starts, size_t *out_count,
                       const double *pos, const rs__quota_in *in);
 /* Split every cluster c with split[c] != 0 and more than one mode in two (same plane); *starts is
@@ -199,12 +207,14 @@ typedef struct rs__relax {
     double *size2;           /* count: S_c, fixed by rs__relax_init */
     double *mass;            /* count: scratch */
     uint32_t *anchor;        /* count: the member that stays */
+    const uint32_t *cls;     /* core: class key, or NULL; a point moves only to a cluster of its class */
 } rs__relax;
 /* Labels and sizes S_c from the clusters order[starts[c], starts[c + 1]). */
 void rs__relax_init(rs__relax *R, const uint32_t *order, const uint32_t *starts);
 /* Centres, mean normals and anchors of the current labels. */
 void rs__relax_centres(rs__relax *R);
-/* next[i] for the points b..e-1: the cheapest cluster among its own and its row's. */
+/* next[i] for the points b..e-1: the cheapest cluster among its own and its row's (with cls, those of
+ * its class: class-pure clusters stay so). */
 void rs__relax_assign(const rs__relax *R, size_t b, size_t e);
 /* Undo this round's moves out of every cluster they would leave with fewer than 4 members (or fewer
  * than it had); the anchors are overwritten. */

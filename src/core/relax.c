@@ -13,7 +13,8 @@
  * (the anchor) never moves, so no cluster empties and the count is kept.
  * A cluster that would fall below MIN_KEEP members keeps all of them this round (a 2-point cluster
  * has no fit of its own). Rounds are Jacobi sweeps (new labels from the old ones only): the result does not depend on how the
- * points are divided between threads. */
+ * points are divided between threads. With class keys a point moves only to a cluster of its own
+ * class, so class-pure clusters stay pure. */
 #include <math.h>
 #include <string.h>
 
@@ -95,6 +96,7 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
         for (size_t a = 1; a < R->k; a++) {
             uint32_t j = row[a];
             if (j >= R->core) continue;   /* a halo point: in no cluster of this tile */
+            if (R->cls && R->cls[j] != R->cls[i]) continue;   /* a cluster of another class */
             uint32_t c = R->label[j];
             if (c == best) continue;
             double s = cost(R, (uint32_t)i, c);

@@ -339,7 +339,9 @@ int rs__run_plan_attrs(rs__run *R)
 {
     size_t stride = R->part.attr.stride;
     if (stride == 0) return 0;
-    double tp = budget_tile_points(R->o.memory_bytes, &R->ctx->params, stride);
+    /* A classification costs each core point two class keys more (loaded and sorted order). */
+    size_t per_point = stride + (rs__attr_class_index(&R->part.attr) >= 0 ? 2 * sizeof(uint32_t) : 0);
+    double tp = budget_tile_points(R->o.memory_bytes, &R->ctx->params, per_point);
     char msg[256];
     if (tp == 0 || R->o.tile_points > tp) {
         if (tp == 0)

@@ -130,6 +130,7 @@ typedef struct group {         /* the border clusters re-split at one commit */
     double *pos;
     float *nrm;
     uint32_t *tile, *bidx, *origin, *order, *touch;
+    uint32_t *cls;             /* per member: class key from its band row, or NULL (no classification) */
     size_t n;
 } group;
 
@@ -144,6 +145,7 @@ static void group_free(group *g)
     free(g->origin);
     free(g->order);
     free(g->touch);
+    free(g->cls);
     memset(g, 0, sizeof *g);
 }
 
@@ -189,6 +191,20 @@ static int orient_group(group *g)
     return 0;
 }
 
+/* The class key of every member of the group from its band row, where the rows hold a classification
+ * (g->cls stays NULL otherwise): the re-split then keeps the clusters class-pure, as the tiles did. */
+static int group_classes(const rs__run *R, group *g)
+{
+    const rs_attr_schema *s = &R->part.attr;
+    int a = rs__attr_class_index(s);
+    if (a < 0 || !g->n) return 0;
+    g->cls = rs__malloc_array(g->n, sizeof *g->cls);
+    if (!g->cls) return RS_ENOMEM;
+    for (size_t i = 0; i < g->n; i++)
+        g->cls[i] = rs__attr_class_key(s, R->tiles.res[g->tile[i]].band.attr + (size_t)g->bidx[i] * s->stride, a);
+    return 0;
+}
+
 /* Flatten the group's clusters into mode arrays for rs__split_modes. */
 static int group_flatten(const rs__run *R, group *g)
 {
@@ -217,6 +233,7 @@ static int group_flatten(const rs__run *R, group *g)
         for (int d = 0; d < 3; d++) g->pos[3 * i + d] -= R->part.grid.origin[d];
     g->touch = rs__malloc_array(RS_MIN(touch_cap, R->part.grid.tile_count), sizeof(uint32_t));
     if (!g->touch) return RS_ENOMEM;
+    RS_TRY(group_classes(R, g));
     return R->part.with_normals ? 0 : orient_group(g);
 }
 
@@ -327,8 +344,9 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     support s;
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
-    /* Size control: the union re-split into as many clusters as came in. */
-    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &(rs__quota_in){0},
+    /* Size control: the union re-split into as many clusters as came in (each came in class-pure, so
+     * the union holds at most that many classes). */
+    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &(rs__quota_in){.cls = g->cls},
                            &starts, &count));
     int rc = rs__size_controlled(&R->ctx->params) ? bound_group(R, t, g, &starts, &count, &s) : 0;
     size_t stride = R->part.attr.stride;

@@ -454,12 +454,15 @@ static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b, const uns
 {
     rs__run *R = j->R;
     tile_hook h = {R, j->tile, r, b, NULL, attr};
-    rs__tile_opts opts = {attr != NULL, &h, free_loaded, knn_radii, classify_cluster};
+    uint32_t *classes = NULL;   /* a classification kept: class-pure clusters */
+    if (attr && rs__attr_class_keys(&R->part.attr, attr, r->core, &classes) < 0) return RS_ENOMEM;
+    rs__tile_opts opts = {attr != NULL, &h, free_loaded, knn_radii, classify_cluster, classes};
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     uint32_t *band_of = NULL;
     if (R->tiles.quota) j->w->wctx.params.target_count = RS_MAX(1, R->tiles.quota[j->tile]);
     int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
+    free(classes);
     double t0 = rs__now();
     if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;

@@ -214,10 +214,12 @@ static size_t export_text(const char *las, const char *out, int style)
     return n;
 }
 
-static int resample(const char *in, const char *out)
+/* in -> out at the defaults, carrying the attributes attrs (NULL: all). */
+static int resample(const char *in, const char *out, const char *attrs)
 {
     rs_stream_opts o = rs_stream_opts_default();
     o.memory_bytes = 256u << 20;
+    o.attributes = attrs;
     int rc = rs_stream_run(rs_test_ctx(), in, out, &o, NULL);
     if (rc < 0) fprintf(stderr, "%s\n", rs_ctx_last_error(rs_test_ctx()));
     return rc;
@@ -243,7 +245,8 @@ static void test_autzen_text_export(void)
     const char *las = rs_test_data("lidar/autzen_trim.las");
     if (!las) SKIP("autzen_trim.las absent");
     const char *ref = rs_test_tmp("autzen_las.ply");
-    ASSERT_EQ(resample(las, ref), 0);
+    /* the LAS with what the text carries: its classification would keep the splats class-pure */
+    ASSERT_EQ(resample(las, ref, "intensity,rgb"), 0);
     rs_splat *a = NULL;
     long na = rs_test_read_splats(ref, &a);
     ASSERT_TRUE(na > 1000);
@@ -257,7 +260,7 @@ static void test_autzen_text_export(void)
     for (int style = 0; style < 3; style++) {
         const char *txt = rs_test_tmp(names[style]), *out = rs_test_tmp("autzen_txt.ply");
         ASSERT_EQ(export_text(las, txt, style), 110000);
-        ASSERT_EQ(resample(txt, out), 0);
+        ASSERT_EQ(resample(txt, out, NULL), 0);
         rs_splat *b = NULL;
         long nb = rs_test_read_splats(out, &b);
         ASSERT_TRUE(fabs((double)(nb - na)) <= 0.005 * (double)na);

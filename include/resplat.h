@@ -200,7 +200,8 @@ RS_API int rs_resample(rs_ctx *ctx, const rs_tile *tile, rs_result *out);
 /* rs_resample, and each splat's attributes from the core points' rows: attrs (borrowed for the call)
  * holds at least tile->core_count rows of schema (borrowed), one per point in the tile's order; out->attrs
  * gets splat_count rows of the same schema (NULL if schema->count is 0). The splats are those of
- * rs_resample. One thread per ctx. */
+ * rs_resample, except where schema has an attribute named "classification": then no cluster holds
+ * points of two classes (the size targets hold as in rs_resample). One thread per ctx. */
 RS_API int rs_resample_attrs(rs_ctx *ctx, const rs_tile *tile, const rs_attr_schema *schema, const void *attrs,
                              rs_result *out);
 /* Free the arrays of a result and zero it; accepts NULL. Thread-safe (on distinct results). */
@@ -345,7 +346,8 @@ typedef struct rs_stream_opts {
     rs_format format;              /* output format */
     const char *columns;           /* text input: its columns declared (rs_reader_open_columns), or NULL */
     const char *attributes;        /* attributes carried per splat (rs_reader_select_attributes): NULL or
-                                      "all" (default), "none", or a list of names */
+                                      "all" (default), "none", or a list of names; with
+                                      "classification" among them no splat mixes classes */
     volatile const int *cancel;    /* if not NULL and *cancel != 0, the run stops with RS_EINTERRUPTED */
     void (*progress)(void *user, uint64_t points_read, uint64_t tiles_done, uint64_t tiles_total);
     void *progress_user;

@@ -203,13 +203,13 @@ void rs__params_for_tiles(rs_params *p, uint64_t points, double diagonal)
 
 static void relax_range(void *user, size_t b, size_t e) { rs__relax_assign(user, b, e); }
 
-/* Relax the clusters order/starts (count) of the core points in place (relax.c). */
-static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const float *r,
-                          uint32_t *order, uint32_t *starts, size_t count)
+/* Relax the clusters order/starts (count) of the core points, of weights w, in place (relax.c). */
+static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const double *w,
+                          const float *r, uint32_t *order, uint32_t *starts, size_t count)
 {
     if (count < 2) return 0;
     size_t core = a->core;
-    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
+    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, w, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
     R.label = rs__malloc_array(core, sizeof *R.label);
     R.next = rs__malloc_array(core, sizeof *R.next);
     R.centre = rs__malloc_array(3 * count, sizeof *R.centre);
@@ -252,7 +252,7 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
     if (rc == 0)
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,
                              out_starts, out_count);
-    if (rc == 0) rc = relax_clusters(ctx, tile, a, r, order, *out_starts, *out_count);
+    if (rc == 0) rc = relax_clusters(ctx, tile, a, w, r, order, *out_starts, *out_count);
     free(w);
     free(r);
     return rc;

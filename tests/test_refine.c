@@ -384,60 +384,100 @@ static double mean_reach(const double *xyz, const uint32_t *order, const uint32_
  * in exactly one of the 24 clusters, each with at least 4 members, cut the mean reach by a fifth or
  * more (23.5 to 17.2: a point moves one cluster a round), and give the
  * same labels whether a round's points are assigned in one range or in two. */
-static void test_relax_compact(void)
+/* Relaxes clusters of a G x G grid (unit spacing, flat, equal weights) given as column stripes of
+ * the widths width[0..C), each cut into rows of height band, for rounds rounds, checking the
+ * invariants and that the labels do not depend on how the points are split; the members per cluster
+ * into out_members. Returns the mean reach before (out_before) and after. */
+enum { RG = 48, RN = RG * RG, RK = 16, RC_MAX = RG };
+static double relax_stripes(const int *width, int stripes, int band, int rounds, double *out_before, int *out_members)
 {
-    enum { G = 48, N = G * G, K = 16, C = G / 2 };
-    double *xyz = malloc(3 * N * sizeof *xyz);
-    float *r = malloc(N * sizeof *r), *nrm = malloc(3 * N * sizeof *nrm);
-    uint32_t *nbr = malloc((size_t)N * K * sizeof *nbr), *order = malloc(N * sizeof *order);
-    uint32_t starts[C + 1], label[N], next[N], next2[N], anchor[C];
-    double centre[3 * C], size2[C], mass[C], d2[K];
-    float cnrm[3 * C];
-    ASSERT_TRUE(xyz && r && nrm && nbr && order);
-    for (int i = 0; i < N; i++) {
-        xyz[3 * i] = i % G, xyz[3 * i + 1] = i / G, xyz[3 * i + 2] = 0;
+    int C = stripes * (RG / band);
+    double *xyz = malloc(3 * RN * sizeof *xyz), *w = malloc(RN * sizeof *w);
+    float *r = malloc(RN * sizeof *r), *nrm = malloc(3 * RN * sizeof *nrm);
+    uint32_t *nbr = malloc((size_t)RN * RK * sizeof *nbr), *order = malloc(RN * sizeof *order);
+    uint32_t starts[RC_MAX + 1], label[RN], next[RN], next2[RN], anchor[RC_MAX], col_of[RG];
+    double centre[3 * RC_MAX], size2[RC_MAX], mass[RC_MAX], d2[RK], after = 0;
+    float cnrm[3 * RC_MAX];
+    ASSERT_TRUE(xyz && w && r && nrm && nbr && order);
+    if (!xyz || !w || !r || !nrm || !nbr || !order) goto out;
+    for (int i = 0; i < RN; i++) {
+        xyz[3 * i] = i % RG, xyz[3 * i + 1] = i / RG, xyz[3 * i + 2] = 0;
         nrm[3 * i] = 0, nrm[3 * i + 1] = 0, nrm[3 * i + 2] = 1;
+        w[i] = 1;
     }
     rs__kdtree *kd = NULL;
-    ASSERT_EQ(rs__kd_build(&kd, xyz, N), 0);
-    for (int i = 0; kd && i < N; i++) {
-        ASSERT_EQ(rs__kd_knn(kd, &xyz[3 * i], K, &nbr[(size_t)i * K], d2), K);
-        r[i] = (float)sqrt(d2[K - 1]);
+    ASSERT_EQ(rs__kd_build(&kd, xyz, RN), 0);
+    for (int i = 0; kd && i < RN; i++) {
+        ASSERT_EQ(rs__kd_knn(kd, &xyz[3 * i], RK, &nbr[(size_t)i * RK], d2), RK);
+        r[i] = (float)sqrt(d2[RK - 1]);
     }
-    for (int c = 0, m = 0; c < C; c++) {   /* stripe c: columns 2c, 2c + 1 */
+    for (int c = 0, x = 0; c < stripes; c++)
+        for (int t = 0; t < width[c]; t++) col_of[x++] = (uint32_t)c;
+    for (int c = 0, m = 0; c < C; c++) {
         starts[c] = (uint32_t)m;
-        for (int i = 0; i < N; i++)
-            if ((i % G) / 2 == c) order[m++] = (uint32_t)i;
+        for (int i = 0; i < RN; i++)
+            if (col_of[i % RG] + (uint32_t)(stripes * (i / RG / band)) == (uint32_t)c) order[m++] = (uint32_t)i;
     }
-    starts[C] = N;
-    double before = mean_reach(xyz, order, starts, C);
-    rs__relax R = {N, K, C, xyz, nrm, nbr, r, label, next, centre, cnrm, size2, mass, anchor};
+    starts[C] = RN;
+    *out_before = mean_reach(xyz, order, starts, (size_t)C);
+    rs__relax R = {RN, RK, (size_t)C, xyz, nrm, nbr, r, w, label, next, centre, cnrm, size2, mass, anchor};
     rs__relax_init(&R, order, starts);
-    for (int t = 0; t < 4; t++) {
+    for (int t = 0; t < rounds; t++) {
         rs__relax_centres(&R);
-        rs__relax_assign(&R, 0, N);
+        rs__relax_assign(&R, 0, RN);
         memcpy(next2, next, sizeof next);
-        rs__relax_assign(&R, 0, N / 3), rs__relax_assign(&R, N / 3, N);
+        rs__relax_assign(&R, 0, RN / 3), rs__relax_assign(&R, RN / 3, RN);
         ASSERT_TRUE(memcmp(next, next2, sizeof next) == 0);
         rs__relax_keep(&R);
         memcpy(label, next, sizeof next);
     }
     rs__relax_order(&R, order, starts);
-    uint8_t seen[N] = {0};
+    uint8_t seen[RN] = {0};
     for (int c = 0; c < C; c++) {
         ASSERT_TRUE(starts[c + 1] - starts[c] >= 4);
+        out_members[c] = (int)(starts[c + 1] - starts[c]);
         for (uint32_t a = starts[c]; a < starts[c + 1]; a++) {
             ASSERT_EQ(label[order[a]], (uint32_t)c);
             seen[order[a]]++;
         }
     }
-    ASSERT_EQ(starts[C], N);
-    for (int i = 0; i < N; i++) ASSERT_EQ(seen[i], 1);
-    double after = mean_reach(xyz, order, starts, C);
+    ASSERT_EQ(starts[C], RN);
+    for (int i = 0; i < RN; i++) ASSERT_EQ(seen[i], 1);
+    after = mean_reach(xyz, order, starts, (size_t)C);
+    rs__kd_free(kd);
+out:
+    free(xyz), free(w), free(r), free(nrm), free(nbr), free(order);
+    return after;
+}
+
+/* Slivers (stripes two columns wide) turn compact: the mean reach falls by a fifth or more. */
+static void test_relax_compact(void)
+{
+    int width[RG / 2], members[RG / 2];
+    for (int c = 0; c < RG / 2; c++) width[c] = 2;
+    double before = 0, after = relax_stripes(width, RG / 2, RG, 8, &before, members);
     if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "relax: mean reach %.2f -> %.2f\n", before, after);
     ASSERT_TRUE(after < 0.8 * before);
-    rs__kd_free(kd);
-    free(xyz), free(r), free(nrm), free(nbr), free(order);
+}
+
+/* Unequal masses even out: blocks of 4 x 8 and 12 x 8 points (members 1:3) on equal weights end
+ * within 1:2, and the spread of the member counts halves. */
+static void test_relax_balances(void)
+{
+    enum { S = 6, C = S * (RG / 8) };
+    int width[S] = {4, 12, 4, 12, 4, 12}, members[C];
+    double before = 0;
+    relax_stripes(width, S, 8, 8, &before, members);
+    int lo = RN, hi = 0;
+    double sd = 0, mean = (double)RN / C;
+    for (int c = 0; c < C; c++) {
+        lo = members[c] < lo ? members[c] : lo, hi = members[c] > hi ? members[c] : hi;
+        sd += (members[c] - mean) * (members[c] - mean) / C;
+    }
+    sd = sqrt(sd);
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "relax: members %d..%d, sd %.1f (was 32..96, sd 32)\n", lo, hi, sd);
+    ASSERT_TRUE(hi <= 2 * lo);
+    ASSERT_TRUE(sd < 16);
 }
 
 /* ---- the shared models at the defaults --------------------------------------------------------- */
@@ -613,6 +653,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_max_error_shapes);
     RUN_TEST(test_max_error_shared);
     RUN_TEST(test_relax_compact);
+    RUN_TEST(test_relax_balances);
     RUN_TEST(test_sphere_curvature_sized);
     RUN_TEST(test_noise_moves_splats);
     RUN_TEST(test_defaults_shared);

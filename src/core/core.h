@@ -193,16 +193,17 @@ typedef struct rs__relax {
     const float *nrm;        /* their unit normals, or NULL (no normal term) */
     const uint32_t *nbr;     /* core * k kNN rows (halo indices >= core are skipped) */
     const float *r;          /* core: kNN radius */
+    const double *w;         /* core: sampling weights (weight.c) */
     uint32_t *label, *next;  /* core: cluster of each point, this round's and the next */
     double *centre;          /* 3 * count */
     float *cnrm;             /* 3 * count: mean normals */
-    double *size2;           /* count: S_c, fixed by rs__relax_init */
+    double *size2;           /* count: S_c, set by rs__relax_centres */
     double *mass;            /* count: scratch */
     uint32_t *anchor;        /* count: the member that stays */
 } rs__relax;
-/* Labels and sizes S_c from the clusters order[starts[c], starts[c + 1]). */
+/* Labels from the clusters order[starts[c], starts[c + 1]). */
 void rs__relax_init(rs__relax *R, const uint32_t *order, const uint32_t *starts);
-/* Centres, mean normals and anchors of the current labels. */
+/* Centres, mean normals, sizes S_c and anchors of the current labels. */
 void rs__relax_centres(rs__relax *R);
 /* next[i] for the points b..e-1: the cheapest cluster among its own and its row's. */
 void rs__relax_assign(const rs__relax *R, size_t b, size_t e);

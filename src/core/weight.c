@@ -1,7 +1,8 @@
 /* weight.c - the sampling weight of every core point, for the size-controlled clustering (cluster.c,
  * rs__cluster_quota): w_i = a_i * g_i, a_i ~ r_i^2 the point's share of the surface area (r_i its
- * kNN radius) and g_i = (C_i^2 + C_f^2 + N_i^2)^(GAMMA/2), with C_i its curvedness
- * sqrt((k1^2 + k2^2) / 2), C_f a floor and N_i the curvedness that its noise is worth.
+ * kNN radius) and g_i = (C_i^2 + C_f^2 + N_i^2)^(GAMMA/2), with C_i its bend
+ * sqrt(MEAN_SHARE H^2 + (1 - MEAN_SHARE) (k1^2 + k2^2) / 2) (H = (k1 + k2) / 2 the mean curvature),
+ * C_f a floor and N_i the curvature that its noise is worth.
  *
  * Why: a planar piece of size s on a surface of curvature k deviates by about k s^2 / 8; at a fixed
  * count, the mean deviation is smallest when the density of splats goes as sqrt(k) (GAMMA = 0.5) and
@@ -15,6 +16,14 @@
  * tile at 6% (2-3% at 2%), 3-8% on the merged scans, the meshes within 0.5% (bench/history.md).
  * Splitting the cluster of largest weight mass first ends with clusters of about equal mass, so
  * the density follows g.
+ *
+ * Why the mean curvature: a surface is rebuilt from points by planes (or MLS) through each place's
+ * nearest samples, which lie around it; their centroid sits off the surface by about
+ * (k1 <x^2> + k2 <y^2>) / 2 = H <r^2> / 2, so a saddle (H = 0) is rebuilt as well as a plane and
+ * needs no more samples. A splat's own rim still departs by k r^2 / 2 along each principal
+ * direction, so the curvedness keeps a quarter of the weight: saddle splats stay bounded. Measured
+ * at 6% and 2% on the six shared models (bench/history.md): the plane measure 1.2% lower (geometric
+ * mean) than with the curvedness alone, the MLS measure 0.7%, the mean coverage distance lower.
  *
  * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased
@@ -30,7 +39,8 @@
 #include "core/core.h"
 
 #define GAMMA 0.75         /* density ~ curvedness^GAMMA (mean-error optimum 0.5, maximum-error 1) */
-#define FLOOR_FRAC 0.5     /* C_f = FLOOR_FRAC * the area-weighted mean curvedness of the tile */
+#define FLOOR_FRAC 0.25    /* C_f = FLOOR_FRAC * the area-weighted mean bend of the tile (0.5: 0.3% worse) */
+#define MEAN_SHARE 0.75    /* share of H^2 in the squared bend (1: plane measure 0.5% lower, coverage worse) */
 #define NOISE_TERM 0.5     /* N_i in units of 8 sigma / s^2 (1 and 2: 1-2% more error on scans) */
 #define FIT_K_MAX 64
 /* Multiple of the expected noise inflation subtracted from the squared curvedness: 1 would be the
@@ -119,8 +129,13 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     }
     double s2 = rss / (double)(m - 6);
     *out_s2 = s2 * r * r;
-    double h2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2];   /* |Hessian|_F^2 = k1^2 + k2^2 */
-    double noise = s2 * (4 * inv_diag(A, 0) + 2 * inv_diag(A, 1) + 4 * inv_diag(A, 2));   /* the variances */
+    /* Twice the squared bend: (1 - MEAN_SHARE) |Hessian|_F^2 + MEAN_SHARE 2 H^2, with |Hessian|_F^2 =
+     * k1^2 + k2^2 = 4a^2 + 2b^2 + 4c^2 and H = a + c; the noise inflation of each by the coefficients'
+     * variances (the covariance of a and c left out). */
+    double f2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2], m2 = 2 * (q[0] + q[2]) * (q[0] + q[2]);
+    double nf = s2 * (4 * inv_diag(A, 0) + 2 * inv_diag(A, 1) + 4 * inv_diag(A, 2));
+    double nm = s2 * 2 * (inv_diag(A, 0) + inv_diag(A, 2));
+    double h2 = (1 - MEAN_SHARE) * f2 + MEAN_SHARE * m2, noise = (1 - MEAN_SHARE) * nf + MEAN_SHARE * nm;
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 

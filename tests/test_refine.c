@@ -389,16 +389,17 @@ static double mean_reach(const double *xyz, const uint32_t *order, const uint32_
 /* Relaxes clusters of a G x G grid (unit spacing, flat, equal weights) given as column stripes of
  * the widths width[0..C), each cut into rows of height band, for rounds rounds, checking the
  * invariants and that the labels do not depend on how the points are split; the members per cluster
- * into out_members. Returns the mean reach before (out_before) and after. */
+ * into out_members, the mean reach before and after into out_reach[0], [1]. */
 enum { RG = 48, RN = RG * RG, RK = 16, RC_MAX = RG };
-static double relax_stripes(const int *width, int stripes, int band, int rounds, double *out_before, int *out_members)
+static void relax_stripes(const int *width, int stripes, int band, int rounds, double *out_reach, int *out_members)
 {
     int C = stripes * (RG / band);
     double *xyz = malloc(3 * RN * sizeof *xyz), *w = malloc(RN * sizeof *w);
     float *r = malloc(RN * sizeof *r), *nrm = malloc(3 * RN * sizeof *nrm);
     uint32_t *nbr = malloc((size_t)RN * RK * sizeof *nbr), *order = malloc(RN * sizeof *order);
     uint32_t starts[RC_MAX + 1], label[RN], next[RN], next2[RN], anchor[RC_MAX], col_of[RG];
-    double centre[3 * RC_MAX], size2[RC_MAX], mass[RC_MAX], d2[RK], after = 0;
+    double centre[3 * RC_MAX], size2[RC_MAX], mass[RC_MAX], d2[RK];
+    out_reach[0] = out_reach[1] = 0;
     float cnrm[3 * RC_MAX];
     ASSERT_TRUE(xyz && w && r && nrm && nbr && order);
     if (!xyz || !w || !r || !nrm || !nbr || !order) goto out;
@@ -421,7 +422,7 @@ static double relax_stripes(const int *width, int stripes, int band, int rounds,
             if (col_of[i % RG] + (uint32_t)(stripes * (i / RG / band)) == (uint32_t)c) order[m++] = (uint32_t)i;
     }
     starts[C] = RN;
-    *out_before = mean_reach(xyz, order, starts, (size_t)C);
+    out_reach[0] = mean_reach(xyz, order, starts, (size_t)C);
     rs__relax R = {RN, RK, (size_t)C, xyz, nrm, nbr, r, w, label, next, centre, cnrm, size2, mass, anchor, NULL};
     rs__relax_init(&R, order, starts);
     for (int t = 0; t < rounds; t++) {
@@ -445,11 +446,10 @@ static double relax_stripes(const int *width, int stripes, int band, int rounds,
     }
     ASSERT_EQ(starts[C], RN);
     for (int i = 0; i < RN; i++) ASSERT_EQ(seen[i], 1);
-    after = mean_reach(xyz, order, starts, (size_t)C);
+    out_reach[1] = mean_reach(xyz, order, starts, (size_t)C);
     rs__kd_free(kd);
 out:
     free(xyz), free(w), free(r), free(nrm), free(nbr), free(order);
-    return after;
 }
 
 /* Slivers (stripes two columns wide) turn compact: the mean reach falls by a fifth or more. */
@@ -457,9 +457,10 @@ static void test_relax_compact(void)
 {
     int width[RG / 2], members[RG / 2];
     for (int c = 0; c < RG / 2; c++) width[c] = 2;
-    double before = 0, after = relax_stripes(width, RG / 2, RG, 8, &before, members);
-    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "relax: mean reach %.2f -> %.2f\n", before, after);
-    ASSERT_TRUE(after < 0.8 * before);
+    double reach[2];
+    relax_stripes(width, RG / 2, RG, 8, reach, members);
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "relax: mean reach %.2f -> %.2f\n", reach[0], reach[1]);
+    ASSERT_TRUE(reach[1] < 0.8 * reach[0]);
 }
 
 /* Unequal masses even out: blocks of 4 x 8 and 12 x 8 points (members 1:3) on equal weights end
@@ -468,8 +469,8 @@ static void test_relax_balances(void)
 {
     enum { S = 6, C = S * (RG / 8) };
     int width[S] = {4, 12, 4, 12, 4, 12}, members[C];
-    double before = 0;
-    relax_stripes(width, S, 8, 8, &before, members);
+    double reach[2];
+    relax_stripes(width, S, 8, 8, reach, members);
     int lo = RN, hi = 0;
     double sd = 0, mean = (double)RN / C;
     for (int c = 0; c < C; c++) {

@@ -148,16 +148,22 @@ static int tile_knn(stage_job *j, unsigned threads)
     return rc;
 }
 
-/* The squared curvedness of the active points [b, e) among them (c2), and the kNN radius of the core
- * ones, from their full kNN rows (rs__weight_c2, on the input-order coordinates). */
+/* The squared bend of the active points [b, e) among them (c2) over their 2-rings (rs__weight_ring,
+ * on the input-order coordinates), and the kNN radius of the core ones. */
 static void c2_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
     const double *xyz = j->tile->points.xyz;
+    uint32_t ring[RS__WEIGHT_RING];
     for (size_t i = b; i < e; i++) {
-        float r;
-        if (a->active[i]) rs__weight_c2(&j->c2[i], i < a->core ? &a->radius[i] : &r, &j->s2[i], xyz, &a->nbr[i * a->k], a->k, 1);
+        if (!a->active[i]) continue;
+        size_t m = rs__weight_ring(ring, a->nbr, a->k, i, a->active, RS__WEIGHT_RING);
+        rs__weight_c2_set(&j->c2[i], &j->s2[i], xyz, ring, m);
+        if (i >= a->core) continue;
+        const uint32_t *row = &a->nbr[i * a->k];
+        const double *p = &xyz[3 * (size_t)row[0]], *q = &xyz[3 * (size_t)row[a->k - 1]];
+        a->radius[i] = (float)sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
     }
 }
 

@@ -230,6 +230,14 @@ void rs__relax_order(const rs__relax *R, uint32_t *order, uint32_t *starts);
  * inflation by the fit's residual noise (may be negative), and (out_s2 non-NULL) that residual variance
  * in model units^2. Thread-safe. */
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count);
+/* The points a tile's bend is measured over (pipeline.c): the 2-ring of kNN rows, up to this many. */
+#define RS__WEIGHT_RING 64
+/* The 2-ring of point i into out (at most cap <= 64 indices, returns the count): its kNN row (row i of
+ * nbr, k entries, i first), then the entries of its neighbours' rows (active[q] != 0 ones; active NULL:
+ * all), round robin over the neighbours from the far end of their rows, without repeats. */
+size_t rs__weight_ring(uint32_t *out, const uint32_t *nbr, size_t k, size_t i, const uint8_t *active, size_t cap);
+/* rs__weight_c2's out_c2 and out_s2 for the point set[0] from the m points set[0..m) (m <= 64). */
+void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m);
 /* out_curv[t] = sqrt(max(0, median of c2 over row t)) for count rows of k indices into c2: the
  * curvedness with the noise discounted. */
 void rs__weight_median(float *out_curv, const float *c2, const uint32_t *rows, size_t k, size_t count);

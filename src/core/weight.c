@@ -155,6 +155,47 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
     }
 }
 
+void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
+{
+    const double *p = &pts[3 * (size_t)set[0]];
+    double r2 = 0;
+    for (size_t a = 1; a < m; a++) {
+        const double *q = &pts[3 * (size_t)set[a]];
+        r2 = RS_MAX(r2, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+    }
+    double s2 = 0, r = sqrt(r2);
+    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(pts, set, m, r, &s2) : 0.0f;
+    *out_s2 = (float)s2;
+}
+
+#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full */
+
+/* Appends q to out[0..*m) unless seen holds it (then nothing). */
+static void ring_add(uint32_t *seen, uint32_t *out, size_t *m, uint32_t q)
+{
+    uint32_t h = (q * 2654435761u) >> 24;
+    while (seen[h] != UINT32_MAX && seen[h] != q) h = (h + 1) & (RING_SLOTS - 1);
+    if (seen[h] == q) return;
+    seen[h] = q;
+    out[(*m)++] = q;
+}
+
+size_t rs__weight_ring(uint32_t *out, const uint32_t *nbr, size_t k, size_t i, const uint8_t *active, size_t cap)
+{
+    uint32_t seen[RING_SLOTS];
+    memset(seen, 0xff, sizeof seen);
+    cap = RS_MIN(cap, (size_t)FIT_K_MAX);
+    const uint32_t *row = &nbr[i * k];
+    size_t m = 0;
+    for (size_t t = 0; t < k && m < cap; t++) ring_add(seen, out, &m, row[t]);
+    /* Round robin over the neighbours, farthest entries of their rows first: the ring grows outward
+     * evenly on every side rather than toward the nearest neighbour's. */
+    for (size_t u = k - 1; u > 0 && m < cap; u--)
+        for (size_t t = 1; t < k && m < cap; t++)
+            if (!active || active[row[t]]) ring_add(seen, out, &m, nbr[(size_t)row[t] * k + u]);
+    return m;
+}
+
 /* The 8th and 9th smallest of v[0..16) into v[7] and v[8] (the rest is left in any order): the 53
  * compare-exchanges of Batcher's odd-even merge sort of 16 that reach those two places, branch-free.
  * The insertion sort's data-dependent branches mispredicted; this gives the same two values (equal

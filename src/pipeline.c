@@ -48,8 +48,6 @@ typedef struct stage_job {
     uint64_t *chunk_iters;      /* mean-shift iterations per chunk (no shared counter) */
     double *kth_d2;             /* n: squared distance to the k-th neighbour, during the kNN stage */
     uint32_t *leaves;           /* kd leaves whose points get kNN rows, during the kNN stage */
-    float *c2;                  /* n: squared curvedness of the active points, during the weight stage */
-    float *s2;                  /* n: residual variance of their fits, likewise */
 } stage_job;
 
 /* kNN rows and k-th squared distances for the points of kd leaves [b, e); where the input has no
@@ -148,51 +146,35 @@ static int tile_knn(stage_job *j, unsigned threads)
     return rc;
 }
 
-/* The squared bend of the active points [b, e) among them (c2) over their 2-rings (rs__weight_ring,
- * on the input-order coordinates), and the kNN radius of the core ones. */
-static void c2_range(void *user, size_t b, size_t e)
+/* The bend, residual variance and kNN radius of the core points [b, e), each over its 2-ring
+ * (rs__weight_ring: its kNN row and those of its active neighbours, on the input-order coordinates). */
+static void bend_range(void *user, size_t b, size_t e)
 {
     stage_job *j = user;
     rs__analysis *a = j->a;
     const double *xyz = j->tile->points.xyz;
     uint32_t ring[RS__WEIGHT_RING];
     for (size_t i = b; i < e; i++) {
-        if (!a->active[i]) continue;
         size_t m = rs__weight_ring(ring, a->nbr, a->k, i, a->active, RS__WEIGHT_RING);
-        rs__weight_c2_set(&j->c2[i], &j->s2[i], xyz, ring, m);
-        if (i >= a->core) continue;
+        float c2, s2;
+        rs__weight_c2_set(&c2, &s2, xyz, ring, m);
+        a->curv[i] = sqrtf(RS_MAX(0.0f, c2));
+        a->noise[i] = s2;
         const uint32_t *row = &a->nbr[i * a->k];
         const double *p = &xyz[3 * (size_t)row[0]], *q = &xyz[3 * (size_t)row[a->k - 1]];
         a->radius[i] = (float)sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
     }
 }
 
-/* The curvedness of the core points [b, e): the median of c2 over each one's kNN row (all active). */
-static void median_range(void *user, size_t b, size_t e)
-{
-    stage_job *j = user;
-    rs__analysis *a = j->a;
-    rs__weight_median(&a->curv[b], j->c2, &a->nbr[b * a->k], a->k, e - b);
-    rs__weight_median(&a->noise[b], j->s2, &a->nbr[b * a->k], a->k, e - b);
-    for (size_t i = b; i < e; i++) a->noise[i] *= a->noise[i];   /* the median of s2, squared back */
-}
-
-/* The weights' inputs (a->curv, a->radius) from the kNN rows, before nbhd_range cuts them. c2 is set
- * for active points only: the core rows hold no other. */
+/* The weights' inputs (a->curv, a->noise, a->radius) from the kNN rows, before nbhd_range cuts them. */
 static int tile_curvedness(stage_job *j, unsigned threads)
 {
     rs__analysis *a = j->a;
     a->curv = rs__arena_array(a->arena, a->core, sizeof *a->curv);
     a->radius = rs__arena_array(a->arena, a->core, sizeof *a->radius);
     a->noise = rs__arena_array(a->arena, a->core, sizeof *a->noise);
-    j->c2 = rs__arena_array(a->arena, a->n, sizeof *j->c2);
-    j->s2 = rs__arena_array(a->arena, a->n, sizeof *j->s2);
-    int rc = a->curv && a->radius && a->noise && j->c2 && j->s2 ? 0 : RS_ENOMEM;
-    if (rc == 0) rc = pool_for_polled(j->ctx, threads, a->n, GRAIN, c2_range, j);
-    if (rc == 0) rc = pool_for_polled(j->ctx, threads, a->core, GRAIN, median_range, j);
-    rs__arena_release(a->arena, j->s2);
-    rs__arena_release(a->arena, j->c2);
-    j->c2 = NULL, j->s2 = NULL;
+    int rc = a->curv && a->radius && a->noise ? 0 : RS_ENOMEM;
+    if (rc == 0) rc = pool_for_polled(j->ctx, threads, a->core, GRAIN, bend_range, j);
     return rc;
 }
 
@@ -296,7 +278,7 @@ int rs__analyze(rs_ctx *ctx, const rs_tile *tile, rs__analysis *a, rs_stage_time
     if (core > n || n >= UINT32_MAX) return rs__ctx_fail(ctx, RS_EPARAM, "tile: bad point counts");
     size_t k = RS_MIN((size_t)p->k, n ? n : 1);
     double t0 = rs__now();
-    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL, NULL, NULL};
+    stage_job j = {ctx, a, tile, p, ms_params(p, tile->points.normals != NULL), NULL, NULL, NULL, NULL, NULL};
     int rc = analysis_alloc(a, n, core, k, ctx->arena);
     if (rc == 0 && n) rc = rs__kd_build_in(&a->kd, tile->points.xyz, n, ctx->arena, ctx->cancel);
     if (rc == 0 && n) rc = core_order(&j, n, core);

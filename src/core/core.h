@@ -230,8 +230,9 @@ void rs__relax_order(const rs__relax *R, uint32_t *order, uint32_t *starts);
  * inflation by the fit's residual noise (may be negative), and (out_s2 non-NULL) that residual variance
  * in model units^2. Thread-safe. */
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count);
-/* The points a tile's bend is measured over (pipeline.c): the 2-ring of kNN rows, up to this many. */
-#define RS__WEIGHT_RING 64
+/* The points a tile's bend is measured over (pipeline.c): the 2-ring of kNN rows, up to this many
+ * (64: 0.1% lower error, 50% more of the stage's time; 16, the kNN row alone: 2% higher error). */
+#define RS__WEIGHT_RING 32
 /* The 2-ring of point i into out (at most cap <= 64 indices, returns the count): its kNN row (row i of
  * nbr, k entries, i first), then the entries of its neighbours' rows (active[q] != 0 ones; active NULL:
  * all), round robin over the neighbours from the far end of their rows, without repeats. */

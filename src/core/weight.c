@@ -25,14 +25,19 @@
  * at 6% and 2% on the six shared models (bench/history.md): the plane measure 1.2% lower (geometric
  * mean) than with the curvedness alone, the MLS measure 0.7%, the mean coverage distance lower.
  *
- * The curvedness is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
- * over the k nearest points in their PCA frame. Scanner noise in z leaves the coefficients unbiased
+ * The bend is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
+ * over the point's 2-ring (rs__weight_ring: its kNN row and the farther entries of its neighbours'
+ * rows, RS__WEIGHT_RING points) in their PCA frame. Over the kNN row alone, scanner noise swamps the
+ * bend: after the discount below it was 0 at 98% of the merged bunny scans' points, so the density
+ * there followed only the floor; the 2-ring's twice larger radius divides the noise's share of the
+ * squared coefficients by about 16 x 2 (bench/history.md: 2% lower error over the shared models,
+ * 3-5% on the scans). The streaming partition's sample (stream_part.c) keeps the kNN-row fit and the
+ * median below: its rows already span tens of the tiles' kNN radii. Scanner noise in z leaves the coefficients unbiased
  * but inflates their squares by their variance; the residual variance of the fit estimates the noise
- * (sigma^2) and that inflation is subtracted. The difference is about unbiased but scattered with a
- * heavy upper tail (10 degrees of freedom), so the median over the point's k nearest is taken before
- * the square root: pure noise on a plane then gives C near 0 (the median of the difference is
- * negative), not a split, while a real bend keeps the median positive. sigma^2 is the median of the
- * residual variances over the same points. */
+ * (sigma^2) and that inflation is subtracted (three times over: pure noise on a plane then gives C
+ * near 0, not a split, while a real bend stays positive). rs__weight_median (the sample's) takes the
+ * median over the k nearest before the square root, for fits over the kNN row alone (10 degrees of
+ * freedom, a heavy upper tail); the 2-ring fit's 26 need none (the median cost 0.2% there). */
 #include <math.h>
 #include <string.h>
 

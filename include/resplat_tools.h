@@ -240,6 +240,26 @@ RS_API void rs_dist_free(rs_dist *d);
 /* The first process: open out_path, then partition in_path ("-" = stdin) into the work directory,
  * or reuse its partition if its manifest matches (RS_EPARAM if it holds another run's). */
 RS_API int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path);
+/* The processes' collective that rs_dist_begin_ranks calls on every process in the same order (MPI's
+ * gather, by the tool): process `rank` gives size bytes at mine (borrowed for the call); if to_all,
+ * every process receives every process's bytes, else process 0 alone (the others get *all = NULL).
+ * *all is the concatenation in process order, *sizes (one per process) their lengths, both malloc'd
+ * and freed by the caller. 0, or <0 (the run fails). */
+typedef int (*rs_dist_gather_fn)(void *user, int to_all, const void *mine, size_t size, unsigned char **all,
+                                 size_t **sizes);
+/* rs_dist_begin on `ranks` processes at once, each calling this (process 0 opens out_path; the others
+ * pass NULL): where in_path is a file whose format has fixed-size records (binary PLY with the
+ * vertex element first, LAS) or lines (XYZ text), every process reads its own byte range of it
+ * (a record or line belongs to the range holding its first byte), spools it, and bins it into its
+ * own tile file; the counts, boxes and samples merge through gather into the grid rs_stream_run
+ * builds, and the tile streams are the ranges' pieces in process order, which is input order, so
+ * the output is rs_stream_run's, byte for byte. Stdin, zstd input and the other formats: process 0
+ * partitions alone (rs_dist_begin). A failure on any process fails every process; process 0's
+ * message names the failing process ("rank 2: scan.xyz: line 81004: bad number 'x'"). */
+RS_API int rs_dist_begin_ranks(rs_dist *d, const char *in_path, const char *out_path, int rank, int ranks,
+                               rs_dist_gather_fn gather, void *user);
+/* 1 if the partition of rs_dist_begin_ranks was read in ranges (then *points is this process's). */
+RS_API int rs_dist_ranged(const rs_dist *d, uint64_t *points);
 /* Every other process, once rs_dist_begin has returned 0: load the partition of the directory. */
 RS_API int rs_dist_attach(rs_dist *d);
 /* Tiles of the partition (after rs_dist_begin or rs_dist_attach). */

@@ -97,6 +97,18 @@ typedef void (*rs__range_fn)(void *user, size_t begin, size_t end);
  * deterministic. Several threads may run loops on one pool at once. */
 int rs__pool_for(rs__pool *pool, unsigned threads, size_t n, size_t grain, rs__range_fn fn, void *user);
 
+/* ---- a reader on a byte range of its file (io_read.c; the parallel partition, stream_dist.c) ------- */
+/* Make the freshly opened reader r (no point read yet) deliver only the records of its input file
+ * that start in the bytes [begin, end) (end UINT64_MAX: to the end of the file, whatever follows the
+ * points read as the whole-file reader would): fixed-size records of binary PLY (the vertex element
+ * first) and LAS, text lines of XYZ (a line belongs to the range holding its first byte; begin 0 takes
+ * the header). Messages keep whole-file places (record numbers, byte offsets, line numbers). *first
+ * is the input's index of the range's first point, or UINT64_MAX if only a count of the lines before
+ * could tell (text). For begin > 0 the header's warnings are dropped (the range at 0 has them).
+ * 1 if done, 0 if the input or its format cannot be read in ranges (a pipe, zstd, ASCII PLY, PTS,
+ * OBJ; r unchanged), or <0 with r's message set. */
+int rs__reader_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first);
+
 /* ---- files that leave nothing behind (tmpfile.c) ------------------------------------------------ */
 /* A read-write file in dir that has no name: O_TMPFILE where dir's filesystem has it (try_anon), else
  * dir/prefix-XXXXXX created and unlinked at once. The descriptor, or -errno. */

@@ -1,8 +1,9 @@
 /* resplat-mpi.c - resplat on many machines: the same tiles run by MPI ranks (mpirun, srun), the output
  * byte-identical to resplat's, resumable from --work-dir (design: src/README.md, "Distributed runs").
  *
- * Rank 0 partitions the input into the work directory (rs_dist_begin), then hands out tiles one at a
- * time to the ranks that ask (dynamic: a rank asks again when its tile's result is written) and
+ * Every rank partitions its own byte range of a file input into the work directory, rank 0 alone a
+ * pipe (rs_dist_begin_ranks, the ranks' counts and samples exchanged by MPI gathers); rank 0 then
+ * hands out tiles one at a time to the ranks that ask (dynamic: a rank asks again when its tile's result is written) and
  * commits the results in tile order; every other rank attaches to the partition and runs the tiles
  * it is given with -j threads. A tile failing on any rank stops the run: rank 0 prints one line
  * naming the rank and the tile, and no output is left. The options are resplat's (this file includes
@@ -34,12 +35,46 @@ static void wait_for(MPI_Request *r)
     }
 }
 
-/* Broadcast v from rank 0 (waiting politely). */
-static void bcast_i64(int64_t *v)
+/* rs_dist_gather_fn over MPI_COMM_WORLD: the sizes, then the bytes (MPI_Iallgatherv, or MPI_Igatherv to
+ * rank 0), waiting politely. Counts are ints: a rank's bytes and their sum stay below 2 GiB (the
+ * partition's pieces are its chunk lists; the sample is at most 6 MiB in all). */
+static int gather_mpi(void *user, int to_all, const void *mine, size_t size, unsigned char **all, size_t **sizes)
 {
+    (void)user;
+    int rank = 0, ranks = 1;
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+    MPI_Comm_size(MPI_COMM_WORLD, &ranks);
+    int n = size > INT_MAX ? -1 : (int)size, *counts = calloc((size_t)ranks, sizeof *counts),
+        *displs = calloc((size_t)ranks, sizeof *displs);
     MPI_Request r;
-    MPI_Ibcast(v, 1, MPI_INT64_T, 0, MPI_COMM_WORLD, &r);
+    if (to_all) MPI_Iallgather(&n, 1, MPI_INT, counts, 1, MPI_INT, MPI_COMM_WORLD, &r);
+    else MPI_Igather(&n, 1, MPI_INT, counts, 1, MPI_INT, 0, MPI_COMM_WORLD, &r);
     wait_for(&r);
+    int receiving = to_all || rank == 0;
+    long long total = 0;
+    for (int i = 0; receiving && i < ranks; i++) {
+        displs[i] = (int)(total < INT_MAX ? total : INT_MAX);
+        total += counts[i] < 0 ? (long long)INT_MAX + 1 : counts[i];
+    }
+    unsigned char *buf = receiving ? malloc((size_t)(total < INT_MAX ? total : INT_MAX) + 1) : NULL;
+    int bad = n < 0 || total > INT_MAX || (receiving && !buf);   /* then no bytes move, and the run fails */
+    int any_bad = 0;
+    MPI_Iallreduce(&bad, &any_bad, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD, &r);
+    wait_for(&r);
+    if (!any_bad) {
+        if (to_all) MPI_Iallgatherv(mine, n, MPI_BYTE, buf, counts, displs, MPI_BYTE, MPI_COMM_WORLD, &r);
+        else MPI_Igatherv(mine, n, MPI_BYTE, buf, counts, displs, MPI_BYTE, 0, MPI_COMM_WORLD, &r);
+        wait_for(&r);
+    }
+    size_t *len = receiving && !any_bad ? malloc((size_t)ranks * sizeof *len) : NULL;
+    for (int i = 0; len && i < ranks; i++) len[i] = (size_t)counts[i];
+    free(counts), free(displs);
+    if (any_bad || (receiving && !len)) {
+        free(buf), free(len);
+        return any_bad ? RS_EPARAM : RS_ENOMEM;
+    }
+    *all = buf, *sizes = len;
+    return 0;
 }
 
 /* Peak resident memory of this process, MiB. */
@@ -152,13 +187,9 @@ static void serve(coord *k, rs_ctx *ctx, int ranks)
 
 static int coordinator(cli *c, rs_ctx *ctx, rs_dist *d, int ranks)
 {
-    int rc = rs_dist_begin(d, c->in, c->out);
-    int64_t tiles = rc < 0 ? -1 : (int64_t)rs_dist_tile_count(d);
-    bcast_i64(&tiles);
-    if (rc < 0) return rc == RS_EINTERRUPTED ? 2 : fail(c, "%s", rs_ctx_last_error(ctx));
     coord k;
     memset(&k, 0, sizeof k);
-    k.c = c, k.d = d, k.tiles = (size_t)tiles;
+    k.c = c, k.d = d, k.tiles = rs_dist_tile_count(d);
     if (ranks == 1) alone(&k, ctx);
     else serve(&k, ctx, ranks);
     commit(&k, ctx);
@@ -199,14 +230,18 @@ static int run_rank(cli *c, rs_ctx *ctx, int rank, int ranks)
     c->stream.warning = on_warning, c->stream.warning_user = c;
     install_signals();
     rs_dist *d = NULL;
-    int status;
-    if (rs_dist_create(ctx, &d, c->work_dir, &c->stream) < 0) status = fail(c, "%s", rs_ctx_last_error(ctx));
+    int status, rc = rs_dist_create(ctx, &d, c->work_dir, &c->stream);
+    /* a failure of the partition on any rank fails every rank: rank 0 says which, the others are quiet */
+    if (rc == 0) rc = rs_dist_begin_ranks(d, c->in, rank == 0 ? c->out : NULL, rank, ranks, gather_mpi, NULL);
+    uint64_t mine = 0;
+    if (rc == 0 && rs_dist_ranged(d, &mine) && c->verbosity >= 3)
+        fprintf(stderr, "%s: rank %d: partition: %llu points of its byte range of %s\n", c->prog, rank,
+                (unsigned long long)mine, c->in);
+    /* a rank's message that names a rank came through a collective: rank 0 prints that one */
+    if (rc < 0 && rank > 0) status = strncmp(rs_ctx_last_error(ctx), "rank ", 5) ? fail(c, "rank %d: %s", rank, rs_ctx_last_error(ctx)) : 1;
+    else if (rc < 0) status = rc == RS_EINTERRUPTED ? 2 : fail(c, "%s", rs_ctx_last_error(ctx));
     else if (rank == 0) status = coordinator(c, ctx, d, ranks);
-    else {
-        int64_t tiles = 0;
-        bcast_i64(&tiles);
-        status = tiles < 0 ? 0 : rs_dist_attach(d) < 0 ? fail(c, "rank %d: %s", rank, rs_ctx_last_error(ctx)) : worker(c, ctx, d, rank);
-    }
+    else status = worker(c, ctx, d, rank);
     rs_dist_free(d);
     if (rank == 0) {
         int srs = stats_close(c, status == 0);

@@ -51,6 +51,11 @@ int rs__in_skip(rs__in *in, uint64_t n);
 int rs__in_line(rs__in *in, char **line, size_t *len);
 /* Stream offset of the next unread byte. */
 uint64_t rs__in_tell(const rs__in *in);
+/* Go to byte off of a plain file (no zstd, no memory source), dropping what is buffered. 0 or RS_EIO. */
+int rs__in_seek(rs__in *in, uint64_t off);
+/* '\n' bytes of the plain file before byte off (read with pread: the position is kept), or
+ * UINT64_MAX if they cannot be read. */
+uint64_t rs__in_lines_before(const rs__in *in, uint64_t off);
 
 /* Triangles collected by rs_mesh_load. */
 typedef struct rs__mesh_sink {
@@ -81,6 +86,8 @@ int rs__las_crs_record(const unsigned char *uid, unsigned rid);
  * not NULL, their rows of r->attr (the selected attributes: rs__attr_put). */
 typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap,
                            size_t *out_count);
+/* A format module's rs__reader_range (NULL: no ranges): 1, 0 (cannot), <0. */
+typedef int (*rs__rangefn)(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first);
 
 struct rs_reader {
     rs_ctx *ctx;               /* borrowed: receives the messages of failures */
@@ -91,6 +98,7 @@ struct rs_reader {
     uint64_t count_hint;
     uint64_t delivered;        /* points returned so far */
     rs__read_fn read;          /* format module: fills xyz (and nrm if not NULL and has_normals) */
+    rs__rangefn range;        /* format module: rs__reader_range, or NULL */
     void (*free_state)(void *state);
     void *state;
     rs__mesh_sink *mesh;       /* not NULL while rs_mesh_load collects faces */
@@ -107,6 +115,7 @@ struct rs_reader {
     char attr_where[96];       /* "header line 12: vertex properties", for the warning of what is dropped */
     char attr_dropped[256];    /* ", "-separated names the points carry but no attribute can hold */
     int attr_warned;           /* the warning of what is dropped was given (at the first read) */
+    uint64_t range_begin;      /* rs__reader_range's begin (not 0: the header's warnings are another's) */
 };
 
 /* Register attribute `name` (normalised by the caller) of type type: its index j in r->attr_all, or

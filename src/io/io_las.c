@@ -30,6 +30,7 @@ typedef struct las {
     double scale[3], offset[3];
     size_t record_length;
     uint64_t count, done;
+    uint64_t end;              /* the record to stop at (count, or a range's end) */
     rs__las_geo geo;           /* kept for a LAS output (r->las_geo) */
     uint64_t evlr_at;          /* LAS 1.4: offset of the first EVLR (0: none) */
     uint32_t evlr_count;
@@ -122,7 +123,7 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
 {
     las *l = r->state;
     size_t n = 0, rl = l->record_length;
-    while (n < cap && l->done < l->count) {
+    while (n < cap && l->done < l->end) {
         int rc = rs__in_need(&r->in, rl);
         if (rc < 0)
             return rs__reader_fail(r, rc, "point %llu (byte %llu): %s", (unsigned long long)l->done,
@@ -132,7 +133,7 @@ static int las_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
                                    (unsigned long long)l->done, (unsigned long long)rs__in_tell(&r->in),
                                    (unsigned long long)l->count);
         size_t rows = RS_MIN((r->in.len - r->in.pos) / rl, cap - n);
-        if ((uint64_t)rows > l->count - l->done) rows = (size_t)(l->count - l->done);
+        if ((uint64_t)rows > l->end - l->done) rows = (size_t)(l->end - l->done);
         const unsigned char *s = r->in.buf + r->in.pos;
         for (size_t i = 0; i < rows; i++, s += rl)
             for (int k = 0; k < 3; k++)
@@ -405,6 +406,30 @@ static int las_evlrs(rs_reader *r, las *l)
     return 0;
 }
 
+/* The records whose first byte lies in [a, b) of the file: from ceil((a - data) / rl), clamped. */
+static uint64_t record_at(uint64_t a, uint64_t data, uint64_t rl, uint64_t count)
+{
+    if (a <= data) return 0;
+    uint64_t k = (a - data) / rl + ((a - data) % rl != 0);
+    return RS_MIN(k, count);
+}
+
+/* rs__reader_range: the records of the range; the EVLRs after the points only if it reaches the end. */
+static int las_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
+{
+    las *l = r->state;
+    uint64_t data = rs__in_tell(&r->in);
+    uint64_t k0 = record_at(begin, data, l->record_length, l->count);
+    uint64_t k1 = end == UINT64_MAX ? l->count : record_at(end, data, l->record_length, l->count);
+    if (k0 > 0 && rs__in_seek(&r->in, data + k0 * l->record_length) < 0)
+        return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)(data + k0 * l->record_length), r->in.why);
+    l->done = k0;
+    l->end = RS_MAX(k0, k1);
+    if (end != UINT64_MAX) l->evlr_done = 1;   /* the EVLRs are the last range's */
+    *first = k0;
+    return 1;
+}
+
 int rs__las_open(rs_reader *r)
 {
     las *l = calloc(1, sizeof *l);
@@ -412,6 +437,7 @@ int rs__las_open(rs_reader *r)
     r->state = l;
     r->free_state = las_free;
     r->read = las_read;
+    r->range = las_range;
     r->format = "las";
     int rc = rs__in_need(&r->in, LAS_HEADER_MIN);
     if (rc <= 0)
@@ -436,6 +462,7 @@ int rs__las_open(rs_reader *r)
                                "data at byte %llu", (unsigned long long)rs__in_tell(&r->in),
                                (unsigned long long)data_at);
     r->count_hint = l->count;
+    l->end = l->count;
     r->las_geo = &l->geo;
     return 0;
 }

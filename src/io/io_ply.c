@@ -52,6 +52,8 @@ typedef struct ply {
     uint64_t row;              /* rows done in elems[cur] */
     uint64_t line;             /* ascii: number of the last line read */
     uint64_t vertex_count;
+    uint64_t vertex_end;       /* the vertex row to stop at if vertex_stop (a range that ends before the last) */
+    int vertex_stop;
     int role_prop[6];          /* property index of each role in the vertex element, -1 if absent */
     double scratch[3 * SCRATCH_ROWS]; /* normals of a batch of binary rows, before conversion */
 } ply;
@@ -654,12 +656,13 @@ static int vertices_fixed(rs_reader *r, ply *p, double *xyz, float *nrm, unsigne
 {
     const ply_elem *e = &p->elems[p->vertex];
     size_t rs = e->row_size, n = 0;
-    while (n < cap && p->row < e->count) {
+    uint64_t end = p->vertex_stop ? p->vertex_end : e->count;
+    while (n < cap && p->row < end) {
         int rc = rs__in_need(&r->in, rs);
         if (rc < 0) return row_fail(r, p, rc, r->in.why);
         if (rc == 0) return row_fail(r, p, RS_ETRUNCATED, "row truncated");
         size_t rows = RS_MIN((r->in.len - r->in.pos) / rs, RS_MIN(cap - n, (size_t)SCRATCH_ROWS));
-        if ((uint64_t)rows > e->count - p->row) rows = (size_t)(e->count - p->row);
+        if ((uint64_t)rows > end - p->row) rows = (size_t)(end - p->row);
         RS_TRY(decode_rows(r, p, r->in.buf + r->in.pos, rows, xyz + 3 * n, nrm ? nrm + 3 * n : NULL,
                            attr ? attr + n * r->attr.stride : NULL));
         r->in.pos += rows * rs;
@@ -713,7 +716,7 @@ static int ply_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
         size_t n = 0;
         if (p->fmt != F_ASCII && e->row_size) RS_TRY(vertices_fixed(r, p, xyz, nrm, attr, cap, &n));
         else RS_TRY(vertices_generic(r, p, xyz, nrm, attr, cap, &n));
-        if (n > 0) {
+        if (n > 0 || p->vertex_stop) {   /* a range that ends before the last row stops there */
             *out = n;
             return 0;
         }
@@ -731,6 +734,31 @@ static int ply_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
     return 0;
 }
 
+/* The rows of fixed size whose first byte lies in [a, b) of the file, for rows of rs bytes from byte
+ * data: from row ceil((a - data) / rs), clamped to the count. */
+static uint64_t row_at(uint64_t a, uint64_t data, uint64_t rs, uint64_t count)
+{
+    if (a <= data) return 0;
+    uint64_t k = (a - data) / rs + ((a - data) % rs != 0);
+    return RS_MIN(k, count);
+}
+
+/* rs__reader_range for binary rows of fixed size in a vertex element that comes first. */
+static int ply_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
+{
+    ply *p = r->state;
+    const ply_elem *e = &p->elems[p->vertex];
+    if (p->fmt == F_ASCII || p->vertex != 0 || !e->row_size) return 0;
+    uint64_t data = rs__in_tell(&r->in);
+    uint64_t k0 = row_at(begin, data, e->row_size, e->count), k1 = end == UINT64_MAX ? e->count : row_at(end, data, e->row_size, e->count);
+    if (k0 > 0 && rs__in_seek(&r->in, data + k0 * e->row_size) < 0)
+        return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)(data + k0 * e->row_size), r->in.why);
+    p->row = k0;
+    p->vertex_stop = k1 < e->count, p->vertex_end = RS_MAX(k0, k1);
+    *first = k0;
+    return 1;
+}
+
 int rs__ply_open(rs_reader *r)
 {
     ply *p = calloc(1, sizeof *p);
@@ -738,6 +766,7 @@ int rs__ply_open(rs_reader *r)
     r->state = p;
     r->free_state = ply_free;
     r->read = ply_read;
+    r->range = ply_range;
     RS_TRY(read_header(r, p));
     RS_TRY(header_finish(r, p));
     p->swap = p->fmt != F_ASCII && (p->fmt == F_LE) != host_le();

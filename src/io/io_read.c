@@ -206,6 +206,34 @@ uint64_t rs__in_tell(const rs__in *in)
     return in->offset + in->pos;
 }
 
+int rs__in_seek(rs__in *in, uint64_t off)
+{
+    if (in->zds || in->mem || in->fd < 0 || off > (uint64_t)INT64_MAX) return RS_EIO;
+    if (lseek(in->fd, (off_t)off, SEEK_SET) < 0) {
+        in->why = strerror(errno);
+        return RS_EIO;
+    }
+    in->pos = in->len = 0;
+    in->offset = off;
+    in->eof = in->raw_eof = in->unterminated = 0;
+    return 0;
+}
+
+uint64_t rs__in_lines_before(const rs__in *in, uint64_t off)
+{
+    unsigned char buf[1 << 16];
+    uint64_t lines = 0;
+    for (uint64_t at = 0; at < off;) {
+        size_t want = (size_t)RS_MIN((uint64_t)sizeof buf, off - at);
+        ssize_t k = pread(in->fd, buf, want, (off_t)at);
+        if (k < 0 && errno == EINTR) continue;
+        if (k <= 0) return UINT64_MAX;
+        for (const unsigned char *p = buf, *e = buf + k; (p = memchr(p, '\n', (size_t)(e - p))); p++) lines++;
+        at += (uint64_t)k;
+    }
+    return lines;
+}
+
 void rs__pipe_widen(int fd)
 {
 #if defined F_SETPIPE_SZ && defined F_GETPIPE_SZ
@@ -433,7 +461,7 @@ static void warn_dropped(rs_reader *r)
             len += (size_t)snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", r->attr_all.attr[j].name);
     if (r->attr_dropped[0] && len + 3 < sizeof list)
         snprintf(list + len, sizeof list - len, "%s%s", len ? ", " : "", r->attr_dropped);
-    if (list[0]) rs__reader_warn(r, "%s %s not carried per splat", r->attr_where[0] ? r->attr_where : "input:", list);
+    if (list[0] && !r->range_begin) rs__reader_warn(r, "%s %s not carried per splat", r->attr_where[0] ? r->attr_where : "input:", list);
 }
 
 int rs_reader_read_attrs(rs_reader *r, double *xyz, float *normals, void *attrs, size_t cap, size_t *out_count)
@@ -580,6 +608,20 @@ const char *rs_reader_warning(const rs_reader *r, size_t i)
 {
     if (!r || i >= r->warning_count || i >= MAX_WARNINGS) return "";
     return r->warnings[i];
+}
+
+int rs__reader_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
+{
+    *first = UINT64_MAX;
+    if (r->delivered || r->status < 0 || !r->range || r->in.zds || r->in.mem || !r->in.own_fd || !r->in.size || begin > end)
+        return 0;
+    int rc = r->range(r, begin, end, first);
+    if (rc > 0 && begin > 0) {   /* the header's warnings are the range at 0's */
+        for (size_t i = 0; i < r->warning_count && i < MAX_WARNINGS; i++) free(r->warnings[i]), r->warnings[i] = NULL;
+        r->warning_count = 0;
+        r->range_begin = begin;   /* and this warning of the first read too */
+    }
+    return rc;
 }
 
 void rs_reader_free(rs_reader *r)

@@ -24,7 +24,9 @@
 enum { COL_X, COL_Y, COL_Z, COL_NX, COL_NY, COL_NZ, ROLES };
 
 typedef struct text {
-    uint64_t line;             /* number of the last line read */
+    uint64_t line;             /* number of the last line read (from line_from on, if that is not 0) */
+    uint64_t line_from;        /* a range's first byte (rs__reader_range), its lines counted on demand */
+    uint64_t end;              /* lines starting at or after this byte are not read (a range's end) */
     uint64_t points;
     uint64_t cols_line;        /* line that fixed the layout */
     int need;                  /* numbers read from each line: 1 + the last column used */
@@ -67,6 +69,14 @@ static int parse_numbers(const char *s, double *v, int max, const char **bad)
     return k;
 }
 
+/* The whole file's number of the last line read: the lines before a range are counted only for a
+ * message (a rank far into a file would otherwise read all before it). */
+static unsigned long long line_no(const rs_reader *r, const text *t)
+{
+    uint64_t before = t->line_from ? rs__in_lines_before(&r->in, t->line_from) : 0;
+    return (unsigned long long)(t->line + (before == UINT64_MAX ? 0 : before));
+}
+
 /* Next line that is neither blank nor a comment: 1 (in *s), 0 at end, <0 on error. A UTF-8 byte
  * order mark before the first line is skipped. */
 static int next_data_line(rs_reader *r, text *t, const char **s)
@@ -74,12 +84,13 @@ static int next_data_line(rs_reader *r, text *t, const char **s)
     for (;;) {
         char *line;
         size_t len;
+        if (rs__in_tell(&r->in) >= t->end) return 0;
         int rc = rs__in_line(&r->in, &line, &len);
-        if (rc < 0) return rs__reader_fail(r, rc, "line %llu: %s", (unsigned long long)t->line + 1, r->in.why);
+        if (rc < 0) return rs__reader_fail(r, rc, "line %llu: %s", line_no(r, t) + 1, r->in.why);
         if (rc == 0) return 0;
         t->line++;
         const char *q = line;
-        if (t->line == 1 && len >= 3 && memcmp(q, "\xEF\xBB\xBF", 3) == 0) q += 3;
+        if (t->line == 1 && !t->line_from && len >= 3 && memcmp(q, "\xEF\xBB\xBF", 3) == 0) q += 3;
         while (*q == ' ' || *q == '\t') q++;
         if (*q && *q != '#') {
             *s = q;
@@ -91,7 +102,7 @@ static int next_data_line(rs_reader *r, text *t, const char **s)
 static int bad_number(rs_reader *r, const text *t, const char *tok)
 {
     size_t n = strcspn(tok, " \t,;");
-    return rs__reader_fail(r, RS_EFORMAT, "line %llu: bad number '%.*s'", (unsigned long long)t->line,
+    return rs__reader_fail(r, RS_EFORMAT, "line %llu: bad number '%.*s'", line_no(r, t),
                            (int)RS_MIN(n, 40), tok);
 }
 
@@ -175,20 +186,20 @@ static int layout_from_count(rs_reader *r, text *t, const double *v, int k)
     t->need = 3;
     if (k < 3)
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: %d number%s fit%s no layout (tried: %s)",
-                               (unsigned long long)t->line, k, k == 1 ? "" : "s", k == 1 ? "s" : "", LAYOUTS);
+                               line_no(r, t), k, k == 1 ? "" : "s", k == 1 ? "s" : "", LAYOUTS);
     if (t->pts && (k == 4 || k >= 7)) {   /* PTS: x y z intensity [r g b] */
         static const char *const names[4] = {"intensity", "red", "green", "blue"};
         for (int c = 0; c < (k == 4 ? 1 : 4); c++)
             if (rs__reader_attr(r, names[c], RS_ATTR_F32) >= 0) t->attr_col[t->attr_count++] = 3 + c;
         t->need = k == 4 ? 4 : 7;
-        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", (unsigned long long)t->line);
+        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", line_no(r, t));
         if (k > 7) rs__reader_drop(r, "8 and after");
         return 0;
     }
     if (k != 6 || t->pts) {
         char cols[32];
         snprintf(cols, sizeof cols, "%d%s%.0d", 4, k > 4 ? "-" : "", k > 4 ? k : 0);
-        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", (unsigned long long)t->line);
+        snprintf(r->attr_where, sizeof r->attr_where, "line %llu: columns", line_no(r, t));
         if (k > 3) rs__reader_drop(r, cols);   /* without names, nothing says what they are */
         return 0;
     }
@@ -196,7 +207,7 @@ static int layout_from_count(rs_reader *r, text *t, const double *v, int k)
     if (!(len > 0.5 && len < 2))
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: 6 numbers without column names are x y z nx ny nz, "
                                "but columns 4-6 are no unit normal (length %g): name the columns in a first "
-                               "line or with --columns (tried: %s)", (unsigned long long)t->line, len, LAYOUTS);
+                               "line or with --columns (tried: %s)", line_no(r, t), len, LAYOUTS);
     for (int i = 3; i < ROLES; i++) t->at[i] = i;
     t->need = 6;
     return 0;
@@ -213,7 +224,7 @@ static int pts_section_end(rs_reader *r, text *t)
 {
     if (t->pts_seen == t->pts_count) return 0;
     return rs__reader_fail(r, RS_EFORMAT, "line %llu: the PTS count on line %llu says %llu points, the section holds %llu",
-                           (unsigned long long)t->line, (unsigned long long)t->pts_line,
+                           line_no(r, t), (unsigned long long)t->pts_line,
                            (unsigned long long)t->pts_count, (unsigned long long)t->pts_seen);
 }
 
@@ -229,7 +240,7 @@ static int put_point(rs_reader *r, const text *t, double *xyz, float *nrm, unsig
         double c = v[t->at[COL_NX + k]];
         if (fabs(c) > FLT_MAX)
             return rs__reader_fail(r, RS_ERANGE, "line %llu: normal component %g beyond the float range",
-                                   (unsigned long long)t->line, c);
+                                   line_no(r, t), c);
         if (nrm) nrm[3 * i + k] = (float)c;
     }
     return 0;
@@ -253,7 +264,7 @@ static int next_point(rs_reader *r, text *t, double *v)
         if (k < t->need && bad) return bad_number(r, t, bad);
         if (k < t->need)
             return rs__reader_fail(r, RS_EFORMAT, "line %llu: expected %d numbers (as on line %llu), found %d",
-                                   (unsigned long long)t->line, t->need, (unsigned long long)t->cols_line, k);
+                                   line_no(r, t), t->need, (unsigned long long)t->cols_line, k);
         t->pts_seen++;
         return 1;
     }
@@ -310,7 +321,7 @@ static int xyz_first_line(rs_reader *r, text *t, const char *columns)
     int k = parse_numbers(s, v, COLS_MAX, &bad);
     if (k == 0 && bad) {               /* a line of names */
         char what[32];
-        snprintf(what, sizeof what, "line %llu", (unsigned long long)t->line);
+        snprintf(what, sizeof what, "line %llu", line_no(r, t));
         if (!columns) RS_TRY(layout_from_names(r, t, s, what));
         RS_TRY(first_point_line(r, t, &s, v, &k, &bad));
     } else if (is_count_line(v, k, bad)) {
@@ -321,12 +332,38 @@ static int xyz_first_line(rs_reader *r, text *t, const char *columns)
     if (!t->declared) RS_TRY(layout_from_count(r, t, v, k));
     if (k < t->need)
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: expected %d numbers (as the column names say), found %d",
-                               (unsigned long long)t->line, t->need, k);
+                               line_no(r, t), t->need, k);
     t->cols_line = t->line;
     t->pts_seen++;
     memcpy(t->pend, v, sizeof v);
     t->pending = 1;
     return 0;
+}
+
+/* rs__reader_range for XYZ text (not PTS: its sections' counts span the ranges). The header and the
+ * first point line (pending) are the range at 0's; another range starts at the first line that
+ * begins at or after begin and after them. */
+static int xyz_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
+{
+    text *t = r->state;
+    if (t->pts) return 0;
+    uint64_t data = rs__in_tell(&r->in);
+    t->end = end;
+    if (begin == 0) return 1;
+    t->pending = 0;
+    uint64_t at = RS_MAX(begin, data);
+    if (rs__in_seek(&r->in, at - 1) < 0) return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)at, r->in.why);
+    int rc = rs__in_need(&r->in, 1);
+    if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)at, r->in.why);
+    if (rc > 0 && r->in.buf[r->in.pos] != '\n') {   /* inside a line: it is the range before's */
+        char *line;
+        size_t len;
+        rc = rs__in_line(&r->in, &line, &len);
+        if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)at, r->in.why);
+    } else if (rc > 0) r->in.pos++;
+    if (rs__in_tell(&r->in) > data) t->line = 0, t->line_from = rs__in_tell(&r->in);
+    *first = UINT64_MAX;
+    return 1;
 }
 
 static int xyz_open_columns(rs_reader *r, const char *columns)
@@ -336,7 +373,9 @@ static int xyz_open_columns(rs_reader *r, const char *columns)
     r->state = t;
     r->free_state = free;
     r->read = xyz_read;
+    r->range = xyz_range;
     r->format = "xyz";
+    t->end = UINT64_MAX;
     RS_TRY(xyz_first_line(r, t, columns));
     r->has_normals = t->at[COL_NX] >= 0;
     return 0;
@@ -374,7 +413,7 @@ static int face_index(rs_reader *r, const text *t, const char **s, uint32_t *out
         if ((v = v * 10 + (uint64_t)(*q - '0')) > UINT32_MAX) break;
     if (v == 0 || v > UINT32_MAX || (neg && v > t->points))
         return rs__reader_fail(r, RS_EFORMAT, "line %llu: vertex index %s%llu out of range",
-                               (unsigned long long)t->line, neg ? "-" : "", (unsigned long long)v);
+                               line_no(r, t), neg ? "-" : "", (unsigned long long)v);
     while (*q && *q != ' ' && *q != '\t') q++;
     *out = (uint32_t)(neg ? t->points - v : v - 1);
     *s = q;
@@ -395,7 +434,7 @@ static int obj_face(rs_reader *r, const text *t, const char *s)
         prev = i;
     }
     if (k < 3) return rs__reader_fail(r, RS_EFORMAT, "line %llu: face with fewer than 3 vertices",
-                                      (unsigned long long)t->line);
+                                      line_no(r, t));
     return 0;
 }
 
@@ -414,7 +453,7 @@ static int obj_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
         int k = parse_numbers(s + 1, xyz + 3 * n, 3, &bad);
         if (k < 3 && bad) return bad_number(r, t, bad);
         if (k < 3) return rs__reader_fail(r, RS_EFORMAT, "line %llu: expected 3 numbers after 'v'",
-                                          (unsigned long long)t->line);
+                                          line_no(r, t));
         n++;
         t->points++;
     }
@@ -431,5 +470,6 @@ int rs__obj_open(rs_reader *r)
     r->free_state = free;
     r->read = obj_read;
     r->format = "obj";
+    t->end = UINT64_MAX;
     return 0;
 }

@@ -25,6 +25,10 @@ struct rs__spill {
     atomic_uint_fast64_t end;  /* bytes reserved so far */
     atomic_int failed;         /* set by the first failed read or write, which then writes error */
     char path[4096];           /* for messages (unlinked once open) */
+    size_t seg_count;          /* rs__spill_open_files: the files one after another in one offset space */
+    uv_file *seg_fd;           /* seg_count files (the last is fd, where appends go) */
+    uint64_t *seg_base;        /* offset of each file's byte 0 */
+    char **seg_path;
     char error[512];           /* "PATH (temporary, unlinked): write of N bytes at byte M: reason" */
 };
 
@@ -169,6 +173,47 @@ int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level
     return spill_open_named(out, loop, path, 0, level, with_normals, err, err_size);
 }
 
+int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, size_t n, int level,
+                         int with_normals, char *err, size_t err_size)
+{
+    if (n == 0) return RS_EPARAM;
+    if (n == 1) return spill_open_named(out, loop, paths[0], 0, level, with_normals, err, err_size);
+    rs__spill *s = NULL;
+    uv_file *fd = rs__calloc_array(n, sizeof *fd);
+    uint64_t *base = rs__calloc_array(n, sizeof *base);
+    char **path = rs__calloc_array(n, sizeof *path);
+    int rc = fd && base && path ? 0 : RS_ENOMEM;
+    uint64_t at = 0;
+    size_t opened = 0;
+    for (; rc == 0 && opened < n; opened++) {
+        rs__spill *one = NULL;
+        rc = spill_open_named(&one, loop, paths[opened], 0, level, with_normals, err, err_size);
+        if (rc < 0) break;
+        fd[opened] = one->fd, base[opened] = at, at += atomic_load(&one->end);
+        path[opened] = malloc(strlen(paths[opened]) + 1);
+        if (path[opened]) strcpy(path[opened], paths[opened]);
+        if (opened + 1 == n) s = one;
+        else free(one);
+        if (!path[opened]) rc = RS_ENOMEM;
+    }
+    if (rc == 0) {
+        s->seg_count = n, s->seg_fd = fd, s->seg_base = base, s->seg_path = path;
+        atomic_store(&s->end, (uint_fast64_t)at);   /* appends go after the last file's end */
+        *out = s;
+        return 0;
+    }
+    for (size_t i = 0; i < opened && fd; i++) {
+        uv_fs_t req;
+        uv_fs_close(loop, &req, fd[i], NULL);
+        uv_fs_req_cleanup(&req);
+        free(path[i]);
+    }
+    free(s);   /* its descriptor was fd[n - 1] */
+    free(fd), free(base), free(path);
+    if (rc == RS_ENOMEM) snprintf(err, err_size, "out of memory");
+    return rc;
+}
+
 int rs__spill_sync(rs__spill *s)
 {
     uv_fs_t req;
@@ -183,6 +228,12 @@ void rs__spill_close(rs__spill *s)
 {
     if (!s) return;
     uv_fs_t req;
+    for (size_t i = 0; i + 1 < s->seg_count; i++) {   /* the last is fd */
+        uv_fs_close(s->loop, &req, s->seg_fd[i], NULL);
+        uv_fs_req_cleanup(&req);
+    }
+    for (size_t i = 0; i < s->seg_count; i++) free(s->seg_path[i]);
+    free(s->seg_fd), free(s->seg_base), free(s->seg_path);
     uv_fs_close(s->loop, &req, s->fd, NULL);
     uv_fs_req_cleanup(&req);
     free(s);
@@ -211,17 +262,34 @@ static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
     return RS_EIO;
 }
 
+/* The file holding byte off of the spill's offset space and off in it (files of rs__spill_open_files:
+ * the last one whose base is at most off; a chunk lies in one file). */
+static uv_file file_at(const rs__spill *s, uint64_t *off)
+{
+    if (!s->seg_count) return s->fd;
+    size_t lo = 0, hi = s->seg_count;
+    while (hi - lo > 1) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (s->seg_base[mid] <= *off) lo = mid;
+        else hi = mid;
+    }
+    *off -= s->seg_base[lo];
+    return s->seg_fd[lo];
+}
+
 /* pwrite/pread of exactly len bytes at off through libuv (synchronous calls). */
 static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint64_t off)
 {
+    uint64_t at = off;
+    uv_file fd = file_at(s, &at);
     while (len) {
         uv_fs_t req;
         uv_buf_t buf = uv_buf_init((char *)p, (unsigned)RS_MIN(len, (size_t)1 << 30));
-        int r = writing ? uv_fs_write(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL)
-                        : uv_fs_read(s->loop, &req, s->fd, &buf, 1, (int64_t)off, NULL);
+        int r = writing ? uv_fs_write(s->loop, &req, fd, &buf, 1, (int64_t)at, NULL)
+                        : uv_fs_read(s->loop, &req, fd, &buf, 1, (int64_t)at, NULL);
         uv_fs_req_cleanup(&req);
         if (r <= 0) return io_fail(s, writing, len, off, r);
-        p += r, len -= (size_t)r, off += (uint64_t)r;
+        p += r, len -= (size_t)r, off += (uint64_t)r, at += (uint64_t)r;
     }
     return 0;
 }

@@ -27,6 +27,9 @@ struct rs_dist {
     rs__wire_info info;
     char dir[3800];
     int resumed;
+    int ranged;                /* rs_dist_begin_ranks read the input in ranges */
+    int named;                 /* ctx's message already names the rank it comes from */
+    uint64_t range_points;     /* this process's points then */
     double t0;
 };
 
@@ -204,13 +207,44 @@ static int run_failed(rs_dist *d, int rc)
     return rc;
 }
 
+/* Name of the tile file of process `rank` of a parallel partition (files 0: the one tiles.zst). */
+static void tiles_name(char *buf, size_t size, uint32_t files, uint32_t rank)
+{
+    if (files == 0) snprintf(buf, size, "tiles.zst");
+    else snprintf(buf, size, "tiles.zst.%04u", (unsigned)rank);
+}
+
+/* Open the partition's tile files (files 0: tiles.zst; else tiles.zst.0000.. in rank order) as the
+ * run's tile spill. */
+static int open_tiles(rs_dist *d, uint32_t files)
+{
+    rs__run *R = d->R;
+    char err[600], name[64];
+    uint32_t n = files ? files : 1;
+    char **paths = rs__calloc_array(n, sizeof *paths);
+    int rc = paths ? 0 : rs__ctx_fail(d->ctx, RS_ENOMEM, "out of memory");
+    for (uint32_t i = 0; rc == 0 && i < n; i++) {
+        paths[i] = malloc(4096);
+        tiles_name(name, sizeof name, files, i);
+        if (!paths[i]) rc = rs__ctx_fail(d->ctx, RS_ENOMEM, "out of memory");
+        else if (dir_path(d, paths[i], 4096, name) < 0) rc = rs__ctx_fail(d->ctx, RS_EPARAM, "%s: path too long", d->dir);
+    }
+    if (rc == 0 && (rc = rs__spill_open_files(&R->part.tiles_spill, R->loop, (const char *const *)paths, n, d->o.zstd_level,
+                                              R->part.with_normals, err, sizeof err)) < 0)
+        rs__ctx_fail(d->ctx, rc, "%s", err);
+    if (rc == 0) rs__spill_set_attrs(R->part.tiles_spill, R->part.attr.stride);
+    for (uint32_t i = 0; paths && i < n; i++) free(paths[i]);
+    free(paths);
+    return rc;
+}
+
 /* Load the partition's record and open the tile file of the work directory into the run. */
 static int load_part(rs_dist *d)
 {
     rs__run *R = d->R;
     unsigned char *buf = NULL;
     size_t size = 0;
-    char path[4096], err[600];
+    char path[4096];
     dir_path(d, path, sizeof path, "part.bin");
     int rc = file_get(d, "part.bin", &buf, &size);
     if (rc == 1) return rs__ctx_fail(d->ctx, RS_EFORMAT, "%s: missing (the work directory is incomplete)", path);
@@ -225,10 +259,7 @@ static int load_part(rs_dist *d)
     R->st.input_normals = d->info.input_normals;
     R->st.warnings = d->info.warnings;
     if (R->part.grid.tile_count == 0) return 0;
-    dir_path(d, path, sizeof path, "tiles.zst");
-    rc = rs__spill_open_file(&R->part.tiles_spill, R->loop, path, d->o.zstd_level, R->part.with_normals, err, sizeof err);
-    if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s", err);
-    rs__spill_set_attrs(R->part.tiles_spill, R->part.attr.stride);
+    RS_TRY(open_tiles(d, d->info.tile_files));
     return 0;
 }
 
@@ -270,14 +301,20 @@ static int partition(rs_dist *d, const char *in_path, const char *manifest)
     return rc;
 }
 
-/* A resumed run's LAS output takes the georeference of a LAS input, which only a reader that reached
- * the end of the input has (the EVLRs follow the points): read the input through once more. */
+/* A resumed run's (or a parallel partition's) LAS output takes the georeference of a LAS input, which
+ * only a reader that reached the end of the input has (the EVLRs follow the points): read the input
+ * after its points again (through once more from a pipe). */
 static int georef_again(rs_dist *d, const char *in_path)
 {
-    if (d->o.format != RS_FMT_LAS || strcmp(d->info.input_format, "las")) return 0;
+    const char *format = d->info.input_format[0] ? d->info.input_format : d->R->st.input_format ? d->R->st.input_format : "";
+    if (d->o.format != RS_FMT_LAS || strcmp(format, "las")) return 0;
     rs_reader *rd = NULL;
+    uint64_t first;
+    struct stat st;
     double *xyz = rs__malloc_array(65536, 3 * sizeof(double));
     int rc = xyz ? rs_reader_open_columns(d->ctx, &rd, in_path, d->o.columns) : RS_ENOMEM;
+    /* a file: only what follows the points (the range from its end); a pipe: all of it */
+    if (rc == 0 && stat(in_path, &st) == 0 && rs__reader_range(rd, (uint64_t)st.st_size, UINT64_MAX, &first) < 0) rc = RS_EIO;
     for (size_t n = 1; rc == 0 && n;) rc = rs_reader_read(rd, xyz, NULL, 65536, &n);
     if (rc == 0) rc = rs_writer_copy_georef(d->R->w, rd);
     rs_reader_free(rd);
@@ -293,13 +330,16 @@ static int same_file(const char *in_path, const char *out_path)
     return stat(in_path, &a) == 0 && stat(out_path, &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino;
 }
 
-int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
+/* Process 0's start: the manifest checked, the run and the output opened; then, if ranks > 1 and the
+ * input can be read in ranges and no partition is to be reused, 1 (the directory cleared); else the
+ * partition reused or made here, and 0. */
+static int begin_first(rs_dist *d, const char *in_path, const char *out_path, int ranks, char *manifest)
 {
-    char manifest[MANIFEST_MAX], mpath[4096];
+    char mpath[4096];
     if (!in_path || !out_path) return rs__ctx_fail(d->ctx, RS_EPARAM, "rs_dist_begin: NULL path");
     if (same_file(in_path, out_path))
         return rs__ctx_fail(d->ctx, RS_EPARAM, "%.500s: the output is the input file (give another -o)", out_path);
-    if (manifest_text(d, in_path, manifest, sizeof manifest) < 0) return rs__ctx_fail(d->ctx, RS_EPARAM, "input path too long");
+    if (manifest_text(d, in_path, manifest, MANIFEST_MAX) < 0) return rs__ctx_fail(d->ctx, RS_EPARAM, "input path too long");
     if (mkdir(d->dir, 0777) < 0 && errno != EEXIST) return sys_fail(d, RS_EIO, d->dir, "cannot create the work directory", errno);
     RS_TRY(open_run(d));
     rs__run *R = d->R;
@@ -317,12 +357,26 @@ int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
                                                "give another --work-dir, or empty this one", mpath);
     }
     free(old);
+    if (!d->resumed && ranks > 1 && strcmp(in_path, "-")) {
+        rc = rs__part_can_range(R, in_path);
+        if (rc < 0) return run_failed(d, rc);
+        if (rc > 0) {
+            RS_TRY(clear_dir(d, 0));
+            return 1;
+        }
+    }
     rc = d->resumed ? load_part(d) : partition(d, in_path, manifest);
     if (rc == 0 && d->resumed) rc = clear_dir(d, 1);   /* no other rank runs yet */
     if (rc == 0 && d->resumed && R->part.attr.count) rc = rs_writer_set_attributes(R->w, &R->part.attr);
     if (rc == 0 && d->resumed) rc = georef_again(d, in_path);
     if (rc == 0 && R->part.grid.tile_count) rc = run_failed(d, rs__run_tiles_init(R));
     return rc;
+}
+
+int rs_dist_begin(rs_dist *d, const char *in_path, const char *out_path)
+{
+    char manifest[MANIFEST_MAX];
+    return begin_first(d, in_path, out_path, 1, manifest);
 }
 
 int rs_dist_attach(rs_dist *d)
@@ -341,6 +395,286 @@ int rs_dist_tile_done(const rs_dist *d, size_t t)
     char name[64], path[4096];
     tile_name(name, sizeof name, t);
     return dir_path(d, path, sizeof path, name) == 0 && access(path, F_OK) == 0;
+}
+
+/* ---- the parallel partition (rs_dist_begin_ranks) ------------------------------------------------ */
+typedef struct ranks_ctx {     /* one process's part in it */
+    rs_dist *d;
+    int rank, ranks;
+    rs_dist_gather_fn gather;
+    void *user;
+} ranks_ctx;
+
+typedef struct range_summary { /* what a range's pass 1 tells the others */
+    uint64_t points, first, warnings;
+    rs__box bbox;
+    double seed[3];
+} range_summary;
+
+/* The collective: every process's status (a failure's message with it) and size bytes at mine. On
+ * return *all holds the payloads in process order (*at[i] the offset of process i's, *sizes[i] its
+ * length) where this process receives them; if any process failed, every receiving process fails
+ * with "rank R: its message" of the first that did (the others' failure is reported by a later
+ * collective to all). rc: this process's status so far. */
+static int exchange(ranks_ctx *k, int rc, int to_all, const void *mine, size_t size, unsigned char **all, size_t **sizes)
+{
+    rs_dist *d = k->d;
+    const char *why = rc < 0 ? rs_ctx_last_error(d->ctx) : "";
+    int32_t head[2] = {rc < 0 ? rc : 0, (int32_t)(rc < 0 ? strlen(why) : 0)};
+    size_t n = sizeof head + (size_t)head[1] + (rc < 0 ? 0 : size);
+    unsigned char *buf = malloc(n), *got = NULL;
+    size_t *len = NULL;
+    *all = NULL, *sizes = NULL;
+    if (!buf) return rs__ctx_fail(d->ctx, RS_ENOMEM, "out of memory");
+    memcpy(buf, head, sizeof head);
+    memcpy(buf + sizeof head, why, (size_t)head[1]);
+    if (rc == 0 && size) memcpy(buf + sizeof head, mine, size);
+    int grc = k->gather(k->user, to_all, buf, n, &got, &len);
+    free(buf);
+    if (grc < 0) return rs__ctx_fail(d->ctx, grc, "rank %d: the exchange between the ranks failed", k->rank);
+    if (!got) return rc;
+    /* strip the heads: payloads moved to the front of each slot, failures looked for in rank order */
+    int failed = 0;
+    size_t off = 0, out = 0;
+    for (int r = 0; r < k->ranks; r++) {
+        int32_t h[2];
+        memcpy(h, got + off, sizeof h);
+        if (h[0] < 0 && !failed) {
+            failed = h[0];
+            if (r != k->rank || !d->named)   /* a message of an earlier exchange names its rank already */
+                rs__ctx_fail(d->ctx, h[0], "rank %d: %.*s", r, (int)RS_MIN(h[1], 700), (const char *)got + off + sizeof h);
+            d->named = 1;
+        }
+        size_t payload = h[0] < 0 ? 0 : len[r] - sizeof h;
+        memmove(got + out, got + off + sizeof h + (h[0] < 0 ? (size_t)h[1] : 0), payload);
+        off += len[r], out += payload, len[r] = payload;
+    }
+    if (failed) {
+        free(got), free(len);
+        return failed;
+    }
+    *all = got, *sizes = len;
+    return rc;
+}
+
+/* Byte where process rank's range begins in a file of size bytes. */
+static uint64_t range_cut(uint64_t size, int rank, int ranks)
+{
+    return size / (uint64_t)ranks * (uint64_t)rank + size % (uint64_t)ranks * (uint64_t)rank / (uint64_t)ranks;
+}
+
+/* Pass 1 on this process's range, and the summaries of every range. */
+static int ranges_spool(ranks_ctx *k, int rc, const char *in_path, range_summary **sums)
+{
+    rs__run *R = k->d->R;
+    struct stat st;
+    rs__spool_range g = {0, UINT64_MAX, UINT64_MAX};
+    if (rc == 0 && stat(in_path, &st) < 0) rc = sys_fail(k->d, RS_EIO, in_path, "cannot open", errno);
+    if (rc == 0) {
+        g.begin = range_cut((uint64_t)st.st_size, k->rank, k->ranks);
+        g.end = k->rank + 1 == k->ranks ? UINT64_MAX : range_cut((uint64_t)st.st_size, k->rank + 1, k->ranks);
+        rc = run_failed(k->d, rs__part_spool_range(R, in_path, &g));
+    }
+    if (rc == 0) rc = run_failed(k->d, rs__run_plan_attrs(R));
+    range_summary me = {0, g.first, 0, rs__box_empty(), {0, 0, 0}};
+    if (rc == 0) me.points = R->part.points, me.warnings = R->st.warnings, me.bbox = R->part.bbox;
+    if (rc == 0 && R->part.points) rs__part_seed(R, me.seed);
+    size_t *sizes = NULL;
+    rc = exchange(k, rc, 1, &me, sizeof me, (unsigned char **)sums, &sizes);
+    free(sizes);
+    return rc;
+}
+
+/* The whole input's count, box and seed from the summaries (the seed: the first point of largest x,
+ * so the earliest range's on a tie); this process's first index in *first. */
+static void ranges_merge(const ranks_ctx *k, const range_summary *sums, rs__part_whole *w, uint64_t *first, uint64_t *warnings)
+{
+    int seeded = 0;
+    w->points = 0, w->bbox = rs__box_empty(), *warnings = 0;
+    for (int r = 0; r < k->ranks; r++) {
+        const range_summary *m = &sums[r];
+        if (r == k->rank) *first = w->points;
+        w->points += m->points, *warnings += m->warnings;
+        if (!m->points) continue;
+        for (int a = 0; a < 3; a++) {
+            w->bbox.lo[a] = RS_MIN(w->bbox.lo[a], m->bbox.lo[a]);
+            w->bbox.hi[a] = RS_MAX(w->bbox.hi[a], m->bbox.hi[a]);
+        }
+        if (!seeded || m->seed[0] > w->seed[0]) memcpy(w->seed, m->seed, sizeof w->seed), seeded = 1;
+    }
+}
+
+/* The whole input's sample: the ranges' samples at the level of their summed counts, in rank order
+ * (input order): the one rs__part_spool keeps, whose hashed indices do not depend on the ranges. */
+static int ranges_sample(ranks_ctx *k, int rc, int unsampled, uint64_t first, rs__part_whole *w, double **xyz)
+{
+    rs__run *R = k->d->R;
+    if (rc == 0 && unsampled && R->part.points) rc = run_failed(k->d, rs__part_sample_spool(R, first));
+    uint64_t counts[RS__LEVELS], sums[RS__LEVELS] = {0};
+    if (rc == 0) rs__part_levels(R, counts);
+    uint64_t *all = NULL;
+    size_t *sizes = NULL;
+    rc = exchange(k, rc, 1, counts, sizeof counts, (unsigned char **)&all, &sizes);
+    for (int r = 0; rc == 0 && r < k->ranks; r++)
+        for (unsigned l = 0; l < RS__LEVELS; l++) sums[l] = RS_MIN(sums[l] + all[r * RS__LEVELS + l], (uint64_t)1 << 62);
+    free(all), free(sizes);
+    RS_TRY(rc);
+    w->level = rs__part_level_of(sums);
+    size_t n = rs__part_sample_at(R, w->level, NULL);
+    double *mine = rs__malloc_array(RS_MAX(n, (size_t)1), 3 * sizeof(double));
+    if (!mine) rc = rs__ctx_fail(k->d->ctx, RS_ENOMEM, "out of memory");
+    else rs__part_sample_at(R, w->level, mine);
+    rc = exchange(k, rc, 1, mine, n * 3 * sizeof(double), (unsigned char **)xyz, &sizes);
+    free(mine);
+    size_t total = 0;
+    for (int r = 0; rc == 0 && r < k->ranks; r++) total += sizes[r];
+    free(sizes);
+    w->sample_xyz = *xyz, w->sample_count = total / (3 * sizeof(double));
+    return rc;
+}
+
+/* Bin this process's spool into its tile file (temporary name, synced, renamed) and its piece. */
+static int ranges_bin(ranks_ctx *k, rs__wire *piece)
+{
+    rs_dist *d = k->d;
+    rs__run *R = d->R;
+    char name[64], tmp[4096], path[4096];
+    tiles_name(name, sizeof name, (uint32_t)k->ranks, (uint32_t)k->rank);
+    dir_path(d, path, sizeof path, name);
+    snprintf(tmp, sizeof tmp, "%.4000s.tmp", path);
+    R->tiles_path = tmp;
+    int rc = rs__part_plan(R);
+    if (rc == 0) rc = rs__part_bin_spool(R);
+    R->tiles_path = NULL;
+    if (rc == 0 && !R->part.tiles_spill) rc = rs__run_fail(R, RS_EIO, "internal: no tile file");
+    if (rc == 0 && rs__spill_sync(R->part.tiles_spill) < 0) rc = rs__run_fail(R, RS_EIO, rs__spill_error(R->part.tiles_spill));
+    if (rc == 0 && rename(tmp, path) < 0) rc = sys_fail(d, RS_EIO, path, "cannot rename into place", errno);
+    if (rc < 0) {
+        unlink(tmp);
+        return run_failed(d, rc);
+    }
+    rc = rs__wire_put_piece(piece, &R->part, rs__spill_size(R->part.tiles_spill));
+    rs__spill_close(R->part.tiles_spill);
+    R->part.tiles_spill = NULL;
+    return rc < 0 ? rs__ctx_fail(d->ctx, rc, "out of memory") : 0;
+}
+
+/* Process 0: the pieces into the partition's streams, the tile files opened as one, the record and
+ * the manifest written. */
+static int ranges_commit(ranks_ctx *k, const unsigned char *pieces, const size_t *sizes, const char *manifest,
+                         uint64_t warnings, double t0)
+{
+    rs_dist *d = k->d;
+    rs__run *R = d->R;
+    const void **data = rs__calloc_array((size_t)k->ranks, sizeof *data);
+    if (!data) return rs__ctx_fail(d->ctx, RS_ENOMEM, "out of memory");
+    size_t off = 0;
+    for (int r = 0; r < k->ranks; r++) data[r] = pieces + off, off += sizes[r];
+    int rc = rs__wire_merge_pieces(&R->part, data, sizes, (size_t)k->ranks);
+    free(data);
+    if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s", rc == RS_ENOMEM ? "out of memory" : "a rank's piece of the partition is damaged");
+    RS_TRY(open_tiles(d, (uint32_t)k->ranks));
+    memset(&d->info, 0, sizeof d->info);
+    d->info.run_id = ((uint64_t)getpid() << 32) ^ (uint64_t)(rs__now() * 1e6);
+    d->info.tile_points = R->tile_points;
+    d->info.partition_seconds = rs__now() - t0;
+    d->info.warnings = warnings;
+    d->info.input_normals = R->part.with_normals;
+    d->info.tile_files = (uint32_t)k->ranks;
+    snprintf(d->info.input_format, sizeof d->info.input_format, "%s", R->st.input_format ? R->st.input_format : "");
+    R->st.warnings = warnings;
+    rs__wire w = {0};
+    rc = rs__wire_put_part(&w, R, &d->info);
+    if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
+    if (rc == 0) rc = file_put(d, "part.bin", w.p, w.n);
+    rs__wire_free(&w);
+    if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
+    return rc;
+}
+
+/* Every process: the ranged partition, from pass 1 to the record (process 0) and its loading (the
+ * others). Process 0 has its run open with the output, the work directory cleared. */
+static int ranges_partition(ranks_ctx *k, int rc, const char *in_path, const char *manifest)
+{
+    rs_dist *d = k->d;
+    double t0 = rs__now();
+    if (rc == 0 && !d->R) rc = open_run(d);
+    range_summary *sums = NULL;
+    rc = ranges_spool(k, rc, in_path, &sums);
+    rs__part_whole w;
+    uint64_t first = 0, warnings = 0;
+    memset(&w, 0, sizeof w);
+    if (rc == 0) ranges_merge(k, sums, &w, &first, &warnings);
+    if (rc == 0 && sums[k->rank].first != UINT64_MAX && sums[k->rank].first != first)
+        rc = rs__ctx_fail(d->ctx, RS_EFORMAT, "%s: the range of rank %d starts at point %llu, after %llu points", in_path,
+                          k->rank, (unsigned long long)sums[k->rank].first, (unsigned long long)first);
+    int unsampled = rc == 0 && sums[k->rank].first == UINT64_MAX;
+    free(sums);
+    if (rc == 0) d->range_points = d->R->part.points;
+    double *sample = NULL;
+    rc = ranges_sample(k, rc, unsampled, first, &w, &sample);   /* collectives: every process, whatever rc */
+    if (rc == 0) rc = run_failed(d, rs__part_set_whole(d->R, &w));
+    free(sample);
+    if (rc == 0 && k->rank == 0) rc = georef_again(d, in_path);
+    rs__wire piece = {0};
+    if (rc == 0 && w.points) rc = ranges_bin(k, &piece);
+    unsigned char *pieces = NULL;
+    size_t *sizes = NULL;
+    rc = exchange(k, rc, 0, piece.p, piece.n, &pieces, &sizes);
+    rs__wire_free(&piece);
+    if (k->rank == 0 && rc == 0 && w.points) rc = ranges_commit(k, pieces, sizes, manifest, warnings, t0);
+    if (k->rank == 0 && rc == 0 && !w.points) {   /* no points: a record of no tiles, as rs_dist_begin writes */
+        memset(&d->info, 0, sizeof d->info);
+        d->info.tile_points = d->R->tile_points;
+        snprintf(d->info.input_format, sizeof d->info.input_format, "%s", d->R->st.input_format ? d->R->st.input_format : "");
+        rs__wire wr = {0};
+        rc = rs__wire_put_part(&wr, d->R, &d->info);
+        if (rc == 0) rc = file_put(d, "part.bin", wr.p, wr.n);
+        rs__wire_free(&wr);
+        if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
+    }
+    free(pieces), free(sizes);
+    rc = exchange(k, k->rank == 0 ? rc : 0, 1, NULL, 0, &pieces, &sizes);   /* the others learn the outcome */
+    free(pieces), free(sizes);
+    if (rc < 0 || k->rank == 0) return rc;
+    rs__run_free(d->R);   /* the others load the partition as rs_dist_attach does */
+    d->R = NULL;
+    RS_TRY(open_run(d));
+    return load_part(d);
+}
+
+static int begin_first(rs_dist *d, const char *in_path, const char *out_path, int ranks, char *manifest);
+
+int rs_dist_begin_ranks(rs_dist *d, const char *in_path, const char *out_path, int rank, int ranks,
+                        rs_dist_gather_fn gather, void *user)
+{
+    char manifest[MANIFEST_MAX];
+    if (!d || !in_path || !gather || rank < 0 || rank >= ranks) return d ? rs__ctx_fail(d->ctx, RS_EPARAM, "rs_dist_begin_ranks: bad argument") : RS_EPARAM;
+    ranks_ctx k = {d, rank, ranks, gather, user};
+    int rc = 0;
+    int32_t mode = 0;
+    if (rank == 0) {
+        rc = begin_first(d, in_path, out_path, ranks, manifest);
+        mode = rc > 0;
+        rc = rc > 0 ? 0 : rc;
+    }
+    int32_t *modes = NULL;
+    size_t *sizes = NULL;
+    rc = exchange(&k, rc, 1, &mode, rank == 0 ? sizeof mode : 0, (unsigned char **)&modes, &sizes);
+    if (rc == 0) mode = modes[0];
+    free(modes), free(sizes);
+    RS_TRY(rc);
+    if (mode == 0) return rank == 0 ? 0 : rs_dist_attach(d);
+    d->ranged = 1;
+    if (rank > 0 && manifest_text(d, in_path, manifest, sizeof manifest) < 0) rc = rs__ctx_fail(d->ctx, RS_EPARAM, "input path too long");
+    RS_TRY(ranges_partition(&k, rc, in_path, manifest));
+    return d->R->part.grid.tile_count ? run_failed(d, rs__run_tiles_init(d->R)) : 0;
+}
+
+int rs_dist_ranged(const rs_dist *d, uint64_t *points)
+{
+    if (points) *points = d->range_points;
+    return d->ranged;
 }
 
 /* ---- tiles and commits ----------------------------------------------------------------------------- */

@@ -202,8 +202,37 @@ static void pass_warnings(rs__run *R, const rs_reader *rd)
     }
 }
 
+/* The coordinate check's message: "point N" of the whole input where the range's first index is known
+ * (first), else counted from the range's first byte. */
+static void coord_message(char *err, size_t size, const char *in_path, const rs__spool_range *g, uint64_t i, double v)
+{
+    const char *why = isfinite(v) ? "out of range (at most 1e18 in magnitude)" : "not finite";
+    if (!g || g->first != UINT64_MAX)
+        snprintf(err, size, "%.300s: point %llu: coordinate %g is %s", in_path, (unsigned long long)(i + (g ? g->first : 0)), v, why);
+    else
+        snprintf(err, size, "%.300s: point %llu of the lines from byte %llu: coordinate %g is %s", in_path,
+                 (unsigned long long)(i + 1), (unsigned long long)g->begin, v, why);
+}
+
 /* Pass 1: read the input once into the spool, gathering the bounding box and the sample. */
 int rs__part_spool(rs__run *R, const char *in_path)
+{
+    return rs__part_spool_range(R, in_path, NULL);
+}
+
+int rs__part_can_range(rs__run *R, const char *in_path)
+{
+    rs_reader *rd = NULL;
+    uint64_t first;
+    int rc = rs_reader_open_columns(R->ctx, &rd, in_path, R->o.columns);
+    if (rc < 0) return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    rc = rs__reader_range(rd, 0, UINT64_MAX, &first);
+    if (rc < 0) rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    rs_reader_free(rd);
+    return rc;
+}
+
+int rs__part_spool_range(rs__run *R, const char *in_path, rs__spool_range *g)
 {
     rs__part_work *W = R->part.work;
     char err[512] = "";
@@ -215,6 +244,14 @@ int rs__part_spool(rs__run *R, const char *in_path)
         R->ctx->cancel = cancel;
         return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
     }
+    if (g && (rc = rs__reader_range(rd, g->begin, g->end, &g->first)) <= 0) {
+        if (rc == 0) rc = rs__ctx_fail(R->ctx, RS_EPARAM, "%.300s: cannot be read in ranges", in_path);
+        rs_reader_free(rd);
+        R->ctx->cancel = cancel;
+        return rs__run_fail(R, rc, rs_ctx_last_error(R->ctx));
+    }
+    int sampled = !g || g->first != UINT64_MAX;   /* else rs__part_sample_spool once the index is known */
+    if (g && sampled) W->sample.seen = g->first;
     R->part.with_normals = rs_reader_has_normals(rd);
     R->st.input_format = rs_reader_format(rd);
     R->st.input_normals = R->part.with_normals;
@@ -250,9 +287,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
         if (n == 0) break;
         for (size_t i = 0; i < 3 * n; i++)
             if (!(fabs(xyz[i]) <= RS_COORD_MAX)) {   /* NaN too */
-                snprintf(err, sizeof err, "%.300s: point %llu: coordinate %g is %s", in_path,
-                         (unsigned long long)(R->part.points + i / 3), xyz[i],
-                         isfinite(xyz[i]) ? "out of range (at most 1e18 in magnitude)" : "not finite");
+                coord_message(err, sizeof err, in_path, g, R->part.points + i / 3, xyz[i]);
                 rc = rs__run_fail(R, isfinite(xyz[i]) ? RS_ERANGE : RS_EFORMAT, err);
                 break;
             }
@@ -261,7 +296,7 @@ int rs__part_spool(rs__run *R, const char *in_path)
         rs__box_add(&R->part.bbox, xyz, n);
         for (size_t i = 0; i < n; i++)
             if (R->part.points + i == 0 || xyz[3 * i] > W->seed[0]) memcpy(W->seed, &xyz[3 * i], sizeof W->seed);
-        rs__sample_add(&W->sample, xyz, n);
+        if (sampled) rs__sample_add(&W->sample, xyz, n);
         R->part.points += n;
         rs__run_progress(R, 0);
         if (rs__run_cancelled(R)) rc = R->status;
@@ -277,6 +312,70 @@ int rs__part_spool(rs__run *R, const char *in_path)
     free(attr);
     return rc < 0 ? rc : wrc;
 }
+
+int rs__part_sample_spool(rs__run *R, uint64_t first)
+{
+    rs__part_work *W = R->part.work;
+    rs__coder c;
+    memset(&c, 0, sizeof c);
+    double *xyz = rs__malloc_array(RS__CHUNK_MAX, 3 * sizeof(double));
+    int rc = xyz ? 0 : rs__run_fail(R, RS_ENOMEM, "out of memory");
+    W->sample.seen = first;
+    for (size_t k = 0; rc == 0 && k < W->spool_stream.chunk_count; k++) {
+        const rs__chunk *ch = &W->spool_stream.chunks[k];
+        rc = rs__spill_read_attrs(W->spool, &c, ch, xyz, NULL, NULL);
+        if (rc < 0) rs__run_fail(R, rc, rc == RS_EIO ? rs__spill_error(W->spool) : "cannot read back the temporary spool");
+        else rs__sample_add(&W->sample, xyz, ch->count);
+    }
+    rs__coder_free(&c);
+    free(xyz);
+    return rc;
+}
+
+void rs__part_levels(const rs__run *R, uint64_t counts[RS__LEVELS])
+{
+    const rs__sample *s = &R->part.work->sample;
+    for (unsigned l = 0; l < RS__LEVELS; l++) {
+        uint32_t mask = (uint32_t)((1ull << l) - 1);
+        counts[l] = l < s->level ? SAMPLE_CAP + 1 : 0;
+        for (size_t i = 0; l >= s->level && i < s->count; i++) counts[l] += (s->hash[i] & mask) == 0;
+    }
+}
+
+unsigned rs__part_level_of(const uint64_t sums[RS__LEVELS])
+{
+    unsigned l = 0;
+    while (l + 1 < RS__LEVELS && sums[l] > SAMPLE_CAP) l++;
+    return l;
+}
+
+size_t rs__part_sample_at(const rs__run *R, unsigned level, double *xyz)
+{
+    const rs__sample *s = &R->part.work->sample;
+    uint32_t mask = (uint32_t)((1ull << level) - 1);
+    size_t k = 0;
+    for (size_t i = 0; i < s->count; i++)
+        if ((s->hash[i] & mask) == 0) {
+            if (xyz) memcpy(&xyz[3 * k], &s->xyz[3 * i], 3 * sizeof(double));
+            k++;
+        }
+    return k;
+}
+
+int rs__part_set_whole(rs__run *R, const rs__part_whole *w)
+{
+    rs__part_work *W = R->part.work;
+    if (w->sample_count > W->sample.cap) return rs__run_fail(R, RS_EFORMAT, "internal: the merged sample exceeds its cap");
+    memcpy(W->sample.xyz, w->sample_xyz, w->sample_count * 3 * sizeof(double));
+    W->sample.count = w->sample_count;
+    W->sample.level = w->level;
+    memcpy(W->seed, w->seed, sizeof W->seed);
+    R->part.points = w->points;
+    R->part.bbox = w->bbox;
+    return 0;
+}
+
+void rs__part_seed(const rs__run *R, double seed[3]) { memcpy(seed, R->part.work->seed, sizeof R->part.work->seed); }
 
 /* kNN radii estimated from the sample, per tile (maps of SAMPLE_CELLS cells a side), and the shell
  * width: twice the halo width of their 99th percentile. The m-th neighbour distance in a sample of
@@ -482,8 +581,13 @@ static int locate_queue(rs__run *R, bslot *b, size_t c)
  * streams in spool order, so the streams are the same whatever the timing. */
 int rs__part_bin(rs__run *R)
 {
+    RS_TRY(rs__part_plan(R));
+    return rs__part_bin_spool(R);
+}
+
+int rs__part_plan(rs__run *R)
+{
     rs__part_work *W = R->part.work;
-    char err[512] = "";
     double scale = W->sample.count ? (double)R->part.points / (double)W->sample.count : 1.0;
     RS_TRY(rs__grid_build(&R->part.grid, &R->part.bbox, W->sample.xyz, W->sample.count, scale, R->tile_points, W->seed) < 0
                ? rs__run_fail(R, RS_ENOMEM, "out of memory")
@@ -492,6 +596,13 @@ int rs__part_bin(rs__run *R)
     if (rs__size_controlled(&R->ctx->params))
         RS_TRY(sample_weights(R) < 0 ? rs__run_fail(R, RS_ENOMEM, "out of memory") : 0);
     rs__sample_free(&W->sample);
+    return 0;
+}
+
+int rs__part_bin_spool(rs__run *R)
+{
+    rs__part_work *W = R->part.work;
+    char err[512] = "";
     size_t tiles = R->part.grid.tile_count, ns = 2 * tiles, chunks = W->spool_stream.chunk_count;
     R->part.streams = rs__calloc_array(ns, sizeof *R->part.streams);
     if (!R->part.streams) return rs__run_fail(R, RS_ENOMEM, "out of memory");

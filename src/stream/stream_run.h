@@ -51,6 +51,43 @@ uint64_t rs__part_bytes(size_t attr_stride);
 int rs__part_spool(rs__run *R, const char *in_path);
 /* Pass 2: cut the box into tiles from the sample, then re-read the spool into the tile streams. */
 int rs__part_bin(rs__run *R);
+/* Pass 2 in two steps: cut the box into tiles from the sample (the radii and weights too, then the
+ * sample is freed); re-read the spool into the tile streams. */
+int rs__part_plan(rs__run *R);
+int rs__part_bin_spool(rs__run *R);
+
+/* ---- the parallel partition's pieces (stream_dist.c): every rank spools a byte range of the file
+ * (pass 1 on a range); the ranks' counts, boxes, seeds and samples merge into the whole input's, from
+ * which every rank makes the same grid (rs__part_plan) and bins its own spool (rs__part_bin_spool). */
+#define RS__LEVELS 33          /* sample levels 0..32 (grid.c's rs__sample) */
+typedef struct rs__spool_range {
+    uint64_t begin, end;       /* bytes of the file (rs__reader_range) */
+    uint64_t first;            /* out: the input's index of the range's first point, or UINT64_MAX */
+} rs__spool_range;
+/* 1 if in_path can be read in ranges (rs__reader_range), 0 if not, <0 (a failure of the run). */
+int rs__part_can_range(rs__run *R, const char *in_path);
+/* Pass 1 on the range g (NULL: the whole input, rs__part_spool): the sample only if g->first is known. */
+int rs__part_spool_range(rs__run *R, const char *in_path, rs__spool_range *g);
+/* The sample of the spool read back, its points numbered from first (a text range's, once known). */
+int rs__part_sample_spool(rs__run *R, uint64_t first);
+/* counts[l]: points of this range's sample at level l (more than the cap where the range's own
+ * sample rose past l). Summed over the ranges, rs__part_level_of gives the whole input's level. */
+void rs__part_levels(const rs__run *R, uint64_t counts[RS__LEVELS]);
+unsigned rs__part_level_of(const uint64_t sums[RS__LEVELS]);
+/* The sample's points at level (in input order) into xyz (NULL: count only); their count. */
+size_t rs__part_sample_at(const rs__run *R, unsigned level, double *xyz);
+typedef struct rs__part_whole {   /* the whole input's, merged from the ranges (borrowed) */
+    uint64_t points;
+    rs__box bbox;
+    double seed[3];
+    const double *sample_xyz;
+    size_t sample_count;
+    unsigned level;
+} rs__part_whole;
+/* Make the run's partition state the whole input's before rs__part_plan. */
+int rs__part_set_whole(rs__run *R, const rs__part_whole *w);
+/* This range's seed (its first point of largest x; valid if it has points). */
+void rs__part_seed(const rs__run *R, double seed[3]);
 
 /* ---- tile state and results (stream_tile.c) ---------------------------------------------------- */
 typedef struct rs__pbuf {      /* growable points */
@@ -239,6 +276,8 @@ typedef struct rs__wire_info { /* what the partition's record holds besides rs__
     uint64_t warnings;         /* the reader's */
     int32_t input_normals;
     char input_format[28];     /* rs_reader_format's name */
+    uint32_t tile_files;       /* 0: the tile file is tiles.zst; n: the ranks' tiles.zst.0000.. (in order) */
+    uint32_t unused;
 } rs__wire_info;
 
 /* Append the partition's metadata (R->part but the spill files and the passes' buffers) and info. */
@@ -246,6 +285,13 @@ int rs__wire_put_part(rs__wire *w, const rs__run *R, const rs__wire_info *info);
 /* Decode a record of rs__wire_put_part into R->part (freshly initialised) and info. RS_EFORMAT if it
  * is damaged or from another build; R->part is freed by rs__part_free either way. */
 int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t size);
+/* A rank's piece of a parallel partition: its tile file's size and its chunks of every stream (p's,
+ * the grid made). */
+int rs__wire_put_piece(rs__wire *w, const rs__part *p, uint64_t file_size);
+/* Make p's streams those of the n pieces in rank order: every stream's chunks of piece 0, then of
+ * piece 1 (offsets moved past piece 0's file), and so on: the points of a tile in input order.
+ * RS_EFORMAT if a piece is damaged or of another grid. */
+int rs__wire_merge_pieces(rs__part *p, const void *const *data, const size_t *sizes, size_t n);
 /* Append tile `tile`'s result (every field of rs__tile_result but done, status and the band's
  * kd-tree, the splats' and band's attribute rows of attr_stride bytes included) for the partition
  * run_id. */

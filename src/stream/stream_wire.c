@@ -9,8 +9,8 @@
 
 #include "stream/stream_run.h"
 
-#define WIRE_VERSION 2u   /* 2: the attribute schema, the splats' and the band's attribute rows */
-static const char PART_MAGIC[8] = "RSPART\0\1", TILE_MAGIC[8] = "RSTILE\0\1";
+#define WIRE_VERSION 3u   /* 2: the attribute schema, the splats' and the band's attribute rows; 3: tile files */
+static const char PART_MAGIC[8] = "RSPART\0\1", TILE_MAGIC[8] = "RSTILE\0\1", PIECE_MAGIC[8] = "RSPIECE\1";
 
 /* ---- byte buffers ------------------------------------------------------------------------------- */
 /* Append n bytes of v (a failed growth sticks: status, and nothing more is appended). */
@@ -244,6 +244,61 @@ int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t 
     if (r.bad || !grid_valid(&p->grid)) return RS_EFORMAT;
     if (p->grid.tile_count) RS_TRY(get_part_tiles(&r, p, p->grid.tile_count));
     return r.bad || r.off != r.n ? RS_EFORMAT : 0;
+}
+
+/* ---- a rank's piece of a parallel partition ------------------------------------------------------- */
+int rs__wire_put_piece(rs__wire *w, const rs__part *p, uint64_t file_size)
+{
+    size_t streams = 2 * p->grid.tile_count;
+    put_header(w, PIECE_MAGIC);
+    put_u64(w, file_size);
+    put_u64(w, streams);
+    for (size_t s = 0; s < streams; s++) {
+        put_u64(w, p->streams[s].points);
+        put_array(w, p->streams[s].chunks, p->streams[s].chunk_count, sizeof *p->streams[s].chunks);
+    }
+    return put_end(w);
+}
+
+/* Append the chunks of piece r (its offsets moved by base) to the streams of p; its file size. */
+static int merge_piece(rs__part *p, const void *data, size_t size, uint64_t base, uint64_t *file_size)
+{
+    reader r;
+    size_t streams = 2 * p->grid.tile_count;
+    RS_TRY(open_record(&r, data, size, PIECE_MAGIC));
+    *file_size = get_u64(&r);
+    if (get_u64(&r) != streams) return RS_EFORMAT;
+    for (size_t s = 0; s < streams && !r.bad; s++) {
+        rs__pstream *st = &p->streams[s];
+        uint64_t points = get_u64(&r), sum = 0, c = get_u64(&r);
+        if (r.bad || c > (r.n - r.off) / sizeof(rs__chunk)) return RS_EFORMAT;
+        if (rs__grow((void **)&st->chunks, &st->chunk_cap, st->chunk_count + (size_t)c, sizeof *st->chunks) < 0) return RS_ENOMEM;
+        for (uint64_t k = 0; k < c; k++) {
+            rs__chunk ch;
+            get(&r, &ch, sizeof ch);
+            if (ch.offset + ch.bytes > *file_size) return RS_EFORMAT;
+            ch.offset += base;
+            sum += ch.count;
+            st->chunks[st->chunk_count++] = ch;
+        }
+        if (sum != points) return RS_EFORMAT;
+        st->points += points;
+    }
+    return r.bad || r.off != r.n ? RS_EFORMAT : 0;
+}
+
+int rs__wire_merge_pieces(rs__part *p, const void *const *data, const size_t *sizes, size_t n)
+{
+    size_t streams = 2 * p->grid.tile_count;
+    for (size_t s = 0; s < streams; s++) free(p->streams[s].chunks);
+    memset(p->streams, 0, streams * sizeof *p->streams);
+    uint64_t base = 0;
+    for (size_t i = 0; i < n; i++) {
+        uint64_t file_size = 0;
+        RS_TRY(merge_piece(p, data[i], sizes[i], base, &file_size));
+        base += file_size;
+    }
+    return 0;
 }
 
 /* ---- a tile's result ----------------------------------------------------------------------------- */

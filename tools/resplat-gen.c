@@ -515,14 +515,14 @@ typedef struct opts {
 static void usage(FILE *f)
 {
     fprintf(f, "usage: resplat-gen SHAPE [-n COUNT] [--seed S] [--noise SIGMA] [--normals] [--colour]\n"
-               "                   [--format ply|ply-ascii|ply-be|xyz] [-f] [-o OUT|-]\n"
+               "                   [--format ply|ply-ascii|ply-be|xyz|las] [-f] [-o OUT|-]\n"
                "Writes COUNT points (default 100000; suffixes k M G) sampled uniformly by area on SHAPE.\n"
                "  --seed S       random seed (default 1); output is byte-identical for equal arguments\n"
                "  --noise SIGMA  Gaussian displacement along the normal, std SIGMA model units (default 0)\n"
                "  --normals      write the exact outward unit normals (nx ny nz)\n"
                "  --colour       write red green blue (uchar, smooth in the position) and intensity\n"
                "                 (float, from the normal); the positions are those without it\n"
-               "  --format F     ply (binary little-endian, default), ply-ascii, ply-be, xyz\n"
+               "  --format F     ply (binary little-endian, default), ply-ascii, ply-be, xyz, las\n"
                "  -o OUT         output file, - for stdout (default); -f writes binary to a terminal\n"
                "shapes:\n");
     for (size_t i = 0; i < sizeof shapes / sizeof shapes[0]; i++) fprintf(f, "  %-10s  %s\n", shapes[i].name, shapes[i].desc);
@@ -559,9 +559,9 @@ static int parse_seed(const char *s, uint64_t *out)
 /* Map a --format name to its rs_format. 0, or -1. */
 static int parse_format(const char *s, rs_format *out)
 {
-    static const char *const names[] = {"ply", "ply-ascii", "ply-be", "xyz"};
-    static const rs_format fmts[] = {RS_FMT_PLY_BIN, RS_FMT_PLY_ASCII, RS_FMT_PLY_BE, RS_FMT_XYZ};
-    for (size_t i = 0; i < 4; i++)
+    static const char *const names[] = {"ply", "ply-ascii", "ply-be", "xyz", "las"};
+    static const rs_format fmts[] = {RS_FMT_PLY_BIN, RS_FMT_PLY_ASCII, RS_FMT_PLY_BE, RS_FMT_XYZ, RS_FMT_LAS};
+    for (size_t i = 0; i < 5; i++)
         if (strcmp(s, names[i]) == 0) return *out = fmts[i], 0;
     return -1;
 }

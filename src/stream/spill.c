@@ -173,8 +173,8 @@ int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level
     return spill_open_named(out, loop, path, 0, level, with_normals, err, err_size);
 }
 
-int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, size_t n, int level,
-                         int with_normals, char *err, size_t err_size)
+int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, const uint64_t *sizes, size_t n,
+                         int level, int with_normals, char *err, size_t err_size)
 {
     if (n == 0) return RS_EPARAM;
     if (n == 1) return spill_open_named(out, loop, paths[0], 0, level, with_normals, err, err_size);
@@ -189,7 +189,8 @@ int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, 
         rs__spill *one = NULL;
         rc = spill_open_named(&one, loop, paths[opened], 0, level, with_normals, err, err_size);
         if (rc < 0) break;
-        fd[opened] = one->fd, base[opened] = at, at += atomic_load(&one->end);
+        fd[opened] = one->fd, base[opened] = at, at += opened + 1 < n ? sizes[opened] : atomic_load(&one->end);
+        if (opened + 1 == n && at < base[opened] + sizes[opened]) at = base[opened] + sizes[opened];
         path[opened] = malloc(strlen(paths[opened]) + 1);
         if (path[opened]) strcpy(path[opened], paths[opened]);
         if (opened + 1 == n) s = one;
@@ -253,10 +254,10 @@ const char *rs__spill_error(rs__spill *s)
 }
 
 /* Record the first failure of a transfer of len bytes at off (r: libuv's result, 0 = end of file). */
-static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
+static int io_fail(rs__spill *s, const char *path, int writing, size_t len, uint64_t off, int r)
 {
     if (atomic_exchange(&s->failed, 1)) return RS_EIO;
-    snprintf(s->error, sizeof s->error, "%.300s%s: %s of %zu bytes at byte %llu: %.100s", s->path,
+    snprintf(s->error, sizeof s->error, "%.300s%s: %s of %zu bytes at byte %llu: %.100s", path,
              s->named ? "" : " (temporary, unlinked)", writing ? "write" : "read", len, (unsigned long long)off,
              r < 0 ? uv_strerror(r) : writing ? "nothing written" : "unexpected end of file");
     return RS_EIO;
@@ -264,8 +265,9 @@ static int io_fail(rs__spill *s, int writing, size_t len, uint64_t off, int r)
 
 /* The file holding byte off of the spill's offset space and off in it (files of rs__spill_open_files:
  * the last one whose base is at most off; a chunk lies in one file). */
-static uv_file file_at(const rs__spill *s, uint64_t *off)
+static uv_file file_at(const rs__spill *s, uint64_t *off, const char **path)
 {
+    *path = s->path;
     if (!s->seg_count) return s->fd;
     size_t lo = 0, hi = s->seg_count;
     while (hi - lo > 1) {
@@ -274,6 +276,7 @@ static uv_file file_at(const rs__spill *s, uint64_t *off)
         else hi = mid;
     }
     *off -= s->seg_base[lo];
+    *path = s->seg_path[lo] ? s->seg_path[lo] : s->path;
     return s->seg_fd[lo];
 }
 
@@ -281,14 +284,15 @@ static uv_file file_at(const rs__spill *s, uint64_t *off)
 static int file_io(rs__spill *s, int writing, unsigned char *p, size_t len, uint64_t off)
 {
     uint64_t at = off;
-    uv_file fd = file_at(s, &at);
+    const char *path;
+    uv_file fd = file_at(s, &at, &path);
     while (len) {
         uv_fs_t req;
         uv_buf_t buf = uv_buf_init((char *)p, (unsigned)RS_MIN(len, (size_t)1 << 30));
         int r = writing ? uv_fs_write(s->loop, &req, fd, &buf, 1, (int64_t)at, NULL)
                         : uv_fs_read(s->loop, &req, fd, &buf, 1, (int64_t)at, NULL);
         uv_fs_req_cleanup(&req);
-        if (r <= 0) return io_fail(s, writing, len, off, r);
+        if (r <= 0) return io_fail(s, path, writing, len, at, r);
         p += r, len -= (size_t)r, off += (uint64_t)r, at += (uint64_t)r;
     }
     return 0;

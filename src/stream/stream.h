@@ -45,10 +45,11 @@ int rs__spill_create_file(rs__spill **out, void *loop, const char *path, int lev
 int rs__spill_open_file(rs__spill **out, void *loop, const char *path, int level, int with_normals, char *err,
                         size_t err_size);
 /* One spill over the n existing files paths[0..n) (a parallel partition's per-rank tile files, in rank
- * order): file i's byte 0 is at the sum of the sizes of the files before it, so the chunks of file i
- * are read at their offset in it plus that base; appends go to the end of the last file. */
-int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, size_t n, int level,
-                         int with_normals, char *err, size_t err_size);
+ * order) of sizes[0..n) bytes as written: file i's byte 0 is at the sum of the sizes before it, so
+ * the chunks of file i are read at their offset in it plus that base (a file cut short then fails
+ * its reads, naming it); appends go to the end of the last file. */
+int rs__spill_open_files(rs__spill **out, void *loop, const char *const *paths, const uint64_t *sizes, size_t n,
+                         int level, int with_normals, char *err, size_t err_size);
 /* fsync the file (before it is renamed into place). 0 or RS_EIO (message: rs__spill_error). */
 int rs__spill_sync(rs__spill *s);
 /* Close (frees the disk space); accepts NULL. */

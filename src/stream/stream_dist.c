@@ -214,11 +214,12 @@ static void tiles_name(char *buf, size_t size, uint32_t files, uint32_t rank)
     else snprintf(buf, size, "tiles.zst.%04u", (unsigned)rank);
 }
 
-/* Open the partition's tile files (files 0: tiles.zst; else tiles.zst.0000.. in rank order) as the
- * run's tile spill. */
-static int open_tiles(rs_dist *d, uint32_t files)
+/* Open the partition's tile files (none recorded: tiles.zst; else tiles.zst.0000.. in rank order) as
+ * the run's tile spill. */
+static int open_tiles(rs_dist *d)
 {
     rs__run *R = d->R;
+    uint32_t files = (uint32_t)R->part.file_count;
     char err[600], name[64];
     uint32_t n = files ? files : 1;
     char **paths = rs__calloc_array(n, sizeof *paths);
@@ -229,7 +230,7 @@ static int open_tiles(rs_dist *d, uint32_t files)
         if (!paths[i]) rc = rs__ctx_fail(d->ctx, RS_ENOMEM, "out of memory");
         else if (dir_path(d, paths[i], 4096, name) < 0) rc = rs__ctx_fail(d->ctx, RS_EPARAM, "%s: path too long", d->dir);
     }
-    if (rc == 0 && (rc = rs__spill_open_files(&R->part.tiles_spill, R->loop, (const char *const *)paths, n, d->o.zstd_level,
+    if (rc == 0 && (rc = rs__spill_open_files(&R->part.tiles_spill, R->loop, (const char *const *)paths, R->part.file_sizes, n, d->o.zstd_level,
                                               R->part.with_normals, err, sizeof err)) < 0)
         rs__ctx_fail(d->ctx, rc, "%s", err);
     if (rc == 0) rs__spill_set_attrs(R->part.tiles_spill, R->part.attr.stride);
@@ -259,7 +260,7 @@ static int load_part(rs_dist *d)
     R->st.input_normals = d->info.input_normals;
     R->st.warnings = d->info.warnings;
     if (R->part.grid.tile_count == 0) return 0;
-    RS_TRY(open_tiles(d, d->info.tile_files));
+    RS_TRY(open_tiles(d));
     return 0;
 }
 
@@ -573,14 +574,13 @@ static int ranges_commit(ranks_ctx *k, const unsigned char *pieces, const size_t
     int rc = rs__wire_merge_pieces(&R->part, data, sizes, (size_t)k->ranks);
     free(data);
     if (rc < 0) return rs__ctx_fail(d->ctx, rc, "%s", rc == RS_ENOMEM ? "out of memory" : "a rank's piece of the partition is damaged");
-    RS_TRY(open_tiles(d, (uint32_t)k->ranks));
+    RS_TRY(open_tiles(d));
     memset(&d->info, 0, sizeof d->info);
     d->info.run_id = ((uint64_t)getpid() << 32) ^ (uint64_t)(rs__now() * 1e6);
     d->info.tile_points = R->tile_points;
     d->info.partition_seconds = rs__now() - t0;
     d->info.warnings = warnings;
     d->info.input_normals = R->part.with_normals;
-    d->info.tile_files = (uint32_t)k->ranks;
     snprintf(d->info.input_format, sizeof d->info.input_format, "%s", R->st.input_format ? R->st.input_format : "");
     R->st.warnings = warnings;
     rs__wire w = {0};

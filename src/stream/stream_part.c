@@ -73,6 +73,7 @@ void rs__part_free(rs__part *p)
     }
     for (size_t s = 0; p->streams && s < 2 * p->grid.tile_count; s++) pstream_free(&p->streams[s]);
     free(p->streams);
+    free(p->file_sizes);
     rs__spill_close(p->tiles_spill);
     for (size_t t = 0; p->smaps && t < p->grid.tile_count; t++) rs__rmap_free(&p->smaps[t]);
     free(p->smaps);

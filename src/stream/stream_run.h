@@ -40,6 +40,8 @@ typedef struct rs__part {      /* what the partition passes leave for the tiles 
     double shell_width;        /* points this near an inner face are in their tile's shell stream */
     rs__spill *tiles_spill;    /* the tile streams' file; parking appends to it */
     rs__pstream *streams;      /* 2 per tile: interior, shell */
+    uint64_t *file_sizes;      /* a parallel partition's tile files (one a rank): their sizes, or NULL */
+    size_t file_count;
     rs__part_work *work;       /* NULL after rs__part_free */
 } rs__part;
 int rs__part_init(rs__part *p);
@@ -276,8 +278,6 @@ typedef struct rs__wire_info { /* what the partition's record holds besides rs__
     uint64_t warnings;         /* the reader's */
     int32_t input_normals;
     char input_format[28];     /* rs_reader_format's name */
-    uint32_t tile_files;       /* 0: the tile file is tiles.zst; n: the ranks' tiles.zst.0000.. (in order) */
-    uint32_t unused;
 } rs__wire_info;
 
 /* Append the partition's metadata (R->part but the spill files and the passes' buffers) and info. */

@@ -158,6 +158,7 @@ int rs__wire_put_part(rs__wire *w, const rs__run *R, const rs__wire_info *info)
         put_u64(w, p->streams[s].points);
         put_array(w, p->streams[s].chunks, p->streams[s].chunk_count, sizeof *p->streams[s].chunks);
     }
+    put_array(w, p->file_sizes, p->file_count, sizeof *p->file_sizes);
     return put_end(w);
 }
 
@@ -243,6 +244,7 @@ int rs__wire_get_part(rs__run *R, rs__wire_info *info, const void *data, size_t 
     get(&r, &p->grid.bbox, sizeof p->grid.bbox);
     if (r.bad || !grid_valid(&p->grid)) return RS_EFORMAT;
     if (p->grid.tile_count) RS_TRY(get_part_tiles(&r, p, p->grid.tile_count));
+    RS_TRY(get_array(&r, (void **)&p->file_sizes, &p->file_count, sizeof *p->file_sizes, (uint64_t)1 << 24));
     return r.bad || r.off != r.n ? RS_EFORMAT : 0;
 }
 
@@ -290,12 +292,18 @@ static int merge_piece(rs__part *p, const void *data, size_t size, uint64_t base
 int rs__wire_merge_pieces(rs__part *p, const void *const *data, const size_t *sizes, size_t n)
 {
     size_t streams = 2 * p->grid.tile_count;
+    free(p->file_sizes);
+    p->file_count = 0;
+    p->file_sizes = rs__calloc_array(n, sizeof *p->file_sizes);
+    if (!p->file_sizes) return RS_ENOMEM;
+    p->file_count = n;
     for (size_t s = 0; s < streams; s++) free(p->streams[s].chunks);
     memset(p->streams, 0, streams * sizeof *p->streams);
     uint64_t base = 0;
     for (size_t i = 0; i < n; i++) {
         uint64_t file_size = 0;
         RS_TRY(merge_piece(p, data[i], sizes[i], base, &file_size));
+        p->file_sizes[i] = file_size;
         base += file_size;
     }
     return 0;

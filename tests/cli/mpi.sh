@@ -1,6 +1,11 @@
 #!/bin/sh
 # mpi.sh - resplat-mpi under mpirun (3 ranks, oversubscribed) on a 1M-point cloud of 40 tiles:
 #   - output byte-identical to resplat's with the same --tile-points, from a file and from stdin;
+#   - from a file every rank reads its own byte range (its -v line counts its points: each rank has
+#     about a third, together all; its tile file is in the work directory), for binary PLY, LAS (to a
+#     LAS output) and XYZ text (200k points, 40 tiles and more); a partition of 3 ranks resumed by 2;
+#   - a bad line in rank 2's range of a text file: one line naming rank 2, the file and the line's
+#     number in the whole file; no output;
 #   - a rerun with the same --work-dir reuses the partition and every tile result;
 #   - a worker rank killed with SIGKILL mid-run: mpirun fails, no output; the rerun runs only the
 #     tiles without a result (counted: the results on disk = the tiles it reports as done before),
@@ -58,6 +63,20 @@ done
 wait "$bg"; st=$?
 bg=
 [ -n "$victim" ] || fail "kill: no rank 1 finished 3 tiles: $(cat "$T/kill.err")"
+# each rank read its own range: a third of the points each (not 0, not all), all of them together
+ranges() {   # FILE.err: the points of ranks 0, 1, 2 (their -v lines)
+    for r in 0 1 2; do sed -n "s/^resplat-mpi: rank $r: partition: \([0-9]*\) points of its byte range.*/\1/p" "$1"; done
+}
+check_ranges() {   # WHAT FILE.err TOTAL WORKDIR
+    set -- "$1" "$2" "$3" "$4" $(ranges "$2")
+    [ $# -eq 7 ] || { fail "$1: not 3 ranks reading ranges: $(cat "$2")"; return; }
+    [ $(($5 + $6 + $7)) -eq "$3" ] || fail "$1: the ranges hold $5 + $6 + $7 points, not $3"
+    for p in $5 $6 $7; do
+        [ "$p" -gt $(($3 / 4)) ] && [ "$p" -lt $(($3 / 2)) ] || fail "$1: a rank read $p of $3 points (want about a third)"
+    done
+    for r in 0000 0001 0002; do [ -s "$4/tiles.zst.$r" ] || fail "$1: no tile file tiles.zst.$r of rank ${r#000}"; done
+}
+check_ranges "file" "$T/kill.err" 1000000 "$T/w3"
 [ "$st" -ne 0 ] || fail "kill: mpirun exited 0 after a rank was killed"
 [ -e "$T/c.ply" ] && fail "kill: output left after the killed run"
 ls -A "$T" | grep -q '^\.c\.ply' && fail "kill: temporary output left: $(ls -A "$T")"
@@ -96,11 +115,11 @@ mpi 3 "$BIN/resplat-mpi" "$T/cut.ply" --tile-points $TP -o "$T/d.ply" --work-dir
 # a damaged tile file (cut in half) under a finished partition with no results: the ranks that read
 # past its end fail; one line names the rank, the tile and the file; no output
 rm -f "$T/w3"/tile-*.res
-size=$(wc -c <"$T/w3/tiles.zst")
-truncate -s $((size / 2)) "$T/w3/tiles.zst"
+size=$(wc -c <"$T/w3/tiles.zst.0001")
+truncate -s $((size / 2)) "$T/w3/tiles.zst.0001"
 mpi 3 "$BIN/resplat-mpi" "$T/in.ply" --tile-points $TP -o "$T/e.ply" --work-dir "$T/w3" </dev/null 2>"$T/err" &&
     fail "damaged tile file: mpirun exited 0"
-[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q '^resplat-mpi: rank [12]: tile [0-9]*: .*tiles.zst' "$T/err" ||
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q '^resplat-mpi: rank [12]: tile [0-9]*: .*tiles.zst.0001' "$T/err" ||
     fail "damaged tile file: not one line naming the rank, the tile and the file: $(cat "$T/err")"
 [ -e "$T/e.ply" ] && fail "damaged tile file: output written"
 
@@ -116,6 +135,34 @@ mpi 2 "$BIN/resplat-mpi" "$T/col.ply" --tile-points 10000 -o "$T/col-mpi.ply" --
     fail "colour resumed: mpirun failed: $(cat "$T/err")"
 cmp -s "$T/col-ref.ply" "$T/col-mpi.ply" || fail "colour resumed: output differs from resplat's"
 grep -q " 5 run now, .* (partition reused)" "$T/err" || fail "colour resumed: counts: $(cat "$T/err")"
+
+# LAS (with its colour) to LAS, and XYZ text, each rank on its range: resplat's output byte for byte
+for f in las xyz; do
+    "$BIN/resplat-gen" scene -n 200000 --seed 7 --colour --format $f -o "$T/r.$f" || fail "resplat-gen --format $f"
+    o=ply && [ $f = las ] && o=las
+    "$BIN/resplat" "$T/r.$f" --tile-points 5000 -o "$T/r-ref.$o" -v -v 2>"$T/err" || fail "resplat $f: $(cat "$T/err")"
+    n=$(sed -n 's/^resplat: \([0-9]*\) tiles, partition.*/\1/p' "$T/err")
+    [ "${n:-0}" -ge 32 ] || fail "$f: the reference run has ${n:-no} tiles (want 32 or more)"
+    mpi 3 "$BIN/resplat-mpi" "$T/r.$f" --tile-points 5000 -v -o "$T/r-mpi.$o" --work-dir "$T/w-$f" </dev/null 2>"$T/$f.err" ||
+        fail "$f: mpirun failed: $(cat "$T/$f.err")"
+    cmp -s "$T/r-ref.$o" "$T/r-mpi.$o" || fail "$f: output differs from resplat's"
+    check_ranges "$f" "$T/$f.err" 200000 "$T/w-$f"
+done
+# the text partition of 3 ranges resumed by 2 ranks, 6 results deleted
+rm -f "$T/r-mpi.ply" "$T/w-xyz"/tile-00001[0-5].res
+mpi 2 "$BIN/resplat-mpi" "$T/r.xyz" --tile-points 5000 -o "$T/r-mpi.ply" --work-dir "$T/w-xyz" </dev/null 2>"$T/err" ||
+    fail "xyz resumed: mpirun failed: $(cat "$T/err")"
+cmp -s "$T/r-ref.ply" "$T/r-mpi.ply" || fail "xyz resumed: output differs from resplat's"
+grep -q " 6 run now, .* (partition reused)" "$T/err" || fail "xyz resumed: counts: $(cat "$T/err")"
+
+# a bad number on line 190001 of 200001 (a header line, then the points): in rank 2's range
+awk 'NR == 190001 { print "0.5 0.25 1e x 1 2 3"; next } { print }' "$T/r.xyz" >"$T/bad.xyz"
+mpi 3 "$BIN/resplat-mpi" "$T/bad.xyz" --tile-points 5000 -o "$T/bad.ply" --work-dir "$T/w-bad" </dev/null 2>"$T/err" &&
+    fail "bad line: mpirun exited 0"
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q "^resplat-mpi: rank 2: .*bad.xyz: line 190001: bad number" "$T/err" ||
+    fail "bad line: not one line naming rank 2, the file and line 190001: $(cat "$T/err")"
+[ -e "$T/bad.ply" ] && fail "bad line: output written"
+[ -e "$T/w-bad/manifest" ] && fail "bad line: the partition is marked finished"
 
 [ "$fails" -eq 0 ] || exit 1
 echo "mpi: ok ($tiles tiles; the resumed run reused $done_before)"

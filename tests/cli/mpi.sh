@@ -3,7 +3,7 @@
 #   - output byte-identical to resplat's with the same --tile-points, from a file and from stdin;
 #   - from a file every rank reads its own byte range (its -v line counts its points: each rank has
 #     about a third, together all; its tile file is in the work directory), for binary PLY, LAS (to a
-#     LAS output) and XYZ text (200k points, 40 tiles and more); a partition of 3 ranks resumed by 2;
+#     LAS output) and XYZ text (120k points, 32 tiles and more); a partition of 3 ranks resumed by 2;
 #   - a bad line in rank 2's range of a text file: one line naming rank 2, the file and the line's
 #     number in the whole file; no output;
 #   - a rerun with the same --work-dir reuses the partition and every tile result;
@@ -138,29 +138,29 @@ grep -q " 5 run now, .* (partition reused)" "$T/err" || fail "colour resumed: co
 
 # LAS (with its colour) to LAS, and XYZ text, each rank on its range: resplat's output byte for byte
 for f in las xyz; do
-    "$BIN/resplat-gen" scene -n 200000 --seed 7 --colour --format $f -o "$T/r.$f" || fail "resplat-gen --format $f"
+    "$BIN/resplat-gen" scene -n 120000 --seed 7 --colour --format $f -o "$T/r.$f" || fail "resplat-gen --format $f"
     o=ply && [ $f = las ] && o=las
-    "$BIN/resplat" "$T/r.$f" --tile-points 5000 -o "$T/r-ref.$o" -v -v 2>"$T/err" || fail "resplat $f: $(cat "$T/err")"
+    "$BIN/resplat" "$T/r.$f" --tile-points 3000 -o "$T/r-ref.$o" -v -v 2>"$T/err" || fail "resplat $f: $(cat "$T/err")"
     n=$(sed -n 's/^resplat: \([0-9]*\) tiles, partition.*/\1/p' "$T/err")
     [ "${n:-0}" -ge 32 ] || fail "$f: the reference run has ${n:-no} tiles (want 32 or more)"
-    mpi 3 "$BIN/resplat-mpi" "$T/r.$f" --tile-points 5000 -v -o "$T/r-mpi.$o" --work-dir "$T/w-$f" </dev/null 2>"$T/$f.err" ||
+    mpi 3 "$BIN/resplat-mpi" "$T/r.$f" --tile-points 3000 -v -o "$T/r-mpi.$o" --work-dir "$T/w-$f" </dev/null 2>"$T/$f.err" ||
         fail "$f: mpirun failed: $(cat "$T/$f.err")"
     cmp -s "$T/r-ref.$o" "$T/r-mpi.$o" || fail "$f: output differs from resplat's"
-    check_ranges "$f" "$T/$f.err" 200000 "$T/w-$f"
+    check_ranges "$f" "$T/$f.err" 120000 "$T/w-$f"
 done
 # the text partition of 3 ranges resumed by 2 ranks, 6 results deleted
 rm -f "$T/r-mpi.ply" "$T/w-xyz"/tile-00001[0-5].res
-mpi 2 "$BIN/resplat-mpi" "$T/r.xyz" --tile-points 5000 -o "$T/r-mpi.ply" --work-dir "$T/w-xyz" </dev/null 2>"$T/err" ||
+mpi 2 "$BIN/resplat-mpi" "$T/r.xyz" --tile-points 3000 -o "$T/r-mpi.ply" --work-dir "$T/w-xyz" </dev/null 2>"$T/err" ||
     fail "xyz resumed: mpirun failed: $(cat "$T/err")"
 cmp -s "$T/r-ref.ply" "$T/r-mpi.ply" || fail "xyz resumed: output differs from resplat's"
 grep -q " 6 run now, .* (partition reused)" "$T/err" || fail "xyz resumed: counts: $(cat "$T/err")"
 
-# a bad number on line 190001 of 200001 (a header line, then the points): in rank 2's range
-awk 'NR == 190001 { print "0.5 0.25 1e x 1 2 3"; next } { print }' "$T/r.xyz" >"$T/bad.xyz"
-mpi 3 "$BIN/resplat-mpi" "$T/bad.xyz" --tile-points 5000 -o "$T/bad.ply" --work-dir "$T/w-bad" </dev/null 2>"$T/err" &&
+# a bad number on line 110001 of 120001 (a header line, then the points): in rank 2's range
+awk 'NR == 110001 { print "0.5 0.25 1e x 1 2 3"; next } { print }' "$T/r.xyz" >"$T/bad.xyz"
+mpi 3 "$BIN/resplat-mpi" "$T/bad.xyz" --tile-points 3000 -o "$T/bad.ply" --work-dir "$T/w-bad" </dev/null 2>"$T/err" &&
     fail "bad line: mpirun exited 0"
-[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q "^resplat-mpi: rank 2: .*bad.xyz: line 190001: bad number" "$T/err" ||
-    fail "bad line: not one line naming rank 2, the file and line 190001: $(cat "$T/err")"
+[ "$(grep -c '^resplat-mpi:' "$T/err")" -eq 1 ] && grep -q "^resplat-mpi: rank 2: .*bad.xyz: line 110001: bad number" "$T/err" ||
+    fail "bad line: not one line naming rank 2, the file and line 110001: $(cat "$T/err")"
 [ -e "$T/bad.ply" ] && fail "bad line: output written"
 [ -e "$T/w-bad/manifest" ] && fail "bad line: the partition is marked finished"
 

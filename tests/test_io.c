@@ -663,6 +663,124 @@ static void test_las(void)
     unlink(path);
 }
 
+/* ---- byte ranges (rs__reader_range, the parallel partition) ------------------------------------ */
+/* The points of the records of path that start in [begin, end) into xyz (cap points); their count
+ * (or the failure's status, its message in err), *first the index rs__reader_range gives. */
+static long read_range(const char *path, uint64_t begin, uint64_t end, double *xyz, size_t cap, uint64_t *first,
+                       char *err, size_t err_size)
+{
+    rs_reader *r = NULL;
+    long rc = rs_reader_open(rs_test_ctx(), &r, path);
+    if (rc == 0 && rs__reader_range(r, begin, end, first) != 1) rc = RS_EPARAM;
+    size_t total = 0;
+    for (size_t n = 1; rc == 0 && n && total < cap;) {
+        rc = rs_reader_read(r, xyz + 3 * total, NULL, cap - total, &n);
+        total += n;
+    }
+    if (rc < 0) snprintf(err, err_size, "%s", rs_ctx_last_error(rs_test_ctx()));
+    rs_reader_free(r);
+    return rc < 0 ? rc : (long)total;
+}
+
+/* For every byte b of the file: the ranges [0, b) and [b, end) read back to back give the whole
+ * file's points in order (a record or line belongs to the range holding its first byte), and a
+ * record format's second range starts at the first's count. Also three ranges at thirds. */
+static void ranges_sweep(const char *path, int records)
+{
+    enum { CAP = 4096 };
+    static double whole[3 * CAP], part[3 * CAP];
+    char err[600];
+    uint64_t first = 0;
+    struct stat st;
+    ASSERT_EQ(stat(path, &st), 0);
+    long n = read_range(path, 0, UINT64_MAX, whole, CAP, &first, err, sizeof err);
+    if (n <= 0) fprintf(stderr, "%s: %ld %s\n", path, n, err);
+    ASSERT_TRUE(n > 0);
+    ASSERT_EQ(first, 0);
+    uint64_t size = (uint64_t)st.st_size;
+    for (uint64_t b = 0; b <= size; b++) {
+        uint64_t f0 = 0, f1 = 0;
+        long a = read_range(path, 0, b, part, CAP, &f0, err, sizeof err);
+        ASSERT_TRUE(a >= 0 && a <= n);
+        long c = read_range(path, b, UINT64_MAX, part + 3 * a, CAP - (size_t)a, &f1, err, sizeof err);
+        if (a + c != n) fprintf(stderr, "%s: split at %llu: %ld + %ld\n", path, (unsigned long long)b, a, c);
+        ASSERT_EQ(a + c, n);
+        ASSERT_TRUE(memcmp(part, whole, (size_t)n * 3 * sizeof(double)) == 0);
+        ASSERT_TRUE(records || a == 0 ? f1 == (uint64_t)a : f1 == UINT64_MAX);
+    }
+    long got = 0;
+    for (int r = 0; r < 3; r++) {
+        uint64_t f = 0;
+        long c = read_range(path, size * (uint64_t)r / 3, r == 2 ? UINT64_MAX : size * (uint64_t)(r + 1) / 3, part + 3 * got,
+                            CAP - (size_t)got, &f, err, sizeof err);
+        ASSERT_TRUE(c >= 0);
+        got += c;
+    }
+    ASSERT_EQ(got, n);
+    ASSERT_TRUE(memcmp(part, whole, (size_t)n * 3 * sizeof(double)) == 0);
+}
+
+static void test_reader_ranges(void)
+{
+    enum { N = 40 };
+    static double xyz[3 * N];
+    static float nrm[3 * N];
+    make_points(xyz, nrm, N, 7);
+    for (size_t i = 0; i < N; i++) {   /* unit normals: text with 6 columns checks them */
+        float l = sqrtf(nrm[3 * i] * nrm[3 * i] + nrm[3 * i + 1] * nrm[3 * i + 1] + nrm[3 * i + 2] * nrm[3 * i + 2]);
+        for (int k = 0; k < 3; k++) nrm[3 * i + k] = l > 0 ? nrm[3 * i + k] / l : (k == 2);
+    }
+    const rs_format fmts[] = {RS_FMT_PLY_BIN, RS_FMT_PLY_BE, RS_FMT_XYZ, RS_FMT_LAS};
+    for (int f = 0; f < 4; f++) {
+        char path[600];
+        fresh_file("ranges", f == 3 ? "r.las" : "r.ply", path, (int)sizeof path);
+        rs_writer *w;
+        ASSERT_EQ(rs_writer_open(rs_test_ctx(), &w, path, fmts[f], RS_CONTENT_POINTS, N, NULL), 0);
+        rs_writer_set_normals(w, f != 3);
+        ASSERT_EQ(rs_writer_points(w, xyz, nrm, N), 0);
+        ASSERT_EQ(rs_writer_finish(w), 0);
+        ranges_sweep(path, fmts[f] != RS_FMT_XYZ);
+        unlink(path);
+    }
+    /* hand-made: a PLY with a face element after the vertices, a LAS 1.4, text with a line of names,
+     * comments, blank and CRLF lines */
+    unsigned char b[600];
+    const char *path = rs_test_tmp("r.ply");
+    write_bytes(path, b, binary_ply(b));
+    ranges_sweep(path, 1);
+    write_bytes(path, b, make_las(b));
+    ranges_sweep(path, 1);
+    static const char text[] = "# a scan\nx y z\n1 2 3\n\n4 5 6\r\n# note\n7 8 9\n  10 11 12\n13 14 15";
+    write_bytes(path, text, strlen(text));
+    ranges_sweep(path, 0);
+    unlink(path);
+}
+
+/* Formats without ranges decline (0), and a text range's messages give the whole file's line. */
+static void test_reader_range_limits(void)
+{
+    const char *path = rs_test_tmp("rl.ply");
+    rs_reader *r = NULL;
+    uint64_t first;
+    write_bytes(path, ascii_ply, strlen(ascii_ply));
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
+    ASSERT_EQ(rs__reader_range(r, 0, UINT64_MAX, &first), 0);
+    rs_reader_free(r);
+    static const char pts[] = "2\n1 2 3\n4 5 6\n1\n7 8 9\n";
+    write_bytes(path, pts, strlen(pts));
+    ASSERT_EQ(rs_reader_open(rs_test_ctx(), &r, path), 0);
+    ASSERT_EQ(rs__reader_range(r, 0, UINT64_MAX, &first), 0);
+    rs_reader_free(r);
+    static const char bad[] = "1 2 3\n4 5 6\n7 8 9\n10 11 12\n13 x 15\n16 17 18\n";
+    write_bytes(path, bad, strlen(bad));
+    double xyz[3 * 8];
+    char err[600] = "";
+    ASSERT_EQ(read_range(path, 0, 20, xyz, 8, &first, err, sizeof err), 4);   /* lines 1-4 start before byte 20 */
+    ASSERT_EQ(read_range(path, 20, UINT64_MAX, xyz, 8, &first, err, sizeof err), RS_EFORMAT);
+    ASSERT_TRUE(strstr(err, "line 5: bad number 'x") != NULL);
+    unlink(path);
+}
+
 /* ---- zstd and pipes --------------------------------------------------------------------------- */
 
 static void test_zstd(void)
@@ -1327,6 +1445,8 @@ int main(int argc, char **argv)
     RUN_TEST(test_xyz_variants);
     RUN_TEST(test_obj);
     RUN_TEST(test_las);
+    RUN_TEST(test_reader_ranges);
+    RUN_TEST(test_reader_range_limits);
     RUN_TEST(test_zstd);
     RUN_TEST(test_zstd_large);
     RUN_TEST(test_pipe);

@@ -177,9 +177,68 @@ static void test_part_round_trip(void)
     rs__wire_free(&w);
 }
 
+/* A parallel partition's pieces: two ranks' chunk lists (the same made-up streams, files of 5000 and
+ * 7000 bytes) merge stream by stream in rank order, the second's offsets moved past the first file;
+ * the sizes survive the record; a damaged piece, one of another grid and a chunk past its file are
+ * refused. */
+static void test_pieces_merge(void)
+{
+    rs__run a, b;
+    rs__wire p0 = {0}, p1 = {0}, rec = {0};
+    ASSERT_EQ(make_part(&a), 0);
+    size_t tiles = a.part.grid.tile_count;
+    ASSERT_TRUE(100 * tiles + 90 <= 5000);
+    ASSERT_EQ(rs__wire_put_piece(&p0, &a.part, 5000), 0);
+    ASSERT_EQ(rs__wire_put_piece(&p1, &a.part, 7000), 0);
+    ASSERT_EQ(make_part(&b), 0);
+    const void *data[2] = {p0.p, p1.p};
+    size_t sizes[2] = {p0.n, p1.n};
+    ASSERT_EQ(rs__wire_merge_pieces(&b.part, data, sizes, 2), 0);
+    ASSERT_EQ(b.part.file_count, 2);
+    ASSERT_TRUE(b.part.file_sizes[0] == 5000 && b.part.file_sizes[1] == 7000);
+    for (size_t s = 0; s < 2 * tiles; s++) {
+        const rs__pstream *x = &a.part.streams[s], *y = &b.part.streams[s];
+        ASSERT_EQ(y->chunk_count, 2 * x->chunk_count);
+        ASSERT_EQ(y->points, 2 * x->points);
+        for (size_t c = 0; c < x->chunk_count; c++) {
+            ASSERT_TRUE(!memcmp(&y->chunks[c], &x->chunks[c], sizeof x->chunks[c]));
+            ASSERT_EQ(y->chunks[x->chunk_count + c].offset, x->chunks[c].offset + 5000);
+            ASSERT_EQ(y->chunks[x->chunk_count + c].count, x->chunks[c].count);
+        }
+    }
+    rs__wire_info ia = {0x78, 1000, 1.5, 3, 1, "las"}, ib;
+    ASSERT_EQ(rs__wire_put_part(&rec, &b, &ia), 0);
+    rs__run c;
+    memset(&c, 0, sizeof c);
+    ASSERT_EQ(rs__wire_get_part(&c, &ib, rec.p, rec.n), 0);
+    ASSERT_TRUE(c.part.file_count == 2 && c.part.file_sizes[0] == 5000 && c.part.file_sizes[1] == 7000);
+    rs__part_free(&c.part);
+    p1.p[p1.n / 2] ^= 1;   /* damaged */
+    ASSERT_TRUE(rs__wire_merge_pieces(&b.part, data, sizes, 2) < 0);
+    p1.p[p1.n / 2] ^= 1;
+    sizes[1] = p1.n - 1;   /* cut short */
+    ASSERT_TRUE(rs__wire_merge_pieces(&b.part, data, sizes, 2) < 0);
+    sizes[1] = p1.n;
+    rs__wire_free(&p1);
+    ASSERT_EQ(rs__wire_put_piece(&p1, &a.part, 100), 0);   /* its chunks lie past its file's end */
+    data[1] = p1.p, sizes[1] = p1.n;
+    ASSERT_TRUE(rs__wire_merge_pieces(&b.part, data, sizes, 2) < 0);
+    rs__part_free(&b.part);
+    memset(&b, 0, sizeof b);
+    b.part.grid.tile_count = tiles + 1;   /* another grid: more streams than the pieces hold */
+    b.part.streams = calloc(2 * (tiles + 1), sizeof *b.part.streams);
+    ASSERT_TRUE(b.part.streams != NULL);
+    ASSERT_TRUE(rs__wire_merge_pieces(&b.part, data, sizes, 1) < 0);
+    free(b.part.streams);
+    free(b.part.file_sizes);
+    rs__part_free(&a.part);
+    rs__wire_free(&p0), rs__wire_free(&p1), rs__wire_free(&rec);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_tile_round_trip);
     RUN_TEST(test_part_round_trip);
+    RUN_TEST(test_pieces_merge);
     return rs_test_finish(argv[0]);
 }

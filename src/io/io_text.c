@@ -27,6 +27,7 @@ typedef struct text {
     uint64_t line;             /* number of the last line read (from line_from on, if that is not 0) */
     uint64_t line_from;        /* a range's first byte (rs__reader_range), its lines counted on demand */
     uint64_t end;              /* lines starting at or after this byte are not read (a range's end) */
+    uint64_t line_at;          /* first byte of the last line read */
     uint64_t points;
     uint64_t cols_line;        /* line that fixed the layout */
     int need;                  /* numbers read from each line: 1 + the last column used */
@@ -84,7 +85,8 @@ static int next_data_line(rs_reader *r, text *t, const char **s)
     for (;;) {
         char *line;
         size_t len;
-        if (rs__in_tell(&r->in) >= t->end) return 0;
+        t->line_at = rs__in_tell(&r->in);
+        if (t->line_at >= t->end) return 0;
         int rc = rs__in_line(&r->in, &line, &len);
         if (rc < 0) return rs__reader_fail(r, rc, "line %llu: %s", line_no(r, t) + 1, r->in.why);
         if (rc == 0) return 0;
@@ -340,26 +342,27 @@ static int xyz_first_line(rs_reader *r, text *t, const char *columns)
     return 0;
 }
 
-/* rs__reader_range for XYZ text (not PTS: its sections' counts span the ranges). The header and the
- * first point line (pending) are the range at 0's; another range starts at the first line that
- * begins at or after begin and after them. */
+/* rs__reader_range for XYZ text (not PTS: its sections' counts span the ranges). Every range has read
+ * the header and the first point line at open; that line (pending) is the range's that holds its
+ * first byte, as is every line after it. A range that begins after it starts at the first line that
+ * begins at or after begin. */
 static int xyz_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
 {
     text *t = r->state;
     if (t->pts) return 0;
-    uint64_t data = rs__in_tell(&r->in);
+    uint64_t pend_at = t->line_at, data = rs__in_tell(&r->in);
     t->end = end;
-    if (begin == 0) return 1;
-    t->pending = 0;
-    uint64_t at = RS_MAX(begin, data);
-    if (rs__in_seek(&r->in, at - 1) < 0) return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)at, r->in.why);
+    t->pending = t->pending && begin <= pend_at && pend_at < end;
+    if (begin <= pend_at) return *first = 0, 1;   /* the points from the first on: nothing to skip */
+    if (rs__in_seek(&r->in, begin - 1) < 0)
+        return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)begin, r->in.why);
     int rc = rs__in_need(&r->in, 1);
-    if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)at, r->in.why);
+    if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)begin, r->in.why);
     if (rc > 0 && r->in.buf[r->in.pos] != '\n') {   /* inside a line: it is the range before's */
         char *line;
         size_t len;
         rc = rs__in_line(&r->in, &line, &len);
-        if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)at, r->in.why);
+        if (rc < 0) return rs__reader_fail(r, rc, "byte %llu: %s", (unsigned long long)begin, r->in.why);
     } else if (rc > 0) r->in.pos++;
     if (rs__in_tell(&r->in) > data) t->line = 0, t->line_from = rs__in_tell(&r->in);
     *first = UINT64_MAX;

@@ -4,9 +4,10 @@
 # 1 and 2) on this machine (-j 1 each, --memory 256M), checks that the outputs are byte-identical, and
 # measures from the -v lines:
 #   - the per-tile work (worker seconds summed over tiles, per point; from the run of 2 ranks),
-#   - the partition: with 1 rank read by rank 0 alone, with P ranks each reading its byte range; from
-#     the runs of 1 and 2 ranks its serial part s (the merge, the grid, the record) and its parallel
-#     part p (the reads, the spools, the binning), partition(P) = s + p / P,
+#   - the partition: with 1 rank read by rank 0 alone, with P ranks each reading its byte range; its
+#     serial part s (the grid from the merged sample, on every rank, and rank 0's record: its -v line
+#     of the run with most ranks) and the part p = partition(1 rank) - s that divides over the ranks
+#     (the reads, the spools, the binning), partition(P) = s + p / P,
 #   - the commits on rank 0 (reading the results, the border merge, the output), serial,
 #   - the message volume (two MPI messages a tile) and the result files' bytes a tile,
 #   - every rank's peak RSS against the budget.
@@ -47,6 +48,7 @@ BEGIN { nr = split(ranks, R, " ") }
 FNR == 1 { f++; np = R[(f - 1) % nr + 1] }
 f <= nr && /^resplat-mpi: rank [0-9]* \(pid/ { for (i = 1; i <= NF; i++) if ($i == "in") { work[np] += $(i + 1); tiles_run[np]++ } }
 f <= nr && /^resplat-mpi: rank 0: partition [0-9.]* s/ { part[np] = $5; commits[np] = $8; rss0[np] = $12 }
+f <= nr && /^resplat-mpi: rank 0: partition: / { for (i = 1; i <= NF; i++) { if ($i == "grid") grid[np] = $(i + 1); if ($i == "record") rec[np] = $(i + 1) } }
 f <= nr && /^resplat-mpi: rank [1-9][0-9]*: [0-9]* tiles in/ { if ($(NF - 1) + 0 > rssw[np]) rssw[np] = $(NF - 1) }
 f <= nr && /^resplat-mpi: [0-9]* tiles on/ { tiles[np] = $2 }
 f > nr && f <= 2 * nr { wall[np] = $2 - $1 }
@@ -54,9 +56,9 @@ f > 2 * nr { resb[np] = $1 }
 END {
     top = R[nr]
     wpp = work[2] / N; cpp = commits[top] / N
-    # partition(P) = s + p / P from P = 1 and 2: p = 2 (part1 - part2), s = part1 - p
-    pp = 2 * (part[1] - part[2]) / N; if (pp < 0) pp = 0
-    spp = part[1] / N - pp; if (spp < 0) spp = 0
+    # partition(P) = s + p / P: s measured (grid + record), p = partition(1) - s
+    spp = (grid[top] + rec[top]) / N
+    pp = part[1] / N - spp; if (pp < 0) pp = 0
     msg = 2 * (616 + 8)   # a report (struct msg) and a tile number per tile
     printf "\n## %s, commit %s, %s, load average %s (the machine shared)\n\n", date, commit, cpu, load
     printf "`RANKS=\"%s\" sh bench/scaling.sh %d`: scene from a file, %d points, --memory 256M, -j 1 per rank, %d tiles.\n\n", ranks, N, N, tiles[top]
@@ -66,7 +68,8 @@ END {
         printf "| %d | %d | %.1f | %.1f | %.1f | %.1f | %.0f / %s |\n", q, tiles_run[q], wall[q], part[q], commits[q], work[q],
                rss0[q], q == 1 ? "-" : sprintf("%.0f", rssw[q])
     }
-    printf "\nPer point: tile work %.3g s, partition %.3g s serial + %.3g s parallel (over the ranks), commits %.3g s\n", wpp, spp, pp, cpp
+    printf "\nPartition of %d ranks against 1: %.2f times as fast (rank 0: grid %.1f s, record %.2f s serial).\n", top, part[1] / part[top], grid[top], rec[top]
+    printf "Per point: tile work %.3g s, partition %.3g s serial + %.3g s parallel (over the ranks), commits %.3g s\n", wpp, spp, pp, cpp
     printf "(serial share of one rank: %.1f%%).\n", 100 * (spp + cpp) / (wpp + spp + pp + cpp)
     printf "Per tile: %.0f bytes of MPI messages, %.0f bytes of result file (%.2f bytes a point).\n\n",
            msg, resb[top] / tiles[top], resb[top] / N

@@ -224,7 +224,8 @@ RS_API void rs_baseline_result_free(rs_baseline_result *r);
 /* rs_stream_run spread over processes (tools/resplat-mpi.c: MPI ranks) that share a work directory.
  * One process calls rs_dist_begin: it partitions the input exactly as rs_stream_run would (or, if the
  * directory already holds the partition of the same input and parameters, reuses it) and opens the
- * output; the others then call rs_dist_attach. Any process runs tiles with rs_dist_tile_run, each tile
+ * output; the others then call rs_dist_attach. Or every process calls rs_dist_begin_ranks, which
+ * reads a file's byte ranges in parallel and leaves every process as those two would. Any process runs tiles with rs_dist_tile_run, each tile
  * once, into a result file of the directory; the first process commits them in tile order with
  * rs_dist_commit_ready and ends with rs_dist_finish. The output is rs_stream_run's for the same
  * input, parameters, memory and tile size, byte for byte, whichever process ran which tile. Every
@@ -258,8 +259,16 @@ typedef int (*rs_dist_gather_fn)(void *user, int to_all, const void *mine, size_
  * message names the failing process ("rank 2: scan.xyz: line 81004: bad number 'x'"). */
 RS_API int rs_dist_begin_ranks(rs_dist *d, const char *in_path, const char *out_path, int rank, int ranks,
                                rs_dist_gather_fn gather, void *user);
-/* 1 if the partition of rs_dist_begin_ranks was read in ranges (then *points is this process's). */
-RS_API int rs_dist_ranged(const rs_dist *d, uint64_t *points);
+/* This process's part of a partition read in ranges (seconds of wall time). */
+typedef struct rs_dist_range_stats {
+    uint64_t points;           /* of its byte range */
+    double read_seconds;       /* pass 1 on its range: read, spool (and for text, the sample read back) */
+    double grid_seconds;       /* the grid, radii and masses from the merged sample (every process: serial) */
+    double bin_seconds;        /* pass 2: its spool into its tile file */
+    double record_seconds;     /* process 0: the chunk lists merged, the record written (serial) */
+} rs_dist_range_stats;
+/* 1 if the partition of rs_dist_begin_ranks was read in ranges (then *out, if not NULL, is filled). */
+RS_API int rs_dist_ranged(const rs_dist *d, rs_dist_range_stats *out);
 /* Every other process, once rs_dist_begin has returned 0: load the partition of the directory. */
 RS_API int rs_dist_attach(rs_dist *d);
 /* Tiles of the partition (after rs_dist_begin or rs_dist_attach). */

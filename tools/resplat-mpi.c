@@ -233,10 +233,11 @@ static int run_rank(cli *c, rs_ctx *ctx, int rank, int ranks)
     int status, rc = rs_dist_create(ctx, &d, c->work_dir, &c->stream);
     /* a failure of the partition on any rank fails every rank: rank 0 says which, the others are quiet */
     if (rc == 0) rc = rs_dist_begin_ranks(d, c->in, rank == 0 ? c->out : NULL, rank, ranks, gather_mpi, NULL);
-    uint64_t mine = 0;
-    if (rc == 0 && rs_dist_ranged(d, &mine) && c->verbosity >= 3)
-        fprintf(stderr, "%s: rank %d: partition: %llu points of its byte range of %s\n", c->prog, rank,
-                (unsigned long long)mine, c->in);
+    rs_dist_range_stats rs;
+    if (rc == 0 && rs_dist_ranged(d, &rs) && c->verbosity >= 3)
+        fprintf(stderr, "%s: rank %d: partition: %llu points of its byte range of %s (read %.3f s, grid %.3f s, bin %.3f s, "
+                "record %.3f s)\n", c->prog, rank, (unsigned long long)rs.points, c->in, rs.read_seconds, rs.grid_seconds,
+                rs.bin_seconds, rs.record_seconds);
     /* a rank's message that names a rank came through a collective: rank 0 prints that one */
     if (rc < 0 && rank > 0) status = strncmp(rs_ctx_last_error(ctx), "rank ", 5) ? fail(c, "rank %d: %s", rank, rs_ctx_last_error(ctx)) : 1;
     else if (rc < 0) status = rc == RS_EINTERRUPTED ? 2 : fail(c, "%s", rs_ctx_last_error(ctx));

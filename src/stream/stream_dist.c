@@ -29,7 +29,7 @@ struct rs_dist {
     int resumed;
     int ranged;                /* rs_dist_begin_ranks read the input in ranges */
     int named;                 /* ctx's message already names the rank it comes from */
-    uint64_t range_points;     /* this process's points then */
+    rs_dist_range_stats rs;    /* this process's part then */
     double t0;
 };
 
@@ -474,7 +474,9 @@ static int ranges_spool(ranks_ctx *k, int rc, const char *in_path, range_summary
     if (rc == 0) {
         g.begin = range_cut((uint64_t)st.st_size, k->rank, k->ranks);
         g.end = k->rank + 1 == k->ranks ? UINT64_MAX : range_cut((uint64_t)st.st_size, k->rank + 1, k->ranks);
+        double t0 = rs__now();
         rc = run_failed(k->d, rs__part_spool_range(R, in_path, &g));
+        k->d->rs.read_seconds = rs__now() - t0;
     }
     if (rc == 0) rc = run_failed(k->d, rs__run_plan_attrs(R));
     range_summary me = {0, g.first, 0, rs__box_empty(), {0, 0, 0}};
@@ -510,7 +512,9 @@ static void ranges_merge(const ranks_ctx *k, const range_summary *sums, rs__part
 static int ranges_sample(ranks_ctx *k, int rc, int unsampled, uint64_t first, rs__part_whole *w, double **xyz)
 {
     rs__run *R = k->d->R;
+    double t0 = rs__now();
     if (rc == 0 && unsampled && R->part.points) rc = run_failed(k->d, rs__part_sample_spool(R, first));
+    k->d->rs.read_seconds += rs__now() - t0;
     uint64_t counts[RS__LEVELS], sums[RS__LEVELS] = {0};
     if (rc == 0) rs__part_levels(R, counts);
     uint64_t *all = NULL;
@@ -544,9 +548,12 @@ static int ranges_bin(ranks_ctx *k, rs__wire *piece)
     dir_path(d, path, sizeof path, name);
     snprintf(tmp, sizeof tmp, "%.4000s.tmp", path);
     R->tiles_path = tmp;
+    double t0 = rs__now();
     int rc = rs__part_plan(R);
+    double t1 = rs__now();
     if (rc == 0) rc = rs__part_bin_spool(R);
     R->tiles_path = NULL;
+    d->rs.grid_seconds = t1 - t0, d->rs.bin_seconds = rs__now() - t1;
     if (rc == 0 && !R->part.tiles_spill) rc = rs__run_fail(R, RS_EIO, "internal: no tile file");
     if (rc == 0 && rs__spill_sync(R->part.tiles_spill) < 0) rc = rs__run_fail(R, RS_EIO, rs__spill_error(R->part.tiles_spill));
     if (rc == 0 && rename(tmp, path) < 0) rc = sys_fail(d, RS_EIO, path, "cannot rename into place", errno);
@@ -610,7 +617,7 @@ static int ranges_partition(ranks_ctx *k, int rc, const char *in_path, const cha
                           k->rank, (unsigned long long)sums[k->rank].first, (unsigned long long)first);
     int unsampled = rc == 0 && sums[k->rank].first == UINT64_MAX;
     free(sums);
-    if (rc == 0) d->range_points = d->R->part.points;
+    if (rc == 0) d->rs.points = d->R->part.points;
     double *sample = NULL;
     rc = ranges_sample(k, rc, unsampled, first, &w, &sample);   /* collectives: every process, whatever rc */
     if (rc == 0) rc = run_failed(d, rs__part_set_whole(d->R, &w));
@@ -622,7 +629,9 @@ static int ranges_partition(ranks_ctx *k, int rc, const char *in_path, const cha
     size_t *sizes = NULL;
     rc = exchange(k, rc, 0, piece.p, piece.n, &pieces, &sizes);
     rs__wire_free(&piece);
+    double t1 = rs__now();
     if (k->rank == 0 && rc == 0 && w.points) rc = ranges_commit(k, pieces, sizes, manifest, warnings, t0);
+    d->rs.record_seconds = rs__now() - t1;
     if (k->rank == 0 && rc == 0 && !w.points) {   /* no points: a record of no tiles, as rs_dist_begin writes */
         memset(&d->info, 0, sizeof d->info);
         d->info.tile_points = d->R->tile_points;
@@ -671,9 +680,9 @@ int rs_dist_begin_ranks(rs_dist *d, const char *in_path, const char *out_path, i
     return d->R->part.grid.tile_count ? run_failed(d, rs__run_tiles_init(d->R)) : 0;
 }
 
-int rs_dist_ranged(const rs_dist *d, uint64_t *points)
+int rs_dist_ranged(const rs_dist *d, rs_dist_range_stats *out)
 {
-    if (points) *points = d->range_points;
+    if (out) *out = d->rs;
     return d->ranged;
 }
 

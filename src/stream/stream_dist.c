@@ -413,10 +413,11 @@ typedef struct range_summary { /* what a range's pass 1 tells the others */
 } range_summary;
 
 /* The collective: every process's status (a failure's message with it) and size bytes at mine. On
- * return *all holds the payloads in process order (*at[i] the offset of process i's, *sizes[i] its
- * length) where this process receives them; if any process failed, every receiving process fails
- * with "rank R: its message" of the first that did (the others' failure is reported by a later
- * collective to all). rc: this process's status so far. */
+ * return, where this process receives, *all holds the payloads back to back in process order and
+ * (*sizes)[i] the length of process i's; if any process failed, every receiving process fails with
+ * "rank R: its message" of the first that did (a process that does not receive learns it from a
+ * later collective to all). rc: this process's status so far; every process calls each collective
+ * whatever its rc, so they stay in step. */
 static int exchange(ranks_ctx *k, int rc, int to_all, const void *mine, size_t size, unsigned char **all, size_t **sizes)
 {
     rs_dist *d = k->d;

@@ -55,6 +55,12 @@ for f in ply-be ply-ascii; do
     [ "$(header_count "$T/p.ply")" = 4321 ] || fail "--format $f: wrong header count"
 done
 "$GEN" bump -n 10k -o "$T/p.ply" && [ "$(header_count "$T/p.ply")" = 10000 ] || fail "-n 10k is not 10000"
+# LAS: the same points (to its scale) with their colour, read back by resplat
+"$GEN" torus -n 4321 --colour --format las -o "$T/p.las" || fail "torus --format las"
+[ "$(head -c 4 "$T/p.las")" = LASF ] || fail "--format las: not LAS"
+"$BIN/resplat" "$T/p.las" -o "$T/p-las.ply" 2>"$T/las.err" || fail "--format las: resplat: $(cat "$T/las.err")"
+grep -q '^resplat: 4321 points in' "$T/las.err" || fail "--format las: not 4321 points: $(cat "$T/las.err")"
+grep -aq '^property uchar red' "$T/p-las.ply" || fail "--format las: no colour carried"
 
 # normals: unit length, six per line with --normals; sphere points exactly at distance 1
 for s in sphere cylinder plane torus cube bump scene strips; do

@@ -46,7 +46,7 @@
 #define GAMMA 0.75         /* density ~ curvedness^GAMMA (mean-error optimum 0.5, maximum-error 1) */
 #define FLOOR_FRAC 0.25    /* C_f = FLOOR_FRAC * the area-weighted mean bend of the tile (0.5: 0.3% worse) */
 #define MEAN_SHARE 0.75    /* share of H^2 in the squared bend (1: plane measure 0.5% lower, coverage worse) */
-#define NOISE_TERM 0.5     /* N_i in units of 8 sigma / s^2 (1 and 2: 1-2% more error on scans) */
+#define NOISE_TERM 0.25    /* N_i in units of 8 sigma / s^2 (0.5 with the kNN-row fit; 0.5 / 1 here: 0.8% / 2.4% more error) */
 #define FIT_K_MAX 64
 /* Multiple of the expected noise inflation subtracted from the squared curvedness: 1 would be the
  * unbiased discount; 3 keeps the heavy upper tail of pure noise from reading as curvature (a plane

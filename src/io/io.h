@@ -86,6 +86,9 @@ int rs__las_crs_record(const unsigned char *uid, unsigned rid);
  * not NULL, their rows of r->attr (the selected attributes: rs__attr_put). */
 typedef int (*rs__read_fn)(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, size_t cap,
                            size_t *out_count);
+/* For rows of rs bytes from byte data (count of them): the first row whose first byte is at or after
+ * byte a, clamped to count (rs__reader_range's bounds of fixed-size records). */
+uint64_t rs__row_at(uint64_t a, uint64_t data, uint64_t rs, uint64_t count);
 /* A format module's rs__reader_range (NULL: no ranges): 1, 0 (cannot), <0. */
 typedef int (*rs__rangefn)(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first);
 

@@ -406,21 +406,13 @@ static int las_evlrs(rs_reader *r, las *l)
     return 0;
 }
 
-/* The records whose first byte lies in [a, b) of the file: from ceil((a - data) / rl), clamped. */
-static uint64_t record_at(uint64_t a, uint64_t data, uint64_t rl, uint64_t count)
-{
-    if (a <= data) return 0;
-    uint64_t k = (a - data) / rl + ((a - data) % rl != 0);
-    return RS_MIN(k, count);
-}
-
 /* rs__reader_range: the records of the range; the EVLRs after the points only if it reaches the end. */
 static int las_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
 {
     las *l = r->state;
     uint64_t data = rs__in_tell(&r->in);
-    uint64_t k0 = record_at(begin, data, l->record_length, l->count);
-    uint64_t k1 = end == UINT64_MAX ? l->count : record_at(end, data, l->record_length, l->count);
+    uint64_t k0 = rs__row_at(begin, data, l->record_length, l->count);
+    uint64_t k1 = end == UINT64_MAX ? l->count : rs__row_at(end, data, l->record_length, l->count);
     if (k0 > 0 && rs__in_seek(&r->in, data + k0 * l->record_length) < 0)
         return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)(data + k0 * l->record_length), r->in.why);
     l->done = k0;

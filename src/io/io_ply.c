@@ -734,15 +734,6 @@ static int ply_read(rs_reader *r, double *xyz, float *nrm, unsigned char *attr, 
     return 0;
 }
 
-/* The rows of fixed size whose first byte lies in [a, b) of the file, for rows of rs bytes from byte
- * data: from row ceil((a - data) / rs), clamped to the count. */
-static uint64_t row_at(uint64_t a, uint64_t data, uint64_t rs, uint64_t count)
-{
-    if (a <= data) return 0;
-    uint64_t k = (a - data) / rs + ((a - data) % rs != 0);
-    return RS_MIN(k, count);
-}
-
 /* rs__reader_range for binary rows of fixed size in a vertex element that comes first. */
 static int ply_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first)
 {
@@ -750,7 +741,7 @@ static int ply_range(rs_reader *r, uint64_t begin, uint64_t end, uint64_t *first
     const ply_elem *e = &p->elems[p->vertex];
     if (p->fmt == F_ASCII || p->vertex != 0 || !e->row_size) return 0;
     uint64_t data = rs__in_tell(&r->in);
-    uint64_t k0 = row_at(begin, data, e->row_size, e->count), k1 = end == UINT64_MAX ? e->count : row_at(end, data, e->row_size, e->count);
+    uint64_t k0 = rs__row_at(begin, data, e->row_size, e->count), k1 = end == UINT64_MAX ? e->count : rs__row_at(end, data, e->row_size, e->count);
     if (k0 > 0 && rs__in_seek(&r->in, data + k0 * e->row_size) < 0)
         return rs__reader_fail(r, RS_EIO, "byte %llu: cannot seek: %s", (unsigned long long)(data + k0 * e->row_size), r->in.why);
     p->row = k0;

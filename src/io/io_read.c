@@ -201,6 +201,13 @@ int rs__in_line(rs__in *in, char **line, size_t *len)
     }
 }
 
+uint64_t rs__row_at(uint64_t a, uint64_t data, uint64_t rs, uint64_t count)
+{
+    if (a <= data) return 0;
+    uint64_t k = (a - data) / rs + ((a - data) % rs != 0);
+    return RS_MIN(k, count);
+}
+
 uint64_t rs__in_tell(const rs__in *in)
 {
     return in->offset + in->pos;

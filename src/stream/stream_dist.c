@@ -81,6 +81,19 @@ static int file_put(rs_dist *d, const char *name, const void *data, size_t size)
     return 0;
 }
 
+/* The partition's record (R->part and d->info) into part.bin, then the manifest, each durably (the
+ * manifest last); 0 or <0 with the message in d->ctx. */
+static int put_partition(rs_dist *d, const rs__run *R, const char *manifest)
+{
+    rs__wire w = {0};
+    int rc = rs__wire_put_part(&w, R, &d->info);
+    if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
+    if (rc == 0) rc = file_put(d, "part.bin", w.p, w.n);
+    rs__wire_free(&w);
+    if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
+    return rc;
+}
+
 /* The whole of dir/name into *out (malloc'd, *size bytes). 1 if it does not exist, else 0 or a
  * failure (message in ctx). */
 static int file_get(rs_dist *d, const char *name, unsigned char **out, size_t *size)
@@ -293,13 +306,7 @@ static int partition(rs_dist *d, const char *in_path, const char *manifest)
     d->info.warnings = R->st.warnings;
     d->info.input_normals = R->st.input_normals;
     snprintf(d->info.input_format, sizeof d->info.input_format, "%s", R->st.input_format ? R->st.input_format : "");
-    rs__wire w = {0};
-    rc = rs__wire_put_part(&w, R, &d->info);
-    if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
-    if (rc == 0) rc = file_put(d, "part.bin", w.p, w.n);
-    rs__wire_free(&w);
-    if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
-    return rc;
+    return put_partition(d, R, manifest);
 }
 
 /* A resumed run's (or a parallel partition's) LAS output takes the georeference of a LAS input, which
@@ -591,13 +598,7 @@ static int ranges_commit(ranks_ctx *k, const unsigned char *pieces, const size_t
     d->info.input_normals = R->part.with_normals;
     snprintf(d->info.input_format, sizeof d->info.input_format, "%s", R->st.input_format ? R->st.input_format : "");
     R->st.warnings = warnings;
-    rs__wire w = {0};
-    rc = rs__wire_put_part(&w, R, &d->info);
-    if (rc < 0) rc = rs__ctx_fail(d->ctx, rc, "out of memory");
-    if (rc == 0) rc = file_put(d, "part.bin", w.p, w.n);
-    rs__wire_free(&w);
-    if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
-    return rc;
+    return put_partition(d, R, manifest);
 }
 
 /* Every process: the ranged partition, from pass 1 to the record (process 0) and its loading (the

@@ -66,6 +66,12 @@ zstd -q -c -1 "$t/seed-xyz6-separators.xyz" > "$z/seed-xyz.zst"
 { zstd -q -c "$t/seed-xyz3.xyz"; zstd -q -c "$t/seed-xyz3.xyz"; } > "$z/seed-two-frames.zst"
 zstd -q -c --no-check "$root/las/seed-12-format0.las" > "$z/seed-las-nocheck.zst"
 { le 4 0x184D2A50; le 4 5; printf 'skip!'; zstd -q -c "$o/seed-quads.obj"; } > "$z/seed-skippable-first.zst"
+# 80 kB of rows, more than the 64 KiB buffer of a frame without a content size (widened, compacted,
+# refilled mid-line) and fewer than the target's 4096 points and 128 KiB; a 32 KiB window (zstd then needs 96 KiB of buffer)
+rows() { awk 'BEGIN { for (i = 0; i < 2000; i++) print "1.000000000000 2.000000000000 3.000000000000" }'; }
+rows | zstd -q -c -3 --no-content-size --zstd=wlog=15 > "$z/seed-refill-no-size.zst"
+# a first frame of a few rows (a 4 KiB buffer at first) and the 80 kB after it: widened, doubling
+{ zstd -q -c "$t/seed-xyz3.xyz"; rows | zstd -q -c -3 --no-content-size --zstd=wlog=15; } > "$z/seed-widen-two-frames.zst"
 
 # ---- options (NUL or newline between arguments) ----
 a=$root/options

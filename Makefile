@@ -146,6 +146,11 @@ ifeq ($(config),fuzz)
   CFLAGS   += -O1 -g -fno-omit-frame-pointer -fsanitize=fuzzer-no-link,address,undefined,float-cast-overflow \
               -fno-sanitize-recover=all
   LDFLAGS  += -fsanitize=fuzzer,address,undefined,float-cast-overflow
+  # src/core/ (the resample target's) without comparison tracing: its integer compares are of counts
+  # and indices computed from the points, never of input bytes, so the tracing fed libFuzzer's
+  # mutator nothing to match, at half the target's time (bench/fuzz.md). In CPPFLAGS since
+  # meanshift.o's CFLAGS are set below.
+  $(BUILD)/src/core/%.o: CPPFLAGS += -fno-sanitize-coverage=trace-cmp
 else ifeq ($(config),ubsan)
   CC       := $(CLANG)
   CFLAGS   += -O1 -g -fno-omit-frame-pointer -fsanitize=$(UBSAN_CHECKS) -fno-sanitize-recover=all

@@ -160,9 +160,7 @@ static void bend_range(void *user, size_t b, size_t e)
         rs__weight_c2_set(&c2, &s2, xyz, ring, m);
         a->curv[i] = sqrtf(RS_MAX(0.0f, c2));
         a->noise[i] = s2;
-        const uint32_t *row = &a->nbr[i * a->k];
-        const double *p = &xyz[3 * (size_t)row[0]], *q = &xyz[3 * (size_t)row[a->k - 1]];
-        a->radius[i] = (float)sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+        a->radius[i] = a->h[i];   /* still the kNN radius: nbhd_range has not run */
     }
 }
 

@@ -104,28 +104,37 @@ static int cmp_keyed(const void *x, const void *y)
 
 int rs__class_split(uint32_t *order, size_t n, const uint32_t *cls, uint32_t **out_starts, size_t *out_count)
 {
-    size_t mixed = 0, count = n > 0;
+    size_t mixed = 0;
     for (size_t a = 1; a < n && !mixed; a++) mixed = cls[order[a]] != cls[order[0]];
-    keyed *k = mixed ? rs__malloc_array(n, sizeof *k) : NULL;
-    if (mixed && !k) return RS_ENOMEM;
-    for (size_t a = 0; mixed && a < n; a++) k[a] = (keyed){cls[order[a]], (uint32_t)a};
-    if (mixed) qsort(k, n, sizeof *k, cmp_keyed);   /* (key, position): stable, deterministic */
-    for (size_t a = 1; mixed && a < n; a++) count += k[a].key != k[a - 1].key;
-    uint32_t *starts = rs__malloc_array(count + 1, sizeof *starts), *tmp = mixed ? rs__malloc_array(n, sizeof *tmp) : NULL;
-    if (!starts || (mixed && !tmp)) {
-        free(k), free(starts), free(tmp);
-        return RS_ENOMEM;
+    if (!mixed) {   /* one run (or none): order as it is */
+        uint32_t *starts = rs__malloc_array(2, sizeof *starts);
+        if (!starts) return RS_ENOMEM;
+        starts[0] = 0, starts[1] = (uint32_t)n;
+        *out_starts = starts;
+        *out_count = n > 0;
+        return 0;
     }
+    keyed *k = rs__malloc_array(n, sizeof *k);
+    uint32_t *tmp = rs__malloc_array(n, sizeof *tmp), *starts = NULL;
+    if (!k || !tmp) goto fail;
+    for (size_t a = 0; a < n; a++) k[a] = (keyed){cls[order[a]], (uint32_t)a};
+    qsort(k, n, sizeof *k, cmp_keyed);   /* (key, position): stable, deterministic */
+    size_t count = 1;
+    for (size_t a = 1; a < n; a++) count += k[a].key != k[a - 1].key;
+    if (!(starts = rs__malloc_array(count + 1, sizeof *starts))) goto fail;
     starts[0] = 0, starts[count] = (uint32_t)n;
-    for (size_t a = 0, c = 0; mixed && a < n; a++) {
+    for (size_t a = 0, c = 0; a < n; a++) {
         if (a > 0 && k[a].key != k[a - 1].key) starts[++c] = (uint32_t)a;
         tmp[a] = order[k[a].at];
     }
-    if (mixed) memcpy(order, tmp, n * sizeof *order);
+    memcpy(order, tmp, n * sizeof *order);
     free(k), free(tmp);
     *out_starts = starts;
     *out_count = count;
     return 0;
+fail:
+    free(k), free(tmp);
+    return RS_ENOMEM;
 }
 
 typedef struct span {

@@ -29,11 +29,11 @@
  * over the point's 2-ring (rs__weight_ring: its kNN row and the farther entries of its neighbours'
  * rows, RS__WEIGHT_RING points) in their PCA frame. Over the kNN row alone, scanner noise swamps the
  * bend: after the discount below it was 0 at 98% of the merged bunny scans' points, so the density
- * there followed only the floor; the 2-ring's twice larger radius divides the noise's share of the
- * squared coefficients by about 16 x 2 (bench/history.md: 2% lower error over the shared models,
- * 3-5% on the scans). The streaming partition's sample (stream_part.c) keeps the kNN-row fit and the
- * median below: its rows already span tens of the tiles' kNN radii. Scanner noise in z leaves the coefficients unbiased
- * but inflates their squares by their variance; the residual variance of the fit estimates the noise
+ * there followed only the floor. A coefficient's noise variance goes as sigma^2 / (m r^4), so twice
+ * the points over a sqrt(2) times larger radius divide the noise's share by about 8 (bench/history.md:
+ * 2% lower error over the shared models, 3-5% on the scans). The streaming partition's sample
+ * (stream_part.c) keeps the kNN-row fit and its median: its rows already span many tile kNN radii.
+ * Scanner noise in z leaves the coefficients unbiased but inflates their squares by their variance; the residual variance of the fit estimates the noise
  * (sigma^2) and that inflation is subtracted (three times over: pure noise on a plane then gives C
  * near 0, not a split, while a real bend stays positive). rs__weight_median (the sample's) takes the
  * median over the k nearest before the square root, for fits over the kNN row alone (10 degrees of
@@ -138,8 +138,8 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
      * k1^2 + k2^2 = 4a^2 + 2b^2 + 4c^2 and H = a + c; the noise inflation of each by the coefficients'
      * variances (the covariance of a and c left out). */
     double f2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2], m2 = 2 * (q[0] + q[2]) * (q[0] + q[2]);
-    double nf = s2 * (4 * inv_diag(A, 0) + 2 * inv_diag(A, 1) + 4 * inv_diag(A, 2));
-    double nm = s2 * 2 * (inv_diag(A, 0) + inv_diag(A, 2));
+    double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
+    double nf = s2 * (4 * v0 + 2 * v1 + 4 * v2), nm = s2 * 2 * (v0 + v2);
     double h2 = (1 - MEAN_SHARE) * f2 + MEAN_SHARE * m2, noise = (1 - MEAN_SHARE) * nf + MEAN_SHARE * nm;
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }

@@ -638,20 +638,13 @@ static int ranges_partition(ranks_ctx *k, int rc, const char *in_path, const cha
         memset(&d->info, 0, sizeof d->info);
         d->info.tile_points = d->R->tile_points;
         snprintf(d->info.input_format, sizeof d->info.input_format, "%s", d->R->st.input_format ? d->R->st.input_format : "");
-        rs__wire wr = {0};
-        rc = rs__wire_put_part(&wr, d->R, &d->info);
-        if (rc == 0) rc = file_put(d, "part.bin", wr.p, wr.n);
-        rs__wire_free(&wr);
-        if (rc == 0) rc = file_put(d, "manifest", manifest, strlen(manifest));
+        rc = put_partition(d, d->R, manifest);
     }
     free(pieces), free(sizes);
     rc = exchange(k, k->rank == 0 ? rc : 0, 1, NULL, 0, &pieces, &sizes);   /* the others learn the outcome */
     free(pieces), free(sizes);
-    if (rc < 0 || k->rank == 0) return rc;
-    rs__run_free(d->R);   /* the others load the partition as rs_dist_attach does */
-    d->R = NULL;
-    RS_TRY(open_run(d));
-    return load_part(d);
+    if (rc == 0 && k->rank > 0) rs__run_free(d->R), d->R = NULL;   /* the others attach to the record */
+    return rc;
 }
 
 static int begin_first(rs_dist *d, const char *in_path, const char *out_path, int ranks, char *manifest);
@@ -679,6 +672,7 @@ int rs_dist_begin_ranks(rs_dist *d, const char *in_path, const char *out_path, i
     d->ranged = 1;
     if (rank > 0 && manifest_text(d, in_path, manifest, sizeof manifest) < 0) rc = rs__ctx_fail(d->ctx, RS_EPARAM, "input path too long");
     RS_TRY(ranges_partition(&k, rc, in_path, manifest));
+    if (rank > 0) return rs_dist_attach(d);
     return d->R->part.grid.tile_count ? run_failed(d, rs__run_tiles_init(d->R)) : 0;
 }
 

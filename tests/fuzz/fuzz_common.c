@@ -43,12 +43,12 @@ static int drain(rs_reader *r, const rs_fuzz_opts *opts)
         (void)sink;
         RS_FUZZ_CHECK(n <= BATCH, "more points than asked for");
         if (n == 0) break;
-        if (opts->max_points && r->delivered >= opts->max_points) return 0;   /* no end to check */
         for (size_t i = 0; i < 3 * n; i++) {
             RS_FUZZ_CHECK(isfinite(xyz[i]), "a coordinate is not finite");
             RS_FUZZ_CHECK(isfinite(nrm[i]), "a normal is not finite");
             RS_FUZZ_CHECK(with_normals || nrm[i] == 0, "normals without has_normals are not zero");
         }
+        if (opts->max_points && r->delivered >= opts->max_points) return 0;   /* no end to check */
     }
     uint64_t hint = rs_reader_count_hint(r);
     if (opts->exact_count && hint)

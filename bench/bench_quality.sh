@@ -132,16 +132,16 @@ resplat_sized() {
 }
 
 # measure_all ORIGINAL SIMPLIFIED: every measure resplat-eval applies, as tab-separated
-# "mls_avg mls_max plane_avg plane_max surface_mean coverage_max coverage_mean contrast" (normalised;
+# "mls_avg mls_max plane_avg plane_max surface_mean coverage_max coverage_mean contrast surface_strata" (normalised;
 # "-" where a measure does not apply or failed).
 measure_all() {
     if $TO "$BIN/resplat-eval" -j "$J" "$1" "$2" >"$T/all.out" 2>"$T/all.err"; then
         awk '{ v[$1] = $2 } END {
-            n = split("delta_avg_norm delta_max_norm plane_delta_avg_norm plane_delta_max_norm surface_mean_norm coverage_max_norm coverage_mean_norm curvature_contrast", k, " ")
+            n = split("delta_avg_norm delta_max_norm plane_delta_avg_norm plane_delta_max_norm surface_mean_norm coverage_max_norm coverage_mean_norm curvature_contrast surface_strata_mean_norm", k, " ")
             for (i = 1; i <= n; i++) printf "%s%s", (k[i] in v ? v[k[i]] : "-"), (i < n ? "\t" : "\n") }' "$T/all.out"
     else
         echo "bench_quality: resplat-eval $1 $2: $(tail -n 1 "$T/all.err")" >&2
-        printf -- '-\t-\t-\t-\t-\t-\t-\t-\n'
+        printf -- '-\t-\t-\t-\t-\t-\t-\t-\t-\n'
     fi
 }
 
@@ -195,7 +195,7 @@ compare_model() {
             "$(wall rs)" "$(rss rs)" "$(measure_all "$file" "$T/rs.ply")" >>"$T/rows.tsv"
         for m in $BASELINES; do
             if ! timed bl "$BIN/resplat-baseline" "$m" --target "$target" "$file" -o "$T/bl.ply"; then
-                printf '%s\t%s\t%s\t%s\tfailed: %s\t0\t-\t-\t-\t-\t-\t-\t-\t-\t-\t-\n' "$label" "$pct" "$target" "$m" \
+                printf '%s\t%s\t%s\t%s\tfailed: %s\t0\t-\t-\t-\t-\t-\t-\t-\t-\t-\t-\t-\n' "$label" "$pct" "$target" "$m" \
                     "$(tail -n 1 "$T/bl.err")" >>"$T/rows.tsv"
                 continue
             fi
@@ -219,7 +219,7 @@ tables() {
         r = $1 " | " $2 " (" $3 ")"
         if (!(r in seen)) { seen[r] = 1; rows[++nr] = r; pct[r] = $2 }
         par[key(r, $4)] = $5; cnt[key(r, $4)] = $6; sec[key(r, $4)] = $7; mem[key(r, $4)] = $8
-        for (i = 9; i <= 16; i++) val[key(r, $4), i - 8] = $i
+        for (i = 9; i <= 17; i++) val[key(r, $4), i - 8] = $i
     }
     # best baseline of measure column c for row r: its name; the value in bestv
     function best(r, c,    j, m, b, v) {
@@ -264,10 +264,11 @@ tables() {
         print ""
         hdr = "| model | size |"; sep = "|---|---|"
         for (j = 1; j <= nm; j++) { hdr = hdr " " meth[j] " |"; sep = sep "---|" }
-        print hdr " resplat / fps |"; print sep "---|"
+        print hdr " resplat / fps | per curvature decile: resplat / fps |"; print sep "---|---|"
         for (i = 1; i <= nr; i++) { r = rows[i]; line = "| " r " |"
             for (j = 1; j <= nm; j++) line = line " " sci(val[key(r, meth[j]), 5]) " |"
-            q = ratio(val[key(r, "resplat"), 5], val[key(r, "fps"), 5]); print line " " q " |"
+            q = ratio(val[key(r, "resplat"), 5], val[key(r, "fps"), 5])
+            print line " " q " | " ratio(val[key(r, "resplat"), 9], val[key(r, "fps"), 9]) " |"
             checks++
             if (q == "–" || q + 0 > 1.1) fails[++nf] = "- " r ", centre-on-surface: resplat / fps = " q " (at most 1.1 asked, 0.85 the goal)" }
         print ""

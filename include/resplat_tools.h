@@ -146,6 +146,13 @@ RS_API void rs_surface_free(rs_surface *s);
  * to the PCA plane (centroid, smallest-eigenvalue normal) of its RS_SURFACE_K nearest points of S,
  * into the caller's out_dist (n doubles). One thread per ctx (a failure writes s's ctx). */
 RS_API int rs_surface_distances(const rs_surface *s, const double *xyz, size_t n, double *out_dist);
+/* Centre-on-surface by curvature: the mean over the deciles of S's surface variation (ranked as by
+ * rs_surface_contrast, decile d holding ranks [d ceil(count/10), (d + 1) ceil(count/10))) of the mean
+ * of dist[i] over the points i of xyz whose nearest point of S lies in that decile; deciles that hold
+ * no point are left out. It compares samplings of different density: a sampler that puts more points
+ * where the surface bends has a larger plain mean (a curved place lies farther from its neighbours'
+ * plane) at the same distance within each decile. Into *out_mean (0 for n = 0). One thread per ctx. */
+RS_API int rs_surface_strata(const rs_surface *s, const double *xyz, const double *dist, size_t n, double *out_mean);
 /* Surface variation of point i of S (0 if i is out of range). One thread per ctx. */
 RS_API double rs_surface_variation(const rs_surface *s, size_t i);
 

@@ -460,6 +460,43 @@ static void test_curvature_contrast(void)
     free(out);
 }
 
+/* The grid and sphere of test_curvature_contrast: grid point i (variation 0, ties by index) ranks i, so
+ * lies in decile i / 100, the sphere in decile 9. Every 4th grid point with distance (decile + 1) and
+ * every sphere point with distance 10: the per-decile means are 1..10, their mean 5.5 (the plain mean
+ * is 2125 / 325); the grid points alone fill deciles 0..8: 5. */
+static void test_surface_strata(void)
+{
+    size_t n = 1000;
+    double *xyz = malloc(3 * n * sizeof *xyz), *out = malloc(3 * n * sizeof *out), dist[1000];
+    for (size_t i = 0; i < 900; i++) xyz[3 * i] = (double)(i % 30), xyz[3 * i + 1] = (double)(i / 30), xyz[3 * i + 2] = 0;
+    sphere_points(xyz + 3 * 900, NULL, 100, 2.0);
+    for (size_t i = 900; i < n; i++) xyz[3 * i] += 100;
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++)
+        if (i >= 900 || i % 4 == 0) {
+            memcpy(out + 3 * m, xyz + 3 * i, 3 * sizeof *xyz);
+            dist[m++] = i >= 900 ? 10.0 : (double)(i / 100 + 1);
+        }
+    rs_points in = {xyz, NULL, n};
+    rs_surface *sf = NULL;
+    rs_ctx *ctx;
+    ASSERT_EQ(rs_ctx_create(&ctx), 0);
+    ASSERT_EQ(rs_surface_create(ctx, &sf, &in, 1), 0);
+    double mean = -1;
+    ASSERT_EQ(rs_surface_strata(sf, out, dist, m, &mean), 0);
+    ASSERT_NEAR(mean, 5.5, 1e-12);
+    ASSERT_EQ(rs_surface_strata(sf, out, dist, 225, &mean), 0);
+    ASSERT_NEAR(mean, 5.0, 1e-12);
+    ASSERT_EQ(rs_surface_strata(sf, out, dist, 0, &mean), 0);
+    ASSERT_TRUE(mean == 0);
+    ASSERT_EQ(rs_surface_strata(sf, out, NULL, m, &mean), RS_EPARAM);
+    ASSERT_EQ(rs_surface_strata(NULL, out, dist, m, &mean), RS_EPARAM);
+    rs_surface_free(sf);
+    rs_ctx_free(ctx);
+    free(xyz);
+    free(out);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_plane_subset_is_exact);
@@ -474,5 +511,6 @@ int main(int argc, char **argv)
     RUN_TEST(test_coverage_exact);
     RUN_TEST(test_surface_distance);
     RUN_TEST(test_curvature_contrast);
+    RUN_TEST(test_surface_strata);
     return rs_test_finish(argv[0]);
 }

@@ -57,7 +57,8 @@ static void usage(FILE *f)
             "    coverage  (splats only) distance of each original point to the nearest splat's\n"
             "              elliptical disc: coverage_max, coverage_mean, and _norm\n"
             "    surface   distance of each point/centre of S' to the PCA plane of its 16 nearest\n"
-            "              original points: surface_mean, surface_max, and _norm\n"
+            "              original points: surface_mean, surface_max, and _norm; surface_strata_mean:\n"
+            "              the mean over deciles of curvature (see contrast) of each decile's mean\n"
             "    contrast  points of S' per original point (each at its nearest) in the top decile of\n"
             "              curvature (surface variation, 16 neighbours) over the bottom decile\n"
             "  --measure LIST    comma-separated subset of mls,plane,coverage,surface,contrast or all\n"
@@ -206,11 +207,19 @@ static int put_surface(printer *p, const measures *m, const double *sxyz, size_t
             return 1;
         }
         for (size_t i = 0; i < sn; i++) sum += d[i], mx = d[i] > mx ? d[i] : mx;
+        double strata = 0;
+        int rc = rs_surface_strata(m->surf, sxyz, d, sn, &strata);
         free(d);
+        if (rc < 0) {
+            fprintf(stderr, "resplat-eval: %s\n", rs_ctx_last_error(m->ctx));
+            return 1;
+        }
         put(p, "surface_max", mx);
         put(p, "surface_mean", sum / (double)sn);
         put(p, "surface_max_norm", diag > 0 ? mx / diag : 0);
         put(p, "surface_mean_norm", diag > 0 ? sum / (double)sn / diag : 0);
+        put(p, "surface_strata_mean", strata);
+        put(p, "surface_strata_mean_norm", diag > 0 ? strata / diag : 0);
     }
     if (m->which & M_CONTRAST) {
         rs_contrast c;

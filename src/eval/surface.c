@@ -1,7 +1,8 @@
 /* surface.c - where output points sit on the input's surface (issue 10): the distance of an output
  * point to the PCA plane of its 16 nearest input points (centre-on-surface), and the curvature
  * contrast, the sampling rate of the input's most curved tenth over its flattest tenth, curvature
- * being the surface variation l0 / (l0 + l1 + l2) of the same neighbourhood (Pauly et al. 2002). */
+ * being the surface variation l0 / (l0 + l1 + l2) of the same neighbourhood (Pauly et al. 2002), and
+ * the centre-on-surface figure averaged per decile of that curvature. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -178,5 +179,35 @@ int rs_surface_contrast(const rs_surface *s, const double *xyz, size_t n, rs_con
     free(idx);
     free(cnt);
     *out = c;
+    return 0;
+}
+
+int rs_surface_strata(const rs_surface *s, const double *xyz, const double *dist, size_t n, double *out_mean)
+{
+    if (!s) return RS_EPARAM;
+    if (!out_mean || (n && (!xyz || !dist))) return rs__ctx_fail(s->ctx, RS_EPARAM, "surface: NULL points or result");
+    uint32_t *idx = rs__malloc_array(s->n, sizeof *idx), *tmp = rs__malloc_array(s->n, sizeof *tmp);
+    if (!idx || !tmp) {
+        free(idx), free(tmp);
+        return rs__ctx_fail(s->ctx, RS_ENOMEM, "surface: strata: out of memory");
+    }
+    rank_by_variation(idx, tmp, s->variation, s->n);
+    for (size_t r = 0; r < s->n; r++) tmp[idx[r]] = (uint32_t)r;   /* tmp: rank of each point of S */
+    size_t dec = (s->n + 9) / 10;
+    double sum[10] = {0}, cnt[10] = {0};
+    for (size_t i = 0; i < n; i++) {
+        uint32_t j;
+        double d2;
+        rs__kd_knn(s->kd, xyz + 3 * i, 1, &j, &d2);
+        size_t d = RS_MIN(tmp[j] / dec, (size_t)9);
+        sum[d] += dist[i], cnt[d] += 1;
+    }
+    double mean = 0;
+    int used = 0;
+    for (int d = 0; d < 10; d++)
+        if (cnt[d] > 0) mean += sum[d] / cnt[d], used++;
+    free(tmp);
+    free(idx);
+    *out_mean = used ? mean / used : 0;
     return 0;
 }

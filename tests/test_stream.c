@@ -483,6 +483,46 @@ static int run_sized(const char *in, const char *out, double tile_points, int si
     return rc;
 }
 
+/* Splats of a[0..n) whose centre lies within r of the z axis. */
+static long splats_near_axis(const rs_splat *a, long n, double r)
+{
+    long c = 0;
+    for (long i = 0; i < n; i++) c += hypot(a[i].center[0], a[i].center[1]) < r;
+    return c;
+}
+
+/* Under the size control a tile places more splats where the surface bends; the commit's re-split of
+ * the clusters at tile borders must follow the same weights. A flat square [-1, 1]^2 with a narrow
+ * Gaussian bump (height 0.15, width 0.2) at its centre, 60,000 points, 1 tile against 64 or more:
+ * same count within 1%, and the splats on the bump (within 0.15 of its axis) within 5% of the one-tile
+ * run's (re-split by point count, the tiled run had 16% fewer there). */
+static void test_seams_sized(void)
+{
+    enum { N = 60000 };
+    double *xyz = shape_alloc(N);
+    unsigned long long seed = 3;
+    for (size_t i = 0; i < N; i++) {
+        double x = 2 * rs_test_rand(&seed) - 1, y = 2 * rs_test_rand(&seed) - 1;
+        xyz[3 * i] = x, xyz[3 * i + 1] = y, xyz[3 * i + 2] = 0.15 * exp(-(x * x + y * y) / 0.04);
+    }
+    ASSERT_EQ(write_points(path_in("bump.ply"), xyz, NULL, N), 0);
+    free(xyz);
+    rs_stream_stats s1, s2;
+    ASSERT_EQ(run_sized(path_in("bump.ply"), path_in("bump1.ply"), 200000, 1, &s1), 0);
+    ASSERT_EQ(run_sized(path_in("bump.ply"), path_in("bump64.ply"), 1000, 1, &s2), 0);
+    ASSERT_EQ(s1.tiles, 1);
+    ASSERT_TRUE(s2.tiles >= 64);
+    rs_splat *a = NULL, *b = NULL;
+    long na = rs_test_read_splats(path_in("bump1.ply"), &a), nb = rs_test_read_splats(path_in("bump64.ply"), &b);
+    ASSERT_TRUE(na > 2900 && na < 3100);
+    ASSERT_TRUE(fabs((double)nb - (double)na) <= 0.01 * (double)na);
+    long ca = splats_near_axis(a, na, 0.15), cb = splats_near_axis(b, nb, 0.15);
+    if (getenv("RS_TEST_VERBOSE")) fprintf(stderr, "bump: %ld / %ld splats, %ld / %ld on the bump, %zu tiles\n", na, nb, ca, cb, (size_t)s2.tiles);
+    ASSERT_TRUE(ca > 300);
+    ASSERT_TRUE(fabs((double)cb - (double)ca) <= 0.05 * (double)ca);
+    free(a), free(b);
+}
+
 /* How many of the n splats b[i] equal a[i] moved by T in every field but the centre (bit for bit);
  * *worst: the largest relative difference of a centre from a[i]'s plus T. */
 static long moved_splats(const rs_splat *a, const rs_splat *b, long n, const double T[3], double *worst)
@@ -730,6 +770,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_box_geometry);
     RUN_TEST(test_counts_sum);
     RUN_TEST(test_seams);
+    RUN_TEST(test_seams_sized);
     RUN_TEST(test_threads_identical);
     RUN_TEST(test_translation_tiles);
     RUN_TEST(test_translation_utm_plane);

@@ -129,6 +129,8 @@ typedef struct group {         /* the border clusters re-split at one commit */
     size_t count, cap;
     double *pos;
     float *nrm;
+    double *w, *xyz;           /* per member: split weight and position (relative to the grid's origin) */
+    float *rk;                 /* per member: kNN radius */
     uint32_t *tile, *bidx, *origin, *order, *touch;
     uint32_t *cls;             /* per member: class key from its band row, or NULL (no classification) */
     size_t n;
@@ -140,6 +142,9 @@ static void group_free(group *g)
     free(g->src);
     free(g->pos);
     free(g->nrm);
+    free(g->w);
+    free(g->xyz);
+    free(g->rk);
     free(g->tile);
     free(g->bidx);
     free(g->origin);
@@ -216,7 +221,11 @@ static int group_flatten(const rs__run *R, group *g)
     g->bidx = rs__malloc_array(g->n, sizeof(uint32_t));
     g->origin = rs__malloc_array(g->n, sizeof(uint32_t));
     g->order = rs__malloc_array(g->n, sizeof(uint32_t));
-    if (!g->pos || !g->nrm || !g->tile || !g->bidx || !g->origin || !g->order) return RS_ENOMEM;
+    g->w = rs__malloc_array(g->n, sizeof(double));
+    g->xyz = rs__malloc_array(g->n, 3 * sizeof(double));
+    g->rk = rs__malloc_array(g->n, sizeof(float));
+    if (!g->pos || !g->nrm || !g->tile || !g->bidx || !g->origin || !g->order || !g->w || !g->xyz || !g->rk)
+        return RS_ENOMEM;
     size_t k = 0;
     for (size_t i = 0; i < g->count; i++) {
         const rs__bclus *c = &g->src[i];
@@ -229,8 +238,14 @@ static int group_flatten(const rs__run *R, group *g)
     }
     /* the orientation vote and the re-split run on the modes relative to the grid's origin (exact;
      * settle_cluster moves the pending ones back) */
-    for (size_t i = 0; i < g->n; i++)
-        for (int d = 0; d < 3; d++) g->pos[3 * i + d] -= R->part.grid.origin[d];
+    for (size_t i = 0; i < g->n; i++) {
+        const rs__band *b = &R->tiles.res[g->tile[i]].band;
+        g->w[i] = b->w[g->bidx[i]], g->rk[i] = b->rk[g->bidx[i]];
+        for (int d = 0; d < 3; d++) {
+            g->pos[3 * i + d] -= R->part.grid.origin[d];
+            g->xyz[3 * i + d] = b->xyz[3 * (size_t)g->bidx[i] + d] - R->part.grid.origin[d];
+        }
+    }
     g->touch = rs__malloc_array(RS_MIN(touch_cap, R->part.grid.tile_count), sizeof(uint32_t));
     if (!g->touch) return RS_ENOMEM;
     RS_TRY(group_classes(R, g));
@@ -345,9 +360,9 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     memset(&s, 0, sizeof s);
     RS_TRY(group_flatten(R, g));
     /* Size control: the union re-split into as many clusters as came in (each came in class-pure, so
-     * the union holds at most that many classes). */
-    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &(rs__quota_in){.cls = g->cls},
-                           &starts, &count));
+     * the union holds at most that many classes), by the tiles' weight mass and stretch. */
+    rs__quota_in in = {g->w, g->xyz, g->rk, R->ctx->params.k, NULL, g->cls};
+    RS_TRY(rs__split_modes(g->order, g->n, g->pos, g->nrm, &R->ctx->params, g->count, &in, &starts, &count));
     int rc = rs__size_controlled(&R->ctx->params) ? bound_group(R, t, g, &starts, &count, &s) : 0;
     size_t stride = R->part.attr.stride;
     rs_splat *out = rc == 0 ? rs__malloc_array(count, sizeof *out) : NULL;
@@ -425,7 +440,7 @@ static int shrink_band(rs__run *R, uint32_t t)
         }
         memmove(&r->band.xyz[3 * k], &r->band.xyz[3 * i], 3 * sizeof(double));
         memmove(&r->band.nrm[3 * k], &r->band.nrm[3 * i], 3 * sizeof(float));
-        r->band.h[k] = r->band.h[i], r->band.rk[k] = r->band.rk[i];
+        r->band.h[k] = r->band.h[i], r->band.rk[k] = r->band.rk[i], r->band.w[k] = r->band.w[i];
         if (r->band.attr) memmove(r->band.attr + k * R->part.attr.stride, r->band.attr + i * R->part.attr.stride, R->part.attr.stride);
         map[i] = (uint32_t)k++;
     }
@@ -440,10 +455,12 @@ static int shrink_band(rs__run *R, uint32_t t)
     double *x = rs__realloc_array(r->band.xyz, k, 3 * sizeof(double));
     float *n = rs__realloc_array(r->band.nrm, k, 3 * sizeof(float));
     float *h = rs__realloc_array(r->band.h, k, sizeof(float)), *q = rs__realloc_array(r->band.rk, k, sizeof(float));
+    float *wk = rs__realloc_array(r->band.w, k, sizeof(float));
     if (x) r->band.xyz = x;
     if (n) r->band.nrm = n;
     if (h) r->band.h = h;
     if (q) r->band.rk = q;
+    if (wk) r->band.w = wk;
     if (r->band.attr) {
         unsigned char *a = rs__realloc_array(r->band.attr, k, R->part.attr.stride);
         if (a) r->band.attr = a;

@@ -12,7 +12,7 @@
 
 #define PARK_AHEAD 2               /* bands a commit this near may read stay in memory */
 #define PARK_MIN 64                /* smaller bands are not worth a write */
-#define BAND_POINT_BYTES (3 * sizeof(double) + 5 * sizeof(float))   /* and the attribute row */
+#define BAND_POINT_BYTES (3 * sizeof(double) + 6 * sizeof(float))   /* and the attribute row */
 
 /* Fail the run for a parking read or write that returned rc < 0 (the message names the tile file). */
 static int park_fail(rs__run *R, int rc, int writing)
@@ -43,6 +43,7 @@ static int band_park(rs__run *R, uint32_t x)
         memcpy(m, b->nrm, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
         memcpy(m, b->h, n * sizeof(float)), m += n * sizeof(float);
         memcpy(m, b->rk, n * sizeof(float)), m += n * sizeof(float);
+        memcpy(m, b->w, n * sizeof(float)), m += n * sizeof(float);
         if (stride) memcpy(m, b->attr, n * stride);
         int rc = rs__spill_put(R->part.tiles_spill, &R->park.coder, R->park.buf, bytes, &pt->band);
         if (rc < 0) return park_fail(R, rc, 1);
@@ -70,6 +71,7 @@ int rs__park_band_load(rs__run *R, uint32_t x)
     memcpy(b->nrm, m, n * 3 * sizeof(float)), m += n * 3 * sizeof(float);
     memcpy(b->h, m, n * sizeof(float)), m += n * sizeof(float);
     memcpy(b->rk, m, n * sizeof(float)), m += n * sizeof(float);
+    memcpy(b->w, m, n * sizeof(float)), m += n * sizeof(float);
     if (stride) memcpy(b->attr, m, n * stride);
     pt->parked = 0;
     return 0;

@@ -120,6 +120,7 @@ void rs__bclus_free(rs__bclus *c);
 typedef struct rs__band {      /* a tile's core points near neighbours and border cluster members */
     double *xyz;               /* 3n */
     float *nrm, *h, *rk;       /* 3n normals, n bandwidths, n kNN radii */
+    float *w;                  /* n weights of the size control's split (1 under the paper's rule) */
     unsigned char *attr;       /* n attribute rows (rs__part.attr), or NULL without attributes */
     size_t n;                  /* kept while the arrays are parked */
     rs__kdtree *kd;            /* built on demand */

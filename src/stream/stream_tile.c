@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "refine.h"
 #include "stream/stream_run.h"
 
 typedef struct tile_job {      /* tile `tile` of run R on worker w */
@@ -247,15 +248,16 @@ int rs__band_alloc(rs__band *b, size_t n, size_t attr_stride)
     b->nrm = rs__malloc_array(n, 3 * sizeof(float));
     b->h = rs__malloc_array(n, sizeof(float));
     b->rk = rs__malloc_array(n, sizeof(float));
+    b->w = rs__malloc_array(n, sizeof(float));
     b->attr = attr_stride ? rs__malloc_array(RS_MAX(n, (size_t)1), attr_stride) : NULL;
     b->n = n;
-    return b->xyz && b->nrm && b->h && b->rk && (b->attr || !attr_stride) ? 0 : RS_ENOMEM;
+    return b->xyz && b->nrm && b->h && b->rk && b->w && (b->attr || !attr_stride) ? 0 : RS_ENOMEM;
 }
 
 void rs__band_free(rs__band *b)
 {
     rs__kd_free(b->kd);
-    free(b->xyz), free(b->nrm), free(b->h), free(b->rk), free(b->attr);
+    free(b->xyz), free(b->nrm), free(b->h), free(b->rk), free(b->w), free(b->attr);
     memset(b, 0, sizeof *b);
 }
 
@@ -349,10 +351,10 @@ static uint8_t classify_cluster(void *user, const rs__tile_out *t, size_t c, con
 }
 
 /* The band: core points within the halo width of a neighbour's box, and every member of a border
- * cluster, with their normals and bandwidths; band_of[i] = band index of core point i, or
- * UINT32_MAX. */
-static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const unsigned char *attr,
-                      uint32_t *band_of)
+ * cluster, with their normals, bandwidths and split weights (w, NULL: 1); band_of[i] = band index of
+ * core point i, or UINT32_MAX. */
+static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const double *w,
+                      const unsigned char *attr, uint32_t *band_of)
 {
     rs__run *R = j->R;
     size_t core = r->core;
@@ -376,6 +378,7 @@ static int build_band(tile_job *j, rs__tile_result *r, const rs__tile_out *t, co
         memcpy(&band->nrm[3 * k], &t->a.nrm[3 * i], 3 * sizeof(float));
         band->h[k] = t->a.h[i];
         band->rk[k] = rk[i];
+        band->w[k] = w ? (float)w[i] : 1.0f;
         if (attr) memcpy(band->attr + k * stride, attr + (size_t)t->perm[i] * stride, stride);
         band_of[i] = (uint32_t)k++;
     }
@@ -401,6 +404,22 @@ static int final_attrs(const rs__run *R, rs__tile_result *r, const rs__tile_out 
     }
     free(rows);
     free(scratch);
+    return rc;
+}
+
+/* The size control's split weights of t's core points into *out (malloc'd; NULL under the paper's
+ * rule): the commit re-splits border clusters by the same mass as the tile did. */
+static int band_weights(tile_job *j, const rs__tile_out *t, double **out)
+{
+    size_t core = t->tile.core_count;
+    *out = NULL;
+    if (!rs__size_controlled(&j->w->wctx.params)) return 0;
+    double *w = rs__malloc_array(core, sizeof *w);
+    float *r = rs__malloc_array(core, sizeof *r);
+    int rc = w && r ? rs__tile_weights(&j->w->wctx, &t->a, w, r) : RS_ENOMEM;
+    free(r);
+    if (rc < 0) free(w), w = NULL;
+    *out = w;
     return rc;
 }
 
@@ -460,18 +479,21 @@ static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b, const uns
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     uint32_t *band_of = NULL;
+    double *w = NULL;
     if (R->tiles.quota) j->w->wctx.params.target_count = RS_MAX(1, R->tiles.quota[j->tile]);
     int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
     free(classes);
     double t0 = rs__now();
     if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
-    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, attr, band_of);
+    if (rc == 0 && r->adj_count) rc = band_weights(j, &t, &w);
+    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, w, attr, band_of);
     if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);
     if (rc == 0 && attr) rc = final_attrs(R, r, &t, attr);
     r->times.clustering += rs__now() - t0;
     rs__tile_out_free(&t);
     free(band_of);
+    free(w);
     free(h.rk);
     return rc;
 }

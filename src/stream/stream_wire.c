@@ -9,7 +9,8 @@
 
 #include "stream/stream_run.h"
 
-#define WIRE_VERSION 3u   /* 2: the attribute schema, the splats' and the band's attribute rows; 3: tile files */
+#define WIRE_VERSION 4u   /* 2: the attribute schema, the splats' and the band's attribute rows; 3: tile files;
+                             4: the band's weights */
 static const char PART_MAGIC[8] = "RSPART\0\1", TILE_MAGIC[8] = "RSTILE\0\1", PIECE_MAGIC[8] = "RSPIECE\1";
 
 /* ---- byte buffers ------------------------------------------------------------------------------- */
@@ -333,6 +334,7 @@ int rs__wire_put_tile(rs__wire *w, const rs__tile_result *res, uint32_t tile, ui
     put(w, b->nrm, bn * 3 * sizeof *b->nrm);
     put(w, b->h, bn * sizeof *b->h);
     put(w, b->rk, bn * sizeof *b->rk);
+    put(w, b->w, bn * sizeof *b->w);
     /* the attribute rows (rs__part.attr): each array flagged, since a result may have none */
     int sa = attr_stride && res->splat_attr && res->splat_count, ba = attr_stride && b->attr && bn;
     put_u64(w, (uint64_t)sa);
@@ -403,6 +405,7 @@ int rs__wire_get_tile(rs__tile_result *res, const void *data, size_t size, uint3
         get(&r, res->band.nrm, (size_t)bn * 3 * sizeof *res->band.nrm);
         get(&r, res->band.h, (size_t)bn * sizeof *res->band.h);
         get(&r, res->band.rk, (size_t)bn * sizeof *res->band.rk);
+        get(&r, res->band.w, (size_t)bn * sizeof *res->band.w);
     }
     if (rc == 0) rc = get_rows(&r, &res->splat_attr, res->splat_count, attr_stride);
     if (rc == 0) rc = get_rows(&r, &res->band.attr, res->band.n, attr_stride);

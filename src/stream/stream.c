@@ -26,12 +26,13 @@
 #define CANCEL_POLL_MS 50
 
 /* ---- budget -------------------------------------------------------------------------------------- */
-/* Bytes per point of a tile in a worker, measured (about 200 with k = 16): input copy, kd-tree,
- * normals, kNN rows, bandwidths, modes, the splitting's scratch, the splats, with a margin; with
- * attribute rows of attr_stride bytes, a row and the sort's permutation (4 bytes) besides. */
+/* Bytes per point of a tile in a worker: input copy, kd-tree, normals, kNN rows, bandwidths, modes,
+ * the weights and their 2-ring, the splitting's scratch, the splats; with attribute rows of
+ * attr_stride bytes, a row and the sort's permutation (4 bytes) besides. Measured with k = 16: 258
+ * (peak RSS of one-tile runs of 0.5M and 1M `scene` points, -j1, the slope), so 200 + 4k. */
 static uint64_t tile_point_bytes(const rs_params *p, size_t attr_stride)
 {
-    return 160 + 4 * (uint64_t)p->k + (attr_stride ? attr_stride + 4 : 0);
+    return 200 + 4 * (uint64_t)p->k + (attr_stride ? attr_stride + 4 : 0);
 }
 
 /* Memory of the tile phase besides the tiles: each slot's coder and chunk buffer, the output, the

@@ -116,12 +116,21 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
         }
         double bc = cost(R, (uint32_t)i, own);
         const uint32_t *row = &R->nbr[i * R->k];
+        /* Each cluster's cost once: a row's neighbours share a few clusters (2.6 distinct in 15 on the
+         * 1M scene), and a cluster costed before lost then and loses again (bc only falls, and on a
+         * tie best only falls), so skipping it leaves the same argmin. */
+        uint32_t tried[RS__KNN_MAX];
+        size_t ntried = 1;
+        tried[0] = own;
         for (size_t a = 1; a < R->k; a++) {
             uint32_t j = row[a];
             if (j >= R->core) continue;   /* a halo point: in no cluster of this tile */
             if (R->cls && R->cls[j] != R->cls[i]) continue;   /* a cluster of another class */
             uint32_t c = R->label[j];
-            if (c == best) continue;
+            int again = 0;
+            for (size_t t = 0; t < ntried; t++) again |= tried[t] == c;
+            if (again) continue;
+            tried[ntried++] = c;
             double s = cost(R, (uint32_t)i, c);
             if (s < bc || (s == bc && c < best)) bc = s, best = c;
         }

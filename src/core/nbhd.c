@@ -5,34 +5,37 @@
 
 #include "core/core.h"
 
-static double dist(const double *a, const double *b)
+static double dist2(const double *a, const double *b)
 {
     double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
-    return sqrt(dx * dx + dy * dy + dz * dz);
+    return dx * dx + dy * dy + dz * dz;
 }
 
-/* Cut row of point i in place; returns the kept count and sets *h. */
+/* Cut row of point i in place; returns the kept count and sets *h. The maxima are taken over squared
+ * distances and rooted once: sqrt is correctly rounded, so monotone, and sqrt(max) = max(sqrt), and
+ * sqrt(d2) = 0 only for d2 = 0. */
 static size_t cut_one(uint32_t *row, float *h, const double *xyz, const float *nrm, int signed_normals,
                       size_t k, double cos_cone, size_t i)
 {
     const float *ni = &nrm[3 * i];
     const double *pi = &xyz[3 * i];
     size_t kept = 0;
-    double hmax = 0, nearest = 0, farthest = 0;
+    double hmax2 = 0, nearest2 = 0, farthest2 = 0;
     for (size_t a = 0; a < k; a++) {
         uint32_t j = row[a];
         const float *nj = &nrm[3 * (size_t)j];
         double dot = (double)ni[0] * nj[0] + (double)ni[1] * nj[1] + (double)ni[2] * nj[2];
-        double d = dist(pi, &xyz[3 * (size_t)j]);
-        if (j != i && nearest == 0) nearest = d;
-        if (d > farthest) farthest = d;
+        double d2 = dist2(pi, &xyz[3 * (size_t)j]);
+        if (j != i && nearest2 == 0) nearest2 = d2;
+        if (d2 > farthest2) farthest2 = d2;
         if (j != i && (signed_normals ? dot : fabs(dot)) < cos_cone) continue;
         row[kept++] = j;
-        if (d > hmax) hmax = d;
+        if (d2 > hmax2) hmax2 = d2;
     }
     /* A point alone in its cone, or among duplicates, still needs a positive bandwidth. */
-    if (hmax == 0) hmax = nearest;
-    if (hmax == 0) hmax = farthest;
+    if (hmax2 == 0) hmax2 = nearest2;
+    if (hmax2 == 0) hmax2 = farthest2;
+    double hmax = sqrt(hmax2);
     *h = hmax > 0 ? (float)hmax : 1e-30f;
     return kept;
 }

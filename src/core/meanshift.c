@@ -9,6 +9,7 @@
 #include "core/core.h"
 
 #define MAX_K 255
+#define PREFETCH_AHEAD 4   /* points ahead whose kNN row is prefetched */
 
 /* Samples of one window in structure-of-arrays form, so the weight loop vectorises. */
 typedef struct window {
@@ -129,6 +130,8 @@ uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const
     uint64_t iters = 0;
     for (size_t t = begin; t < end; t++) {
         size_t i = order ? order[t] : t;
+        /* The rows are read in tree order, scattered over the row array: fetch a later one now. */
+        if (t + PREFETCH_AHEAD < end) __builtin_prefetch(&nbr[(order ? order[t + PREFETCH_AHEAD] : t + PREFETCH_AHEAD) * k]);
         gather(&w, xyz, nrm, &nbr[i * k], nbr_count[i], i);
         iters += shift_point(&out_pos[3 * i], &out_nrm[3 * i], &w, &xyz[3 * i], &nrm[3 * i], h[i], mp);
     }

@@ -5,6 +5,8 @@
 
 #include "core/core.h"
 
+#define PREFETCH_AHEAD 8   /* points ahead whose kNN row is prefetched (rows are read in tree order) */
+
 static double dist2(const double *a, const double *b)
 {
     double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
@@ -47,6 +49,7 @@ void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double 
     for (size_t t = begin; t < end; t++) {
         size_t i = order ? order[t] : t;
         uint32_t *row = &nbr[i * k];
+        if (t + PREFETCH_AHEAD < end) __builtin_prefetch(&nbr[(order ? order[t + PREFETCH_AHEAD] : t + PREFETCH_AHEAD) * k]);
         /* Make sure the point itself is in its own neighbourhood even among duplicates. */
         size_t self = k;
         for (size_t a = 0; a < k; a++)

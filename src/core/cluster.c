@@ -15,22 +15,22 @@
 
 #include "core/core.h"
 
-/* Mean and covariance of the mode positions idx[0..n), relative to the first one. */
+/* Mean and covariance of the mode positions idx[0..n), relative to the first one. The sums are named
+ * locals, kept in registers (through an array they stayed in memory, each add waiting on a store);
+ * each adds the same terms in the same order as a loop over the upper triangle. */
 static void position_moments(const double *pos, const uint32_t *idx, size_t n, double mean[3],
                              double cov[9])
 {
     const double *o = &pos[3 * (size_t)idx[0]];
-    double s[3] = {0, 0, 0}, ss[9] = {0};
+    double s0 = 0, s1 = 0, s2 = 0, s00 = 0, s01 = 0, s02 = 0, s11 = 0, s12 = 0, s22 = 0;
     for (size_t a = 0; a < n; a++) {
         const double *p = &pos[3 * (size_t)idx[a]];
-        double d[3] = {p[0] - o[0], p[1] - o[1], p[2] - o[2]};
-        for (int r = 0; r < 3; r++) {
-            s[r] += d[r];
-            for (int c = r; c < 3; c++) ss[r * 3 + c] += d[r] * d[c];   /* upper triangle */
-        }
+        double d0 = p[0] - o[0], d1 = p[1] - o[1], d2 = p[2] - o[2];
+        s0 += d0, s1 += d1, s2 += d2;
+        s00 += d0 * d0, s01 += d0 * d1, s02 += d0 * d2;
+        s11 += d1 * d1, s12 += d1 * d2, s22 += d2 * d2;
     }
-    for (int r = 1; r < 3; r++)
-        for (int c = 0; c < r; c++) ss[r * 3 + c] = ss[c * 3 + r];
+    double s[3] = {s0, s1, s2}, ss[9] = {s00, s01, s02, s01, s11, s12, s02, s12, s22};
     for (int r = 0; r < 3; r++) mean[r] = s[r] / (double)n;
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++) cov[r * 3 + c] = ss[r * 3 + c] / (double)n - mean[r] * mean[c];
@@ -249,16 +249,19 @@ static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__qu
     for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
     qspan out = {b, b + n, s, 0};
     if (!in->xyz || n < 2) return out;
-    double c[3] = {0, 0, 0}, rs = 0, e2 = 0;
+    /* Sums in named locals (registers), each term added in the order of a loop over the axes. */
+    double c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
     const double *o = &in->xyz[3 * (size_t)idx[0]];
     for (size_t a = 0; a < n; a++) {
-        for (int d = 0; d < 3; d++) c[d] += (in->xyz[3 * (size_t)idx[a] + d] - o[d]) / (double)n;
+        const double *p = &in->xyz[3 * (size_t)idx[a]];
+        c0 += (p[0] - o[0]) / dn, c1 += (p[1] - o[1]) / dn, c2 += (p[2] - o[2]) / dn;
         rs += in->r[idx[a]];
     }
     for (size_t a = 0; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
+        double t0 = p[0] - o[0] - c0, t1 = p[1] - o[1] - c1, t2 = p[2] - o[2] - c2;
         double d2 = 0;
-        for (int d = 0; d < 3; d++) d2 += (p[d] - o[d] - c[d]) * (p[d] - o[d] - c[d]);
+        d2 += t0 * t0, d2 += t1 * t1, d2 += t2 * t2;
         e2 = RS_MAX(e2, d2);
     }
     double expect = rs / (double)n * sqrt(RS_MAX((double)n, (double)in->k) / (double)in->k);

@@ -5,6 +5,7 @@
  * per-cluster result is written in place, so the output does not depend on the thread count. Given
  * class keys, every stage keeps the clusters class-pure (cluster.c, relax.c; a plane cut of a pure
  * cluster is pure). */
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -100,13 +101,21 @@ typedef struct check_job {
     uint8_t *over;           /* per cluster: 1 a member is farther than bound from the disc, 2 stray */
 } check_job;
 
-/* 1 if splat s is too large for the sampling around its centre. */
+/* 1 if a point at squared distance d2 from a splat of major semi-axis a would have it stray. */
+static int stray_reach(double a, double d2) { return a > STRAY_AXIS * sqrt(d2); }
+
+/* 1 if splat s is too large for the sampling around its centre: a > STRAY_AXIS sqrt(d2_k), d2_k the
+ * squared distance to the STRAY_K-th nearest point. stray_reach is monotone in d2 (sqrt and the
+ * product round monotonically), so that holds exactly when at least STRAY_K points have d2 <= T, T the
+ * largest double with stray_reach(a, T): a capped count, without the kNN list's insertions. */
 static int stray(const rs__kdtree *kd, const rs_splat *s)
 {
-    uint32_t idx[STRAY_K];
-    double d2[STRAY_K];
-    size_t m = rs__kd_knn(kd, s->center, STRAY_K, idx, d2);
-    return m == STRAY_K && s->axis_major > STRAY_AXIS * sqrt(d2[m - 1]);
+    double a = s->axis_major;
+    if (!(a > 0)) return 0;   /* stray_reach(a, 0) fails: no distance qualifies (NaN included) */
+    double t = (a / STRAY_AXIS) * (a / STRAY_AXIS);   /* within a few ulps of T */
+    while (t > 0 && !stray_reach(a, t)) t = nextafter(t, 0);
+    while (t < DBL_MAX && stray_reach(a, nextafter(t, INFINITY))) t = nextafter(t, INFINITY);
+    return rs__kd_count_within(kd, s->center, t, STRAY_K) == STRAY_K;
 }
 
 static void check_range(void *user, size_t b, size_t e)

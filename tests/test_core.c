@@ -75,6 +75,18 @@ static int knn_matches(const double *xyz, size_t n, size_t k)
             bad = hits.count != expect;
             for (size_t a = 1; a < hits.count && !bad; a++) bad = hits.d2[a] < hits.d2[a - 1];
         }
+        /* the capped count at the k-th squared distance (ties included) and one ulp below it */
+        for (int below = 0; below < 2 && !bad; below++) {
+            double r2 = below ? nextafter(db[got - 1], 0) : db[got - 1];
+            size_t expect = 0, cap = k / 2 + 1;
+            for (size_t j = 0; j < n; j++) {
+                double dx = xyz[3 * j] - xyz[3 * i], dy = xyz[3 * j + 1] - xyz[3 * i + 1],
+                       dz = xyz[3 * j + 2] - xyz[3 * i + 2];
+                expect += dx * dx + dy * dy + dz * dz <= r2;
+            }
+            bad = rs__kd_count_within(kd, &xyz[3 * i], r2, n) != expect ||
+                  rs__kd_count_within(kd, &xyz[3 * i], r2, cap) != RS_MIN(expect, cap);
+        }
     }
     rs__hits_free(&hits);
     if (!bad && k <= n) bad = leaf_knn_matches(kd, xyz, n, k);

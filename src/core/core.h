@@ -88,6 +88,9 @@ const uint32_t *rs__kd_order(const rs__kdtree *kd);
  * (squared distance, index): exact, ties broken by the smaller index. Returns the count found,
  * min(k, n). out_idx and out_d2 hold k entries. Thread-safe (the tree is read only). */
 size_t rs__kd_knn(const rs__kdtree *kd, const double q[3], size_t k, uint32_t *out_idx, double *out_d2);
+/* The number of points whose squared distance from q (computed as rs__kd_knn computes it) is at
+ * most r2, counted up to cap: min(cap, that number). Thread-safe. */
+size_t rs__kd_count_within(const rs__kdtree *kd, const double q[3], double r2, size_t cap);
 /* All points with |p - q| <= r into out (reset first), sorted by (squared distance, index). */
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out);
 /* The same, but of the points at squared distance 0 from q only the first at_q_max in tree order

@@ -532,6 +532,39 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
     }
 }
 
+typedef struct count_state {
+    const rs__kdtree *kd;
+    double q[3], r2;
+    size_t cap, count;
+} count_state;
+
+/* Count the points under node ni within r2 of q, nearer child first, until cap. A node whose box is
+ * farther than r2 holds none: each of the box gap's rounded terms is at most the point's. */
+static void count_node(count_state *s, size_t ni)
+{
+    if (s->count >= s->cap || point_gap2(s->q, &s->kd->box[6 * ni]) > s->r2) return;
+    const kd_node *nd = &s->kd->nodes[ni];
+    if (!nd->child) {
+        const double *p = s->kd->pts;
+        for (uint32_t j = nd->begin; j < nd->end; j++) {
+            double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
+            s->count += dx * dx + dy * dy + dz * dz <= s->r2;
+        }
+        return;
+    }
+    size_t near = s->q[nd->dim] < nd->split ? nd->child : nd->child + 1;
+    count_node(s, near);
+    count_node(s, near == nd->child ? nd->child + 1 : nd->child);
+}
+
+size_t rs__kd_count_within(const rs__kdtree *kd, const double q[3], double r2, size_t cap)
+{
+    if (kd->n == 0 || cap == 0) return 0;
+    count_state s = {kd, {q[0], q[1], q[2]}, r2, cap, 0};
+    count_node(&s, 0);
+    return RS_MIN(s.count, cap);
+}
+
 typedef struct radius_state {
     const rs__kdtree *kd;
     double q[3], r2;

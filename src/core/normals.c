@@ -136,6 +136,7 @@ static void push_neighbours(bucket_queue *q, const float *nrm, const uint32_t *n
         if (seen[j]) continue;
         const float *nj = &nrm[3 * (size_t)j];
         queue_push(q, 1.0f - fabsf(ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2]), j, i);
+        __builtin_prefetch(&nbr[(size_t)j * k]);   /* j's row is read when its edge is popped, often soon */
     }
 }
 

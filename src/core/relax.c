@@ -114,7 +114,7 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
             R->next[i] = own;
             continue;
         }
-        double bc = cost(R, (uint32_t)i, own);
+        double bc = 0;   /* own's cost, computed once another cluster is met (alone, own stays) */
         const uint32_t *row = &R->nbr[i * R->k];
         /* Each cluster's cost once: a row's neighbours share a few clusters (2.6 distinct in 15 on the
          * 1M scene), and a cluster costed before lost then and loses again (bc only falls, and on a
@@ -130,6 +130,7 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
             int again = 0;
             for (size_t t = 0; t < ntried; t++) again |= tried[t] == c;
             if (again) continue;
+            if (ntried == 1) bc = cost(R, (uint32_t)i, own);
             tried[ntried++] = c;
             double s = cost(R, (uint32_t)i, c);
             if (s < bc || (s == bc && c < best)) bc = s, best = c;

@@ -613,13 +613,9 @@ static void radius_node(radius_state *s, size_t ni)
         radius_leaf(s, nd);
         return;
     }
-    /* A child whose tight box is farther than r2 holds no hit (the box gap's rounded terms are at
-     * most a point's), a sharper test than the split plane's alone. */
     double diff = s->q[nd->dim] - nd->split;
-    if ((diff <= 0 || diff * diff <= s->r2) && point_gap2(s->q, &s->kd->box[6 * (size_t)nd->child]) <= s->r2)
-        radius_node(s, nd->child);
-    if ((diff >= 0 || diff * diff <= s->r2) && point_gap2(s->q, &s->kd->box[6 * (size_t)nd->child + 6]) <= s->r2)
-        radius_node(s, nd->child + 1);
+    if (diff <= 0 || diff * diff <= s->r2) radius_node(s, nd->child);
+    if (diff >= 0 || diff * diff <= s->r2) radius_node(s, nd->child + 1);
 }
 
 /* Insertion sort of hits by (d2, idx): hit lists are short (tens of points). */

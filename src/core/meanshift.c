@@ -131,7 +131,8 @@ uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const
     for (size_t t = begin; t < end; t++) {
         size_t i = order ? order[t] : t;
         /* The rows are read in tree order, scattered over the row array: fetch a later one now. */
-        if (t + PREFETCH_AHEAD < end) __builtin_prefetch(&nbr[(order ? order[t + PREFETCH_AHEAD] : t + PREFETCH_AHEAD) * k]);
+        size_t ahead = t + PREFETCH_AHEAD;
+        if (ahead < end) __builtin_prefetch(&nbr[(order ? order[ahead] : ahead) * k]);
         gather(&w, xyz, nrm, &nbr[i * k], nbr_count[i], i);
         iters += shift_point(&out_pos[3 * i], &out_nrm[3 * i], &w, &xyz[3 * i], &nrm[3 * i], h[i], mp);
     }

@@ -49,7 +49,8 @@ void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double 
     for (size_t t = begin; t < end; t++) {
         size_t i = order ? order[t] : t;
         uint32_t *row = &nbr[i * k];
-        if (t + PREFETCH_AHEAD < end) __builtin_prefetch(&nbr[(order ? order[t + PREFETCH_AHEAD] : t + PREFETCH_AHEAD) * k]);
+        size_t ahead = t + PREFETCH_AHEAD;
+        if (ahead < end) __builtin_prefetch(&nbr[(order ? order[ahead] : ahead) * k]);
         /* Make sure the point itself is in its own neighbourhood even among duplicates. */
         size_t self = k;
         for (size_t a = 0; a < k; a++)

@@ -7,7 +7,7 @@
 #include "core/core.h"
 
 /* One Jacobi rotation zeroing a[p][q] of the symmetric matrix a, accumulated into v (columns). */
-static void jacobi_rotate(double a[3][3], double v[3][3], int p, int q)
+static inline void jacobi_rotate(double a[3][3], double v[3][3], int p, int q)
 {
     if (a[p][q] == 0.0) return;
     double theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);

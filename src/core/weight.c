@@ -75,62 +75,69 @@ static double inv_diag(const double *l, int c)
 }
 
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
- * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
- * radius (coordinates are scaled by it). */
-static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r, double *out_s2)
+ * exceeds the bend) of the m points d[0..m) (m >= 7; offsets from the first, which d[0] = 0 is),
+ * around their centroid, r > 0 the neighbourhood radius (coordinates are scaled by it). d is
+ * overwritten with the scaled, centred points.
+ *
+ * Every sum is in a named local, in the order of a plain loop over the points, so the compiler keeps
+ * the sums in registers: the same operations in the same order as sums through arrays, bit for bit.
+ * Dividing by m is multiplying by 1 / m when m is a power of two (both are the exact quotient,
+ * rounded once), which the 2-ring's 32 points are. */
+static double curvedness(double (*d)[3], size_t m, double r, double *out_s2)
 {
-    double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
-    const double *o = &xyz[3 * (size_t)nb[0]];
-    for (size_t a = 0; a < m; a++)
-        for (int d = 0; d < 3; d++) mean[d] += (xyz[3 * (size_t)nb[a] + d] - o[d]) / (double)m;
-    double loc[FIT_K_MAX][3];   /* written in place, not through a copy: no store-forwarding stalls */
-    for (size_t a = 0; a < m; a++) {
-        double *p = loc[a];
-        for (int d = 0; d < 3; d++) p[d] = (xyz[3 * (size_t)nb[a] + d] - o[d] - mean[d]) / r;
-        for (int i = 0; i < 3; i++)   /* the upper triangle, mirrored below */
-            for (int j = i; j < 3; j++) cov[i * 3 + j] += p[i] * p[j];
+    double g0 = 0, g1 = 0, g2 = 0;
+    if ((m & (m - 1)) == 0) {
+        const double inv = 1.0 / (double)m;
+        for (size_t a = 0; a < m; a++) g0 += d[a][0] * inv, g1 += d[a][1] * inv, g2 += d[a][2] * inv;
+    } else {
+        const double dm = (double)m;
+        for (size_t a = 0; a < m; a++) g0 += d[a][0] / dm, g1 += d[a][1] / dm, g2 += d[a][2] / dm;
     }
-    cov[3] = cov[1], cov[6] = cov[2], cov[7] = cov[5];
+    double c00 = 0, c01 = 0, c02 = 0, c11 = 0, c12 = 0, c22 = 0;
+    for (size_t a = 0; a < m; a++) {
+        double *p = d[a];
+        double p0 = (p[0] - g0) / r, p1 = (p[1] - g1) / r, p2 = (p[2] - g2) / r;
+        p[0] = p0, p[1] = p1, p[2] = p2;
+        c00 += p0 * p0, c01 += p0 * p1, c02 += p0 * p2, c11 += p1 * p1, c12 += p1 * p2, c22 += p2 * p2;
+    }
+    double cov[9] = {c00, c01, c02, c01, c11, c12, c02, c12, c22}, w[3], v[9];
     rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
-    double A[36] = {0}, B[6], phi[FIT_K_MAX][6], z[FIT_K_MAX];
-    /* The normal equations' lower triangle (the factor reads no other) summed in named locals rather
-     * than through A, which kept every sum in memory: the same sums in the same order, bit for bit.
-     * The basis is (x^2, xy, y^2, x, y, 1), so a row times the constant 1 is the row itself. */
+    /* The normal equations' lower triangle (the factor reads no other). The basis is
+     * (x^2, xy, y^2, x, y, 1), so a row times the constant 1 is the row itself. The frame's
+     * coordinates overwrite d, for the residuals. */
     double s00 = 0, s10 = 0, s11 = 0, s20 = 0, s21 = 0, s22 = 0, s30 = 0, s31 = 0, s32 = 0, s33 = 0;
     double s40 = 0, s41 = 0, s42 = 0, s43 = 0, s44 = 0, s50 = 0, s51 = 0, s52 = 0, s53 = 0, s54 = 0;
     double s55 = 0, b0 = 0, b1 = 0, b2 = 0, b3 = 0, b4 = 0, b5 = 0;
     for (size_t a = 0; a < m; a++) {
-        const double *p = loc[a];
+        double *p = d[a];
         double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
         double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
-        double *f = phi[a], za = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
+        double za = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
         double f0 = x * x, f1 = x * y, f2 = y * y;
-        z[a] = za;
-        f[0] = f0, f[1] = f1, f[2] = f2, f[3] = x, f[4] = y, f[5] = 1.0;
-        b0 += f0 * za, b1 += f1 * za, b2 += f2 * za, b3 += x * za, b4 += y * za, b5 += 1.0 * za;
+        p[0] = x, p[1] = y, p[2] = za;
+        b0 += f0 * za, b1 += f1 * za, b2 += f2 * za, b3 += x * za, b4 += y * za, b5 += za;
         s00 += f0 * f0;
         s10 += f1 * f0, s11 += f1 * f1;
         s20 += f2 * f0, s21 += f2 * f1, s22 += f2 * f2;
         s30 += x * f0, s31 += x * f1, s32 += x * f2, s33 += x * x;
         s40 += y * f0, s41 += y * f1, s42 += y * f2, s43 += y * x, s44 += y * y;
-        s50 += 1.0 * f0, s51 += 1.0 * f1, s52 += 1.0 * f2, s53 += 1.0 * x, s54 += 1.0 * y, s55 += 1.0 * 1.0;
+        s50 += f0, s51 += f1, s52 += f2, s53 += x, s54 += y, s55 += 1.0;
     }
-    B[0] = b0, B[1] = b1, B[2] = b2, B[3] = b3, B[4] = b4, B[5] = b5;
+    double A[36] = {0}, B[6] = {b0, b1, b2, b3, b4, b5}, q[6];
     A[0] = s00;
     A[6] = s10, A[7] = s11;
     A[12] = s20, A[13] = s21, A[14] = s22;
     A[18] = s30, A[19] = s31, A[20] = s32, A[21] = s33;
     A[24] = s40, A[25] = s41, A[26] = s42, A[27] = s43, A[28] = s44;
     A[30] = s50, A[31] = s51, A[32] = s52, A[33] = s53, A[34] = s54, A[35] = s55;
-    double q[6];
     *out_s2 = 0;
     if (rs__chol_factor(A, 6) < 0) return 0;
     rs__chol_solve(A, B, q, 6);
     double rss = 0;
-    for (size_t a = 0; a < m; a++) {
-        double fit = 0;
-        for (int i = 0; i < 6; i++) fit += q[i] * phi[a][i];
-        rss += (z[a] - fit) * (z[a] - fit);
+    for (size_t a = 0; a < m; a++) {   /* the fit's terms summed from 0 in the basis' order */
+        double x = d[a][0], y = d[a][1];
+        double fit = 0 + q[0] * (x * x) + q[1] * (x * y) + q[2] * (y * y) + q[3] * x + q[4] * y + q[5];
+        rss += (d[a][2] - fit) * (d[a][2] - fit);
     }
     double s2 = rss / (double)(m - 6);
     *out_s2 = s2 * r * r;
@@ -144,60 +151,89 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
+/* d[a] = pts[set[a]] - pts[set[0]] for a < m; returns the largest squared length among them. */
+static double gather(double (*d)[3], const double *pts, const uint32_t *set, size_t m)
+{
+    const double *o = &pts[3 * (size_t)set[0]];
+    double r2 = 0;
+    for (size_t a = 0; a < m; a++) {
+        const double *q = &pts[3 * (size_t)set[a]];
+        double d0 = q[0] - o[0], d1 = q[1] - o[1], d2 = q[2] - o[2];
+        d[a][0] = d0, d[a][1] = d1, d[a][2] = d2;
+        double l2 = d0 * d0 + d1 * d1 + d2 * d2;   /* (o - q)^2 bit for bit: negation is exact */
+        r2 = RS_MAX(r2, l2);
+    }
+    return r2;
+}
+
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
-    uint32_t nb[FIT_K_MAX];
+    double d[FIT_K_MAX][3];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
         const uint32_t *row = &rows[t * k];
         const double *p = &pts[3 * (size_t)row[0]], *q = &pts[3 * (size_t)row[k - 1]];
         double r = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
-        for (size_t a = 0; a < m; a++) nb[a] = row[a];
         out_r[t] = (float)r;
         double s2 = 0;
-        out_c2[t] = m >= 7 && r > 0 ? (float)curvedness(pts, nb, m, r, &s2) : 0.0f;
+        if (m >= 7 && r > 0) {
+            gather(d, pts, row, m);
+            out_c2[t] = (float)curvedness(d, m, r, &s2);
+        } else {
+            out_c2[t] = 0.0f;
+        }
         if (out_s2) out_s2[t] = (float)s2;
     }
 }
 
 void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
 {
-    const double *p = &pts[3 * (size_t)set[0]];
-    double r2 = 0;
-    for (size_t a = 1; a < m; a++) {
-        const double *q = &pts[3 * (size_t)set[a]];
-        r2 = RS_MAX(r2, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
-    }
-    double s2 = 0, r = sqrt(r2);
-    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(pts, set, m, r, &s2) : 0.0f;
+    double d[FIT_K_MAX][3];
+    double s2 = 0, r = sqrt(gather(d, pts, set, m));
+    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(d, m, r, &s2) : 0.0f;
     *out_s2 = (float)s2;
 }
 
-#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full */
+#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full, rarely a collision */
 
-/* Appends q to out[0..*m) unless seen holds it (then nothing). */
-static void ring_add(uint32_t *seen, uint32_t *out, size_t *m, uint32_t q)
+/* Appends q to out[0..m) unless seen holds it, and returns the new count; out[m] is written either
+ * way (m < the room of out). Branch-free but for collisions: whether q is new follows no pattern, and
+ * a branch on it mispredicted. */
+static size_t ring_add(uint32_t *seen, uint32_t *out, size_t m, uint32_t q)
 {
     uint32_t h = (q * 2654435761u) >> 24;
-    while (seen[h] != UINT32_MAX && seen[h] != q) h = (h + 1) & (RING_SLOTS - 1);
-    if (seen[h] == q) return;
+    /* The slot is taken by another key iff s + 1 (0 for an empty slot) and s ^ q are both non-zero:
+     * one test of their product (exact in 64 bits), where two comparisons became a branch on each. */
+    for (uint32_t s = seen[h]; (uint64_t)(uint32_t)(s + 1u) * (s ^ q) != 0; s = seen[h]) h = (h + 1) & (RING_SLOTS - 1);
+    size_t fresh = seen[h] != q;
     seen[h] = q;
-    out[(*m)++] = q;
+    out[m] = q;
+    return m + fresh;
 }
 
 size_t rs__weight_ring(uint32_t *out, const uint32_t *nbr, size_t k, size_t i, const uint8_t *active, size_t cap)
 {
     uint32_t seen[RING_SLOTS];
+    const uint32_t *rows[RS__KNN_MAX];   /* the rows of the active neighbours, in row order */
     memset(seen, 0xff, sizeof seen);
     cap = RS_MIN(cap, (size_t)FIT_K_MAX);
     const uint32_t *row = &nbr[i * k];
-    size_t m = 0;
-    for (size_t t = 0; t < k && m < cap; t++) ring_add(seen, out, &m, row[t]);
+    size_t m = 0, nr = 0;
+    for (size_t t = 0; t < k && m < cap; t++) m = ring_add(seen, out, m, row[t]);
     /* Round robin over the neighbours, farthest entries of their rows first: the ring grows outward
      * evenly on every side rather than toward the nearest neighbour's. */
+    if (k > RS__KNN_MAX) {   /* rows longer than the kNN's: the flags read in the loop */
+        for (size_t u = k - 1; u > 0 && m < cap; u--)
+            for (size_t t = 1; t < k && m < cap; t++)
+                if (!active || active[row[t]]) m = ring_add(seen, out, m, nbr[(size_t)row[t] * k + u]);
+        return m;
+    }
+    for (size_t t = 1; t < k; t++) {
+        rows[nr] = &nbr[(size_t)row[t] * k];
+        nr += !active || active[row[t]];
+    }
     for (size_t u = k - 1; u > 0 && m < cap; u--)
-        for (size_t t = 1; t < k && m < cap; t++)
-            if (!active || active[row[t]]) ring_add(seen, out, &m, nbr[(size_t)row[t] * k + u]);
+        for (size_t t = 0; t < nr && m < cap; t++) m = ring_add(seen, out, m, rows[t][u]);
     return m;
 }
 

@@ -53,6 +53,10 @@
  * with noise of half the point spacing: 1.18 times the splats of a clean one, 1.9 times with 1). */
 #define NOISE_DISCOUNT 3.0
 
+/* Two doubles, for sums that the compiler keeps in one SSE2 register (GCC and Clang vectors:
+ * element-wise IEEE operations, a scalar operand broadcast). */
+typedef double v2d __attribute__((vector_size(16)));
+
 /* (A^-1)_cc from the factor l of rs__chol_factor: rs__chol_solve's x[c] for b = e_c, bit for bit. Its
  * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
  * sums start at c; the backward pass stops at c, which x[c] alone needs. */
@@ -75,69 +79,81 @@ static double inv_diag(const double *l, int c)
 }
 
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
- * exceeds the bend) of the m points d[0..m) (m >= 7; offsets from the first, which d[0] = 0 is),
+ * exceeds the bend) of the m points d[3a..3a+3), a < m (m >= 7; offsets from the first, d[0..3) = 0),
  * around their centroid, r > 0 the neighbourhood radius (coordinates are scaled by it). d is
- * overwritten with the scaled, centred points.
+ * overwritten.
  *
- * Every sum is in a named local, in the order of a plain loop over the points, so the compiler keeps
- * the sums in registers: the same operations in the same order as sums through arrays, bit for bit.
- * Dividing by m is multiplying by 1 / m when m is a power of two (both are the exact quotient,
- * rounded once), which the 2-ring's 32 points are. */
-static double curvedness(double (*d)[3], size_t m, double r, double *out_s2)
+ * Bit for bit the plain loops over the points with their sums through arrays, only cheaper: every
+ * sum is a local, so the compiler keeps it in a register, and two sums share an SSE2 register where
+ * their terms pair up (each lane is its scalar sum, term for term: a product's factors commute
+ * exactly); dividing by m is multiplying by 1 / m when m is a power of two (both are the exact
+ * quotient, rounded once), which the 2-ring's 32 points are; the divisions by r, which bound their
+ * loop, go two to an instruction. */
+static double curvedness(double *d, size_t m, double r, double *out_s2)
 {
     double g0 = 0, g1 = 0, g2 = 0;
     if ((m & (m - 1)) == 0) {
         const double inv = 1.0 / (double)m;
-        for (size_t a = 0; a < m; a++) g0 += d[a][0] * inv, g1 += d[a][1] * inv, g2 += d[a][2] * inv;
+        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] * inv, g1 += d[a + 1] * inv, g2 += d[a + 2] * inv;
     } else {
         const double dm = (double)m;
-        for (size_t a = 0; a < m; a++) g0 += d[a][0] / dm, g1 += d[a][1] / dm, g2 += d[a][2] / dm;
+        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] / dm, g1 += d[a + 1] / dm, g2 += d[a + 2] / dm;
     }
-    double c00 = 0, c01 = 0, c02 = 0, c11 = 0, c12 = 0, c22 = 0;
-    for (size_t a = 0; a < m; a++) {
-        double *p = d[a];
-        double p0 = (p[0] - g0) / r, p1 = (p[1] - g1) / r, p2 = (p[2] - g2) / r;
-        p[0] = p0, p[1] = p1, p[2] = p2;
-        c00 += p0 * p0, c01 += p0 * p1, c02 += p0 * p2, c11 += p1 * p1, c12 += p1 * p2, c22 += p2 * p2;
+    /* Centred and scaled, two points an iteration: coordinate pairs (0, 1), (2, 0), (1, 2). */
+    const v2d g01 = {g0, g1}, g20 = {g2, g0}, g12 = {g1, g2};
+    size_t e = 0;
+    for (; e + 6 <= 3 * m; e += 6) {
+        v2d u = {d[e], d[e + 1]}, w = {d[e + 2], d[e + 3]}, z = {d[e + 4], d[e + 5]};
+        u = (u - g01) / r, w = (w - g20) / r, z = (z - g12) / r;
+        d[e] = u[0], d[e + 1] = u[1], d[e + 2] = w[0], d[e + 3] = w[1], d[e + 4] = z[0], d[e + 5] = z[1];
     }
-    double cov[9] = {c00, c01, c02, c01, c11, c12, c02, c12, c22}, w[3], v[9];
+    if (e < 3 * m) d[e] = (d[e] - g0) / r, d[e + 1] = (d[e + 1] - g1) / r, d[e + 2] = (d[e + 2] - g2) / r;
+    v2d c00_01 = {0, 0}, c11_12 = {0, 0}, c02_22 = {0, 0};   /* the covariance's upper triangle */
+    for (size_t a = 0; a < 3 * m; a += 3) {
+        const double *p = &d[a];
+        v2d p01 = {p[0], p[1]}, p12 = {p[1], p[2]}, p02 = {p[0], p[2]};
+        c00_01 += p[0] * p01, c11_12 += p[1] * p12, c02_22 += p[2] * p02;
+    }
+    double c01 = c00_01[1], c02 = c02_22[0], c12 = c11_12[1];
+    double cov[9] = {c00_01[0], c01, c02, c01, c11_12[0], c12, c02, c12, c02_22[1]}, w[3], v[9];
     rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
     /* The normal equations' lower triangle (the factor reads no other). The basis is
-     * (x^2, xy, y^2, x, y, 1), so a row times the constant 1 is the row itself. The frame's
-     * coordinates overwrite d, for the residuals. */
-    double s00 = 0, s10 = 0, s11 = 0, s20 = 0, s21 = 0, s22 = 0, s30 = 0, s31 = 0, s32 = 0, s33 = 0;
-    double s40 = 0, s41 = 0, s42 = 0, s43 = 0, s44 = 0, s50 = 0, s51 = 0, s52 = 0, s53 = 0, s54 = 0;
-    double s55 = 0, b0 = 0, b1 = 0, b2 = 0, b3 = 0, b4 = 0, b5 = 0;
-    for (size_t a = 0; a < m; a++) {
-        double *p = d[a];
-        double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
-        double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
-        double za = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
-        double f0 = x * x, f1 = x * y, f2 = y * y;
-        p[0] = x, p[1] = y, p[2] = za;
-        b0 += f0 * za, b1 += f1 * za, b2 += f2 * za, b3 += x * za, b4 += y * za, b5 += za;
-        s00 += f0 * f0;
-        s10 += f1 * f0, s11 += f1 * f1;
-        s20 += f2 * f0, s21 += f2 * f1, s22 += f2 * f2;
-        s30 += x * f0, s31 += x * f1, s32 += x * f2, s33 += x * x;
-        s40 += y * f0, s41 += y * f1, s42 += y * f2, s43 += y * x, s44 += y * y;
-        s50 += f0, s51 += f1, s52 += f2, s53 += x, s54 += y, s55 += 1.0;
+     * (x^2, xy, y^2, x, y, 1): a row times the constant 1 is the row itself, and the sums of x x,
+     * y x and y y are those of the basis' x^2, xy and y^2 (the same products). The frame's
+     * coordinates (x, y, z) overwrite d, for the residuals. */
+    const v2d t0 = {v[3], v[6]}, t1 = {v[4], v[7]}, t2 = {v[5], v[8]};
+    v2d s00_10 = {0, 0}, s11_21 = {0, 0}, s20_22 = {0, 0}, s30_31 = {0, 0}, s32_40 = {0, 0};
+    v2d s41_42 = {0, 0}, s50_51 = {0, 0}, s52_53 = {0, 0}, s54_55 = {0, 0};
+    v2d b0_1 = {0, 0}, b2_3 = {0, 0}, b4_5 = {0, 0};
+    for (size_t a = 0; a < 3 * m; a += 3) {
+        double *p = &d[a];
+        v2d xy = p[0] * t0 + p[1] * t1 + p[2] * t2;
+        double z = p[0] * v[0] + p[1] * v[1] + p[2] * v[2], x = xy[0], y = xy[1];
+        v2d f01 = x * xy;   /* (x^2, xy) */
+        double f0 = f01[0], f1 = f01[1], f2 = y * y;
+        v2d f12 = {f1, f2}, f02 = {f0, f2}, f2x = {f2, x}, f20 = {f2, f0}, y1 = {y, 1.0};
+        p[0] = x, p[1] = y, p[2] = z;
+        s00_10 += f0 * f01, s11_21 += f1 * f12, s20_22 += f2 * f02;
+        s30_31 += x * f01, s32_40 += xy * f20, s41_42 += y * f12;
+        s50_51 += f01, s52_53 += f2x, s54_55 += y1;
+        b0_1 += z * f01, b2_3 += z * f2x, b4_5 += z * y1;
     }
-    double A[36] = {0}, B[6] = {b0, b1, b2, b3, b4, b5}, q[6];
-    A[0] = s00;
-    A[6] = s10, A[7] = s11;
-    A[12] = s20, A[13] = s21, A[14] = s22;
-    A[18] = s30, A[19] = s31, A[20] = s32, A[21] = s33;
-    A[24] = s40, A[25] = s41, A[26] = s42, A[27] = s43, A[28] = s44;
-    A[30] = s50, A[31] = s51, A[32] = s52, A[33] = s53, A[34] = s54, A[35] = s55;
+    double A[36] = {0}, B[6] = {b0_1[0], b0_1[1], b2_3[0], b2_3[1], b4_5[0], b4_5[1]}, q[6];
+    A[0] = s00_10[0];
+    A[6] = s00_10[1], A[7] = s11_21[0];
+    A[12] = s20_22[0], A[13] = s11_21[1], A[14] = s20_22[1];
+    A[18] = s30_31[0], A[19] = s30_31[1], A[20] = s32_40[0], A[21] = s50_51[0];
+    A[24] = s32_40[1], A[25] = s41_42[0], A[26] = s41_42[1], A[27] = s50_51[1], A[28] = s52_53[0];
+    A[30] = s50_51[0], A[31] = s50_51[1], A[32] = s52_53[0], A[33] = s52_53[1], A[34] = s54_55[0], A[35] = s54_55[1];
     *out_s2 = 0;
     if (rs__chol_factor(A, 6) < 0) return 0;
+    double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
     rs__chol_solve(A, B, q, 6);
     double rss = 0;
-    for (size_t a = 0; a < m; a++) {   /* the fit's terms summed from 0 in the basis' order */
-        double x = d[a][0], y = d[a][1];
+    for (size_t a = 0; a < 3 * m; a += 3) {   /* the fit's terms summed from 0 in the basis' order */
+        double x = d[a], y = d[a + 1];
         double fit = 0 + q[0] * (x * x) + q[1] * (x * y) + q[2] * (y * y) + q[3] * x + q[4] * y + q[5];
-        rss += (d[a][2] - fit) * (d[a][2] - fit);
+        rss += (d[a + 2] - fit) * (d[a + 2] - fit);
     }
     double s2 = rss / (double)(m - 6);
     *out_s2 = s2 * r * r;
@@ -145,22 +161,21 @@ static double curvedness(double (*d)[3], size_t m, double r, double *out_s2)
      * k1^2 + k2^2 = 4a^2 + 2b^2 + 4c^2 and H = a + c; the noise inflation of each by the coefficients'
      * variances (the covariance of a and c left out). */
     double f2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2], m2 = 2 * (q[0] + q[2]) * (q[0] + q[2]);
-    double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
     double nf = s2 * (4 * v0 + 2 * v1 + 4 * v2), nm = s2 * 2 * (v0 + v2);
     double h2 = (1 - MEAN_SHARE) * f2 + MEAN_SHARE * m2, noise = (1 - MEAN_SHARE) * nf + MEAN_SHARE * nm;
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
-/* d[a] = pts[set[a]] - pts[set[0]] for a < m; returns the largest squared length among them. */
-static double gather(double (*d)[3], const double *pts, const uint32_t *set, size_t m)
+/* d[3a..3a+3) = pts[set[a]] - pts[set[0]] for a < m; returns the largest squared length of them. */
+static double gather(double *d, const double *pts, const uint32_t *set, size_t m)
 {
     const double *o = &pts[3 * (size_t)set[0]];
     double r2 = 0;
     for (size_t a = 0; a < m; a++) {
         const double *q = &pts[3 * (size_t)set[a]];
         double d0 = q[0] - o[0], d1 = q[1] - o[1], d2 = q[2] - o[2];
-        d[a][0] = d0, d[a][1] = d1, d[a][2] = d2;
-        double l2 = d0 * d0 + d1 * d1 + d2 * d2;   /* (o - q)^2 bit for bit: negation is exact */
+        d[3 * a] = d0, d[3 * a + 1] = d1, d[3 * a + 2] = d2;
+        double l2 = d0 * d0 + d1 * d1 + d2 * d2;   /* |o - q|^2 bit for bit: negation is exact */
         r2 = RS_MAX(r2, l2);
     }
     return r2;
@@ -168,7 +183,7 @@ static double gather(double (*d)[3], const double *pts, const uint32_t *set, siz
 
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
-    double d[FIT_K_MAX][3];
+    double d[3 * FIT_K_MAX];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
         const uint32_t *row = &rows[t * k];
@@ -188,7 +203,7 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
 
 void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
 {
-    double d[FIT_K_MAX][3];
+    double d[3 * FIT_K_MAX];
     double s2 = 0, r = sqrt(gather(d, pts, set, m));
     *out_c2 = m >= 7 && r > 0 ? (float)curvedness(d, m, r, &s2) : 0.0f;
     *out_s2 = (float)s2;

@@ -57,23 +57,60 @@
  * element-wise IEEE operations, a scalar operand broadcast). */
 typedef double v2d __attribute__((vector_size(16)));
 
-/* (A^-1)_cc from the factor l of rs__chol_factor: rs__chol_solve's x[c] for b = e_c, bit for bit. Its
+/* rs__chol_factor and rs__chol_solve for n = 6, the same operations in the same order, with their
+ * loops unrolled so that the factor stays in registers: their chains of divisions and square roots
+ * no longer pass through memory. */
+static inline int chol6_factor(double *a)
+{
+    double ridge = 0;
+    _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) ridge += a[i * 6 + i];
+    ridge = ridge * 1e-12 / 6;
+    _Pragma("GCC unroll 6") for (int j = 0; j < 6; j++) {
+        double d = a[j * 6 + j] + ridge;
+        _Pragma("GCC unroll 6") for (int k = 0; k < j; k++) d -= a[j * 6 + k] * a[j * 6 + k];
+        if (!(d > 0)) return -1;
+        d = sqrt(d);
+        a[j * 6 + j] = d;
+        _Pragma("GCC unroll 6") for (int i = j + 1; i < 6; i++) {
+            double s = a[i * 6 + j];
+            _Pragma("GCC unroll 6") for (int k = 0; k < j; k++) s -= a[i * 6 + k] * a[j * 6 + k];
+            a[i * 6 + j] = s / d;
+        }
+    }
+    return 0;
+}
+
+static inline void chol6_solve(const double *l, const double *b, double *x)
+{
+    double y[6];
+    _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) {
+        double s = b[i];
+        _Pragma("GCC unroll 6") for (int k = 0; k < i; k++) s -= l[i * 6 + k] * y[k];
+        y[i] = s / l[i * 6 + i];
+    }
+    _Pragma("GCC unroll 6") for (int i = 5; i >= 0; i--) {
+        double s = y[i];
+        _Pragma("GCC unroll 6") for (int k = i + 1; k < 6; k++) s -= l[k * 6 + i] * x[k];
+        x[i] = s / l[i * 6 + i];
+    }
+}
+
+/* (A^-1)_cc from the factor l of chol6_factor: chol6_solve's x[c] for b = e_c, bit for bit. Its
  * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
  * sums start at c; the backward pass stops at c, which x[c] alone needs. */
-static double inv_diag(const double *l, int c)
+static inline double inv_diag(const double *l, int c)
 {
-    const int n = 6;
     double y[6], x[6];
-    y[c] = 1 / l[c * n + c];
-    for (int i = c + 1; i < n; i++) {
+    y[c] = 1 / l[c * 6 + c];
+    _Pragma("GCC unroll 6") for (int i = c + 1; i < 6; i++) {
         double s = 0;
-        for (int k = c; k < i; k++) s -= l[i * n + k] * y[k];
-        y[i] = s / l[i * n + i];
+        _Pragma("GCC unroll 6") for (int k = c; k < i; k++) s -= l[i * 6 + k] * y[k];
+        y[i] = s / l[i * 6 + i];
     }
-    for (int i = n - 1; i >= c; i--) {
+    _Pragma("GCC unroll 6") for (int i = 5; i >= c; i--) {
         double s = y[i];
-        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
-        x[i] = s / l[i * n + i];
+        _Pragma("GCC unroll 6") for (int k = i + 1; k < 6; k++) s -= l[k * 6 + i] * x[k];
+        x[i] = s / l[i * 6 + i];
     }
     return x[c];
 }
@@ -146,9 +183,9 @@ static double curvedness(double *d, size_t m, double r, double *out_s2)
     A[24] = s32_40[1], A[25] = s41_42[0], A[26] = s41_42[1], A[27] = s50_51[1], A[28] = s52_53[0];
     A[30] = s50_51[0], A[31] = s50_51[1], A[32] = s52_53[0], A[33] = s52_53[1], A[34] = s54_55[0], A[35] = s54_55[1];
     *out_s2 = 0;
-    if (rs__chol_factor(A, 6) < 0) return 0;
+    if (chol6_factor(A) < 0) return 0;
     double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
-    rs__chol_solve(A, B, q, 6);
+    chol6_solve(A, B, q);
     double rss = 0;
     for (size_t a = 0; a < 3 * m; a += 3) {   /* the fit's terms summed from 0 in the basis' order */
         double x = d[a], y = d[a + 1];

@@ -280,10 +280,8 @@ size_t rs__weight_ring(uint32_t *out, const uint32_t *nbr, size_t k, size_t i, c
                 if (!active || active[row[t]]) m = ring_add(seen, out, m, nbr[(size_t)row[t] * k + u]);
         return m;
     }
-    for (size_t t = 1; t < k; t++) {
-        rows[nr] = &nbr[(size_t)row[t] * k];
-        nr += !active || active[row[t]];
-    }
+    for (size_t t = 1; t < k; t++)   /* a branch (nearly always taken), not a sum of flags: it lets */
+        if (!active || active[row[t]]) rows[nr++] = &nbr[(size_t)row[t] * k];   /* the rows load early */
     for (size_t u = k - 1; u > 0 && m < cap; u--)
         for (size_t t = 0; t < nr && m < cap; t++) m = ring_add(seen, out, m, rows[t][u]);
     return m;

@@ -188,9 +188,10 @@ static void test_weight_quadric_noise(void)
 }
 
 /* The squared bend and residual variance of the points set[0..m) as weight.c's header defines them,
- * computed plainly: the frame of rs__eig3 of the covariance of the points about their centroid,
- * scaled by r (the largest distance from set[0]); the normal equations of the quadric summed
- * entry by entry and solved by rs__solve_spd; the variances' diagonal by solving for unit vectors. */
+ * computed plainly: the normal of rs__eig3 of the covariance of the points about their centroid,
+ * scaled by r (the largest distance from set[0]), the tangent axes from the coordinate axis least
+ * along it; the normal equations of the quadric summed entry by entry and solved by rs__solve_spd;
+ * the variances' diagonal by solving for unit vectors. */
 static double ref_c2(const double *xyz, const uint32_t *set, size_t m, double *out_s2)
 {
     double r = 0, mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9], loc[64][3];
@@ -206,6 +207,11 @@ static double ref_c2(const double *xyz, const uint32_t *set, size_t m, double *o
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++) cov[3 * i + j] += loc[a][i] * loc[a][j];
     rs__eig3(cov, w, v);
+    int ax = fabs(v[0]) <= fabs(v[1]) && fabs(v[0]) <= fabs(v[2]) ? 0 : fabs(v[1]) <= fabs(v[2]) ? 1 : 2;
+    double tn = 0;
+    for (int d = 0; d < 3; d++) v[3 + d] = (d == ax) - v[ax] * v[d], tn += v[3 + d] * v[3 + d];
+    for (int d = 0; d < 3; d++) v[3 + d] /= sqrt(tn);
+    v[6] = v[1] * v[5] - v[2] * v[4], v[7] = v[2] * v[3] - v[0] * v[5], v[8] = v[0] * v[4] - v[1] * v[3];
     double A[36] = {0}, B[6] = {0}, phi[64][6], z[64], q[6];
     for (size_t a = 0; a < m; a++) {
         double x = 0, y = 0;

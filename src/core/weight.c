@@ -27,7 +27,7 @@
  *
  * The bend is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the point's 2-ring (rs__weight_ring: its kNN row and the farther entries of its neighbours'
- * rows, RS__WEIGHT_RING points) in their PCA frame. Over the kNN row alone, scanner noise swamps the
+ * rows, RS__WEIGHT_RING points) about their PCA normal. Over the kNN row alone, scanner noise swamps the
  * bend: after the discount below it was 0 at 98% of the merged bunny scans' points, so the density
  * there followed only the floor. A coefficient's noise variance goes as sigma^2 / (m r^4), so twice
  * the points over a sqrt(2) times larger radius divide the noise's share by about 8 (bench/history.md:
@@ -115,6 +115,19 @@ static inline double inv_diag(const double *l, int c)
     return x[c];
 }
 
+/* v[3..6) and v[6..9): unit tangent axes for the unit normal v[0..3), the coordinate axis least along
+ * it made orthogonal to it, then the normal times that. */
+static void tangent_axes(double *v)
+{
+    int ax = fabs(v[0]) <= fabs(v[1]) && fabs(v[0]) <= fabs(v[2]) ? 0 : fabs(v[1]) <= fabs(v[2]) ? 1 : 2;
+    double t[3] = {0, 0, 0};
+    t[ax] = 1;
+    for (int k = 0; k < 3; k++) t[k] -= v[ax] * v[k];
+    double tn = sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+    for (int k = 0; k < 3; k++) v[3 + k] = t[k] / tn;
+    v[6] = v[1] * v[5] - v[2] * v[4], v[7] = v[2] * v[3] - v[0] * v[5], v[8] = v[0] * v[4] - v[1] * v[3];
+}
+
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
  * exceeds the bend) of the m points d[3a..3a+3), a < m (m >= 7; offsets from the first, d[0..3) = 0),
  * around their centroid, r > 0 the neighbourhood radius (coordinates are scaled by it). d is
@@ -153,7 +166,13 @@ static double curvedness(double *d, size_t m, double r, double *out_s2)
     }
     double c01 = c00_01[1], c02 = c02_22[0], c12 = c11_12[1];
     double cov[9] = {c00_01[0], c01, c02, c01, c11_12[0], c12, c02, c12, c02_22[1]}, w[3], v[9];
-    rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
+    /* The frame: the PCA normal in closed form (Jacobi where that is not defined: a repeated smallest
+     * eigenvalue) and any two tangent axes. The bend and the residuals do not change under a turn
+     * about the normal, the noise discount hardly (it leaves out the covariance of a and c): the
+     * same error as with Jacobi's axes on the shared models, at 15% less of the fit's time
+     * (bench/history.md). */
+    if (rs__eig3_min(cov, v) == 0) tangent_axes(v);
+    else rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
     /* The normal equations' lower triangle (the factor reads no other). The basis is
      * (x^2, xy, y^2, x, y, 1): a row times the constant 1 is the row itself, and the sums of x x,
      * y x and y y are those of the basis' x^2, xy and y^2 (the same products). The frame's

@@ -27,7 +27,7 @@
  *
  * The bend is measured from a least-squares quadric z = a x^2 + b xy + c y^2 + d x + e y + f
  * over the point's 2-ring (rs__weight_ring: its kNN row and the farther entries of its neighbours'
- * rows, RS__WEIGHT_RING points) in their PCA frame. Over the kNN row alone, scanner noise swamps the
+ * rows, RS__WEIGHT_RING points) about their PCA normal. Over the kNN row alone, scanner noise swamps the
  * bend: after the discount below it was 0 at 98% of the merged bunny scans' points, so the density
  * there followed only the floor. A coefficient's noise variance goes as sigma^2 / (m r^4), so twice
  * the points over a sqrt(2) times larger radius divide the noise's share by about 8 (bench/history.md:
@@ -53,84 +53,163 @@
  * with noise of half the point spacing: 1.18 times the splats of a clean one, 1.9 times with 1). */
 #define NOISE_DISCOUNT 3.0
 
-/* (A^-1)_cc from the factor l of rs__chol_factor: rs__chol_solve's x[c] for b = e_c, bit for bit. Its
+/* Two doubles, for sums that the compiler keeps in one SSE2 register (GCC and Clang vectors:
+ * element-wise IEEE operations, a scalar operand broadcast). */
+typedef double v2d __attribute__((vector_size(16)));
+
+/* rs__chol_factor and rs__chol_solve for n = 6, the same operations in the same order, with their
+ * loops unrolled so that the factor stays in registers: their chains of divisions and square roots
+ * no longer pass through memory. */
+static inline int chol6_factor(double *a)
+{
+    double ridge = 0;
+    _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) ridge += a[i * 6 + i];
+    ridge = ridge * 1e-12 / 6;
+    _Pragma("GCC unroll 6") for (int j = 0; j < 6; j++) {
+        double d = a[j * 6 + j] + ridge;
+        _Pragma("GCC unroll 6") for (int k = 0; k < j; k++) d -= a[j * 6 + k] * a[j * 6 + k];
+        if (!(d > 0)) return -1;
+        d = sqrt(d);
+        a[j * 6 + j] = d;
+        _Pragma("GCC unroll 6") for (int i = j + 1; i < 6; i++) {
+            double s = a[i * 6 + j];
+            _Pragma("GCC unroll 6") for (int k = 0; k < j; k++) s -= a[i * 6 + k] * a[j * 6 + k];
+            a[i * 6 + j] = s / d;
+        }
+    }
+    return 0;
+}
+
+static inline void chol6_solve(const double *l, const double *b, double *x)
+{
+    double y[6];
+    _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) {
+        double s = b[i];
+        _Pragma("GCC unroll 6") for (int k = 0; k < i; k++) s -= l[i * 6 + k] * y[k];
+        y[i] = s / l[i * 6 + i];
+    }
+    _Pragma("GCC unroll 6") for (int i = 5; i >= 0; i--) {
+        double s = y[i];
+        _Pragma("GCC unroll 6") for (int k = i + 1; k < 6; k++) s -= l[k * 6 + i] * x[k];
+        x[i] = s / l[i * 6 + i];
+    }
+}
+
+/* (A^-1)_cc from the factor l of chol6_factor: chol6_solve's x[c] for b = e_c, bit for bit. Its
  * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
  * sums start at c; the backward pass stops at c, which x[c] alone needs. */
-static double inv_diag(const double *l, int c)
+static inline double inv_diag(const double *l, int c)
 {
-    const int n = 6;
     double y[6], x[6];
-    y[c] = 1 / l[c * n + c];
-    for (int i = c + 1; i < n; i++) {
+    y[c] = 1 / l[c * 6 + c];
+    _Pragma("GCC unroll 6") for (int i = c + 1; i < 6; i++) {
         double s = 0;
-        for (int k = c; k < i; k++) s -= l[i * n + k] * y[k];
-        y[i] = s / l[i * n + i];
+        _Pragma("GCC unroll 6") for (int k = c; k < i; k++) s -= l[i * 6 + k] * y[k];
+        y[i] = s / l[i * 6 + i];
     }
-    for (int i = n - 1; i >= c; i--) {
+    _Pragma("GCC unroll 6") for (int i = 5; i >= c; i--) {
         double s = y[i];
-        for (int k = i + 1; k < n; k++) s -= l[k * n + i] * x[k];
-        x[i] = s / l[i * n + i];
+        _Pragma("GCC unroll 6") for (int k = i + 1; k < 6; k++) s -= l[k * 6 + i] * x[k];
+        x[i] = s / l[i * 6 + i];
     }
     return x[c];
 }
 
-/* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
- * exceeds the bend) of the points nb[0..m) around their centroid, m >= 7, r > 0 the neighbourhood
- * radius (coordinates are scaled by it). */
-static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double r, double *out_s2)
+/* v[3..6) and v[6..9): unit tangent axes for the unit normal v[0..3), the coordinate axis least along
+ * it made orthogonal to it, then the normal times that. */
+static void tangent_axes(double *v)
 {
-    double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
-    const double *o = &xyz[3 * (size_t)nb[0]];
-    for (size_t a = 0; a < m; a++)
-        for (int d = 0; d < 3; d++) mean[d] += (xyz[3 * (size_t)nb[a] + d] - o[d]) / (double)m;
-    double loc[FIT_K_MAX][3];   /* written in place, not through a copy: no store-forwarding stalls */
-    for (size_t a = 0; a < m; a++) {
-        double *p = loc[a];
-        for (int d = 0; d < 3; d++) p[d] = (xyz[3 * (size_t)nb[a] + d] - o[d] - mean[d]) / r;
-        for (int i = 0; i < 3; i++)   /* the upper triangle, mirrored below */
-            for (int j = i; j < 3; j++) cov[i * 3 + j] += p[i] * p[j];
+    int ax = fabs(v[0]) <= fabs(v[1]) && fabs(v[0]) <= fabs(v[2]) ? 0 : fabs(v[1]) <= fabs(v[2]) ? 1 : 2;
+    double t[3] = {0, 0, 0};
+    t[ax] = 1;
+    for (int k = 0; k < 3; k++) t[k] -= v[ax] * v[k];
+    double tn = sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]);
+    for (int k = 0; k < 3; k++) v[3 + k] = t[k] / tn;
+    v[6] = v[1] * v[5] - v[2] * v[4], v[7] = v[2] * v[3] - v[0] * v[5], v[8] = v[0] * v[4] - v[1] * v[3];
+}
+
+/* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
+ * exceeds the bend) of the m points d[3a..3a+3), a < m (m >= 7; offsets from the first, d[0..3) = 0),
+ * around their centroid, r > 0 the neighbourhood radius (coordinates are scaled by it). d is
+ * overwritten.
+ *
+ * Bit for bit the plain loops over the points with their sums through arrays, only cheaper: every
+ * sum is a local, so the compiler keeps it in a register, and two sums share an SSE2 register where
+ * their terms pair up (each lane is its scalar sum, term for term: a product's factors commute
+ * exactly); dividing by m is multiplying by 1 / m when m is a power of two (both are the exact
+ * quotient, rounded once), which the 2-ring's 32 points are; the divisions by r, which bound their
+ * loop, go two to an instruction. */
+static double curvedness(double *d, size_t m, double r, double *out_s2)
+{
+    double g0 = 0, g1 = 0, g2 = 0;
+    if ((m & (m - 1)) == 0) {
+        const double inv = 1.0 / (double)m;
+        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] * inv, g1 += d[a + 1] * inv, g2 += d[a + 2] * inv;
+    } else {
+        const double dm = (double)m;
+        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] / dm, g1 += d[a + 1] / dm, g2 += d[a + 2] / dm;
     }
-    cov[3] = cov[1], cov[6] = cov[2], cov[7] = cov[5];
-    rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
-    double A[36] = {0}, B[6], phi[FIT_K_MAX][6], z[FIT_K_MAX];
-    /* The normal equations' lower triangle (the factor reads no other) summed in named locals rather
-     * than through A, which kept every sum in memory: the same sums in the same order, bit for bit.
-     * The basis is (x^2, xy, y^2, x, y, 1), so a row times the constant 1 is the row itself. */
-    double s00 = 0, s10 = 0, s11 = 0, s20 = 0, s21 = 0, s22 = 0, s30 = 0, s31 = 0, s32 = 0, s33 = 0;
-    double s40 = 0, s41 = 0, s42 = 0, s43 = 0, s44 = 0, s50 = 0, s51 = 0, s52 = 0, s53 = 0, s54 = 0;
-    double s55 = 0, b0 = 0, b1 = 0, b2 = 0, b3 = 0, b4 = 0, b5 = 0;
-    for (size_t a = 0; a < m; a++) {
-        const double *p = loc[a];
-        double x = p[0] * v[3] + p[1] * v[4] + p[2] * v[5];
-        double y = p[0] * v[6] + p[1] * v[7] + p[2] * v[8];
-        double *f = phi[a], za = p[0] * v[0] + p[1] * v[1] + p[2] * v[2];
-        double f0 = x * x, f1 = x * y, f2 = y * y;
-        z[a] = za;
-        f[0] = f0, f[1] = f1, f[2] = f2, f[3] = x, f[4] = y, f[5] = 1.0;
-        b0 += f0 * za, b1 += f1 * za, b2 += f2 * za, b3 += x * za, b4 += y * za, b5 += 1.0 * za;
-        s00 += f0 * f0;
-        s10 += f1 * f0, s11 += f1 * f1;
-        s20 += f2 * f0, s21 += f2 * f1, s22 += f2 * f2;
-        s30 += x * f0, s31 += x * f1, s32 += x * f2, s33 += x * x;
-        s40 += y * f0, s41 += y * f1, s42 += y * f2, s43 += y * x, s44 += y * y;
-        s50 += 1.0 * f0, s51 += 1.0 * f1, s52 += 1.0 * f2, s53 += 1.0 * x, s54 += 1.0 * y, s55 += 1.0 * 1.0;
+    /* Centred and scaled, two points an iteration: coordinate pairs (0, 1), (2, 0), (1, 2). */
+    const v2d g01 = {g0, g1}, g20 = {g2, g0}, g12 = {g1, g2};
+    size_t e = 0;
+    for (; e + 6 <= 3 * m; e += 6) {
+        v2d u = {d[e], d[e + 1]}, w = {d[e + 2], d[e + 3]}, z = {d[e + 4], d[e + 5]};
+        u = (u - g01) / r, w = (w - g20) / r, z = (z - g12) / r;
+        d[e] = u[0], d[e + 1] = u[1], d[e + 2] = w[0], d[e + 3] = w[1], d[e + 4] = z[0], d[e + 5] = z[1];
     }
-    B[0] = b0, B[1] = b1, B[2] = b2, B[3] = b3, B[4] = b4, B[5] = b5;
-    A[0] = s00;
-    A[6] = s10, A[7] = s11;
-    A[12] = s20, A[13] = s21, A[14] = s22;
-    A[18] = s30, A[19] = s31, A[20] = s32, A[21] = s33;
-    A[24] = s40, A[25] = s41, A[26] = s42, A[27] = s43, A[28] = s44;
-    A[30] = s50, A[31] = s51, A[32] = s52, A[33] = s53, A[34] = s54, A[35] = s55;
-    double q[6];
+    if (e < 3 * m) d[e] = (d[e] - g0) / r, d[e + 1] = (d[e + 1] - g1) / r, d[e + 2] = (d[e + 2] - g2) / r;
+    v2d c00_01 = {0, 0}, c11_12 = {0, 0}, c02_22 = {0, 0};   /* the covariance's upper triangle */
+    for (size_t a = 0; a < 3 * m; a += 3) {
+        const double *p = &d[a];
+        v2d p01 = {p[0], p[1]}, p12 = {p[1], p[2]}, p02 = {p[0], p[2]};
+        c00_01 += p[0] * p01, c11_12 += p[1] * p12, c02_22 += p[2] * p02;
+    }
+    double c01 = c00_01[1], c02 = c02_22[0], c12 = c11_12[1];
+    double cov[9] = {c00_01[0], c01, c02, c01, c11_12[0], c12, c02, c12, c02_22[1]}, w[3], v[9];
+    /* The frame: the PCA normal in closed form (Jacobi where that is not defined: a repeated smallest
+     * eigenvalue) and any two tangent axes. The bend and the residuals do not change under a turn
+     * about the normal, the noise discount hardly (it leaves out the covariance of a and c): the
+     * same error as with Jacobi's axes on the shared models, at 15% less of the fit's time
+     * (bench/history.md). */
+    if (rs__eig3_min(cov, v) == 0) tangent_axes(v);
+    else rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
+    /* The normal equations' lower triangle (the factor reads no other). The basis is
+     * (x^2, xy, y^2, x, y, 1): a row times the constant 1 is the row itself, and the sums of x x,
+     * y x and y y are those of the basis' x^2, xy and y^2 (the same products). The frame's
+     * coordinates (x, y, z) overwrite d, for the residuals. */
+    const v2d t0 = {v[3], v[6]}, t1 = {v[4], v[7]}, t2 = {v[5], v[8]};
+    v2d s00_10 = {0, 0}, s11_21 = {0, 0}, s20_22 = {0, 0}, s30_31 = {0, 0}, s32_40 = {0, 0};
+    v2d s41_42 = {0, 0}, s50_51 = {0, 0}, s52_53 = {0, 0}, s54_55 = {0, 0};
+    v2d b0_1 = {0, 0}, b2_3 = {0, 0}, b4_5 = {0, 0};
+    for (size_t a = 0; a < 3 * m; a += 3) {
+        double *p = &d[a];
+        v2d xy = p[0] * t0 + p[1] * t1 + p[2] * t2;
+        double z = p[0] * v[0] + p[1] * v[1] + p[2] * v[2], x = xy[0], y = xy[1];
+        v2d f01 = x * xy;   /* (x^2, xy) */
+        double f0 = f01[0], f1 = f01[1], f2 = y * y;
+        v2d f12 = {f1, f2}, f02 = {f0, f2}, f2x = {f2, x}, f20 = {f2, f0}, y1 = {y, 1.0};
+        p[0] = x, p[1] = y, p[2] = z;
+        s00_10 += f0 * f01, s11_21 += f1 * f12, s20_22 += f2 * f02;
+        s30_31 += x * f01, s32_40 += xy * f20, s41_42 += y * f12;
+        s50_51 += f01, s52_53 += f2x, s54_55 += y1;
+        b0_1 += z * f01, b2_3 += z * f2x, b4_5 += z * y1;
+    }
+    double A[36] = {0}, B[6] = {b0_1[0], b0_1[1], b2_3[0], b2_3[1], b4_5[0], b4_5[1]}, q[6];
+    A[0] = s00_10[0];
+    A[6] = s00_10[1], A[7] = s11_21[0];
+    A[12] = s20_22[0], A[13] = s11_21[1], A[14] = s20_22[1];
+    A[18] = s30_31[0], A[19] = s30_31[1], A[20] = s32_40[0], A[21] = s50_51[0];
+    A[24] = s32_40[1], A[25] = s41_42[0], A[26] = s41_42[1], A[27] = s50_51[1], A[28] = s52_53[0];
+    A[30] = s50_51[0], A[31] = s50_51[1], A[32] = s52_53[0], A[33] = s52_53[1], A[34] = s54_55[0], A[35] = s54_55[1];
     *out_s2 = 0;
-    if (rs__chol_factor(A, 6) < 0) return 0;
-    rs__chol_solve(A, B, q, 6);
+    if (chol6_factor(A) < 0) return 0;
+    double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
+    chol6_solve(A, B, q);
     double rss = 0;
-    for (size_t a = 0; a < m; a++) {
-        double fit = 0;
-        for (int i = 0; i < 6; i++) fit += q[i] * phi[a][i];
-        rss += (z[a] - fit) * (z[a] - fit);
+    for (size_t a = 0; a < 3 * m; a += 3) {   /* the fit's terms summed from 0 in the basis' order */
+        double x = d[a], y = d[a + 1];
+        double fit = 0 + q[0] * (x * x) + q[1] * (x * y) + q[2] * (y * y) + q[3] * x + q[4] * y + q[5];
+        rss += (d[a + 2] - fit) * (d[a + 2] - fit);
     }
     double s2 = rss / (double)(m - 6);
     *out_s2 = s2 * r * r;
@@ -138,66 +217,92 @@ static double curvedness(const double *xyz, const uint32_t *nb, size_t m, double
      * k1^2 + k2^2 = 4a^2 + 2b^2 + 4c^2 and H = a + c; the noise inflation of each by the coefficients'
      * variances (the covariance of a and c left out). */
     double f2 = 4 * q[0] * q[0] + 2 * q[1] * q[1] + 4 * q[2] * q[2], m2 = 2 * (q[0] + q[2]) * (q[0] + q[2]);
-    double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
     double nf = s2 * (4 * v0 + 2 * v1 + 4 * v2), nm = s2 * 2 * (v0 + v2);
     double h2 = (1 - MEAN_SHARE) * f2 + MEAN_SHARE * m2, noise = (1 - MEAN_SHARE) * nf + MEAN_SHARE * nm;
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
+/* d[3a..3a+3) = pts[set[a]] - pts[set[0]] for a < m; returns the largest squared length of them. */
+static double gather(double *d, const double *pts, const uint32_t *set, size_t m)
+{
+    const double *o = &pts[3 * (size_t)set[0]];
+    double r2 = 0;
+    for (size_t a = 0; a < m; a++) {
+        const double *q = &pts[3 * (size_t)set[a]];
+        double d0 = q[0] - o[0], d1 = q[1] - o[1], d2 = q[2] - o[2];
+        d[3 * a] = d0, d[3 * a + 1] = d1, d[3 * a + 2] = d2;
+        double l2 = d0 * d0 + d1 * d1 + d2 * d2;   /* |o - q|^2 bit for bit: negation is exact */
+        r2 = RS_MAX(r2, l2);
+    }
+    return r2;
+}
+
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
-    uint32_t nb[FIT_K_MAX];
+    double d[3 * FIT_K_MAX];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
         const uint32_t *row = &rows[t * k];
         const double *p = &pts[3 * (size_t)row[0]], *q = &pts[3 * (size_t)row[k - 1]];
         double r = sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
-        for (size_t a = 0; a < m; a++) nb[a] = row[a];
         out_r[t] = (float)r;
         double s2 = 0;
-        out_c2[t] = m >= 7 && r > 0 ? (float)curvedness(pts, nb, m, r, &s2) : 0.0f;
+        if (m >= 7 && r > 0) {
+            gather(d, pts, row, m);
+            out_c2[t] = (float)curvedness(d, m, r, &s2);
+        } else {
+            out_c2[t] = 0.0f;
+        }
         if (out_s2) out_s2[t] = (float)s2;
     }
 }
 
 void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
 {
-    const double *p = &pts[3 * (size_t)set[0]];
-    double r2 = 0;
-    for (size_t a = 1; a < m; a++) {
-        const double *q = &pts[3 * (size_t)set[a]];
-        r2 = RS_MAX(r2, (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
-    }
-    double s2 = 0, r = sqrt(r2);
-    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(pts, set, m, r, &s2) : 0.0f;
+    double d[3 * FIT_K_MAX];
+    double s2 = 0, r = sqrt(gather(d, pts, set, m));
+    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(d, m, r, &s2) : 0.0f;
     *out_s2 = (float)s2;
 }
 
-#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full */
+#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full, rarely a collision */
 
-/* Appends q to out[0..*m) unless seen holds it (then nothing). */
-static void ring_add(uint32_t *seen, uint32_t *out, size_t *m, uint32_t q)
+/* Appends q to out[0..m) unless seen holds it, and returns the new count; out[m] is written either
+ * way (m < the room of out). Branch-free but for collisions: whether q is new follows no pattern, and
+ * a branch on it mispredicted. */
+static size_t ring_add(uint32_t *seen, uint32_t *out, size_t m, uint32_t q)
 {
     uint32_t h = (q * 2654435761u) >> 24;
-    while (seen[h] != UINT32_MAX && seen[h] != q) h = (h + 1) & (RING_SLOTS - 1);
-    if (seen[h] == q) return;
+    /* The slot is taken by another key iff s + 1 (0 for an empty slot) and s ^ q are both non-zero:
+     * one test of their product (exact in 64 bits), where two comparisons became a branch on each. */
+    for (uint32_t s = seen[h]; (uint64_t)(uint32_t)(s + 1u) * (s ^ q) != 0; s = seen[h]) h = (h + 1) & (RING_SLOTS - 1);
+    size_t fresh = seen[h] != q;
     seen[h] = q;
-    out[(*m)++] = q;
+    out[m] = q;
+    return m + fresh;
 }
 
 size_t rs__weight_ring(uint32_t *out, const uint32_t *nbr, size_t k, size_t i, const uint8_t *active, size_t cap)
 {
     uint32_t seen[RING_SLOTS];
+    const uint32_t *rows[RS__KNN_MAX];   /* the rows of the active neighbours, in row order */
     memset(seen, 0xff, sizeof seen);
     cap = RS_MIN(cap, (size_t)FIT_K_MAX);
     const uint32_t *row = &nbr[i * k];
-    size_t m = 0;
-    for (size_t t = 0; t < k && m < cap; t++) ring_add(seen, out, &m, row[t]);
+    size_t m = 0, nr = 0;
+    for (size_t t = 0; t < k && m < cap; t++) m = ring_add(seen, out, m, row[t]);
     /* Round robin over the neighbours, farthest entries of their rows first: the ring grows outward
      * evenly on every side rather than toward the nearest neighbour's. */
+    if (k > RS__KNN_MAX) {   /* rows longer than the kNN's: the flags read in the loop */
+        for (size_t u = k - 1; u > 0 && m < cap; u--)
+            for (size_t t = 1; t < k && m < cap; t++)
+                if (!active || active[row[t]]) m = ring_add(seen, out, m, nbr[(size_t)row[t] * k + u]);
+        return m;
+    }
+    for (size_t t = 1; t < k; t++)   /* a branch (nearly always taken), not a sum of flags: it lets */
+        if (!active || active[row[t]]) rows[nr++] = &nbr[(size_t)row[t] * k];   /* the rows load early */
     for (size_t u = k - 1; u > 0 && m < cap; u--)
-        for (size_t t = 1; t < k && m < cap; t++)
-            if (!active || active[row[t]]) ring_add(seen, out, &m, nbr[(size_t)row[t] * k + u]);
+        for (size_t t = 0; t < nr && m < cap; t++) m = ring_add(seen, out, m, rows[t][u]);
     return m;
 }
 

@@ -373,15 +373,18 @@ void rs__rmap_free(rs__rmap *m)
     memset(m, 0, sizeof *m);
 }
 
+/* Cell index of coordinate x along axis d, x clamped into the box. */
+static int rmap_index(const rs__rmap *m, int d, double x)
+{
+    double f = floor((x - m->box.lo[d]) / m->cell);
+    return f < 0 ? 0 : f >= m->dim[d] ? m->dim[d] - 1 : (int)f;
+}
+
 /* Cell of p, p clamped into the box. */
 static size_t rmap_cell(const rs__rmap *m, const double p[3])
 {
     size_t c = 0;
-    for (int d = 2; d >= 0; d--) {
-        double x = floor((p[d] - m->box.lo[d]) / m->cell);
-        int i = x < 0 ? 0 : x >= m->dim[d] ? m->dim[d] - 1 : (int)x;
-        c = c * (size_t)m->dim[d] + (size_t)i;
-    }
+    for (int d = 2; d >= 0; d--) c = c * (size_t)m->dim[d] + (size_t)rmap_index(m, d, p[d]);
     return c;
 }
 
@@ -397,6 +400,27 @@ double rs__rmap_max(const rs__rmap *m)
 {
     float x = 0;
     for (size_t c = 0; c < m->cells; c++) x = RS_MAX(x, m->r[c]);
+    return x;
+}
+
+double rs__rmap_region_max(const rs__rmap *m, const rs__box *region, int *empty)
+{
+    int lo[3], hi[3];
+    *empty = 0;
+    if (!m->r) return *empty = 1, 0.0;
+    for (int d = 0; d < 3; d++) {   /* rounding of the region's bounds: one cell of slack each side */
+        lo[d] = RS_MAX(0, rmap_index(m, d, RS_MIN(region->lo[d], region->hi[d])) - 1);
+        hi[d] = RS_MIN(m->dim[d] - 1, rmap_index(m, d, RS_MAX(region->lo[d], region->hi[d])) + 1);
+    }
+    float x = 0;
+    for (int k = lo[2]; k <= hi[2]; k++)
+        for (int j = lo[1]; j <= hi[1]; j++) {
+            const float *row = &m->r[((size_t)k * (size_t)m->dim[1] + (size_t)j) * (size_t)m->dim[0]];
+            for (int i = lo[0]; i <= hi[0]; i++) {
+                x = RS_MAX(x, row[i]);
+                *empty |= row[i] == 0;
+            }
+        }
     return x;
 }
 

@@ -171,6 +171,10 @@ void rs__rmap_add(rs__rmap *m, const double p[3], float r);
 double rs__rmap_get(const rs__rmap *m, const double p[3]);
 /* Largest radius of the map. */
 double rs__rmap_max(const rs__rmap *m);
+/* Largest radius of the cells that a point of region may take (clamped into the map's box, as
+ * rs__rmap_get does), with one cell of slack each side for the rounding of the region's bounds;
+ * *empty = 1 if one of those cells is 0 (or the map is empty). */
+double rs__rmap_region_max(const rs__rmap *m, const rs__box *region, int *empty);
 
 /* Distance from p to the nearest face of box b that another tile lies behind (faces on the bounding
  * box bbox have no neighbour). */

@@ -53,7 +53,6 @@ typedef struct probes {
     rs__rmap map;
     double r99;                /* 99th percentile of the probes' radii */
     double wmax;               /* the widest halo any cell asks for */
-    double scale;              /* applied to every halo width (below 1 when the halo was too big) */
     size_t cap;                /* most core + halo points */
 } probes;
 
@@ -119,37 +118,124 @@ static double probes_radius(const probes *pr, const double q[3])
     return r > 0 ? r : pr->r99;
 }
 
-/* Append the points of stream st to b; with near != NULL only the halo of box near: points within the
- * halo width of the local kNN radius, the smaller of the tile's side (pr) and twice the sample's
- * estimate on the point's side (theirs). A single width for the tile would be set by its sparsest
- * part and drag a dense neighbour's points in by the million (a statue beside a sparse floor). */
-static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs__box *near, const probes *pr,
-                       const rs__rmap *theirs, unsigned char *attr)
+/* Append the core points of stream st to b, with their attribute rows into attr (rows for the points
+ * from b->n on; NULL: none). */
+static int read_core(tile_job *j, const rs__pstream *st, rs__pbuf *b, unsigned char *attr)
 {
     rs__run *R = j->R;
-    const rs_params *p = &R->ctx->params;
     int wn = R->part.with_normals;
-    double wmax = pr ? pr->wmax : 0;
     for (size_t c = 0; c < st->chunk_count; c++) {
         const rs__chunk *ch = &st->chunks[c];
         if (rs__cancelled(&j->w->wctx)) return RS_EINTERRUPTED;
         RS_TRY(rs__pbuf_reserve(b, b->n + ch->count, wn));
-        if (!near) {   /* core points: with their attribute rows (attr: rows for the points from b->n on) */
-            RS_TRY(rs__spill_read_attrs(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL,
-                                        attr));
-            b->n += ch->count;
-            if (attr) attr += (size_t)ch->count * R->part.attr.stride;
-            continue;
-        }
+        RS_TRY(rs__spill_read_attrs(R->part.tiles_spill, &j->w->coder, ch, &b->xyz[3 * b->n], wn ? &b->nrm[3 * b->n] : NULL,
+                                    attr));
+        b->n += ch->count;
+        if (attr) attr += (size_t)ch->count * R->part.attr.stride;
+    }
+    return 0;
+}
+
+/* The halo of a tile: the neighbours' points within the halo width of the local kNN radius, the
+ * smaller of the tile's side (the probes) and twice the sample's estimate on the point's side. A
+ * single width for the tile would be set by its sparsest part and drag a dense neighbour's points
+ * in by the million (a statue beside a sparse floor). Where the halo exceeds the tile's plan every
+ * width shrinks by HALO_NARROW, as often as it takes: the read at scale 1 counts, per scale level,
+ * the points taken at that level but not at the next, which gives the level at once, and a second
+ * read takes the points of that level (rather than one read per level). */
+#define HALO_NARROW 0.7
+
+typedef struct halo_read {
+    const rs__box *box;        /* the tile's */
+    const probes *pr;
+    double *scales;            /* scales[l] = HALO_NARROW^l by repeated products, to the last that changes */
+    size_t levels;
+    size_t level;              /* the scale being read */
+    uint64_t *hist;            /* per level: points taken at it but not at the next (first read), or NULL */
+    uint64_t over;             /* points taken beyond the cap, not stored */
+    int grow;                  /* take points beyond the cap (at the last level, where narrowing ends) */
+} halo_read;
+
+static int halo_read_init(halo_read *h, const rs__box *box, const probes *pr)
+{
+    memset(h, 0, sizeof *h);
+    h->box = box, h->pr = pr;
+    size_t n = 1;
+    for (double s = 1.0; s * HALO_NARROW != s; s *= HALO_NARROW) n++;   /* the products end at 0 or the least subnormal */
+    h->scales = rs__malloc_array(n, sizeof *h->scales);
+    h->hist = rs__calloc_array(n, sizeof *h->hist);
+    if (!h->scales || !h->hist) return RS_ENOMEM;
+    h->scales[0] = 1.0;
+    for (h->levels = 0; h->levels + 1 < n; h->levels++) h->scales[h->levels + 1] = h->scales[h->levels] * HALO_NARROW;
+    return 0;
+}
+
+static void halo_read_free(halo_read *h)
+{
+    free(h->scales);
+    free(h->hist);
+}
+
+/* Halo width for the point q of a neighbour whose sample radii are theirs (at scale 1). */
+static double point_width(const probes *pr, const rs__rmap *theirs, const double q[3], const rs_params *p)
+{
+    double r = probes_radius(pr, q), rn = rs__rmap_get(theirs, q);
+    if (rn > 0) r = RS_MIN(r, 2.0 * rn);
+    return rs__halo_width(r, p);
+}
+
+/* A bound on the distance from the tile's box of every point of neighbour nb that the halo takes at
+ * the current level: such a point lies within scale * wmax of the box, so its radii come from the
+ * cells of the probes' map and of nb's sample map over that part of nb's box. A neighbour farther
+ * than this gives nothing, and its interior nothing unless this exceeds the shell width. */
+static double neighbour_width(const rs__run *R, const halo_read *h, uint32_t nb)
+{
+    const probes *pr = h->pr;
+    const rs__box *nbox = rs__grid_box(&R->part.grid, nb);
+    double s = h->scales[h->level], e = s * pr->wmax;
+    rs__box region;
+    for (int d = 0; d < 3; d++) {
+        region.lo[d] = RS_MAX(nbox->lo[d], h->box->lo[d] - e);
+        region.hi[d] = RS_MIN(nbox->hi[d], h->box->hi[d] + e);
+    }
+    int empty_pr, empty_nb;
+    double rp = rs__rmap_region_max(&pr->map, &region, &empty_pr);
+    if (empty_pr) rp = RS_MAX(rp, pr->r99);   /* probes_radius's fallback */
+    double rn = rs__rmap_region_max(&R->part.smaps[nb], &region, &empty_nb);
+    double r = empty_nb ? rp : RS_MIN(rp, 2.0 * rn);
+    return RS_MIN(pr->wmax, s * rs__halo_width(r, &R->ctx->params));
+}
+
+/* Append the points of neighbour stream st (sample radii theirs) that the halo takes at h's level to
+ * b, up to the cap; count the others in h->over and, on the first read, every point's deepest level
+ * in h->hist. */
+static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read *h, const rs__rmap *theirs)
+{
+    rs__run *R = j->R;
+    const rs_params *p = &R->ctx->params;
+    const probes *pr = h->pr;
+    int wn = R->part.with_normals;
+    double s = h->scales[h->level];
+    for (size_t c = 0; c < st->chunk_count; c++) {
+        const rs__chunk *ch = &st->chunks[c];
+        if (rs__cancelled(&j->w->wctx)) return RS_EINTERRUPTED;
         RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
         for (size_t i = 0; i < ch->count; i++) {
             const double *q = &j->w->tmp_xyz[3 * i];
-            double d = rs__box_dist(near, q);
-            if (d > wmax) continue;
-            double r = probes_radius(pr, q), rn = rs__rmap_get(theirs, q);
-            if (rn > 0) r = RS_MIN(r, 2.0 * rn);
-            if (d > pr->scale * rs__halo_width(r, p)) continue;
-            if (b->n == pr->cap) return 1;   /* over the cap: the caller narrows the halo */
+            double d = rs__box_dist(h->box, q);
+            if (d > pr->wmax) continue;
+            double hw = point_width(pr, theirs, q, p);
+            if (d > s * hw) continue;
+            if (h->hist) {
+                size_t l = h->level;
+                while (l < h->levels && !(d > h->scales[l + 1] * hw)) l++;
+                h->hist[l]++;
+            }
+            if (b->n >= pr->cap && !h->grow) {
+                h->over++;
+                continue;
+            }
+            if (b->n == b->cap) RS_TRY(rs__pbuf_reserve(b, b->n + 1, wn));
             memcpy(&b->xyz[3 * b->n], q, 3 * sizeof(double));
             if (wn) memcpy(&b->nrm[3 * b->n], &j->w->tmp_nrm[3 * i], 3 * sizeof(float));
             b->n++;
@@ -158,44 +244,63 @@ static int read_stream(tile_job *j, const rs__pstream *st, rs__pbuf *b, const rs
     return 0;
 }
 
+/* One read of the halo at h's level from the neighbours adj (tile order), after the core points:
+ * the interior of a neighbour if a point of it may be taken, then its shell. */
+static int halo_pass(tile_job *j, rs__pbuf *b, size_t core, halo_read *h, const uint32_t *adj, size_t adj_count)
+{
+    rs__run *R = j->R;
+    b->n = core;
+    h->over = 0;
+    for (size_t i = 0; i < adj_count; i++) {
+        uint32_t nb = adj[i];
+        double wn = neighbour_width(R, h, nb);
+        if (rs__box_gap(h->box, rs__grid_box(&R->part.grid, nb)) > wn) continue;
+        if (wn > R->part.shell_width) RS_TRY(read_halo(j, &R->part.streams[2 * nb], b, h, &R->part.smaps[nb]));
+        RS_TRY(read_halo(j, &R->part.streams[2 * nb + 1], b, h, &R->part.smaps[nb]));
+    }
+    return 0;
+}
+
 /* Core points of tile t (with their attribute rows into core_attr, if not NULL), then the halo from
- * the neighbours (tile order) within the largest halo width: their shells, or everything if that
- * width exceeds the shell width. Halo points need no attributes: they join no cluster. */
+ * the neighbours within the largest halo width. Halo points need no attributes: they join no
+ * cluster. */
 static int load_tile(tile_job *j, rs__pbuf *b, unsigned char *core_attr, double *w, uint32_t **adj, size_t *adj_count)
 {
     rs__run *R = j->R;
     uint32_t t = j->tile;
     RS_TRY(rs__pbuf_reserve(b, R->part.streams[2 * t].points + R->part.streams[2 * t + 1].points, R->part.with_normals));
-    RS_TRY(read_stream(j, &R->part.streams[2 * t], b, NULL, NULL, NULL, core_attr));
-    RS_TRY(read_stream(j, &R->part.streams[2 * t + 1], b, NULL, NULL, NULL,
-                       core_attr ? core_attr + b->n * R->part.attr.stride : NULL));
+    RS_TRY(read_core(j, &R->part.streams[2 * t], b, core_attr));
+    RS_TRY(read_core(j, &R->part.streams[2 * t + 1], b, core_attr ? core_attr + b->n * R->part.attr.stride : NULL));
     *w = 0, *adj = NULL, *adj_count = 0;
     if (R->part.grid.tile_count == 1 || b->n == 0) return 0;
     probes pr;
     memset(&pr, 0, sizeof pr);
     const rs__box *box = rs__grid_box(&R->part.grid, t);
-    int rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params, j->w->wctx.cancel);
+    halo_read h;
+    int rc = halo_read_init(&h, box, &pr);
+    if (rc == 0) rc = probes_build(&pr, box, &R->part.bbox, b, &R->ctx->params, j->w->wctx.cancel);
     *w = pr.wmax;
     if (rc == 0) rc = rs__grid_near(&R->part.grid, box, *w, t, adj, adj_count);
     /* The tile's memory was planned for tile_points * RS__HALO_FACTOR points: where a denser neighbour
-     * would exceed that, every halo width shrinks by 0.7 and the halo is read again. */
+     * would exceed that, the widths shrink (halo_read). */
     size_t core = b->n;
     pr.cap = RS_MAX((size_t)(R->tile_points * RS__HALO_FACTOR), core + core / 8);
-    pr.scale = 1.0;
     /* The whole cap at once: growing by copies would fault every page twice (untouched pages cost
      * nothing, the array is mapped). */
     if (rc == 0) rc = rs__pbuf_reserve(b, pr.cap, R->part.with_normals);
-    for (rc = rc < 0 ? rc : 1; rc == 1;) {
-        b->n = core;
-        rc = 0;
-        for (size_t i = 0; rc == 0 && i < *adj_count; i++) {
-            uint32_t nb = (*adj)[i];
-            if (*w > R->part.shell_width) rc = read_stream(j, &R->part.streams[2 * nb], b, box, &pr, &R->part.smaps[nb], NULL);
-            if (rc == 0) rc = read_stream(j, &R->part.streams[2 * nb + 1], b, box, &pr, &R->part.smaps[nb], NULL);
-        }
-        if (rc == 1) pr.scale *= 0.7, j->w->narrowed++;
+    if (rc == 0) rc = halo_pass(j, b, core, &h, *adj, *adj_count);
+    if (rc == 0 && h.over) {   /* the smallest level whose points fit, read again */
+        uint64_t room = pr.cap - core, left = (b->n - core) + h.over;
+        size_t l = 0;
+        while (l < h.levels && left > room) left -= h.hist[l++];
+        h.level = l, h.grow = left > room;
+        free(h.hist);
+        h.hist = NULL;
+        j->w->narrowed += l;
+        rc = halo_pass(j, b, core, &h, *adj, *adj_count);
     }
-    *w = pr.wmax * pr.scale;
+    *w = pr.wmax * (rc == 0 ? h.scales[h.level] : 1.0);
+    halo_read_free(&h);
     rs__rmap_free(&pr.map);
     return rc;
 }

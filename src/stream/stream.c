@@ -70,6 +70,16 @@ static double budget_tile_points(uint64_t budget, const rs_params *p, size_t att
     return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes(attr_stride) ? tp : 0;
 }
 
+/* Points of band kd-trees a commit may keep for the next ones (stream_commit.c): half of what the
+ * TILE_SLOTS planned tiles leave of the budget when the tiles are smaller than it allows (none at the
+ * budget's own tile size), at KD_POINT_BYTES a point. */
+#define KD_POINT_BYTES 64
+static double band_kd_keep(double budget_tp, double tile_points, const rs_params *p, size_t attr_stride)
+{
+    double slack = RS_MAX(0.0, budget_tp - tile_points) * TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p, attr_stride);
+    return slack / (2.0 * KD_POINT_BYTES);
+}
+
 /* Address space for a tile's scratch: the planned tile with its halo, twice (a tile may come out
  * larger than planned, and the arena then maps another block). */
 static size_t tile_scratch_bytes(const rs__run *R)
@@ -328,6 +338,7 @@ static int plan_run(rs__run *R)
         return rs__run_fail(R, RS_EBUDGET, msg);
     }
     R->tile_points = R->o.tile_points > 0 ? R->o.tile_points : tp;
+    R->kd_keep_points = band_kd_keep(tp, R->tile_points, p, 0);
     R->threads = RS_MIN(TILE_SLOTS, RS_MAX(1u, p->threads));
     return 0;
 }
@@ -353,6 +364,7 @@ int rs__run_plan_attrs(rs__run *R)
         return rs__run_fail(R, RS_EBUDGET, msg);
     }
     if (R->o.tile_points == 0) R->tile_points = tp;
+    R->kd_keep_points = band_kd_keep(tp, R->tile_points, &R->ctx->params, per_point);
     return 0;
 }
 

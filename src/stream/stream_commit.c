@@ -553,11 +553,20 @@ int rs__commit_tile(rs__run *R, uint32_t t)
     if (rc == 0) rc = shrink_band(R, t);
     sweep_bands(R);
     if (rc == 0) rc = rs__park_far(R);
+    /* Band kd-trees for the next commits within R->kd_keep_points (the budget's slack), the others
+     * freed: a band does not change after its commit (shrink_band and parking free its tree), and
+     * each commit queries its committed neighbours' bands again. */
     uint64_t open = 0;
-    for (size_t x = R->commit.band_lo; x < R->commit.next; x++) {   /* kd-trees of bands only per commit */
-        rs__kd_free(R->tiles.res[x].band.kd);
-        R->tiles.res[x].band.kd = NULL;
-        open += R->tiles.res[x].band.xyz ? R->tiles.res[x].band.n : 0;
+    double kept = 0;
+    for (size_t x = R->commit.band_lo; x < R->commit.next; x++) {
+        rs__band *b = &R->tiles.res[x].band;
+        if (b->kd && b->xyz && kept + (double)b->n <= R->kd_keep_points) {
+            kept += (double)b->n;
+        } else {
+            rs__kd_free(b->kd);
+            b->kd = NULL;
+        }
+        open += b->xyz ? b->n : 0;
     }
     R->dg.max_band_points = RS_MAX(R->dg.max_band_points, open);
     return rc;

@@ -232,6 +232,8 @@ struct rs__run {
     rs_writer *w;              /* the output */
     unsigned threads;          /* tiles in memory at once */
     double tile_points;        /* target core points per tile */
+    double kd_keep_points;     /* band kd-trees kept from commit to commit: at most this many points
+                                  (half the budget a tile size below the budget's leaves unused) */
     double diagonal;           /* of the input's bounding box (after the partition) */
     const char *tiles_path;    /* NULL: the tile file is nameless in tmp_dir; else created at this path
                                   (a distributed run's work directory, stream_dist.c) */

@@ -152,6 +152,8 @@ typedef struct halo_read {
     size_t levels;
     size_t level;              /* the scale being read */
     uint64_t *hist;            /* per level: points taken at it but not at the next (first read), or NULL */
+    int32_t *deepest;          /* per chunk of the neighbours' streams (adj order, interior then shell):
+                                  the deepest level of a point taken from it in the first read, or -1 */
     uint64_t over;             /* points taken beyond the cap, not stored */
     int grow;                  /* take points beyond the cap (at the last level, where narrowing ends) */
 } halo_read;
@@ -174,6 +176,7 @@ static void halo_read_free(halo_read *h)
 {
     free(h->scales);
     free(h->hist);
+    free(h->deepest);
 }
 
 /* Halo width for the point q of a neighbour whose sample radii are theirs (at scale 1). */
@@ -206,10 +209,11 @@ static double neighbour_width(const rs__run *R, const halo_read *h, uint32_t nb)
     return RS_MIN(pr->wmax, s * rs__halo_width(r, &R->ctx->params));
 }
 
-/* Append the points of neighbour stream st (sample radii theirs) that the halo takes at h's level to
- * b, up to the cap; count the others in h->over and, on the first read, every point's deepest level
- * in h->hist. */
-static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read *h, const rs__rmap *theirs)
+/* Append the points of neighbour stream st (sample radii theirs, chunks from h->deepest[slot] on)
+ * that the halo takes at h's level to b, up to the cap; count the others in h->over and, on the first
+ * read, every point's deepest level in h->hist and every chunk's in h->deepest. Later reads skip the
+ * chunks that gave no point at their level. */
+static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read *h, const rs__rmap *theirs, size_t slot)
 {
     rs__run *R = j->R;
     const rs_params *p = &R->ctx->params;
@@ -218,6 +222,8 @@ static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read 
     double s = h->scales[h->level];
     for (size_t c = 0; c < st->chunk_count; c++) {
         const rs__chunk *ch = &st->chunks[c];
+        int32_t *deep = &h->deepest[slot + c];
+        if (!h->hist && *deep < (int32_t)h->level) continue;
         if (rs__cancelled(&j->w->wctx)) return RS_EINTERRUPTED;
         RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
         for (size_t i = 0; i < ch->count; i++) {
@@ -230,6 +236,7 @@ static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read 
                 size_t l = h->level;
                 while (l < h->levels && !(d > h->scales[l + 1] * hw)) l++;
                 h->hist[l]++;
+                *deep = RS_MAX(*deep, (int32_t)l);
             }
             if (b->n >= pr->cap && !h->grow) {
                 h->over++;
@@ -249,14 +256,24 @@ static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read 
 static int halo_pass(tile_job *j, rs__pbuf *b, size_t core, halo_read *h, const uint32_t *adj, size_t adj_count)
 {
     rs__run *R = j->R;
+    const rs__pstream *st = R->part.streams;
     b->n = core;
     h->over = 0;
-    for (size_t i = 0; i < adj_count; i++) {
+    if (!h->deepest) {
+        size_t chunks = 0;
+        for (size_t i = 0; i < adj_count; i++) chunks += st[2 * adj[i]].chunk_count + st[2 * adj[i] + 1].chunk_count;
+        if (!(h->deepest = rs__malloc_array(RS_MAX(chunks, (size_t)1), sizeof *h->deepest))) return RS_ENOMEM;
+        for (size_t c = 0; c < chunks; c++) h->deepest[c] = -1;
+    }
+    for (size_t i = 0, slot = 0; i < adj_count; i++) {
         uint32_t nb = adj[i];
+        size_t ni = st[2 * nb].chunk_count, ns = st[2 * nb + 1].chunk_count;
         double wn = neighbour_width(R, h, nb);
-        if (rs__box_gap(h->box, rs__grid_box(&R->part.grid, nb)) > wn) continue;
-        if (wn > R->part.shell_width) RS_TRY(read_halo(j, &R->part.streams[2 * nb], b, h, &R->part.smaps[nb]));
-        RS_TRY(read_halo(j, &R->part.streams[2 * nb + 1], b, h, &R->part.smaps[nb]));
+        if (rs__box_gap(h->box, rs__grid_box(&R->part.grid, nb)) <= wn) {
+            if (wn > R->part.shell_width) RS_TRY(read_halo(j, &st[2 * nb], b, h, &R->part.smaps[nb], slot));
+            RS_TRY(read_halo(j, &st[2 * nb + 1], b, h, &R->part.smaps[nb], slot + ni));
+        }
+        slot += ni + ns;
     }
     return 0;
 }

@@ -35,6 +35,8 @@ typedef struct support {       /* points for fitting a splat across tiles */
     size_t hcap;
     uint32_t *iota;
     size_t iota_cap;
+    uint64_t *keys;            /* the members as (tile << 32 | band index), ascending */
+    size_t keys_cap;
 } support;
 
 static int support_add(support *s, const rs__tile_result *r, uint32_t i)
@@ -56,6 +58,19 @@ static const rs__kdtree *band_kd(rs__run *R, uint32_t x)
     return r->band.kd;
 }
 
+static int cmp_u64(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* 1 if (tile, bidx) is one of the m members of s->keys. */
+static int is_member(const support *s, uint32_t m, uint32_t tile, uint32_t bidx)
+{
+    uint64_t key = (uint64_t)tile << 32 | bidx;
+    return bsearch(&key, s->keys, m, sizeof *s->keys, cmp_u64) != NULL;
+}
+
 /* Move support points [b, e) by sign * the grid's origin: exact both ways (rs__grid_origin). */
 static void support_shift(support *s, const rs__grid *g, size_t b, size_t e, double sign)
 {
@@ -73,10 +88,13 @@ static int fit_merged(rs__run *R, support *s, const uint32_t *tile, const uint32
     const rs__grid *g = &R->part.grid;
     s->p.n = 0;
     RS_TRY(rs__grow((void **)&s->iota, &s->iota_cap, m, sizeof *s->iota));
+    RS_TRY(rs__grow((void **)&s->keys, &s->keys_cap, m, sizeof *s->keys));
     for (uint32_t a = 0; a < m; a++) {
         s->iota[a] = a;
+        s->keys[a] = (uint64_t)tile[a] << 32 | bidx[a];
         RS_TRY(support_add(s, &R->tiles.res[tile[a]], bidx[a]));
     }
+    qsort(s->keys, m, sizeof *s->keys, cmp_u64);
     support_shift(s, g, 0, m, -1);
     double c[3], rho;
     rs__splat_ball(c, &rho, s->p.xyz, s->h, s->iota, m);
@@ -92,11 +110,8 @@ static int fit_merged(rs__run *R, support *s, const uint32_t *tile, const uint32
         if (!bkd) continue;   /* out of memory: fit over the members alone */
         RS_TRY(rs__kd_radius(bkd, c, 1.5 * rho, &R->commit.hits));
         size_t added = s->p.n;
-        for (size_t q = 0; q < R->commit.hits.count; q++) {
-            int member = 0;
-            for (uint32_t b = 0; b < m && !member; b++) member = tile[b] == tile[a] && bidx[b] == R->commit.hits.idx[q];
-            if (!member) RS_TRY(support_add(s, r, R->commit.hits.idx[q]));
-        }
+        for (size_t q = 0; q < R->commit.hits.count; q++)
+            if (!is_member(s, m, tile[a], R->commit.hits.idx[q])) RS_TRY(support_add(s, r, R->commit.hits.idx[q]));
         support_shift(s, g, added, s->p.n, -1);
     }
     rs__kdtree *kd = NULL;
@@ -367,6 +382,7 @@ static int resplit_group(rs__run *R, uint32_t t, group *g)
     rs__pbuf_free(&s.p);
     free(s.h);
     free(s.iota);
+    free(s.keys);
     return rc;
 }
 

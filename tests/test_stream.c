@@ -400,6 +400,45 @@ static void test_box_geometry(void)
     ASSERT_NEAR(rs__halo_width(1.0, &pr), 1.25 * (1 + 2 * sqrt(30.0 / 16.0)), 1e-12);
 }
 
+/* A region's bound holds every radius rs__rmap_get gives a point of it (clamped into the map), and
+ * flags the empty cells: the halo read skips neighbours by it. It is local (below the map's largest
+ * for regions away from that cell), else the skipping would never skip. */
+static void test_rmap_region_max(void)
+{
+    rs__box box = {{0, 0, 0}, {1, 2, 0.5}};
+    rs__rmap m;
+    ASSERT_EQ(rs__rmap_init(&m, &box, 8), 0);
+    uint64_t z = 42;
+    for (int i = 0; i < 150; i++) {   /* about half the cells hold a radius */
+        double p[3];
+        for (int d = 0; d < 3; d++) p[d] = box.lo[d] + (box.hi[d] - box.lo[d]) * ((double)((z = z * 6364136223846793005ull + 1) >> 11) / 9007199254740992.0);
+        rs__rmap_add(&m, p, (float)(0.01 + p[0] * p[1] + 0.1 * p[2]));
+    }
+    int local = 0, empties = 0;
+    for (int r = 0; r < 400; r++) {
+        rs__box g;
+        for (int d = 0; d < 3; d++) {   /* regions partly outside the map too */
+            double a = -0.3 + 1.6 * (box.hi[d] - box.lo[d]) * ((double)((z = z * 6364136223846793005ull + 1) >> 11) / 9007199254740992.0);
+            double w = 0.2 * (box.hi[d] - box.lo[d]) * ((double)((z = z * 6364136223846793005ull + 1) >> 11) / 9007199254740992.0);
+            g.lo[d] = a, g.hi[d] = a + w;
+        }
+        int empty = 0;
+        double bound = rs__rmap_region_max(&m, &g, &empty);
+        ASSERT_TRUE(bound <= rs__rmap_max(&m));
+        local += bound < rs__rmap_max(&m);
+        empties += empty;
+        for (int i = 0; i < 50; i++) {
+            double p[3];
+            for (int d = 0; d < 3; d++) p[d] = g.lo[d] + (g.hi[d] - g.lo[d]) * ((double)((z = z * 6364136223846793005ull + 1) >> 11) / 9007199254740992.0);
+            double v = rs__rmap_get(&m, p);
+            ASSERT_TRUE(v <= bound);
+            ASSERT_TRUE(v > 0 || empty);
+        }
+    }
+    ASSERT_TRUE(local > 100 && empties > 0 && empties < 400);
+    rs__rmap_free(&m);
+}
+
 /* ---- whole runs ------------------------------------------------------------------------------ */
 /* Every input point ends in exactly one splat, with one tile and with many; the fits stay in the halo. */
 static void test_counts_sum(void)
@@ -421,6 +460,8 @@ static void test_counts_sum(void)
         if (k == 1) ASSERT_TRUE(st.tiles >= 64 && dg.border_clusters > 0 && dg.merged_clusters > 0);
         /* bands and pending clusters went to the tile file and came back */
         if (k == 1) ASSERT_TRUE(dg.parked_bands > 0 && dg.parked_clusters > 0);
+        /* halos over their plan taken narrower (stream_tile.c, halo_read) */
+        if (k == 1) ASSERT_TRUE(dg.halo_narrowed > 0);
         free(s);
         free(dg.boxes);
     }
@@ -728,6 +769,7 @@ int main(int argc, char **argv)
     RUN_TEST(test_grid_first_tile);
     RUN_TEST(test_grid_degenerate);
     RUN_TEST(test_box_geometry);
+    RUN_TEST(test_rmap_region_max);
     RUN_TEST(test_counts_sum);
     RUN_TEST(test_seams);
     RUN_TEST(test_threads_identical);

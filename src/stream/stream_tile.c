@@ -212,8 +212,10 @@ static double neighbour_width(const rs__run *R, const halo_read *h, uint32_t nb)
 /* Append the points of neighbour stream st (sample radii theirs, chunks from h->deepest[slot] on)
  * that the halo takes at h's level to b, up to the cap; count the others in h->over and, on the first
  * read, every point's deepest level in h->hist and every chunk's in h->deepest. Later reads skip the
- * chunks that gave no point at their level. */
-static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read *h, const rs__rmap *theirs, size_t slot)
+ * chunks that gave no point at their level. lim (neighbour_width) bounds the distance of the points
+ * taken, so a point farther along one axis is passed over at once. */
+static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read *h, const rs__rmap *theirs, size_t slot,
+                     double lim)
 {
     rs__run *R = j->R;
     const rs_params *p = &R->ctx->params;
@@ -228,8 +230,13 @@ static int read_halo(tile_job *j, const rs__pstream *st, rs__pbuf *b, halo_read 
         RS_TRY(rs__spill_read(R->part.tiles_spill, &j->w->coder, ch, j->w->tmp_xyz, wn ? j->w->tmp_nrm : NULL));
         for (size_t i = 0; i < ch->count; i++) {
             const double *q = &j->w->tmp_xyz[3 * i];
+            const rs__box *x = h->box;   /* the box distance is at least each axis's gap (where its square
+                                            does not underflow: lim > 1e-150) */
+            if (lim > 1e-150 && (x->lo[0] - q[0] > lim || q[0] - x->hi[0] > lim || x->lo[1] - q[1] > lim || q[1] - x->hi[1] > lim ||
+                x->lo[2] - q[2] > lim || q[2] - x->hi[2] > lim))
+                continue;
             double d = rs__box_dist(h->box, q);
-            if (d > pr->wmax) continue;
+            if (d > lim) continue;   /* lim <= wmax */
             double hw = point_width(pr, theirs, q, p);
             if (d > s * hw) continue;
             if (h->hist) {
@@ -270,8 +277,8 @@ static int halo_pass(tile_job *j, rs__pbuf *b, size_t core, halo_read *h, const 
         size_t ni = st[2 * nb].chunk_count, ns = st[2 * nb + 1].chunk_count;
         double wn = neighbour_width(R, h, nb);
         if (rs__box_gap(h->box, rs__grid_box(&R->part.grid, nb)) <= wn) {
-            if (wn > R->part.shell_width) RS_TRY(read_halo(j, &st[2 * nb], b, h, &R->part.smaps[nb], slot));
-            RS_TRY(read_halo(j, &st[2 * nb + 1], b, h, &R->part.smaps[nb], slot + ni));
+            if (wn > R->part.shell_width) RS_TRY(read_halo(j, &st[2 * nb], b, h, &R->part.smaps[nb], slot, wn));
+            RS_TRY(read_halo(j, &st[2 * nb + 1], b, h, &R->part.smaps[nb], slot + ni, wn));
         }
         slot += ni + ns;
     }

@@ -262,6 +262,11 @@ tables() {
         table_measure("Reconstruction: plane of the 8 nearest output points", 3, 4)
         print "### Centre-on-surface: mean distance of the output points to the input'"'"'s local plane (16 nearest), /diagonal"
         print ""
+        print "Per curvature decile: the mean over the input'"'"'s deciles of surface variation of each decile'"'"'s mean"
+        print "distance (resplat-eval surface_strata_mean). A sampler denser where the surface bends has a larger"
+        print "plain mean at the same distance within each decile (a curved place lies farther from its"
+        print "neighbours'"'"' plane); the per-decile figure compares the distances alone."
+        print ""
         hdr = "| model | size |"; sep = "|---|---|"
         for (j = 1; j <= nm; j++) { hdr = hdr " " meth[j] " |"; sep = sep "---|" }
         print hdr " resplat / fps | per curvature decile: resplat / fps |"; print sep "---|---|"

@@ -411,7 +411,8 @@ static int tile_clusters(rs_ctx *ctx, rs__tile_out *t, const rs__tile_opts *opts
     t->order = rs__arena_array(t->arena, core, sizeof *t->order);
     if (!t->order) return RS_ENOMEM;
     for (size_t i = 0; i < core; i++) t->order[i] = (uint32_t)i;
-    RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->cls, t->order, &t->starts, &t->splats, &t->count));
+    RS_TRY(rs__tile_clusters(ctx, &t->tile, &t->a, t->cls, t->order, &t->starts, &t->splats, &t->count,
+                             opts && opts->keep_weights ? &t->w : NULL));
     tile_shift(t, t->origin);
     t->flags = rs__arena_calloc(t->arena, t->count, 1);
     if (!t->flags) return RS_ENOMEM;
@@ -459,5 +460,6 @@ void rs__tile_out_free(rs__tile_out *t)
     rs__analysis_free(&t->a);
     rs__arena_release(ar, t->order), free(t->starts);
     free(t->splats), rs__arena_release(ar, t->flags);
+    free(t->w);
     memset(t, 0, sizeof *t);
 }

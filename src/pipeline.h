@@ -53,6 +53,7 @@ typedef struct rs__tile_out {
     size_t count;        /* clusters */
     rs_splat *splats;    /* count: the splat of cluster c */
     uint8_t *flags;      /* count: the hook's value for cluster c (0 without a hook) */
+    double *w;           /* core: the size control's split weights (opts->keep_weights), or NULL */
     rs__arena *arena;    /* the arrays above but starts come from it (the ctx's; NULL: the heap) */
 } rs__tile_out;
 
@@ -75,6 +76,7 @@ typedef struct rs__tile_opts {
     /* Each core point's class key in the input tile's order (rs__attr_class_keys), or NULL: the
      * clusters are then class-pure. Borrowed for the call. */
     const uint32_t *classes;
+    int keep_weights;    /* keep t->w (the size control's split weights of the core points) */
 } rs__tile_opts;
 
 /* One tile through every stage: a copy with its core [0, core_count) and its halo each in Morton

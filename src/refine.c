@@ -251,7 +251,7 @@ static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__anal
 }
 
 int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
-                     uint32_t *order, uint32_t **out_starts, size_t *out_count)
+                     uint32_t *order, uint32_t **out_starts, size_t *out_count, double **out_w)
 {
     const rs_params *p = &ctx->params;
     if (!rs__size_controlled(p))
@@ -265,19 +265,22 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
         rc = rs__split_modes(order, a->core, a->mode_pos, a->mode_nrm, p, rs__tile_quota(p, a->core), &in,
                              out_starts, out_count);
     if (rc == 0) rc = relax_clusters(ctx, tile, a, w, r, cls, order, *out_starts, *out_count);
+    if (rc == 0 && out_w) *out_w = w, w = NULL;
     free(w);
     free(r);
     return rc;
 }
 
 int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
-                      uint32_t *order, uint32_t **out_starts, rs_splat **out_splats, size_t *out_count)
+                      uint32_t *order, uint32_t **out_starts, rs_splat **out_splats, size_t *out_count,
+                      double **out_w)
 {
     const rs_params *p = &ctx->params;
     size_t count = 0;
     uint32_t *starts = NULL;
     rs_splat *splats = NULL;
-    int rc = rs__tile_cluster(ctx, tile, a, cls, order, &starts, &count);
+    double *w = NULL;
+    int rc = rs__tile_cluster(ctx, tile, a, cls, order, &starts, &count, out_w ? &w : NULL);
     if (rc == 0) rc = (splats = rs__malloc_array(count, sizeof *splats)) ? 0 : RS_ENOMEM;
     if (rc == 0) rc = fit_some(ctx, a, tile, order, starts, NULL, count, splats);
     double bound = p->max_error > 0 ? error_bound(p, tile) : 0;
@@ -294,10 +297,12 @@ int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis
     if (rc < 0) {
         free(starts);
         free(splats);
+        free(w);
         return rc;
     }
     *out_starts = starts;
     *out_splats = splats;
     *out_count = count;
+    if (out_w) *out_w = w;
     return 0;
 }

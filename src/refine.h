@@ -21,7 +21,7 @@ void rs__params_for_tiles(rs_params *p, uint64_t points, double diagonal);
 
 /* The clusters alone (as rs__tile_clusters, without the fit and the error refinement). */
 int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
-                     uint32_t *order, uint32_t **out_starts, size_t *out_count);
+                     uint32_t *order, uint32_t **out_starts, size_t *out_count, double **out_w);
 
 /* Cluster the core modes of the analysed tile and fit one splat per cluster, on ctx's threads.
  * order[0..core) holds 0..core-1 on entry and is permuted so each cluster is contiguous; *out_starts
@@ -33,8 +33,10 @@ int rs__tile_cluster(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis 
  * times the core points' bounding box diagonal if max_error_relative) from its splat's disc, is split
  * and refitted until none is. cls (NULL: one class): each core point's class key; no cluster holds
  * two classes (the quota's sets start one per class, and the class splits use up quota).
- * Deterministic and independent of the thread count. */
+ * Deterministic and independent of the thread count. out_w (NULL: not kept): the split weights of the
+ * core points, malloc'd and owned by the caller (NULL under the paper's rule). */
 int rs__tile_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__analysis *a, const uint32_t *cls,
-                      uint32_t *order, uint32_t **out_starts, rs_splat **out_splats, size_t *out_count);
+                      uint32_t *order, uint32_t **out_starts, rs_splat **out_splats, size_t *out_count,
+                      double **out_w);
 
 #endif /* RS_REFINE_H */

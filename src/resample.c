@@ -12,7 +12,7 @@
 static int resample_pooled(rs_ctx *ctx, const rs_tile *tile, const uint32_t *classes, rs__tile_out *t,
                            rs_stage_times *times)
 {
-    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL, classes};
+    const rs__tile_opts opts = {1, NULL, NULL, NULL, NULL, classes, 0};
     if (ctx->pool || ctx->params.threads <= 1) return rs__tile_resample(ctx, tile, &opts, t, times);
     if (rs__pool_create(&ctx->pool, ctx->params.threads - 1, NULL, NULL) < 0)
         return rs__ctx_fail(ctx, RS_ENOMEM, "cannot start %u threads", ctx->params.threads);

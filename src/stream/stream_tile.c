@@ -5,7 +5,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "refine.h"
 #include "stream/stream_run.h"
 
 typedef struct tile_job {      /* tile `tile` of run R on worker w */
@@ -536,22 +535,6 @@ static int final_attrs(const rs__run *R, rs__tile_result *r, const rs__tile_out 
     return rc;
 }
 
-/* The size control's split weights of t's core points into *out (malloc'd; NULL under the paper's
- * rule): the commit re-splits border clusters by the same mass as the tile did. */
-static int band_weights(tile_job *j, const rs__tile_out *t, double **out)
-{
-    size_t core = t->tile.core_count;
-    *out = NULL;
-    if (!rs__size_controlled(&j->w->wctx.params)) return 0;
-    double *w = rs__malloc_array(core, sizeof *w);
-    float *r = rs__malloc_array(core, sizeof *r);
-    int rc = w && r ? rs__tile_weights(&j->w->wctx, &t->a, w, r) : RS_ENOMEM;
-    free(r);
-    if (rc < 0) free(w), w = NULL;
-    *out = w;
-    return rc;
-}
-
 /* Border cluster records (members in band indices, their modes, the tentative splat) and the final
  * splats of the other clusters, in cluster order. */
 static int split_results(tile_job *j, rs__tile_result *r, const rs__tile_out *t, const float *rk, const uint32_t *band_of)
@@ -604,25 +587,22 @@ static int resample_tile(tile_job *j, rs__tile_result *r, rs__pbuf *b, const uns
     tile_hook h = {R, j->tile, r, b, NULL, attr};
     uint32_t *classes = NULL;   /* a classification kept: class-pure clusters */
     if (attr && rs__attr_class_keys(&R->part.attr, attr, r->core, &classes) < 0) return RS_ENOMEM;
-    rs__tile_opts opts = {attr != NULL, &h, free_loaded, knn_radii, classify_cluster, classes};
+    rs__tile_opts opts = {attr != NULL, &h, free_loaded, knn_radii, classify_cluster, classes, r->adj_count > 0};
     rs_tile in = {{b->xyz, R->part.with_normals ? b->nrm : NULL, b->n}, r->core};
     rs__tile_out t;
     uint32_t *band_of = NULL;
-    double *w = NULL;
     if (R->tiles.quota) j->w->wctx.params.target_count = RS_MAX(1, R->tiles.quota[j->tile]);
     int rc = rs__tile_resample(&j->w->wctx, &in, &opts, &t, &r->times);
     free(classes);
     double t0 = rs__now();
     if (rc == 0 && !(band_of = rs__malloc_array(r->core, sizeof *band_of))) rc = RS_ENOMEM;
     for (size_t c = 0; rc == 0 && c < t.count; c++) r->reach_violations += (t.flags[c] & CLUSTER_REACH) != 0;
-    if (rc == 0 && r->adj_count) rc = band_weights(j, &t, &w);
-    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, w, attr, band_of);
+    if (rc == 0 && r->adj_count) rc = build_band(j, r, &t, h.rk, t.w, attr, band_of);
     if (rc == 0) rc = split_results(j, r, &t, h.rk, band_of);
     if (rc == 0 && attr) rc = final_attrs(R, r, &t, attr);
     r->times.clustering += rs__now() - t0;
     rs__tile_out_free(&t);
     free(band_of);
-    free(w);
     free(h.rk);
     return rc;
 }

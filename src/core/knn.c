@@ -11,6 +11,9 @@
 #include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "core/core.h"
 
@@ -319,20 +322,27 @@ size_t rs__kd_leaf_first(const rs__kdtree *kd, size_t leaf)
 
 const double *rs__kd_points(const rs__kdtree *kd) { return kd->pts; }
 
+/* A kNN list entry: squared distance and tree position. */
+typedef struct knn_entry {
+    double d2;
+    uint32_t pos;
+} knn_entry;
+
 /* All-points kNN state for one query leaf: the leaf's points are the queries, each with a list sorted
  * by (squared distance, index) that holds tree positions (the index of position t is perm[t], needed
  * only to break ties); worst is a query's k-th distance once its list is full and an upper bound of it
  * before (seed_bounds, or INFINITY); bound is the largest worst of the queries, and tie the largest
  * index that a point at exactly bound would still beat (the k-th's index of the queries whose worst
- * is bound, UINT32_MAX if one of them is short). */
+ * is bound, UINT32_MAX if one of them is short). A list's entries are 1..count: entry 0 is a
+ * sentinel below every distance, so the insertion's shift needs no test of the list's start. */
 typedef struct batch_state {
     const rs__kdtree *kd;
     size_t m, k;
     double q[3 * LEAF_SIZE];           /* the queries: the leaf's slice of kd->pts */
+    double qc[3][LEAF_SIZE];           /* the same by coordinate (0 past m), for the gap tests */
     double worst[LEAF_SIZE];           /* per query: its k-th distance, or a bound while short */
     size_t count[LEAF_SIZE];
-    uint32_t pos[LEAF_SIZE][RS__KNN_MAX];
-    double d2[LEAF_SIZE][RS__KNN_MAX];
+    knn_entry list[LEAF_SIZE][RS__KNN_MAX + 1];
     double box[6];                     /* the query leaf's tight box */
     double bound;
     uint32_t tie;                      /* the largest index a point at exactly bound could beat */
@@ -366,33 +376,35 @@ static inline double point_gap2(const double *q, const double *b)
 static void batch_insert(batch_state *s, size_t qi, double d, uint32_t t)
 {
     const uint32_t *perm = s->kd->perm;
-    double *restrict d2 = s->d2[qi];
-    uint32_t *restrict pos = s->pos[qi], i = perm[t];
-    size_t at = s->count[qi];
-    if (at < s->k) {
+    knn_entry *restrict e = s->list[qi];
+    uint32_t i = perm[t];
+    size_t at = s->count[qi] + 1;
+    if (at <= s->k) {
         s->count[qi]++;
     } else {
-        if (d == d2[at - 1] && i > perm[pos[at - 1]]) return;
-        at--;
+        at = s->k;
+        if (d == e[at].d2 && i > perm[e[at].pos]) return;
     }
-    /* Strictly farther entries first, then equal distances with larger indices (rare). */
-    while (at > 0 && d2[at - 1] > d) {
-        d2[at] = d2[at - 1], pos[at] = pos[at - 1];
-        at--;
+    /* Strictly farther entries first, then equal distances with larger indices (rare); the sentinel
+     * (-INFINITY) ends both. */
+    knn_entry *slot = &e[at];
+    while (slot[-1].d2 > d) {
+        slot[0] = slot[-1];
+        slot--;
     }
-    while (at > 0 && d2[at - 1] == d && perm[pos[at - 1]] > i) {
-        d2[at] = d2[at - 1], pos[at] = pos[at - 1];
-        at--;
+    while (slot[-1].d2 == d && perm[slot[-1].pos] > i) {
+        slot[0] = slot[-1];
+        slot--;
     }
-    d2[at] = d, pos[at] = t;
-    if (s->count[qi] == s->k) s->worst[qi] = d2[s->k - 1];
+    *slot = (knn_entry){d, t};
+    if (s->count[qi] == s->k) s->worst[qi] = e[s->k].d2;
 }
 
 /* The largest index that a point at exactly query qi's worst distance would beat: its k-th's, or
  * UINT32_MAX while its list is short. */
 static inline uint32_t query_tie(const batch_state *s, size_t qi)
 {
-    return s->count[qi] < s->k ? UINT32_MAX : s->kd->perm[s->pos[qi][s->k - 1]];
+    return s->count[qi] < s->k ? UINT32_MAX : s->kd->perm[s->list[qi][s->k].pos];
 }
 
 /* s->bound and s->tie from the queries' lists (tie read for the queries at the bound alone: usually
@@ -414,6 +426,30 @@ static inline int batch_may_take(const batch_state *s, double g, uint32_t mi)
     return g < s->bound || (g == s->bound && mi < s->tie);
 }
 
+/* out[qi] = point_gap2(query qi, box b) for the LEAF_SIZE query slots (those past m are padding), the
+ * same values by the same operations, two queries at a time where SSE2 is there: max(g, 0) squared
+ * is g > 0's g * g or 0, and 0 + x is x, so the sums round alike. */
+static void query_gaps(const batch_state *s, const double *b, double *out)
+{
+#if defined(__SSE2__)
+    __m128d acc[LEAF_SIZE / 2], zero = _mm_setzero_pd();
+    for (int d = 0; d < 3; d++) {
+        __m128d lo = _mm_set1_pd(b[d]), hi = _mm_set1_pd(b[3 + d]);
+        for (size_t u = 0; u < LEAF_SIZE / 2; u++) {
+            __m128d q = _mm_loadu_pd(&s->qc[d][2 * u]);
+            __m128d g = _mm_max_pd(_mm_max_pd(_mm_sub_pd(lo, q), _mm_sub_pd(q, hi)), zero);
+            acc[u] = d ? _mm_add_pd(acc[u], _mm_mul_pd(g, g)) : _mm_mul_pd(g, g);
+        }
+    }
+    for (size_t u = 0; u < LEAF_SIZE / 2; u++) _mm_storeu_pd(&out[2 * u], acc[u]);
+#else
+    for (size_t qi = 0; qi < LEAF_SIZE; qi++) {
+        const double q[3] = {s->qc[0][qi], s->qc[1][qi], s->qc[2][qi]};
+        out[qi] = point_gap2(q, b);
+    }
+#endif
+}
+
 /* Offer the points of leaf ni to the queries whose k-th distance reaches its box. Distances are
  * computed exactly as knn_leaf does (point minus query), so the lists equal those of rs__kd_knn. */
 static void batch_leaf(batch_state *s, size_t ni)
@@ -424,10 +460,11 @@ static void batch_leaf(batch_state *s, size_t ni)
     /* The queries whose k-th distance reaches the box (under half of them), gathered without a
      * branch on the outcome; a tie on the box distance, rare, reads the query's k-th index. */
     uint32_t qs[LEAF_SIZE], nq = 0;
+    double g[LEAF_SIZE];
+    query_gaps(s, b, g);
     for (size_t qi = 0; qi < s->m; qi++) {
-        double g = point_gap2(&s->q[3 * qi], b);
-        int take = g < s->worst[qi];
-        if (g == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
+        int take = g[qi] < s->worst[qi];
+        if (g[qi] == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
         qs[nq] = (uint32_t)qi, nq += (uint32_t)take;
     }
     for (uint32_t u = 0; u < nq; u++) {
@@ -506,7 +543,12 @@ static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, 
     s->kd = kd, s->k = k, s->m = m, s->qbegin = nd->begin;
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
     memcpy(s->q, q, m * 3 * sizeof(double));
-    for (size_t qi = 0; qi < m; qi++) s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;
+    memset(s->qc, 0, sizeof s->qc);
+    for (size_t qi = 0; qi < m; qi++) {
+        for (int d = 0; d < 3; d++) s->qc[d][qi] = q[3 * qi + (size_t)d];
+        s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;
+        s->list[qi][0] = (knn_entry){-INFINITY, 0};
+    }
     batch_bound(s);
     batch_node(s, 0);
     for (size_t qi = 0; qi < m; qi++)
@@ -518,16 +560,17 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
                        double *out_kth_d2, uint32_t *out_pos)
 {
     assert(k >= 1 && k <= kd->n && k <= RS__KNN_MAX);
-    batch_state st, *s = &st;   /* about 37 KB of stack for the largest k */
+    batch_state st, *s = &st;   /* about 50 KB of stack for the largest k */
     size_t first = rs__kd_leaf_first(kd, begin);
     for (size_t li = begin; li < end; li++) {
         if (!batch_run(s, kd, k, li, li > begin)) batch_run(s, kd, k, li, 0);
         uint32_t t0 = kd->nodes[kd->leaves[li]].begin;
         for (size_t qi = 0; qi < s->m; qi++) {
             size_t i = kd->perm[t0 + qi];
-            for (size_t a = 0; out_idx && a < k; a++) out_idx[i * k + a] = kd->perm[s->pos[qi][a]];
-            if (out_pos) memcpy(&out_pos[(t0 + qi - first) * k], s->pos[qi], k * sizeof *out_pos);
-            out_kth_d2[i] = s->d2[qi][k - 1];
+            const knn_entry *e = &s->list[qi][1];
+            for (size_t a = 0; out_idx && a < k; a++) out_idx[i * k + a] = kd->perm[e[a].pos];
+            for (size_t a = 0; out_pos && a < k; a++) out_pos[(t0 + qi - first) * k + a] = e[a].pos;
+            out_kth_d2[i] = e[k - 1].d2;
         }
     }
 }

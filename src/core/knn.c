@@ -450,6 +450,34 @@ static void query_gaps(const batch_state *s, const double *b, double *out)
 #endif
 }
 
+/* out[j] = the squared distance from q to the point p[3j..] (point minus query, then (x + y) + z, as
+ * knn_leaf), j < m; returns the mask of those at most worst (bit j). Two points at a time where SSE2
+ * is there: packed operations round as the scalar ones. */
+static unsigned leaf_dists(double *restrict out, const double *restrict p, size_t m, const double *q,
+                           double worst)
+{
+    unsigned mask = 0;
+    size_t j = 0;
+#if defined(__SSE2__)
+    __m128d qx = _mm_set1_pd(q[0]), qy = _mm_set1_pd(q[1]), qz = _mm_set1_pd(q[2]), w = _mm_set1_pd(worst);
+    for (; j + 1 < m; j += 2) {
+        __m128d a = _mm_loadu_pd(&p[3 * j]), b = _mm_loadu_pd(&p[3 * j + 2]), c = _mm_loadu_pd(&p[3 * j + 4]);
+        __m128d dx = _mm_sub_pd(_mm_shuffle_pd(a, b, 2), qx);   /* (x0, x1) from (x0, y0), (z0, x1) */
+        __m128d dy = _mm_sub_pd(_mm_shuffle_pd(a, c, 1), qy);   /* (y0, y1) from (x0, y0), (y1, z1) */
+        __m128d dz = _mm_sub_pd(_mm_shuffle_pd(b, c, 2), qz);   /* (z0, z1) from (z0, x1), (y1, z1) */
+        __m128d dd = _mm_add_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)), _mm_mul_pd(dz, dz));
+        _mm_storeu_pd(&out[j], dd);
+        mask |= (unsigned)_mm_movemask_pd(_mm_cmple_pd(dd, w)) << j;
+    }
+#endif
+    for (; j < m; j++) {
+        double dx = p[3 * j] - q[0], dy = p[3 * j + 1] - q[1], dz = p[3 * j + 2] - q[2];
+        out[j] = dx * dx + dy * dy + dz * dz;
+        mask |= (unsigned)(out[j] <= worst) << j;
+    }
+    return mask;
+}
+
 /* Offer the points of leaf ni to the queries whose k-th distance reaches its box. Distances are
  * computed exactly as knn_leaf does (point minus query), so the lists equal those of rs__kd_knn. */
 static void batch_leaf(batch_state *s, size_t ni)
@@ -469,20 +497,14 @@ static void batch_leaf(batch_state *s, size_t ni)
     }
     for (uint32_t u = 0; u < nq; u++) {
         size_t qi = qs[u];
-        const double *q = &s->q[3 * qi];
-        double d[LEAF_SIZE], qx = q[0], qy = q[1], qz = q[2];
-        for (size_t j = 0; j < m; j++) {
-            double dx = p[3 * j] - qx, dy = p[3 * j + 1] - qy, dz = p[3 * j + 2] - qz;
-            d[j] = dx * dx + dy * dy + dz * dz;
+        double d[LEAF_SIZE];
+        /* The candidates within the k-th distance on entry (about a third pass, in no pattern a
+         * predictor learns) as a bit mask; the test again at insertion drops those that the leaf's
+         * earlier insertions put beyond it. */
+        for (unsigned c = leaf_dists(d, p, m, &s->q[3 * qi], s->worst[qi]); c; c &= c - 1) {
+            unsigned j = (unsigned)__builtin_ctz(c);
+            if (d[j] <= s->worst[qi]) batch_insert(s, qi, d[j], nd->begin + j);
         }
-        /* The candidates within the k-th distance on entry, gathered the same way (about a third
-         * pass, in no pattern a predictor learns); the test again at insertion drops those that
-         * the leaf's earlier insertions put beyond it. */
-        uint32_t c[LEAF_SIZE], nc = 0;
-        double worst = s->worst[qi];
-        for (size_t j = 0; j < m; j++) c[nc] = (uint32_t)j, nc += d[j] <= worst;
-        for (uint32_t a = 0; a < nc; a++)
-            if (d[c[a]] <= s->worst[qi]) batch_insert(s, qi, d[c[a]], nd->begin + c[a]);
     }
     batch_bound(s);
 }

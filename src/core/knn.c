@@ -349,15 +349,25 @@ typedef struct batch_state {
     uint32_t qbegin;                   /* the query leaf's first tree position */
 } batch_state;
 
-/* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. */
+/* Squared distance between the boxes a and b (lo[3] then hi[3]); 0 if they overlap. With SSE2, x and
+ * y side by side: max(g, 0) squared is g > 0's g * g or 0, and 0 + x is x, so it rounds alike. */
 static inline double box_gap2(const double *a, const double *b)
 {
+#if defined(__SSE2__)
+    __m128d zero = _mm_setzero_pd();
+    __m128d gxy = _mm_max_pd(_mm_sub_pd(_mm_loadu_pd(a), _mm_loadu_pd(b + 3)), _mm_sub_pd(_mm_loadu_pd(b), _mm_loadu_pd(a + 3)));
+    __m128d gz = _mm_max_sd(_mm_sub_sd(_mm_load_sd(a + 2), _mm_load_sd(b + 5)), _mm_sub_sd(_mm_load_sd(b + 2), _mm_load_sd(a + 5)));
+    gxy = _mm_max_pd(gxy, zero), gz = _mm_max_sd(gz, zero);
+    gxy = _mm_mul_pd(gxy, gxy), gz = _mm_mul_sd(gz, gz);
+    return _mm_cvtsd_f64(_mm_add_sd(_mm_add_sd(gxy, _mm_unpackhi_pd(gxy, gxy)), gz));
+#else
     double g2 = 0;
     for (int d = 0; d < 3; d++) {
         double g = RS_MAX(a[d] - b[3 + d], b[d] - a[3 + d]);
         if (g > 0) g2 += g * g;
     }
     return g2;
+#endif
 }
 
 /* Squared distance from the point q to the box b. */
@@ -408,12 +418,19 @@ static inline uint32_t query_tie(const batch_state *s, size_t qi)
 }
 
 /* s->bound and s->tie from the queries' lists (tie read for the queries at the bound alone: usually
- * one index lookup a leaf). */
+ * one index lookup a leaf). The padding slots' worst is 0, at or below every query's, so the maximum
+ * may run over all slots, two at a time where SSE2 is there (the worsts are never NaN). */
 static void batch_bound(batch_state *s)
 {
     double bound = 0;
     uint32_t tie = 0;
-    for (size_t qi = 0; qi < s->m; qi++) bound = RS_MAX(bound, s->worst[qi]);
+#if defined(__SSE2__)
+    __m128d v = _mm_loadu_pd(&s->worst[0]);
+    for (size_t qi = 2; qi < LEAF_SIZE; qi += 2) v = _mm_max_pd(v, _mm_loadu_pd(&s->worst[qi]));
+    bound = _mm_cvtsd_f64(_mm_max_sd(v, _mm_unpackhi_pd(v, v)));
+#else
+    for (size_t qi = 0; qi < LEAF_SIZE; qi++) bound = RS_MAX(bound, s->worst[qi]);
+#endif
     for (size_t qi = 0; qi < s->m; qi++)
         if (s->worst[qi] == bound) tie = RS_MAX(tie, query_tie(s, qi));
     s->bound = bound, s->tie = tie;
@@ -424,30 +441,6 @@ static void batch_bound(batch_state *s)
 static inline int batch_may_take(const batch_state *s, double g, uint32_t mi)
 {
     return g < s->bound || (g == s->bound && mi < s->tie);
-}
-
-/* out[qi] = point_gap2(query qi, box b) for the LEAF_SIZE query slots (those past m are padding), the
- * same values by the same operations, two queries at a time where SSE2 is there: max(g, 0) squared
- * is g > 0's g * g or 0, and 0 + x is x, so the sums round alike. */
-static void query_gaps(const batch_state *s, const double *b, double *out)
-{
-#if defined(__SSE2__)
-    __m128d acc[LEAF_SIZE / 2], zero = _mm_setzero_pd();
-    for (int d = 0; d < 3; d++) {
-        __m128d lo = _mm_set1_pd(b[d]), hi = _mm_set1_pd(b[3 + d]);
-        for (size_t u = 0; u < LEAF_SIZE / 2; u++) {
-            __m128d q = _mm_loadu_pd(&s->qc[d][2 * u]);
-            __m128d g = _mm_max_pd(_mm_max_pd(_mm_sub_pd(lo, q), _mm_sub_pd(q, hi)), zero);
-            acc[u] = d ? _mm_add_pd(acc[u], _mm_mul_pd(g, g)) : _mm_mul_pd(g, g);
-        }
-    }
-    for (size_t u = 0; u < LEAF_SIZE / 2; u++) _mm_storeu_pd(&out[2 * u], acc[u]);
-#else
-    for (size_t qi = 0; qi < LEAF_SIZE; qi++) {
-        const double q[3] = {s->qc[0][qi], s->qc[1][qi], s->qc[2][qi]};
-        out[qi] = point_gap2(q, b);
-    }
-#endif
 }
 
 /* out[j] = the squared distance from q to the point p[3j..] (point minus query, then (x + y) + z, as
@@ -478,25 +471,53 @@ static unsigned leaf_dists(double *restrict out, const double *restrict p, size_
     return mask;
 }
 
+/* The mask of the queries (bit qi) whose k-th distance reaches the box of node ni: its gap below
+ * their worst, or equal and the node holding an index that wins the tie (rare: the k-th's index is
+ * read only then). The gaps are point_gap2's, by the same operations two queries at a time where
+ * SSE2 is there: max(g, 0) squared is g > 0's g * g or 0, and 0 + x is x, so the sums round alike. */
+static unsigned query_takes(const batch_state *s, size_t ni)
+{
+    const double *b = &s->kd->box[6 * ni];
+    unsigned take = 0, tie = 0;
+#if defined(__SSE2__)
+    __m128d zero = _mm_setzero_pd();
+    for (size_t qi = 0; qi < LEAF_SIZE; qi += 2) {
+        __m128d g2 = zero;
+        for (int d = 0; d < 3; d++) {
+            __m128d q = _mm_loadu_pd(&s->qc[d][qi]);
+            __m128d g = _mm_max_pd(_mm_sub_pd(_mm_set1_pd(b[d]), q), _mm_sub_pd(q, _mm_set1_pd(b[3 + d])));
+            g = _mm_max_pd(g, zero);
+            g2 = _mm_add_pd(g2, _mm_mul_pd(g, g));
+        }
+        __m128d w = _mm_loadu_pd(&s->worst[qi]);
+        take |= (unsigned)_mm_movemask_pd(_mm_cmplt_pd(g2, w)) << qi;
+        tie |= (unsigned)_mm_movemask_pd(_mm_cmpeq_pd(g2, w)) << qi;
+    }
+#else
+    for (size_t qi = 0; qi < LEAF_SIZE; qi++) {
+        const double q[3] = {s->qc[0][qi], s->qc[1][qi], s->qc[2][qi]};
+        double g2 = point_gap2(q, b);
+        take |= (unsigned)(g2 < s->worst[qi]) << qi;
+        tie |= (unsigned)(g2 == s->worst[qi]) << qi;
+    }
+#endif
+    take &= (1u << s->m) - 1, tie &= (1u << s->m) - 1;
+    for (; tie; tie &= tie - 1) {
+        unsigned qi = (unsigned)__builtin_ctz(tie);
+        take |= (unsigned)(s->kd->min_idx[ni] < query_tie(s, qi)) << qi;
+    }
+    return take;
+}
+
 /* Offer the points of leaf ni to the queries whose k-th distance reaches its box. Distances are
  * computed exactly as knn_leaf does (point minus query), so the lists equal those of rs__kd_knn. */
 static void batch_leaf(batch_state *s, size_t ni)
 {
     const kd_node *nd = &s->kd->nodes[ni];
-    const double *p = &s->kd->pts[3 * (size_t)nd->begin], *b = &s->kd->box[6 * ni];
+    const double *p = &s->kd->pts[3 * (size_t)nd->begin];
     size_t m = nd->end - nd->begin;
-    /* The queries whose k-th distance reaches the box (under half of them), gathered without a
-     * branch on the outcome; a tie on the box distance, rare, reads the query's k-th index. */
-    uint32_t qs[LEAF_SIZE], nq = 0;
-    double g[LEAF_SIZE];
-    query_gaps(s, b, g);
-    for (size_t qi = 0; qi < s->m; qi++) {
-        int take = g[qi] < s->worst[qi];
-        if (g[qi] == s->worst[qi]) take = s->kd->min_idx[ni] < query_tie(s, qi);
-        qs[nq] = (uint32_t)qi, nq += (uint32_t)take;
-    }
-    for (uint32_t u = 0; u < nq; u++) {
-        size_t qi = qs[u];
+    for (unsigned qs = query_takes(s, ni); qs; qs &= qs - 1) {
+        size_t qi = (size_t)__builtin_ctz(qs);
         double d[LEAF_SIZE];
         /* The candidates within the k-th distance on entry (about a third pass, in no pattern a
          * predictor learns) as a bit mask; the test again at insertion drops those that the leaf's
@@ -566,6 +587,7 @@ static int batch_run(batch_state *s, const rs__kdtree *kd, size_t k, size_t li, 
     memcpy(s->box, &kd->box[6 * (size_t)kd->leaves[li]], sizeof s->box);
     memcpy(s->q, q, m * 3 * sizeof(double));
     memset(s->qc, 0, sizeof s->qc);
+    for (size_t qi = m; qi < LEAF_SIZE; qi++) s->worst[qi] = 0;   /* padding: no query there */
     for (size_t qi = 0; qi < m; qi++) {
         for (int d = 0; d < 3; d++) s->qc[d][qi] = q[3 * qi + (size_t)d];
         s->worst[qi] = seeded ? worst[qi] : INFINITY, s->count[qi] = 0;

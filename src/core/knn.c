@@ -705,44 +705,65 @@ static void radius_node(radius_state *s, size_t ni)
     if (diff >= 0 || diff * diff <= s->r2) radius_node(s, nd->child + 1);
 }
 
-/* Insertion sort of hits by (d2, idx): hit lists are short (tens of points). */
+/* A radius hit, sorted as one record. */
 typedef struct hit {
     double d2;
     uint32_t idx;
 } hit;
 
-static int cmp_hit(const void *x, const void *y)
+/* Insertion sort of the hit arrays [b, e) by (d2, idx). */
+static void insertion_sort_hits(double *d2, uint32_t *idx, size_t b, size_t e)
 {
-    const hit *a = x, *b = y;
-    if (a->d2 != b->d2) return a->d2 < b->d2 ? -1 : 1;
-    return (a->idx > b->idx) - (a->idx < b->idx);
-}
-
-/* Sort the hits by (squared distance, index): a strict total order, so any sort gives the same
- * result. Insertion sort for short lists; qsort for long ones (a fit set of a large cluster holds
- * tens of thousands), falling back to insertion if its scratch cannot be had. */
-static void sort_hits(rs__hits *h)
-{
-    hit *t = h->count > 64 ? malloc(h->count * sizeof *t) : NULL;
-    if (t) {
-        for (size_t i = 0; i < h->count; i++) t[i] = (hit){h->d2[i], h->idx[i]};
-        qsort(t, h->count, sizeof *t, cmp_hit);
-        for (size_t i = 0; i < h->count; i++) h->d2[i] = t[i].d2, h->idx[i] = t[i].idx;
-        free(t);
-        return;
-    }
-    for (size_t i = 1; i < h->count; i++) {
-        double d = h->d2[i];
-        uint32_t id = h->idx[i];
+    for (size_t i = b + 1; i < e; i++) {
+        double d = d2[i];
+        uint32_t id = idx[i];
         size_t j = i;
-        while (j > 0 && closer(d, id, h->d2[j - 1], h->idx[j - 1])) {
-            h->d2[j] = h->d2[j - 1];
-            h->idx[j] = h->idx[j - 1];
+        while (j > b && closer(d, id, d2[j - 1], idx[j - 1])) {
+            d2[j] = d2[j - 1];
+            idx[j] = idx[j - 1];
             j--;
         }
-        h->d2[j] = d;
-        h->idx[j] = id;
+        d2[j] = d, idx[j] = id;
     }
+}
+
+/* Merge the sorted runs a[b, m) and a[m, e) into out[b, e). */
+static void merge_hits(hit *restrict out, const hit *restrict a, size_t b, size_t m, size_t e)
+{
+    size_t i = b, j = m, o = b;
+    while (i < m && j < e) {
+        int right = closer(a[j].d2, a[j].idx, a[i].d2, a[i].idx);
+        out[o++] = right ? a[j++] : a[i++];
+    }
+    while (i < m) out[o++] = a[i++];
+    while (j < e) out[o++] = a[j++];
+}
+
+#define HIT_RUN 16   /* sort_hits' insertion-sorted runs */
+
+/* Sort the hits by (squared distance, index): a strict total order, so any sort gives the same
+ * result. Insertion sort for short lists; for long ones (a fit set of a large cluster holds tens of
+ * thousands) runs of HIT_RUN insertion-sorted in place, then merged bottom-up through a scratch copy
+ * (an inlined comparison, where qsort called one per comparison); insertion alone if the scratch
+ * cannot be had. */
+static void sort_hits(rs__hits *h)
+{
+    size_t n = h->count;
+    hit *t = n > 4 * HIT_RUN ? rs__malloc_array(n, 2 * sizeof *t) : NULL;
+    if (!t) {
+        insertion_sort_hits(h->d2, h->idx, 0, n);
+        return;
+    }
+    for (size_t b = 0; b < n; b += HIT_RUN) insertion_sort_hits(h->d2, h->idx, b, RS_MIN(n, b + HIT_RUN));
+    hit *src = t, *dst = t + n;
+    for (size_t i = 0; i < n; i++) src[i] = (hit){h->d2[i], h->idx[i]};
+    for (size_t w = HIT_RUN; w < n; w *= 2) {
+        for (size_t b = 0; b < n; b += 2 * w) merge_hits(dst, src, b, RS_MIN(n, b + w), RS_MIN(n, b + 2 * w));
+        hit *x = src;
+        src = dst, dst = x;
+    }
+    for (size_t i = 0; i < n; i++) h->d2[i] = src[i].d2, h->idx[i] = src[i].idx;
+    free(t);
 }
 
 int rs__kd_radius(const rs__kdtree *kd, const double q[3], double r, rs__hits *out)

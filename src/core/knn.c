@@ -561,12 +561,14 @@ static void batch_node(batch_state *s, size_t ni)
  * sqrt(kth(p)) + |p - q| of q. The margin covers the rounding of the bound and of the distances. */
 static void seed_bounds(const batch_state *s, const double *q, size_t m, double *out)
 {
+    double rk[LEAF_SIZE];
+    for (size_t pi = 0; pi < s->m; pi++) rk[pi] = sqrt(s->worst[pi]);
     for (size_t qi = 0; qi < m; qi++) {
         double best = INFINITY;
         for (size_t pi = 0; pi < s->m; pi++) {
             const double *p = &s->q[3 * pi];
             double dx = p[0] - q[3 * qi], dy = p[1] - q[3 * qi + 1], dz = p[2] - q[3 * qi + 2];
-            double r = sqrt(s->worst[pi]) + sqrt(dx * dx + dy * dy + dz * dz);
+            double r = rk[pi] + sqrt(dx * dx + dy * dy + dz * dz);
             best = RS_MIN(best, r * r);
         }
         out[qi] = best * (1 + 1e-9);
@@ -612,8 +614,14 @@ void rs__kd_knn_leaves(const rs__kdtree *kd, size_t k, size_t begin, size_t end,
         for (size_t qi = 0; qi < s->m; qi++) {
             size_t i = kd->perm[t0 + qi];
             const knn_entry *e = &s->list[qi][1];
-            for (size_t a = 0; out_idx && a < k; a++) out_idx[i * k + a] = kd->perm[e[a].pos];
-            for (size_t a = 0; out_pos && a < k; a++) out_pos[(t0 + qi - first) * k + a] = e[a].pos;
+            if (out_idx) {
+                uint32_t *row = &out_idx[i * k];
+                for (size_t a = 0; a < k; a++) row[a] = kd->perm[e[a].pos];
+            }
+            if (out_pos) {
+                uint32_t *row = &out_pos[(t0 + qi - first) * k];
+                for (size_t a = 0; a < k; a++) row[a] = e[a].pos;
+            }
             out_kth_d2[i] = e[k - 1].d2;
         }
     }

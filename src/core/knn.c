@@ -18,6 +18,7 @@
 #include "core/core.h"
 
 #define LEAF_SIZE 12
+_Static_assert(LEAF_SIZE % 2 == 0 && LEAF_SIZE <= 32, "leaf masks are unsigned, queries go two at a time");
 #define MAX_DEPTH 64
 #define BUILD_POLL 65536   /* the build polls the cancel flag at nodes of this many points or more */
 
@@ -446,8 +447,8 @@ static inline int batch_may_take(const batch_state *s, double g, uint32_t mi)
 /* out[j] = the squared distance from q to the point p[3j..] (point minus query, then (x + y) + z, as
  * knn_leaf), j < m; returns the mask of those at most worst (bit j). Two points at a time where SSE2
  * is there: packed operations round as the scalar ones. */
-static unsigned leaf_dists(double *restrict out, const double *restrict p, size_t m, const double *q,
-                           double worst)
+static inline unsigned leaf_dists(double *restrict out, const double *restrict p, size_t m, const double *q,
+                                  double worst)
 {
     unsigned mask = 0;
     size_t j = 0;
@@ -640,11 +641,8 @@ static void count_node(count_state *s, size_t ni)
     if (s->count >= s->cap || point_gap2(s->q, &s->kd->box[6 * ni]) > s->r2) return;
     const kd_node *nd = &s->kd->nodes[ni];
     if (!nd->child) {
-        const double *p = s->kd->pts;
-        for (uint32_t j = nd->begin; j < nd->end; j++) {
-            double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
-            s->count += dx * dx + dy * dy + dz * dz <= s->r2;
-        }
+        double d[LEAF_SIZE];
+        s->count += (size_t)__builtin_popcount(leaf_dists(d, &s->kd->pts[3 * (size_t)nd->begin], nd->end - nd->begin, s->q, s->r2));
         return;
     }
     size_t near = s->q[nd->dim] < nd->split ? nd->child : nd->child + 1;
@@ -677,12 +675,11 @@ static int box_is_point(const double *b, const double *q)
 /* Append the hits of the leaf nd (tree order); those at distance 0 only while under the cap. */
 static void radius_leaf(radius_state *s, const kd_node *nd)
 {
-    const double *p = s->kd->pts;
-    for (uint32_t j = nd->begin; j < nd->end; j++) {
-        double dx = p[3 * j] - s->q[0], dy = p[3 * j + 1] - s->q[1], dz = p[3 * j + 2] - s->q[2];
-        double d = dx * dx + dy * dy + dz * dz;
-        if (d > s->r2) continue;
-        if (d == 0 && s->at_q_max && s->at_q++ >= s->at_q_max) continue;
+    double d[LEAF_SIZE];
+    unsigned hits = leaf_dists(d, &s->kd->pts[3 * (size_t)nd->begin], nd->end - nd->begin, s->q, s->r2);
+    for (; hits; hits &= hits - 1) {
+        unsigned j = (unsigned)__builtin_ctz(hits);
+        if (d[j] == 0 && s->at_q_max && s->at_q++ >= s->at_q_max) continue;
         rs__hits *h = s->out;
         if (h->count == h->cap) {
             size_t cap = h->cap;
@@ -692,8 +689,8 @@ static void radius_leaf(radius_state *s, const kd_node *nd)
                 return;
             }
         }
-        h->idx[h->count] = s->kd->perm[j];
-        h->d2[h->count++] = d;
+        h->idx[h->count] = s->kd->perm[nd->begin + j];
+        h->d2[h->count++] = d[j];
     }
 }
 

@@ -5,7 +5,9 @@
  * that copy along with the indices, so the median selection reads contiguous memory too. Results are
  * sorted by (squared distance, index), which makes every query exact and deterministic, ties included.
  * The all-points kNN (rs__kd_knn_leaves) walks the tree once per leaf for all the leaf's points, pruning
- * with tight node boxes, from bounds that the previous leaf's finished lists give. */
+ * with tight node boxes, from bounds that the previous leaf's finished lists give. Its distance and gap
+ * tests run two lanes at a time where SSE2 is there (the x86-64 baseline), by the scalar code's own
+ * operations in its order, so every value, hence every list, is the scalar code's to the bit. */
 #include <assert.h>
 #include <math.h>
 #include <stddef.h>

@@ -35,8 +35,25 @@ static uint64_t tile_point_bytes(const rs_params *p, size_t attr_stride)
     return 200 + 4 * (uint64_t)p->k + (attr_stride ? attr_stride + 4 : 0);
 }
 
-/* Memory of the tile phase besides the tiles: each slot's coder and chunk buffer, the output, the
- * border state (bands and pending clusters of the next commits, the parking buffer), allocator slack. */
+/* Bytes per band point of the open front (the border bands that wait in memory for their neighbours'
+ * commits, stream_park.c): the band's rows (48), a pending border cluster's member (44), the band's
+ * kd-tree at a commit (64), and the attribute row. FRONT_SHARE front points per planned core point
+ * bound it: measured 0.41, 0.75 and 0.84 at 10M, 50M and 100M `scene` points with 285k-point tiles
+ * (it grows with the input while the front, a cut through the cloud, widens, and is bounded by the
+ * tiles a commit borders), and 164 bytes a front point (the peak RSS of those runs, less the larger
+ * tiles' share). Without it the 100M run's peak went 0.1% over its budget. */
+#define FRONT_SHARE 1.0
+static uint64_t front_point_bytes(size_t attr_stride) { return 160 + attr_stride; }
+
+/* Bytes of the tile phase per planned core point: TILE_SLOTS tiles with their halo, and the front. */
+static double core_point_bytes(const rs_params *p, size_t attr_stride)
+{
+    return (double)TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p, attr_stride) +
+           FRONT_SHARE * (double)front_point_bytes(attr_stride);
+}
+
+/* Memory of the tile phase besides the tiles and the front: each slot's coder and chunk buffer, the
+ * output, the parking buffer, allocator slack. */
 static uint64_t fixed_bytes(size_t attr_stride)
 {
     return ((uint64_t)16 << 20) +
@@ -56,7 +73,7 @@ rs_stream_opts rs_stream_opts_default(void)
 uint64_t rs_estimate_memory(const rs_ctx *ctx)
 {
     rs_params p = ctx ? ctx->params : rs_params_default();
-    double tile = (double)MIN_TILE_POINTS * RS__HALO_FACTOR * (double)tile_point_bytes(&p, 0) * TILE_SLOTS;
+    double tile = (double)MIN_TILE_POINTS * core_point_bytes(&p, 0);
     double need = RS_MAX((double)fixed_bytes(0) + tile, (double)rs__part_bytes(0));
     return (uint64_t)ceil(need / 0.8);
 }
@@ -67,7 +84,7 @@ uint64_t rs_estimate_memory(const rs_ctx *ctx)
 static double budget_tile_points(uint64_t budget, const rs_params *p, size_t attr_stride)
 {
     double usable = (double)budget * 0.8 - (double)fixed_bytes(attr_stride);
-    double tp = usable / ((double)TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p, attr_stride));
+    double tp = usable / core_point_bytes(p, attr_stride);
     return tp >= MIN_TILE_POINTS && (double)budget * 0.8 >= (double)rs__part_bytes(attr_stride) ? tp : 0;
 }
 
@@ -77,7 +94,7 @@ static double budget_tile_points(uint64_t budget, const rs_params *p, size_t att
 #define KD_POINT_BYTES 64
 static double band_kd_keep(double budget_tp, double tile_points, const rs_params *p, size_t attr_stride)
 {
-    double slack = RS_MAX(0.0, budget_tp - tile_points) * TILE_SLOTS * RS__HALO_FACTOR * (double)tile_point_bytes(p, attr_stride);
+    double slack = RS_MAX(0.0, budget_tp - tile_points) * core_point_bytes(p, attr_stride);
     return slack / (2.0 * KD_POINT_BYTES);
 }
 

@@ -221,15 +221,14 @@ static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__anal
 {
     if (count < 2) return 0;
     size_t core = a->core;
-    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, w, NULL, NULL, NULL, NULL, NULL, NULL, NULL, cls};
+    rs__relax R = {core, a->k, count, tile->points.xyz, a->nrm, a->nbr, r, w, NULL, NULL, NULL, NULL, NULL, NULL, cls};
     R.label = rs__malloc_array(core, sizeof *R.label);
     R.next = rs__malloc_array(core, sizeof *R.next);
-    R.centre = rs__malloc_array(3 * count, sizeof *R.centre);
+    R.cell = rs__malloc_array(RS__RELAX_CELL * count, sizeof *R.cell);
     R.cnrm = rs__malloc_array(3 * count, sizeof *R.cnrm);
-    R.size2 = rs__malloc_array(count, sizeof *R.size2);
-    R.mass = rs__malloc_array(count, sizeof *R.mass);
+    R.mass = rs__malloc_array(2 * count, sizeof *R.mass);
     R.anchor = rs__malloc_array(count, sizeof *R.anchor);
-    int rc = R.label && R.next && R.centre && R.cnrm && R.size2 && R.mass && R.anchor ? 0 : RS_ENOMEM;
+    int rc = R.label && R.next && R.cell && R.cnrm && R.mass && R.anchor ? 0 : RS_ENOMEM;
     if (rc == 0) rs__relax_init(&R, order, starts);
     for (int t = 0; rc == 0 && t < RELAX_ROUNDS; t++) {
         rs__relax_centres(&R);
@@ -242,9 +241,8 @@ static int relax_clusters(const rs_ctx *ctx, const rs_tile *tile, const rs__anal
     if (rc == 0) rs__relax_order(&R, order, starts);
     free(R.label);
     free(R.next);
-    free(R.centre);
+    free(R.cell);
     free(R.cnrm);
-    free(R.size2);
     free(R.mass);
     free(R.anchor);
     return rc;

@@ -398,7 +398,7 @@ static void relax_stripes(const int *width, int stripes, int band, int rounds, d
     float *r = malloc(RN * sizeof *r), *nrm = malloc(3 * RN * sizeof *nrm);
     uint32_t *nbr = malloc((size_t)RN * RK * sizeof *nbr), *order = malloc(RN * sizeof *order);
     uint32_t starts[RC_MAX + 1], label[RN], next[RN], next2[RN], anchor[RC_MAX], col_of[RG];
-    double centre[3 * RC_MAX], size2[RC_MAX], mass[RC_MAX], d2[RK];
+    double cell[RS__RELAX_CELL * RC_MAX], mass[2 * RC_MAX], d2[RK];
     out_reach[0] = out_reach[1] = 0;
     float cnrm[3 * RC_MAX];
     ASSERT_TRUE(xyz && w && r && nrm && nbr && order);
@@ -423,7 +423,7 @@ static void relax_stripes(const int *width, int stripes, int band, int rounds, d
     }
     starts[C] = RN;
     out_reach[0] = mean_reach(xyz, order, starts, (size_t)C);
-    rs__relax R = {RN, RK, (size_t)C, xyz, nrm, nbr, r, w, label, next, centre, cnrm, size2, mass, anchor, NULL};
+    rs__relax R = {RN, RK, (size_t)C, xyz, nrm, nbr, r, w, label, next, cell, cnrm, mass, anchor, NULL};
     rs__relax_init(&R, order, starts);
     for (int t = 0; t < rounds; t++) {
         rs__relax_centres(&R);

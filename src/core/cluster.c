@@ -66,16 +66,15 @@ static size_t split_set(uint32_t *idx, uint32_t *tmp, double *proj, size_t n, co
     position_moments(pos, idx, n, mean, cov);
     rs__eig3(cov, w, v);
     const double *axis = &v[6];
+    double cut = 0;
+    size_t left = 0;
     for (size_t a = 0; a < n; a++) {
         const double *p = &pos[3 * (size_t)idx[a]];
         proj[a] = (p[0] - mean[0]) * axis[0] + (p[1] - mean[1]) * axis[1] + (p[2] - mean[2]) * axis[2];
+        left += proj[a] < cut;
     }
-    double cut = 0;
-    size_t left = 0;
-    for (size_t a = 0; a < n; a++) left += proj[a] < cut;
     if (left == 0 || left == n) {
         /* Degenerate spread: cut at the median projection value. */
-        memcpy(tmp, idx, n * sizeof *idx);
         size_t below = 0;
         double lo = proj[0], hi = proj[0];
         for (size_t a = 1; a < n; a++) lo = RS_MIN(lo, proj[a]), hi = RS_MAX(hi, proj[a]);
@@ -84,9 +83,16 @@ static size_t split_set(uint32_t *idx, uint32_t *tmp, double *proj, size_t n, co
         if (below == 0 || below == n) return n / 2;   /* all equal: split by order */
         left = below;
     }
-    size_t l = 0, r = left;
-    for (size_t a = 0; a < n; a++) tmp[proj[a] < cut ? l++ : r++] = idx[a];
-    memcpy(idx, tmp, n * sizeof *idx);
+    /* The left side compacted in place (its cursor never passes the read one), the right side through
+     * tmp; both stores made, one cursor advanced, so no branch depends on the side. */
+    size_t l = 0, r = 0;
+    for (size_t a = 0; a < n; a++) {
+        uint32_t x = idx[a];
+        int lt = proj[a] < cut;
+        idx[l] = x, tmp[r] = x;
+        l += (size_t)lt, r += (size_t)!lt;
+    }
+    memcpy(idx + left, tmp, (n - left) * sizeof *idx);
     return left;
 }
 
@@ -245,18 +251,24 @@ static qspan heap_pop(qspan *h, size_t *n)
 #define SIZE_CAP 3.5
 static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__quota_in *in)
 {
-    double s = 0;
-    for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
-    qspan out = {b, b + n, s, 0};
-    if (!in->xyz || n < 2) return out;
-    /* Sums in named locals (registers), each term added in the order of a loop over the axes. */
-    double c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
+    qspan out = {b, b + n, 0, 0};
+    if (!in->xyz || n < 2) {
+        double s = 0;
+        for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
+        out.mass = s;
+        return out;
+    }
+    /* Sums in named locals (registers), each term added in the order of a loop over the axes; the
+     * mass in the centroid's pass. */
+    double s = 0, c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
     const double *o = &in->xyz[3 * (size_t)idx[0]];
     for (size_t a = 0; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
+        s += in->weight ? in->weight[idx[a]] : 1.0;
         c0 += (p[0] - o[0]) / dn, c1 += (p[1] - o[1]) / dn, c2 += (p[2] - o[2]) / dn;
         rs += in->r[idx[a]];
     }
+    out.mass = s;
     for (size_t a = 0; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
         double t0 = p[0] - o[0] - c0, t1 = p[1] - o[1] - c1, t2 = p[2] - o[2] - c2;

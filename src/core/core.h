@@ -196,6 +196,7 @@ int rs__cluster_split(uint32_t *order, uint32_t **starts, size_t *count, const u
                       const double *pos);
 
 /* ---- compact clusters (relax.c) ----------------------------------------------------------------- */
+#define RS__RELAX_CELL 8   /* doubles a cluster in rs__relax.cell: what a cost reads, one cache line */
 /* The state of the local, size-normalised Lloyd rounds over the clusters of a tile's core points;
  * the caller owns every array (count or core entries as noted). */
 typedef struct rs__relax {
@@ -206,10 +207,10 @@ typedef struct rs__relax {
     const float *r;          /* core: kNN radius */
     const double *w;         /* core: sampling weights (weight.c) */
     uint32_t *label, *next;  /* core: cluster of each point, this round's and the next */
-    double *centre;          /* 3 * count */
-    float *cnrm;             /* 3 * count: mean normals */
-    double *size2;           /* count: S_c, set by rs__relax_centres */
-    double *mass;            /* count: scratch */
+    double *cell;            /* RS__RELAX_CELL * count: each cluster's centre (3), S_c and unit mean
+                              * normal (3, the values of floats), set by rs__relax_centres */
+    float *cnrm;             /* 3 * count: scratch (the normal sums) */
+    double *mass;            /* 2 * count: scratch */
     uint32_t *anchor;        /* count: the member that stays */
     const uint32_t *cls;     /* core: class key, or NULL; a point moves only to a cluster of its class */
 } rs__relax;

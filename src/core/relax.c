@@ -37,72 +37,75 @@ void rs__relax_init(rs__relax *R, const uint32_t *order, const uint32_t *starts)
         for (uint32_t m = starts[c]; m < starts[c + 1]; m++) R->label[order[m]] = (uint32_t)c;
 }
 
-/* S_c = A_c (M / M_c)^BETA of the current labels; R->mass is scratch. */
-static void set_sizes(rs__relax *R)
+/* D(i, c) of the point at x with normal n (its float normal's values; NULL: no normal term) and
+ * cluster c (cells set). Inlined into the assignment, which loads a point's x and n once for all
+ * its candidate clusters; a cluster's terms are one cache line. */
+static inline double cost_at(const rs__relax *R, const double *x, const double *n, uint32_t c)
 {
-    size_t nc = R->count, filled = 0;
-    memset(R->size2, 0, nc * sizeof *R->size2);
-    memset(R->mass, 0, nc * sizeof *R->mass);
-    double total = 0;
-    for (size_t i = 0; i < R->core; i++) {
-        uint32_t c = R->label[i];
-        R->size2[c] += (double)R->r[i] * R->r[i] / (double)R->k;
-        R->mass[c] += R->w[i];
-        total += R->w[i];
-    }
-    for (size_t c = 0; c < nc; c++) filled += R->mass[c] > 0;
-    double mean = filled ? total / (double)filled : 0;
-    for (size_t c = 0; c < nc; c++)
-        if (R->mass[c] > 0) R->size2[c] *= pow(mean / R->mass[c], BETA);
-}
-
-/* D(i, c) of point i and cluster c (centres set). */
-static double cost(const rs__relax *R, uint32_t i, uint32_t c)
-{
-    const double *x = &R->xyz[3 * (size_t)i], *o = &R->centre[3 * (size_t)c];
+    const double *o = &R->cell[RS__RELAX_CELL * (size_t)c];
     double d2 = (x[0] - o[0]) * (x[0] - o[0]) + (x[1] - o[1]) * (x[1] - o[1]) + (x[2] - o[2]) * (x[2] - o[2]);
-    double s = R->size2[c] > 0 ? d2 / R->size2[c] : d2 > 0 ? INFINITY : 0;
-    if (R->nrm) {
-        const float *n = &R->nrm[3 * (size_t)i], *m = &R->cnrm[3 * (size_t)c];
-        s += MU_NORMAL * (1.0 - ((double)n[0] * m[0] + (double)n[1] * m[1] + (double)n[2] * m[2]));
-    }
+    double s = o[3] > 0 ? d2 / o[3] : d2 > 0 ? INFINITY : 0;
+    if (n) s += MU_NORMAL * (1.0 - (n[0] * o[4] + n[1] * o[5] + n[2] * o[6]));
     return s;
 }
 
+/* Point i's normal as doubles into n; returns n, or NULL without normals. */
+static const double *normal_of(const rs__relax *R, size_t i, double n[3])
+{
+    if (!R->nrm) return NULL;
+    for (int d = 0; d < 3; d++) n[d] = R->nrm[3 * i + d];
+    return n;
+}
+
+/* One pass over the points for every per-cluster sum of a round: S_c's area A_c (sum of r^2 / k) and
+ * weight mass M_c, the area-weighted centroid (relative to the cluster's first point seen, for
+ * precision far from the origin) and the normal sum; each sum takes the same terms in the same order
+ * as a pass of its own would. */
 void rs__relax_centres(rs__relax *R)
 {
-    size_t nc = R->count;
-    set_sizes(R);
-    memset(R->centre, 0, 3 * nc * sizeof *R->centre);
+    size_t nc = R->count, filled = 0;
+    double *area = R->mass, *wmass = R->mass + nc, total = 0;
+    memset(R->cell, 0, RS__RELAX_CELL * nc * sizeof *R->cell);
     memset(R->cnrm, 0, 3 * nc * sizeof *R->cnrm);
-    memset(R->mass, 0, nc * sizeof *R->mass);
+    memset(R->mass, 0, 2 * nc * sizeof *R->mass);
     for (size_t c = 0; c < nc; c++) R->anchor[c] = UINT32_MAX;
-    /* Sums relative to the cluster's first point seen, for precision far from the origin. */
     for (size_t i = 0; i < R->core; i++) {
         uint32_t c = R->label[i];
+        double *cell = &R->cell[RS__RELAX_CELL * (size_t)c];
         if (R->anchor[c] == UINT32_MAX) R->anchor[c] = (uint32_t)i;
         const double *o = &R->xyz[3 * (size_t)R->anchor[c]], *x = &R->xyz[3 * i];
-        double a = (double)R->r[i] * R->r[i];
-        a = a > 0 ? a : 1e-300;
-        for (int d = 0; d < 3; d++) R->centre[3 * c + d] += a * (x[d] - o[d]);
-        R->mass[c] += a;
+        double r2 = (double)R->r[i] * R->r[i], a = r2 > 0 ? r2 : 1e-300;
+        cell[3] += r2 / (double)R->k;
+        wmass[c] += R->w[i];
+        total += R->w[i];
+        for (int d = 0; d < 3; d++) cell[d] += a * (x[d] - o[d]);
+        area[c] += a;
         if (R->nrm)
             for (int d = 0; d < 3; d++) R->cnrm[3 * c + d] += R->nrm[3 * i + d];
     }
+    /* S_c = A_c (M / M_c)^BETA, M the mean mass of the clusters that have any. */
+    for (size_t c = 0; c < nc; c++) filled += wmass[c] > 0;
+    double mean = filled ? total / (double)filled : 0;
+    for (size_t c = 0; c < nc; c++)
+        if (wmass[c] > 0) R->cell[RS__RELAX_CELL * c + 3] *= pow(mean / wmass[c], BETA);
     for (size_t c = 0; c < nc; c++) {
         if (R->anchor[c] == UINT32_MAX) continue;
+        double *cell = &R->cell[RS__RELAX_CELL * c];
         const double *o = &R->xyz[3 * (size_t)R->anchor[c]];
-        for (int d = 0; d < 3; d++) R->centre[3 * c + d] = o[d] + R->centre[3 * c + d] / R->mass[c];
+        for (int d = 0; d < 3; d++) cell[d] = o[d] + cell[d] / area[c];
         float *m = &R->cnrm[3 * c];
         double len = sqrt((double)m[0] * m[0] + (double)m[1] * m[1] + (double)m[2] * m[2]);
         for (int d = 0; d < 3 && len > 0; d++) m[d] = (float)(m[d] / len);
+        for (int d = 0; d < 3; d++) cell[4 + d] = m[d];
     }
     /* The anchors: each cluster's member of least cost (ties: the lower index). */
-    for (size_t c = 0; c < nc; c++) R->mass[c] = INFINITY;
+    double *least = R->mass;
+    for (size_t c = 0; c < nc; c++) least[c] = INFINITY;
     for (size_t i = 0; i < R->core; i++) {
         uint32_t c = R->label[i];
-        double s = cost(R, (uint32_t)i, c);
-        if (s < R->mass[c]) R->mass[c] = s, R->anchor[c] = (uint32_t)i;
+        double nd[3];
+        double s = cost_at(R, &R->xyz[3 * i], normal_of(R, i, nd), c);
+        if (s < least[c]) least[c] = s, R->anchor[c] = (uint32_t)i;
     }
 }
 
@@ -114,25 +117,30 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
             R->next[i] = own;
             continue;
         }
+        double nd[3];
+        const double *x = &R->xyz[3 * i], *n = normal_of(R, i, nd);
         double bc = 0;   /* own's cost, computed once another cluster is met (alone, own stays) */
         const uint32_t *row = &R->nbr[i * R->k];
         /* Each cluster's cost once: a row's neighbours share a few clusters (2.6 distinct in 15 on the
          * 1M scene), and a cluster costed before lost then and loses again (bc only falls, and on a
-         * tie best only falls), so skipping it leaves the same argmin. */
-        uint32_t tried[RS__KNN_MAX];
-        size_t ntried = 1;
-        tried[0] = own;
+         * tie best only falls), so skipping it leaves the same argmin. The cheap tests first: own
+         * cluster (half the row on the 200k scene), the last other cluster met, then the class and
+         * the list of those tried. */
+        uint32_t tried[RS__KNN_MAX], last = own;
+        size_t ntried = 0;   /* other clusters costed */
         for (size_t a = 1; a < R->k; a++) {
             uint32_t j = row[a];
             if (j >= R->core) continue;   /* a halo point: in no cluster of this tile */
-            if (R->cls && R->cls[j] != R->cls[i]) continue;   /* a cluster of another class */
             uint32_t c = R->label[j];
+            if (c == own || c == last) continue;
+            if (R->cls && R->cls[j] != R->cls[i]) continue;   /* a cluster of another class */
+            last = c;
             int again = 0;
             for (size_t t = 0; t < ntried; t++) again |= tried[t] == c;
             if (again) continue;
-            if (ntried == 1) bc = cost(R, (uint32_t)i, own);
+            if (ntried == 0) bc = cost_at(R, x, n, own);
             tried[ntried++] = c;
-            double s = cost(R, (uint32_t)i, c);
+            double s = cost_at(R, x, n, c);
             if (s < bc || (s == bc && c < best)) bc = s, best = c;
         }
         R->next[i] = best;

@@ -126,7 +126,9 @@ static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const 
             for (int s = 0; s < 6; s++) A[r * 6 + s] += w * phi[r] * phi[s];
         }
     }
-    if (hits->count < 6 || rs__solve_spd(A, B, x6, 6) < 0) return -1;
+    /* rs__solve_spd's two steps, inline with n constant (unrolled; the same operations). */
+    if (hits->count < 6 || rs__chol_factor(A, 6) < 0) return -1;
+    rs__chol_solve(A, B, x6, 6);
     q[0] = x6[0] / f->rho, q[1] = x6[1] / f->rho, q[2] = x6[2] / f->rho;
     q[3] = x6[3], q[4] = x6[4], q[5] = x6[5] * f->rho;
     return 0;

@@ -53,7 +53,8 @@ static inline double cost_at(const rs__relax *R, const double *x, const double *
 static const double *normal_of(const rs__relax *R, size_t i, double n[3])
 {
     if (!R->nrm) return NULL;
-    for (int d = 0; d < 3; d++) n[d] = R->nrm[3 * i + d];
+    const float *m = &R->nrm[3 * i];
+    n[0] = m[0], n[1] = m[1], n[2] = m[2];
     return n;
 }
 
@@ -166,8 +167,9 @@ void rs__relax_keep(rs__relax *R)
     memset(stay, 0, R->count * sizeof *stay);
     memset(members, 0, R->count * sizeof *members);
     for (size_t i = 0; i < R->core; i++) {
-        members[R->label[i]] += 1;
-        if (R->next[i] == R->label[i]) stay[R->label[i]]++;
+        uint32_t c = R->label[i];
+        members[c] += 1;
+        stay[c] += R->next[i] == c;
     }
     for (size_t i = 0; i < R->core; i++) {
         uint32_t c = R->label[i];

@@ -77,16 +77,23 @@ static int gather_fit(frame *f, rs__hits *hits, const rs__kdtree *kd)
 static double pca_frame(frame *f, const rs__hits *hits, const double *xyz, const float *nrm,
                         const uint32_t *mem, size_t m)
 {
-    double mean[3] = {0, 0, 0}, cov[9] = {0}, w[3], v[9];
-    for (size_t a = 0; a < hits->count; a++)
-        for (int d = 0; d < 3; d++) mean[d] += xyz[3 * (size_t)hits->idx[a] + d] - f->c[d];
-    for (int d = 0; d < 3; d++) mean[d] /= (double)hits->count;
+    /* Sums in named locals (registers), the same terms in the same order as loops over the axes;
+     * the covariance's upper triangle mirrored (p[r] p[s] and p[s] p[r] are the same double). */
+    double m0 = 0, m1 = 0, m2 = 0, w[3], v[9];
     for (size_t a = 0; a < hits->count; a++) {
-        double p[3];
-        for (int d = 0; d < 3; d++) p[d] = xyz[3 * (size_t)hits->idx[a] + d] - f->c[d] - mean[d];
-        for (int r = 0; r < 3; r++)
-            for (int s = 0; s < 3; s++) cov[r * 3 + s] += p[r] * p[s];
+        const double *x = &xyz[3 * (size_t)hits->idx[a]];
+        m0 += x[0] - f->c[0], m1 += x[1] - f->c[1], m2 += x[2] - f->c[2];
     }
+    double dn = (double)hits->count;
+    m0 /= dn, m1 /= dn, m2 /= dn;
+    double s00 = 0, s01 = 0, s02 = 0, s11 = 0, s12 = 0, s22 = 0;
+    for (size_t a = 0; a < hits->count; a++) {
+        const double *x = &xyz[3 * (size_t)hits->idx[a]];
+        double p0 = x[0] - f->c[0] - m0, p1 = x[1] - f->c[1] - m1, p2 = x[2] - f->c[2] - m2;
+        s00 += p0 * p0, s01 += p0 * p1, s02 += p0 * p2;
+        s11 += p1 * p1, s12 += p1 * p2, s22 += p2 * p2;
+    }
+    double cov[9] = {s00, s01, s02, s01, s11, s12, s02, s12, s22};
     rs__eig3(cov, w, v);
     memcpy(f->n, &v[0], sizeof f->n);
     memcpy(f->u, &v[6], sizeof f->u);
@@ -111,8 +118,9 @@ static void to_local(double out[3], const frame *f, const double *p)
 }
 
 /* Weighted least-squares quadric over the fit set, in units of rho; q = {a, b, c, d, e, f} in model
- * units (z = a x^2 + b xy + c y^2 + d x + e y + f). Returns -1 if the system is singular. */
-static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const double *xyz)
+ * units (z = a x^2 + b xy + c y^2 + d x + e y + f). Returns -1 if the system is singular. The
+ * Gaussian weight of each hit is left in hits->d2 (its distances are spent) for quadric_residual. */
+static int fit_quadric(double q[6], const frame *f, rs__hits *hits, const double *xyz)
 {
     double A[36] = {0}, B[6] = {0}, x6[6];
     for (size_t a = 0; a < hits->count; a++) {
@@ -120,11 +128,19 @@ static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const 
         to_local(l, f, &xyz[3 * (size_t)hits->idx[a]]);
         double x = l[0] / f->rho, y = l[1] / f->rho, z = l[2] / f->rho;
         double w = exp(-2.0 * (x * x + y * y));
-        double phi[6] = {x * x, x * y, y * y, x, y, 1.0};
-        for (int r = 0; r < 6; r++) {
-            B[r] += w * phi[r] * z;
-            for (int s = 0; s < 6; s++) A[r * 6 + s] += w * phi[r] * phi[s];
-        }
+        hits->d2[a] = w;
+        double phi[6] = {x * x, x * y, y * y, x, y, 1.0}, wp[6];
+        for (int r = 0; r < 6; r++) wp[r] = w * phi[r], B[r] += wp[r] * z;
+        /* A's lower triangle only, all the factor reads, written out (a loop to r is not unrolled):
+         * A[r][s] += (w phi_r) phi_s. */
+        A[0] += wp[0] * phi[0];
+        A[6] += wp[1] * phi[0], A[7] += wp[1] * phi[1];
+        A[12] += wp[2] * phi[0], A[13] += wp[2] * phi[1], A[14] += wp[2] * phi[2];
+        A[18] += wp[3] * phi[0], A[19] += wp[3] * phi[1], A[20] += wp[3] * phi[2], A[21] += wp[3] * phi[3];
+        A[24] += wp[4] * phi[0], A[25] += wp[4] * phi[1], A[26] += wp[4] * phi[2], A[27] += wp[4] * phi[3];
+        A[28] += wp[4] * phi[4];
+        A[30] += wp[5] * phi[0], A[31] += wp[5] * phi[1], A[32] += wp[5] * phi[2], A[33] += wp[5] * phi[3];
+        A[34] += wp[5] * phi[4], A[35] += wp[5] * phi[5];
     }
     /* rs__solve_spd's two steps, inline with n constant (unrolled; the same operations). */
     if (hits->count < 6 || rs__chol_factor(A, 6) < 0) return -1;
@@ -135,15 +151,14 @@ static int fit_quadric(double q[6], const frame *f, const rs__hits *hits, const 
 }
 
 /* Gaussian-weighted RMS distance (along the frame normal) of the fit set from the quadric q, in model
- * units: the fit's residual. */
+ * units: the fit's residual. The weights are fit_quadric's, in hits->d2. */
 static double quadric_residual(const double q[6], const frame *f, const rs__hits *hits, const double *xyz)
 {
     double sw = 0, se = 0;
     for (size_t a = 0; a < hits->count; a++) {
         double l[3];
         to_local(l, f, &xyz[3 * (size_t)hits->idx[a]]);
-        double x = l[0], y = l[1], rx = x / f->rho, ry = y / f->rho;
-        double w = exp(-2.0 * (rx * rx + ry * ry));
+        double x = l[0], y = l[1], w = hits->d2[a];
         double e = l[2] - (q[0] * x * x + q[1] * x * y + q[2] * y * y + q[3] * x + q[4] * y + q[5]);
         sw += w, se += w * e * e;
     }

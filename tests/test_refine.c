@@ -167,6 +167,32 @@ static void test_quota_split_exact(void)
     free(xyz);
 }
 
+/* Coincident modes (every projection 0, no side below the centroid) still split to the quota, and
+ * every split leaves order a permutation: the in-place partition puts the set back before it cuts
+ * by order. */
+static void test_quota_coincident(void)
+{
+    enum { N = 300 };
+    double *xyz = shape_alloc(N);
+    uint32_t order[N];
+    for (size_t i = 0; i < N; i++) xyz[3 * i] = 0.25, xyz[3 * i + 1] = -3, xyz[3 * i + 2] = 7;
+    rs__quota_in in = {NULL, NULL, NULL, 16, NULL, NULL};
+    size_t quotas[3] = {2, 37, N};
+    for (int q = 0; q < 3; q++) {
+        for (size_t i = 0; i < N; i++) order[i] = (uint32_t)i;
+        uint32_t *starts = NULL;
+        size_t count = 0;
+        ASSERT_EQ(rs__cluster_quota(order, N, quotas[q], &starts, &count, xyz, &in), 0);
+        ASSERT_EQ(count, quotas[q]);
+        unsigned char seen[N] = {0};
+        for (size_t a = 0; a < N; a++) seen[order[a]]++;
+        for (size_t i = 0; i < N; i++) ASSERT_EQ(seen[i], 1);
+        for (size_t c = 0; c < count; c++) ASSERT_TRUE(starts[c + 1] > starts[c]);
+        free(starts);
+    }
+    free(xyz);
+}
+
 /* A target or a ratio gives that many splats, with a halo and without, on a wavy sheet and on
  * spheres beside a plane (strongly varying weights): exactly, or up to 1% more where splats too large
  * for the sampling around them were split again. */
@@ -450,6 +476,137 @@ static void relax_stripes(const int *width, int stripes, int band, int rounds, d
     rs__kd_free(kd);
 out:
     free(xyz), free(w), free(r), free(nrm), free(nbr), free(order);
+}
+
+/* The reference of one relaxation round, computed the plain way (one pass a sum, every row entry
+ * costed): the cost D(i, c) of point i and cluster c from the cluster sums, the anchors as each
+ * cluster's member of least cost, and each other point's cluster of least cost among its own and its
+ * row's core neighbours of its class (ties: the lower cluster). */
+typedef struct relax_ref {
+    double centre[3 * RC_MAX], size2[RC_MAX], nrm[3 * RC_MAX];
+} relax_ref;
+
+static double ref_cost(const relax_ref *f, const double *xyz, const float *nrm, uint32_t i, uint32_t c)
+{
+    const double *x = &xyz[3 * (size_t)i], *o = &f->centre[3 * (size_t)c];
+    double d2 = (x[0] - o[0]) * (x[0] - o[0]) + (x[1] - o[1]) * (x[1] - o[1]) + (x[2] - o[2]) * (x[2] - o[2]);
+    double s = f->size2[c] > 0 ? d2 / f->size2[c] : d2 > 0 ? INFINITY : 0;
+    if (nrm)
+        s += 1.0 - ((double)nrm[3 * i] * f->nrm[3 * c] + (double)nrm[3 * i + 1] * f->nrm[3 * c + 1] +
+                    (double)nrm[3 * i + 2] * f->nrm[3 * c + 2]);
+    return s;
+}
+
+static void ref_round(uint32_t *next, const rs__relax *R)
+{
+    static relax_ref f;
+    size_t nc = R->count;
+    double mass[RC_MAX] = {0}, area[RC_MAX] = {0}, total = 0, least[RC_MAX];
+    float ns[3 * RC_MAX] = {0};
+    uint32_t first[RC_MAX], anchor[RC_MAX];
+    size_t filled = 0;
+    memset(&f, 0, sizeof f);
+    for (size_t c = 0; c < nc; c++) first[c] = UINT32_MAX, least[c] = INFINITY;
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        f.size2[c] += (double)R->r[i] * R->r[i] / (double)R->k;
+        mass[c] += R->w[i];
+        total += R->w[i];
+    }
+    for (size_t c = 0; c < nc; c++) filled += mass[c] > 0;
+    for (size_t c = 0; c < nc; c++)
+        if (mass[c] > 0) f.size2[c] *= pow(total / (double)filled / mass[c], 2.0);
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        if (first[c] == UINT32_MAX) first[c] = (uint32_t)i;
+        double a = (double)R->r[i] * R->r[i];
+        a = a > 0 ? a : 1e-300;
+        for (int d = 0; d < 3; d++) f.centre[3 * c + d] += a * (R->xyz[3 * i + d] - R->xyz[3 * (size_t)first[c] + d]);
+        area[c] += a;
+        for (int d = 0; R->nrm && d < 3; d++) ns[3 * c + d] += R->nrm[3 * i + d];
+    }
+    for (size_t c = 0; c < nc; c++) {
+        if (first[c] == UINT32_MAX) continue;
+        for (int d = 0; d < 3; d++) f.centre[3 * c + d] = R->xyz[3 * (size_t)first[c] + d] + f.centre[3 * c + d] / area[c];
+        double len = sqrt((double)ns[3 * c] * ns[3 * c] + (double)ns[3 * c + 1] * ns[3 * c + 1] +
+                          (double)ns[3 * c + 2] * ns[3 * c + 2]);
+        for (int d = 0; d < 3; d++) f.nrm[3 * c + d] = len > 0 ? (float)(ns[3 * c + d] / len) : ns[3 * c + d];
+    }
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t c = R->label[i];
+        double s = ref_cost(&f, R->xyz, R->nrm, (uint32_t)i, c);
+        if (s < least[c]) least[c] = s, anchor[c] = (uint32_t)i;
+    }
+    for (size_t i = 0; i < R->core; i++) {
+        uint32_t own = R->label[i], best = own;
+        double bc = ref_cost(&f, R->xyz, R->nrm, (uint32_t)i, own);
+        for (size_t a = 1; anchor[own] != i && a < R->k; a++) {
+            uint32_t j = R->nbr[i * R->k + a];
+            if (j >= R->core || (R->cls && R->cls[j] != R->cls[i])) continue;
+            double s = ref_cost(&f, R->xyz, R->nrm, (uint32_t)i, R->label[j]);
+            if (s < bc || (s == bc && R->label[j] < best)) bc = s, best = R->label[j];
+        }
+        next[i] = best;
+    }
+}
+
+/* rs__relax_centres + rs__relax_assign give the reference's labels exactly, round after round: on a
+ * jittered, bent sheet with a halo (a quarter of the points outside the core, in the kNN rows),
+ * random cluster cuts (a cluster's members scattered), with normals and without, with two classes
+ * and without. */
+static void test_relax_reference(void)
+{
+    enum { G = 40, N = G * G, CORE = N - N / 4, C = 40 };
+    double *xyz = malloc(3 * N * sizeof *xyz), *w = malloc(N * sizeof *w), d2[RK];
+    float *r = malloc(N * sizeof *r), *nrm = malloc(3 * N * sizeof *nrm);
+    uint32_t *nbr = malloc((size_t)N * RK * sizeof *nbr), *cls = malloc(N * sizeof *cls);
+    uint32_t label[N], next[N], want[N], anchor[C];
+    double cell[RS__RELAX_CELL * C], mass[2 * C];
+    float cnrm[3 * C];
+    ASSERT_TRUE(xyz && w && r && nrm && nbr && cls);
+    unsigned long long seed = 12345;
+    for (int i = 0; i < N; i++) {
+        double jit[2];
+        for (int d = 0; d < 2; d++) {
+            seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+            jit[d] = (double)(seed >> 11) / 9007199254740992.0 - 0.5;
+        }
+        double x = i % G + 0.4 * jit[0], y = i / G + 0.4 * jit[1], z = 0.02 * x * x;
+        xyz[3 * i] = x, xyz[3 * i + 1] = y, xyz[3 * i + 2] = z;
+        double nl = sqrt(1 + 0.0016 * x * x);
+        nrm[3 * i] = (float)(-0.04 * x / nl), nrm[3 * i + 1] = 0, nrm[3 * i + 2] = (float)(1 / nl);
+        w[i] = 1 + (double)(i % 7);
+        cls[i] = (uint32_t)(y < G / 2);
+    }
+    rs__kdtree *kd = NULL;
+    ASSERT_EQ(rs__kd_build(&kd, xyz, N), 0);
+    for (int i = 0; i < N; i++) {
+        ASSERT_EQ(rs__kd_knn(kd, &xyz[3 * i], RK, &nbr[(size_t)i * RK], d2), RK);
+        r[i] = (float)sqrt(d2[RK - 1]);
+    }
+    rs__kd_free(kd);
+    for (int v = 0; v < 4; v++) {
+        const uint32_t *vc = v & 1 ? cls : NULL;
+        /* Labels: blocks of 8 x 8 (split by class where classes are on: pure), every 11th point
+         * sent to the next block, so that the rounds have far members to move. */
+        for (int i = 0; i < CORE; i++) {
+            int bx = (i % G) / 8, by = (i / G) / 8, b = by * 5 + bx;
+            if (i % 11 == 0) b = (b + 1) % 20;
+            label[i] = (uint32_t)(b + (vc ? 20 * (int)cls[i] : 0));
+        }
+        rs__relax R = {CORE, RK, C, xyz, v & 2 ? NULL : nrm, nbr, r, w, label, next, cell, cnrm, mass, anchor, vc};
+        int moved = 0;
+        for (int t = 0; t < 4; t++) {
+            ref_round(want, &R);
+            rs__relax_centres(&R);
+            rs__relax_assign(&R, 0, CORE);
+            for (int i = 0; i < CORE; i++) ASSERT_EQ(next[i], want[i]);
+            for (int i = 0; i < CORE; i++) moved += next[i] != label[i];
+            memcpy(label, next, sizeof label);
+        }
+        ASSERT_TRUE(moved > 0);
+    }
+    free(xyz), free(w), free(r), free(nrm), free(nbr), free(cls);
 }
 
 /* Slivers (stripes two columns wide) turn compact: the mean reach falls by a fifth or more. */
@@ -839,11 +996,13 @@ int main(int argc, char **argv)
 {
     RUN_TEST(test_quota_split_exact);
     RUN_TEST(test_quota_exact);
+    RUN_TEST(test_quota_coincident);
     RUN_TEST(test_threads_identical_sized);
     RUN_TEST(test_max_error_shapes);
     RUN_TEST(test_max_error_shared);
     RUN_TEST(test_relax_compact);
     RUN_TEST(test_relax_balances);
+    RUN_TEST(test_relax_reference);
     RUN_TEST(test_sphere_curvature_sized);
     RUN_TEST(test_noise_moves_splats);
     RUN_TEST(test_defaults_shared);

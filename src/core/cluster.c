@@ -66,34 +66,40 @@ static size_t split_set(uint32_t *idx, uint32_t *tmp, double *proj, size_t n, co
     position_moments(pos, idx, n, mean, cov);
     rs__eig3(cov, w, v);
     const double *axis = &v[6];
-    double cut = 0;
-    size_t left = 0;
+    /* The projections and, in the same pass, the partition at the centroid (cut 0): the left side
+     * compacted in place (its cursor never passes the read one), the right side through tmp; both
+     * stores made and one cursor advanced, so no branch depends on the side. */
+    size_t l = 0, r = 0;
     for (size_t a = 0; a < n; a++) {
         const double *p = &pos[3 * (size_t)idx[a]];
+        uint32_t x = idx[a];
         proj[a] = (p[0] - mean[0]) * axis[0] + (p[1] - mean[1]) * axis[1] + (p[2] - mean[2]) * axis[2];
-        left += proj[a] < cut;
+        int lt = proj[a] < 0;
+        idx[l] = x, tmp[r] = x;
+        l += (size_t)lt, r += (size_t)!lt;
     }
-    if (left == 0 || left == n) {
-        /* Degenerate spread: cut at the median projection value. */
-        size_t below = 0;
-        double lo = proj[0], hi = proj[0];
-        for (size_t a = 1; a < n; a++) lo = RS_MIN(lo, proj[a]), hi = RS_MAX(hi, proj[a]);
-        cut = 0.5 * (lo + hi);
-        for (size_t a = 0; a < n; a++) below += proj[a] < cut;
-        if (below == 0 || below == n) return n / 2;   /* all equal: split by order */
-        left = below;
+    if (l > 0 && l < n) {
+        memcpy(idx + l, tmp, r * sizeof *idx);
+        return l;
     }
-    /* The left side compacted in place (its cursor never passes the read one), the right side through
-     * tmp; both stores made, one cursor advanced, so no branch depends on the side. */
-    size_t l = 0, r = 0;
+    /* Degenerate spread (one side empty): idx as it was (all right: tmp holds it), cut at the median
+     * projection value. */
+    if (l == 0) memcpy(idx, tmp, n * sizeof *idx);
+    size_t below = 0;
+    double lo = proj[0], hi = proj[0];
+    for (size_t a = 1; a < n; a++) lo = RS_MIN(lo, proj[a]), hi = RS_MAX(hi, proj[a]);
+    double cut = 0.5 * (lo + hi);
+    for (size_t a = 0; a < n; a++) below += proj[a] < cut;
+    if (below == 0 || below == n) return n / 2;   /* all equal: split by order */
+    l = 0, r = 0;
     for (size_t a = 0; a < n; a++) {
         uint32_t x = idx[a];
         int lt = proj[a] < cut;
         idx[l] = x, tmp[r] = x;
         l += (size_t)lt, r += (size_t)!lt;
     }
-    memcpy(idx + left, tmp, (n - left) * sizeof *idx);
-    return left;
+    memcpy(idx + below, tmp, (n - below) * sizeof *idx);
+    return below;
 }
 
 /* ---- class-pure sets ------------------------------------------------------------------------- */

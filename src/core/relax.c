@@ -74,15 +74,21 @@ void rs__relax_centres(rs__relax *R)
         uint32_t c = R->label[i];
         double *cell = &R->cell[RS__RELAX_CELL * (size_t)c];
         if (R->anchor[c] == UINT32_MAX) R->anchor[c] = (uint32_t)i;
+        /* The point's terms loaded before the stores (these may alias the inputs for the compiler). */
         const double *o = &R->xyz[3 * (size_t)R->anchor[c]], *x = &R->xyz[3 * i];
-        double r2 = (double)R->r[i] * R->r[i], a = r2 > 0 ? r2 : 1e-300;
+        double r2 = (double)R->r[i] * R->r[i], a = r2 > 0 ? r2 : 1e-300, wi = R->w[i];
+        double t0 = a * (x[0] - o[0]), t1 = a * (x[1] - o[1]), t2 = a * (x[2] - o[2]);
         cell[3] += r2 / (double)R->k;
-        wmass[c] += R->w[i];
-        total += R->w[i];
-        for (int d = 0; d < 3; d++) cell[d] += a * (x[d] - o[d]);
+        wmass[c] += wi;
+        total += wi;
+        cell[0] += t0, cell[1] += t1, cell[2] += t2;
         area[c] += a;
-        if (R->nrm)
-            for (int d = 0; d < 3; d++) R->cnrm[3 * c + d] += R->nrm[3 * i + d];
+        if (R->nrm) {
+            const float *n = &R->nrm[3 * i];
+            float n0 = n[0], n1 = n[1], n2 = n[2];
+            float *m = &R->cnrm[3 * (size_t)c];
+            m[0] += n0, m[1] += n1, m[2] += n2;
+        }
     }
     /* S_c = A_c (M / M_c)^BETA, M the mean mass of the clusters that have any. */
     for (size_t c = 0; c < nc; c++) filled += wmass[c] > 0;

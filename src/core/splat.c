@@ -109,7 +109,7 @@ static double pca_frame(frame *f, const rs__hits *hits, const double *xyz, const
 }
 
 /* Local coordinates of point p in frame f. */
-static void to_local(double out[3], const frame *f, const double *p)
+static inline void to_local(double out[3], const frame *f, const double *p)
 {
     double d[3] = {p[0] - f->c[0], p[1] - f->c[1], p[2] - f->c[2]};
     out[0] = dot3(d, f->u);

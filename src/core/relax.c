@@ -173,9 +173,8 @@ void rs__relax_keep(rs__relax *R)
     memset(stay, 0, R->count * sizeof *stay);
     memset(members, 0, R->count * sizeof *members);
     for (size_t i = 0; i < R->core; i++) {
-        uint32_t c = R->label[i];
-        members[c] += 1;
-        stay[c] += R->next[i] == c;
+        members[R->label[i]] += 1;
+        if (R->next[i] == R->label[i]) stay[R->label[i]]++;
     }
     for (size_t i = 0; i < R->core; i++) {
         uint32_t c = R->label[i];

@@ -130,22 +130,21 @@ void rs__relax_assign(const rs__relax *R, size_t b, size_t e)
         const uint32_t *row = &R->nbr[i * R->k];
         /* Each cluster's cost once: a row's neighbours share a few clusters (2.6 distinct in 15 on the
          * 1M scene), and a cluster costed before lost then and loses again (bc only falls, and on a
-         * tie best only falls), so skipping it leaves the same argmin. The cheap tests first: own
-         * cluster (half the row on the 200k scene), the last other cluster met, then the class and
-         * the list of those tried. */
-        uint32_t tried[RS__KNN_MAX], last = own;
-        size_t ntried = 0;   /* other clusters costed */
+         * tie best only falls), so skipping it leaves the same argmin. Own is the list's first entry,
+         * tested with the others without a branch: half a row's entries are of another cluster, in
+         * no order, and a branch on own alone mispredicted (bench/history.md, 2026-12-22 fourth). */
+        uint32_t tried[RS__KNN_MAX];
+        size_t ntried = 1;
+        tried[0] = own;
         for (size_t a = 1; a < R->k; a++) {
             uint32_t j = row[a];
             if (j >= R->core) continue;   /* a halo point: in no cluster of this tile */
-            uint32_t c = R->label[j];
-            if (c == own || c == last) continue;
             if (R->cls && R->cls[j] != R->cls[i]) continue;   /* a cluster of another class */
-            last = c;
+            uint32_t c = R->label[j];
             int again = 0;
             for (size_t t = 0; t < ntried; t++) again |= tried[t] == c;
             if (again) continue;
-            if (ntried == 0) bc = cost_at(R, x, n, own);
+            if (ntried == 1) bc = cost_at(R, x, n, own);
             tried[ntried++] = c;
             double s = cost_at(R, x, n, c);
             if (s < bc || (s == bc && c < best)) bc = s, best = c;

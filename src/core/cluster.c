@@ -15,6 +15,10 @@
 
 #include "core/core.h"
 
+/* Two doubles, for two terms computed at once in one SSE2 register (GCC and Clang vectors: element-wise
+ * IEEE operations, a scalar operand broadcast). */
+typedef double v2d __attribute__((vector_size(16)));
+
 /* Mean and covariance of the mode positions idx[0..n), relative to the first one. The sums are named
  * locals, kept in registers (through an array they stayed in memory, each add waiting on a store);
  * each adds the same terms in the same order as a loop over the upper triangle. */
@@ -265,17 +269,30 @@ static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__qu
         return out;
     }
     /* Sums in named locals (registers), each term added in the order of a loop over the axes; the
-     * mass in the centroid's pass. */
+     * mass in the centroid's pass. The divisions bound the loop: two members' are made at once, an
+     * SSE2 division a coordinate, then added one after the other (the same terms in the same order). */
     double s = 0, c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
     const double *o = &in->xyz[3 * (size_t)idx[0]];
-    for (size_t a = 0; a < n; a++) {
+    size_t a = 0;
+    for (; a + 1 < n; a += 2) {
+        const double *p = &in->xyz[3 * (size_t)idx[a]], *q = &in->xyz[3 * (size_t)idx[a + 1]];
+        v2d t0 = (v2d){p[0] - o[0], q[0] - o[0]} / dn, t1 = (v2d){p[1] - o[1], q[1] - o[1]} / dn;
+        v2d t2 = (v2d){p[2] - o[2], q[2] - o[2]} / dn;
+        s += in->weight ? in->weight[idx[a]] : 1.0;
+        c0 += t0[0], c1 += t1[0], c2 += t2[0];
+        rs += in->r[idx[a]];
+        s += in->weight ? in->weight[idx[a + 1]] : 1.0;
+        c0 += t0[1], c1 += t1[1], c2 += t2[1];
+        rs += in->r[idx[a + 1]];
+    }
+    for (; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
         s += in->weight ? in->weight[idx[a]] : 1.0;
         c0 += (p[0] - o[0]) / dn, c1 += (p[1] - o[1]) / dn, c2 += (p[2] - o[2]) / dn;
         rs += in->r[idx[a]];
     }
     out.mass = s;
-    for (size_t a = 0; a < n; a++) {
+    for (a = 0; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
         double t0 = p[0] - o[0] - c0, t1 = p[1] - o[1] - c1, t2 = p[2] - o[2] - c2;
         double d2 = 0;

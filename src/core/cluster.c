@@ -15,6 +15,10 @@
 
 #include "core/core.h"
 
+/* Two doubles, for two terms computed at once in one SSE2 register (GCC and Clang vectors: element-wise
+ * IEEE operations, a scalar operand broadcast). */
+typedef double v2d __attribute__((vector_size(16)));
+
 /* Mean and covariance of the mode positions idx[0..n), relative to the first one. The sums are named
  * locals, kept in registers (through an array they stayed in memory, each add waiting on a store);
  * each adds the same terms in the same order as a loop over the upper triangle. */
@@ -66,28 +70,40 @@ static size_t split_set(uint32_t *idx, uint32_t *tmp, double *proj, size_t n, co
     position_moments(pos, idx, n, mean, cov);
     rs__eig3(cov, w, v);
     const double *axis = &v[6];
+    /* The projections and, in the same pass, the partition at the centroid (cut 0): the left side
+     * compacted in place (its cursor never passes the read one), the right side through tmp; both
+     * stores made and one cursor advanced, so no branch depends on the side. */
+    size_t l = 0, r = 0;
     for (size_t a = 0; a < n; a++) {
         const double *p = &pos[3 * (size_t)idx[a]];
+        uint32_t x = idx[a];
         proj[a] = (p[0] - mean[0]) * axis[0] + (p[1] - mean[1]) * axis[1] + (p[2] - mean[2]) * axis[2];
+        int lt = proj[a] < 0;
+        idx[l] = x, tmp[r] = x;
+        l += (size_t)lt, r += (size_t)!lt;
     }
-    double cut = 0;
-    size_t left = 0;
-    for (size_t a = 0; a < n; a++) left += proj[a] < cut;
-    if (left == 0 || left == n) {
-        /* Degenerate spread: cut at the median projection value. */
-        memcpy(tmp, idx, n * sizeof *idx);
-        size_t below = 0;
-        double lo = proj[0], hi = proj[0];
-        for (size_t a = 1; a < n; a++) lo = RS_MIN(lo, proj[a]), hi = RS_MAX(hi, proj[a]);
-        cut = 0.5 * (lo + hi);
-        for (size_t a = 0; a < n; a++) below += proj[a] < cut;
-        if (below == 0 || below == n) return n / 2;   /* all equal: split by order */
-        left = below;
+    if (l > 0 && l < n) {
+        memcpy(idx + l, tmp, r * sizeof *idx);
+        return l;
     }
-    size_t l = 0, r = left;
-    for (size_t a = 0; a < n; a++) tmp[proj[a] < cut ? l++ : r++] = idx[a];
-    memcpy(idx, tmp, n * sizeof *idx);
-    return left;
+    /* Degenerate spread (one side empty): idx as it was (all right: tmp holds it), cut at the median
+     * projection value. */
+    if (l == 0) memcpy(idx, tmp, n * sizeof *idx);
+    size_t below = 0;
+    double lo = proj[0], hi = proj[0];
+    for (size_t a = 1; a < n; a++) lo = RS_MIN(lo, proj[a]), hi = RS_MAX(hi, proj[a]);
+    double cut = 0.5 * (lo + hi);
+    for (size_t a = 0; a < n; a++) below += proj[a] < cut;
+    if (below == 0 || below == n) return n / 2;   /* all equal: split by order */
+    l = 0, r = 0;
+    for (size_t a = 0; a < n; a++) {
+        uint32_t x = idx[a];
+        int lt = proj[a] < cut;
+        idx[l] = x, tmp[r] = x;
+        l += (size_t)lt, r += (size_t)!lt;
+    }
+    memcpy(idx + below, tmp, (n - below) * sizeof *idx);
+    return below;
 }
 
 /* ---- class-pure sets ------------------------------------------------------------------------- */
@@ -245,19 +261,38 @@ static qspan heap_pop(qspan *h, size_t *n)
 #define SIZE_CAP 3.5
 static qspan span_priority(const uint32_t *idx, size_t b, size_t n, const rs__quota_in *in)
 {
-    double s = 0;
-    for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
-    qspan out = {b, b + n, s, 0};
-    if (!in->xyz || n < 2) return out;
-    /* Sums in named locals (registers), each term added in the order of a loop over the axes. */
-    double c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
+    qspan out = {b, b + n, 0, 0};
+    if (!in->xyz || n < 2) {
+        double s = 0;
+        for (size_t a = 0; a < n; a++) s += in->weight ? in->weight[idx[a]] : 1.0;
+        out.mass = s;
+        return out;
+    }
+    /* Sums in named locals (registers), each term added in the order of a loop over the axes; the
+     * mass in the centroid's pass. The divisions bound the loop: two members' are made at once, an
+     * SSE2 division a coordinate, then added one after the other (the same terms in the same order). */
+    double s = 0, c0 = 0, c1 = 0, c2 = 0, rs = 0, e2 = 0, dn = (double)n;
     const double *o = &in->xyz[3 * (size_t)idx[0]];
-    for (size_t a = 0; a < n; a++) {
+    size_t a = 0;
+    for (; a + 1 < n; a += 2) {
+        const double *p = &in->xyz[3 * (size_t)idx[a]], *q = &in->xyz[3 * (size_t)idx[a + 1]];
+        v2d t0 = (v2d){p[0] - o[0], q[0] - o[0]} / dn, t1 = (v2d){p[1] - o[1], q[1] - o[1]} / dn;
+        v2d t2 = (v2d){p[2] - o[2], q[2] - o[2]} / dn;
+        s += in->weight ? in->weight[idx[a]] : 1.0;
+        c0 += t0[0], c1 += t1[0], c2 += t2[0];
+        rs += in->r[idx[a]];
+        s += in->weight ? in->weight[idx[a + 1]] : 1.0;
+        c0 += t0[1], c1 += t1[1], c2 += t2[1];
+        rs += in->r[idx[a + 1]];
+    }
+    for (; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
+        s += in->weight ? in->weight[idx[a]] : 1.0;
         c0 += (p[0] - o[0]) / dn, c1 += (p[1] - o[1]) / dn, c2 += (p[2] - o[2]) / dn;
         rs += in->r[idx[a]];
     }
-    for (size_t a = 0; a < n; a++) {
+    out.mass = s;
+    for (a = 0; a < n; a++) {
         const double *p = &in->xyz[3 * (size_t)idx[a]];
         double t0 = p[0] - o[0] - c0, t1 = p[1] - o[1] - c1, t2 = p[2] - o[2] - c2;
         double d2 = 0;

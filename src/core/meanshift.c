@@ -11,11 +11,19 @@
 #define MAX_K 255
 #define PREFETCH_AHEAD 4   /* points ahead whose kNN row is prefetched */
 
-/* Samples of one window in structure-of-arrays form, so the weight loop vectorises. */
+/* Four floats in one SSE register (GCC and Clang vectors: element-wise IEEE operations, a scalar
+ * operand broadcast). */
+typedef float v4f __attribute__((vector_size(16)));
+
+/* Samples of one window in structure-of-arrays form, so the weight loop vectorises, and again one
+ * sample a vector, so the weighted sums are two vector sums: lane by lane the scalar sums, term for
+ * term (1 * w = w exactly, and the zero lane sums zeros that nothing reads). */
 typedef struct window {
     float ox[MAX_K], oy[MAX_K], oz[MAX_K];   /* positions relative to the start point */
     float nx[MAX_K], ny[MAX_K], nz[MAX_K];
     float w[MAX_K];
+    v4f pos1[MAX_K];                         /* (1, ox, oy, oz) */
+    v4f nrm0[MAX_K];                         /* (nx, ny, nz, 0), after align_window */
     size_t m;
 } window;
 
@@ -53,8 +61,15 @@ static void gather(window *w, const double *xyz, const float *nrm, const uint32_
         w->oy[a] = (float)(xyz[3 * j + 1] - pi[1]);
         w->oz[a] = (float)(xyz[3 * j + 2] - pi[2]);
         w->nx[a] = nrm[3 * j], w->ny[a] = nrm[3 * j + 1], w->nz[a] = nrm[3 * j + 2];
+        w->pos1[a] = (v4f){1.0f, w->ox[a], w->oy[a], w->oz[a]};
     }
     w->m = m;
+}
+
+/* The normals one sample a vector, once align_window has settled their signs. */
+static void pack_normals(window *w)
+{
+    for (size_t a = 0; a < w->m; a++) w->nrm0[a] = (v4f){w->nx[a], w->ny[a], w->nz[a], 0.0f};
 }
 
 /* With unsigned normals, flip the samples whose normal opposes q (done once per window: the sign
@@ -76,13 +91,13 @@ static int shift_step(float np[3], float nq[3], window *w, const float p[3], con
         float ex = w->nx[a] - q[0], ey = w->ny[a] - q[1], ez = w->nz[a] - q[2];
         w->w[a] = exp_neg((dx * dx + dy * dy + dz * dz) * inv_pos + (ex * ex + ey * ey + ez * ez) * inv_nrm);
     }
-    float sw = 0, sp[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+    v4f s_wp = {0, 0, 0, 0}, s_q = {0, 0, 0, 0};   /* (sw, sp[0..3)) and (sq[0..3), 0) */
     for (size_t a = 0; a < m; a++) {
         float wt = w->w[a];
-        sw += wt;
-        sp[0] += wt * w->ox[a], sp[1] += wt * w->oy[a], sp[2] += wt * w->oz[a];
-        sq[0] += wt * w->nx[a], sq[1] += wt * w->ny[a], sq[2] += wt * w->nz[a];
+        s_wp += wt * w->pos1[a];
+        s_q += wt * w->nrm0[a];
     }
+    float sw = s_wp[0], sp[3] = {s_wp[1], s_wp[2], s_wp[3]}, sq[3] = {s_q[0], s_q[1], s_q[2]};
     if (!(sw > 0)) return 0;
     float len = sqrtf(sq[0] * sq[0] + sq[1] * sq[1] + sq[2] * sq[2]);
     for (int d = 0; d < 3; d++) {
@@ -102,6 +117,7 @@ static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const do
     float tol_p = (float)(mp->tolerance * h), tol_q = (float)mp->tolerance;
     unsigned it = 0;
     if (!mp->signed_normals) align_window(w, q);
+    pack_normals(w);
     while (it < mp->max_iter) {
         float np[3], nq[3];
         if (!shift_step(np, nq, w, p, q, inv_pos, inv_nrm)) break;

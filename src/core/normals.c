@@ -7,28 +7,37 @@
 
 #include "core/core.h"
 
+/* Two doubles, for sums that the compiler keeps in one SSE2 register (GCC and Clang vectors:
+ * element-wise IEEE operations, a scalar operand broadcast). */
+typedef double v2d __attribute__((vector_size(16)));
+
 /* Covariance (row-major 9) of the points idx[0..m), 1 <= m <= RS__KNN_MAX, about their centroid,
  * relative to the first point (a local origin keeps large coordinates exact). The offsets are gathered
- * once and the six distinct sums kept in registers; each sum adds the same terms in the same order as
- * the plain triple loop, so the matrix is bit-identical to it. */
+ * once and the six distinct sums kept in registers, two to a register where their terms pair up (a
+ * lane is its scalar sum, term for term; a product's factors commute exactly); each sum adds the same
+ * terms in the same order as the plain triple loop, so the matrix is bit-identical to it. */
 static void covariance(double cov[9], const double *xyz, const uint32_t *idx, size_t m)
 {
-    double q[3 * RS__KNN_MAX], c[3] = {0, 0, 0};
+    v2d q01[RS__KNN_MAX], c01 = {0, 0};
+    double q2[RS__KNN_MAX], c2 = 0;
     const double *o = &xyz[3 * (size_t)idx[0]];
+    const v2d o01 = {o[0], o[1]};
     for (size_t j = 0; j < m; j++) {
         const double *x = &xyz[3 * (size_t)idx[j]];
-        for (int d = 0; d < 3; d++) q[3 * j + d] = x[d] - o[d], c[d] += q[3 * j + d];
+        q01[j] = (v2d){x[0], x[1]} - o01, q2[j] = x[2] - o[2];
+        c01 += q01[j], c2 += q2[j];
     }
-    for (int d = 0; d < 3; d++) c[d] /= (double)m;
-    double s00 = 0, s01 = 0, s02 = 0, s11 = 0, s12 = 0, s22 = 0;
+    c01 /= (double)m, c2 /= (double)m;
+    v2d s00_01 = {0, 0}, s02_12 = {0, 0}, s11_22 = {0, 0};
     for (size_t j = 0; j < m; j++) {
-        double p0 = q[3 * j] - c[0], p1 = q[3 * j + 1] - c[1], p2 = q[3 * j + 2] - c[2];
-        s00 += p0 * p0, s01 += p0 * p1, s02 += p0 * p2;
-        s11 += p1 * p1, s12 += p1 * p2, s22 += p2 * p2;
+        v2d p01 = q01[j] - c01;
+        double p2 = q2[j] - c2;
+        v2d p12 = {p01[1], p2};
+        s00_01 += p01[0] * p01, s02_12 += p2 * p01, s11_22 += p12 * p12;
     }
-    cov[0] = s00, cov[1] = s01, cov[2] = s02;
-    cov[3] = s01, cov[4] = s11, cov[5] = s12;
-    cov[6] = s02, cov[7] = s12, cov[8] = s22;
+    cov[0] = s00_01[0], cov[1] = s00_01[1], cov[2] = s02_12[0];
+    cov[3] = s00_01[1], cov[4] = s11_22[0], cov[5] = s02_12[1];
+    cov[6] = s02_12[0], cov[7] = s02_12[1], cov[8] = s11_22[1];
 }
 
 /* Unit normal of the covariance of the points idx[0..m). */

@@ -128,41 +128,96 @@ static void tangent_axes(double *v)
     v[6] = v[1] * v[5] - v[2] * v[4], v[7] = v[2] * v[3] - v[0] * v[5], v[8] = v[0] * v[4] - v[1] * v[3];
 }
 
+/* A fit's points in structure-of-arrays form, two points a vector: lane (a & 1) of x[a / 2] is
+ * point a's coordinate. Loops over the points then run two points an instruction, each lane doing
+ * the scalar arithmetic of its point; sums over the points still add their terms one point after the
+ * other (lo, then hi), in the order of the plain loop. For an odd count the last vector's second lane
+ * is a phantom point at the centroid, centred to 0: it adds only zero products, and x + 0 = x for
+ * every sum (a sum started at +0 is never -0, and x + (-0) = x for every x), so no sum changes. */
+typedef struct fit_pts {
+    v2d x[FIT_K_MAX / 2], y[FIT_K_MAX / 2], z[FIT_K_MAX / 2];
+} fit_pts;
+
+/* The pair (a[0], b[0]) and the pair (a[1], b[1]): the terms of two sums for the first and for the
+ * second point of a vector (unpcklpd, unpckhpd). */
+static inline v2d lo2(v2d a, v2d b) { return (v2d){a[0], b[0]}; }
+static inline v2d hi2(v2d a, v2d b) { return (v2d){a[1], b[1]}; }
+
+/* The normal equations of the quadric fit (lower triangle of A, and B) over the centred points of d,
+ * whose frame coordinates (x, y, z) replace them, v the frame (rows: normal, two tangent axes). The
+ * basis is (x^2, xy, y^2, x, y, 1): a row times the constant 1 is the row itself, the sums of x x,
+ * y x and y y are those of the basis' x^2, xy and y^2 (the same products), and the sum of 1 * 1 is
+ * m (exact). Each sum adds its terms in the plain loop's order; two sums share a register where
+ * their terms pair up. */
+static void normal_equations(double *A, double *B, fit_pts *d, size_t m, const double *v)
+{
+    v2d s00_10 = {0, 0}, s11_21 = {0, 0}, s20_22 = {0, 0}, s30_31 = {0, 0}, s32_40 = {0, 0};
+    v2d s41_42 = {0, 0}, s50_51 = {0, 0}, s52_53 = {0, 0};
+    v2d b0_1 = {0, 0}, b2_3 = {0, 0}, b4_5 = {0, 0};
+    double s54 = 0;
+    for (size_t i = 0; i < (m + 1) / 2; i++) {
+        v2d px = d->x[i], py = d->y[i], pz = d->z[i];
+        v2d x = px * v[3] + py * v[4] + pz * v[5], y = px * v[6] + py * v[7] + pz * v[8];
+        v2d z = px * v[0] + py * v[1] + pz * v[2];
+        v2d f0 = x * x, f1 = x * y, f2 = y * y;
+        d->x[i] = x, d->y[i] = y, d->z[i] = z;
+        v2d a, b;
+#define ADD2(s, ta, tb) (a = (ta), b = (tb), s += lo2(a, b), s += hi2(a, b))
+        ADD2(s00_10, f0 * f0, f0 * f1), ADD2(s11_21, f1 * f1, f1 * f2), ADD2(s20_22, f2 * f0, f2 * f2);
+        ADD2(s30_31, x * f0, x * f1), ADD2(s32_40, x * f2, y * f0), ADD2(s41_42, y * f1, y * f2);
+        ADD2(s50_51, f0, f1), ADD2(s52_53, f2, x);
+        ADD2(b0_1, z * f0, z * f1), ADD2(b2_3, z * f2, z * x), ADD2(b4_5, z * y, z);
+#undef ADD2
+        s54 += y[0], s54 += y[1];
+    }
+    memset(A, 0, 36 * sizeof *A);
+    A[0] = s00_10[0];
+    A[6] = s00_10[1], A[7] = s11_21[0];
+    A[12] = s20_22[0], A[13] = s11_21[1], A[14] = s20_22[1];
+    A[18] = s30_31[0], A[19] = s30_31[1], A[20] = s32_40[0], A[21] = s50_51[0];
+    A[24] = s32_40[1], A[25] = s41_42[0], A[26] = s41_42[1], A[27] = s50_51[1], A[28] = s52_53[0];
+    A[30] = s50_51[0], A[31] = s50_51[1], A[32] = s52_53[0], A[33] = s52_53[1], A[34] = s54, A[35] = (double)m;
+    B[0] = b0_1[0], B[1] = b0_1[1], B[2] = b2_3[0], B[3] = b2_3[1], B[4] = b4_5[0], B[5] = b4_5[1];
+}
+
+/* The residual sum of squares of the quadric q over the frame coordinates of d, the fit's terms
+ * summed from 0 in the basis' order, the squares added point after point. */
+static double residual_ss(const fit_pts *d, size_t m, const double *q)
+{
+    double rss = 0;
+    for (size_t i = 0; i < (m + 1) / 2; i++) {
+        v2d x = d->x[i], y = d->y[i];
+        v2d fit = 0.0 + q[0] * (x * x) + q[1] * (x * y) + q[2] * (y * y) + q[3] * x + q[4] * y + q[5];
+        v2d e = (d->z[i] - fit) * (d->z[i] - fit);
+        rss += e[0];
+        if (2 * i + 1 < m) rss += e[1];   /* not the phantom's */
+    }
+    return rss;
+}
+
 /* Noise-discounted squared curvedness (in 1 / model units^2; negative where the noise estimate
- * exceeds the bend) of the m points d[3a..3a+3), a < m (m >= 7; offsets from the first, d[0..3) = 0),
- * around their centroid, r > 0 the neighbourhood radius (coordinates are scaled by it). d is
+ * exceeds the bend) of the m points of d (m >= 7; offsets from the first, which is 0), g their
+ * centroid (gather's), r > 0 the neighbourhood radius (coordinates are scaled by it). d is
  * overwritten.
  *
  * Bit for bit the plain loops over the points with their sums through arrays, only cheaper: every
- * sum is a local, so the compiler keeps it in a register, and two sums share an SSE2 register where
- * their terms pair up (each lane is its scalar sum, term for term: a product's factors commute
- * exactly); dividing by m is multiplying by 1 / m when m is a power of two (both are the exact
- * quotient, rounded once), which the 2-ring's 32 points are; the divisions by r, which bound their
- * loop, go two to an instruction. */
-static double curvedness(double *d, size_t m, double r, double *out_s2)
+ * sum is a local, so the compiler keeps it in a register, two sums share an SSE2 register where
+ * their terms pair up, and two points share one in the arithmetic before the sums (fit_pts). */
+static double curvedness(fit_pts *d, size_t m, const double *g, double r, double *out_s2)
 {
-    double g0 = 0, g1 = 0, g2 = 0;
-    if ((m & (m - 1)) == 0) {
-        const double inv = 1.0 / (double)m;
-        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] * inv, g1 += d[a + 1] * inv, g2 += d[a + 2] * inv;
-    } else {
-        const double dm = (double)m;
-        for (size_t a = 0; a < 3 * m; a += 3) g0 += d[a] / dm, g1 += d[a + 1] / dm, g2 += d[a + 2] / dm;
+    if (m & 1) {   /* the phantom, centred to +0 */
+        d->x[m / 2][1] = g[0], d->y[m / 2][1] = g[1], d->z[m / 2][1] = g[2];
     }
-    /* Centred and scaled, two points an iteration: coordinate pairs (0, 1), (2, 0), (1, 2). */
-    const v2d g01 = {g0, g1}, g20 = {g2, g0}, g12 = {g1, g2};
-    size_t e = 0;
-    for (; e + 6 <= 3 * m; e += 6) {
-        v2d u = {d[e], d[e + 1]}, w = {d[e + 2], d[e + 3]}, z = {d[e + 4], d[e + 5]};
-        u = (u - g01) / r, w = (w - g20) / r, z = (z - g12) / r;
-        d[e] = u[0], d[e + 1] = u[1], d[e + 2] = w[0], d[e + 3] = w[1], d[e + 4] = z[0], d[e + 5] = z[1];
-    }
-    if (e < 3 * m) d[e] = (d[e] - g0) / r, d[e + 1] = (d[e + 1] - g1) / r, d[e + 2] = (d[e + 2] - g2) / r;
     v2d c00_01 = {0, 0}, c11_12 = {0, 0}, c02_22 = {0, 0};   /* the covariance's upper triangle */
-    for (size_t a = 0; a < 3 * m; a += 3) {
-        const double *p = &d[a];
-        v2d p01 = {p[0], p[1]}, p12 = {p[1], p[2]}, p02 = {p[0], p[2]};
-        c00_01 += p[0] * p01, c11_12 += p[1] * p12, c02_22 += p[2] * p02;
+    for (size_t i = 0; i < (m + 1) / 2; i++) {   /* centred and scaled, and their products summed */
+        v2d x = (d->x[i] - g[0]) / r, y = (d->y[i] - g[1]) / r, z = (d->z[i] - g[2]) / r;
+        d->x[i] = x, d->y[i] = y, d->z[i] = z;
+        v2d a = x * x, b = x * y;
+        c00_01 += lo2(a, b), c00_01 += hi2(a, b);
+        a = y * y, b = y * z;
+        c11_12 += lo2(a, b), c11_12 += hi2(a, b);
+        a = z * x, b = z * z;
+        c02_22 += lo2(a, b), c02_22 += hi2(a, b);
     }
     double c01 = c00_01[1], c02 = c02_22[0], c12 = c11_12[1];
     double cov[9] = {c00_01[0], c01, c02, c01, c11_12[0], c12, c02, c12, c02_22[1]}, w[3], v[9];
@@ -173,45 +228,13 @@ static double curvedness(double *d, size_t m, double r, double *out_s2)
      * (bench/history.md). */
     if (rs__eig3_min(cov, v) == 0) tangent_axes(v);
     else rs__eig3(cov, w, v);   /* v rows: normal (smallest), then the two tangent axes */
-    /* The normal equations' lower triangle (the factor reads no other). The basis is
-     * (x^2, xy, y^2, x, y, 1): a row times the constant 1 is the row itself, and the sums of x x,
-     * y x and y y are those of the basis' x^2, xy and y^2 (the same products). The frame's
-     * coordinates (x, y, z) overwrite d, for the residuals. */
-    const v2d t0 = {v[3], v[6]}, t1 = {v[4], v[7]}, t2 = {v[5], v[8]};
-    v2d s00_10 = {0, 0}, s11_21 = {0, 0}, s20_22 = {0, 0}, s30_31 = {0, 0}, s32_40 = {0, 0};
-    v2d s41_42 = {0, 0}, s50_51 = {0, 0}, s52_53 = {0, 0}, s54_55 = {0, 0};
-    v2d b0_1 = {0, 0}, b2_3 = {0, 0}, b4_5 = {0, 0};
-    for (size_t a = 0; a < 3 * m; a += 3) {
-        double *p = &d[a];
-        v2d xy = p[0] * t0 + p[1] * t1 + p[2] * t2;
-        double z = p[0] * v[0] + p[1] * v[1] + p[2] * v[2], x = xy[0], y = xy[1];
-        v2d f01 = x * xy;   /* (x^2, xy) */
-        double f0 = f01[0], f1 = f01[1], f2 = y * y;
-        v2d f12 = {f1, f2}, f02 = {f0, f2}, f2x = {f2, x}, f20 = {f2, f0}, y1 = {y, 1.0};
-        p[0] = x, p[1] = y, p[2] = z;
-        s00_10 += f0 * f01, s11_21 += f1 * f12, s20_22 += f2 * f02;
-        s30_31 += x * f01, s32_40 += xy * f20, s41_42 += y * f12;
-        s50_51 += f01, s52_53 += f2x, s54_55 += y1;
-        b0_1 += z * f01, b2_3 += z * f2x, b4_5 += z * y1;
-    }
-    double A[36] = {0}, B[6] = {b0_1[0], b0_1[1], b2_3[0], b2_3[1], b4_5[0], b4_5[1]}, q[6];
-    A[0] = s00_10[0];
-    A[6] = s00_10[1], A[7] = s11_21[0];
-    A[12] = s20_22[0], A[13] = s11_21[1], A[14] = s20_22[1];
-    A[18] = s30_31[0], A[19] = s30_31[1], A[20] = s32_40[0], A[21] = s50_51[0];
-    A[24] = s32_40[1], A[25] = s41_42[0], A[26] = s41_42[1], A[27] = s50_51[1], A[28] = s52_53[0];
-    A[30] = s50_51[0], A[31] = s50_51[1], A[32] = s52_53[0], A[33] = s52_53[1], A[34] = s54_55[0], A[35] = s54_55[1];
+    double A[36], B[6], q[6];
+    normal_equations(A, B, d, m, v);
     *out_s2 = 0;
     if (chol6_factor(A) < 0) return 0;
     double v0 = inv_diag(A, 0), v1 = inv_diag(A, 1), v2 = inv_diag(A, 2);   /* the variances / s2 */
     chol6_solve(A, B, q);
-    double rss = 0;
-    for (size_t a = 0; a < 3 * m; a += 3) {   /* the fit's terms summed from 0 in the basis' order */
-        double x = d[a], y = d[a + 1];
-        double fit = 0 + q[0] * (x * x) + q[1] * (x * y) + q[2] * (y * y) + q[3] * x + q[4] * y + q[5];
-        rss += (d[a + 2] - fit) * (d[a + 2] - fit);
-    }
-    double s2 = rss / (double)(m - 6);
+    double s2 = residual_ss(d, m, q) / (double)(m - 6);
     *out_s2 = s2 * r * r;
     /* Twice the squared bend: (1 - MEAN_SHARE) |Hessian|_F^2 + MEAN_SHARE 2 H^2, with |Hessian|_F^2 =
      * k1^2 + k2^2 = 4a^2 + 2b^2 + 4c^2 and H = a + c; the noise inflation of each by the coefficients'
@@ -222,24 +245,42 @@ static double curvedness(double *d, size_t m, double r, double *out_s2)
     return (h2 - NOISE_DISCOUNT * noise) / 2 / (r * r);
 }
 
-/* d[3a..3a+3) = pts[set[a]] - pts[set[0]] for a < m; returns the largest squared length of them. */
-static double gather(double *d, const double *pts, const uint32_t *set, size_t m)
+/* gather's loop, pow2 a constant where it is inlined: dividing by m is multiplying by 1 / m when m
+ * is a power of two (both are the exact quotient, rounded once), which the 2-ring's 32 points are. */
+static inline double gather_loop(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m,
+                                 int pow2)
 {
     const double *o = &pts[3 * (size_t)set[0]];
-    double r2 = 0;
+    const v2d o01 = {o[0], o[1]};
+    const double inv = 1.0 / (double)m, dm = (double)m;
+    v2d g01 = {0, 0};
+    double g2 = 0, r2 = 0;
     for (size_t a = 0; a < m; a++) {
         const double *q = &pts[3 * (size_t)set[a]];
-        double d0 = q[0] - o[0], d1 = q[1] - o[1], d2 = q[2] - o[2];
-        d[3 * a] = d0, d[3 * a + 1] = d1, d[3 * a + 2] = d2;
-        double l2 = d0 * d0 + d1 * d1 + d2 * d2;   /* |o - q|^2 bit for bit: negation is exact */
+        v2d d01 = (v2d){q[0], q[1]} - o01;
+        double d2 = q[2] - o[2];
+        d->x[a / 2][a & 1] = d01[0], d->y[a / 2][a & 1] = d01[1], d->z[a / 2][a & 1] = d2;
+        v2d sq = d01 * d01;
+        double l2 = sq[0] + sq[1] + d2 * d2;   /* |o - q|^2 bit for bit: negation is exact */
         r2 = RS_MAX(r2, l2);
+        if (pow2) g01 += d01 * inv, g2 += d2 * inv;
+        else g01 += d01 / dm, g2 += d2 / dm;
     }
+    g[0] = g01[0], g[1] = g01[1], g[2] = g2;
     return r2;
+}
+
+/* d = the points pts[set[a]] - pts[set[0]] for a < m (m > 0), g = their mean; returns the largest
+ * squared length of them. */
+static double gather(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m)
+{
+    return (m & (m - 1)) == 0 ? gather_loop(d, g, pts, set, m, 1) : gather_loop(d, g, pts, set, m, 0);
 }
 
 void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts, const uint32_t *rows, size_t k, size_t count)
 {
-    double d[3 * FIT_K_MAX];
+    fit_pts d;
+    double g[3];
     size_t m = RS_MIN(k, (size_t)FIT_K_MAX);
     for (size_t t = 0; t < count; t++) {
         const uint32_t *row = &rows[t * k];
@@ -248,8 +289,8 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
         out_r[t] = (float)r;
         double s2 = 0;
         if (m >= 7 && r > 0) {
-            gather(d, pts, row, m);
-            out_c2[t] = (float)curvedness(d, m, r, &s2);
+            gather(&d, g, pts, row, m);
+            out_c2[t] = (float)curvedness(&d, m, g, r, &s2);
         } else {
             out_c2[t] = 0.0f;
         }
@@ -259,9 +300,9 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
 
 void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
 {
-    double d[3 * FIT_K_MAX];
-    double s2 = 0, r = sqrt(gather(d, pts, set, m));
-    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(d, m, r, &s2) : 0.0f;
+    fit_pts d;
+    double g[3], s2 = 0, r = m ? sqrt(gather(&d, g, pts, set, m)) : 0;
+    *out_c2 = m >= 7 && r > 0 ? (float)curvedness(&d, m, g, r, &s2) : 0.0f;
     *out_s2 = (float)s2;
 }
 
@@ -270,7 +311,7 @@ void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const ui
 /* Appends q to out[0..m) unless seen holds it, and returns the new count; out[m] is written either
  * way (m < the room of out). Branch-free but for collisions: whether q is new follows no pattern, and
  * a branch on it mispredicted. */
-static size_t ring_add(uint32_t *seen, uint32_t *out, size_t m, uint32_t q)
+static inline size_t ring_add(uint32_t *seen, uint32_t *out, size_t m, uint32_t q)
 {
     uint32_t h = (q * 2654435761u) >> 24;
     /* The slot is taken by another key iff s + 1 (0 for an empty slot) and s ^ q are both non-zero:

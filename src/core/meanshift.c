@@ -23,7 +23,7 @@ typedef struct window {
     float nx[MAX_K], ny[MAX_K], nz[MAX_K];
     float w[MAX_K];
     v4f pos1[MAX_K];                         /* (1, ox, oy, oz) */
-    v4f nrm0[MAX_K];                         /* (nx, ny, nz, 0), after align_window */
+    v4f nrm0[MAX_K];                         /* (nx, ny, nz, 0) (-0 once flipped: never read) */
     size_t m;
 } window;
 
@@ -62,14 +62,9 @@ static void gather(window *w, const double *xyz, const float *nrm, const uint32_
         w->oz[a] = (float)(xyz[3 * j + 2] - pi[2]);
         w->nx[a] = nrm[3 * j], w->ny[a] = nrm[3 * j + 1], w->nz[a] = nrm[3 * j + 2];
         w->pos1[a] = (v4f){1.0f, w->ox[a], w->oy[a], w->oz[a]};
+        w->nrm0[a] = (v4f){w->nx[a], w->ny[a], w->nz[a], 0.0f};
     }
     w->m = m;
-}
-
-/* The normals one sample a vector, once align_window has settled their signs. */
-static void pack_normals(window *w)
-{
-    for (size_t a = 0; a < w->m; a++) w->nrm0[a] = (v4f){w->nx[a], w->ny[a], w->nz[a], 0.0f};
 }
 
 /* With unsigned normals, flip the samples whose normal opposes q (done once per window: the sign
@@ -78,7 +73,7 @@ static void align_window(window *w, const float q[3])
 {
     for (size_t a = 0; a < w->m; a++)
         if (w->nx[a] * q[0] + w->ny[a] * q[1] + w->nz[a] * q[2] < 0)
-            w->nx[a] = -w->nx[a], w->ny[a] = -w->ny[a], w->nz[a] = -w->nz[a];
+            w->nx[a] = -w->nx[a], w->ny[a] = -w->ny[a], w->nz[a] = -w->nz[a], w->nrm0[a] = -w->nrm0[a];
 }
 
 /* One mean-shift step from (p, q); writes the new estimate. Returns 0 if all weights vanished. */
@@ -92,7 +87,7 @@ static int shift_step(float np[3], float nq[3], window *w, const float p[3], con
         w->w[a] = exp_neg((dx * dx + dy * dy + dz * dz) * inv_pos + (ex * ex + ey * ey + ez * ez) * inv_nrm);
     }
     v4f s_wp = {0, 0, 0, 0}, s_q = {0, 0, 0, 0};   /* (sw, sp[0..3)) and (sq[0..3), 0) */
-    for (size_t a = 0; a < m; a++) {
+    _Pragma("GCC unroll 4") for (size_t a = 0; a < m; a++) {
         float wt = w->w[a];
         s_wp += wt * w->pos1[a];
         s_q += wt * w->nrm0[a];
@@ -117,7 +112,6 @@ static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const do
     float tol_p = (float)(mp->tolerance * h), tol_q = (float)mp->tolerance;
     unsigned it = 0;
     if (!mp->signed_normals) align_window(w, q);
-    pack_normals(w);
     while (it < mp->max_iter) {
         float np[3], nq[3];
         if (!shift_step(np, nq, w, p, q, inv_pos, inv_nrm)) break;

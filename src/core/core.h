@@ -9,6 +9,25 @@
 
 #include "internal.h"
 
+/* A hot function built twice, for AVX and for the x86-64 baseline, the build chosen when the program
+ * loads (GCC's target_clones, an ifunc): AVX's three-operand (VEX) forms of the same SSE operations
+ * need no register copies, 25% fewer instructions in the weight stage's fit (bench/history.md). The
+ * results are bit for bit the same on either path: the same IEEE operations in the same order, and
+ * no contraction into FMA (ISO C mode keeps -ffp-contract=off, and the avx target has no FMA). GCC on
+ * x86-64 Linux only (the ifunc needs the GNU loader); elsewhere the one baseline build. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define RS__CLONES_AVX __attribute__((target_clones("avx", "default")))
+#else
+#define RS__CLONES_AVX
+#endif
+/* For the helpers of an RS__CLONES_AVX function: inlined into each build, so compiled for its target
+ * (a helper left out of line is built once, for the baseline). */
+#if defined(__GNUC__)
+#define RS__INLINE_ALWAYS inline __attribute__((always_inline))
+#else
+#define RS__INLINE_ALWAYS inline
+#endif
+
 /* ---- linear algebra (linalg.c) ----------------------------------------------------------------- */
 /* Eigen-decomposition of a symmetric 3x3 matrix a (row-major 9): eigenvalues ascending in w[3],
  * unit eigenvectors as columns... stored as rows v[i*3..] for eigenvalue w[i]. Jacobi, exact to ~1e-15. */

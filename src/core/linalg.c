@@ -64,14 +64,14 @@ int rs__solve_spd(double *a, double *b, double *x, int n)
 }
 
 /* Cross product a x b. */
-static void cross3(const double *a, const double *b, double *out)
+static RS__INLINE_ALWAYS void cross3(const double *a, const double *b, double *out)
 {
     out[0] = a[1] * b[2] - a[2] * b[1];
     out[1] = a[2] * b[0] - a[0] * b[2];
     out[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-int rs__eig3_min(const double a[9], double vec[3])
+RS__CLONES_AVX int rs__eig3_min(const double a[9], double vec[3])
 {
     double p1 = a[1] * a[1] + a[2] * a[2] + a[5] * a[5];
     double q = (a[0] + a[4] + a[8]) / 3.0;

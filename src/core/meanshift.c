@@ -29,7 +29,7 @@ typedef struct window {
 
 /* exp(-x) for x >= 0 to about 2e-7 relative: 2^-n times a degree-7 polynomial of 2^-f. Branch-free
  * (the caller's loop vectorises) and the same on every machine, unlike libm's expf across versions. */
-static inline float exp_neg(float x)
+static RS__INLINE_ALWAYS float exp_neg(float x)
 {
     float y = x * 1.44269504f;
     /* y = min(y, 126) on the bits: x is a sum of squares times positive factors, so y >= 0 or NaN.
@@ -51,7 +51,7 @@ static inline float exp_neg(float x)
 }
 
 /* Gather the samples of point i, positions relative to p_i so float keeps full precision. */
-static void gather(window *w, const double *xyz, const float *nrm, const uint32_t *row, size_t m,
+static RS__INLINE_ALWAYS void gather(window *w, const double *xyz, const float *nrm, const uint32_t *row, size_t m,
                    size_t i)
 {
     const double *pi = &xyz[3 * i];
@@ -69,7 +69,7 @@ static void gather(window *w, const double *xyz, const float *nrm, const uint32_
 
 /* With unsigned normals, flip the samples whose normal opposes q (done once per window: the sign
  * relative to the start normal is the sign relative to every later estimate in the cone). */
-static void align_window(window *w, const float q[3])
+static RS__INLINE_ALWAYS void align_window(window *w, const float q[3])
 {
     for (size_t a = 0; a < w->m; a++)
         if (w->nx[a] * q[0] + w->ny[a] * q[1] + w->nz[a] * q[2] < 0)
@@ -77,7 +77,7 @@ static void align_window(window *w, const float q[3])
 }
 
 /* One mean-shift step from (p, q); writes the new estimate. Returns 0 if all weights vanished. */
-static int shift_step(float np[3], float nq[3], window *w, const float p[3], const float q[3],
+static RS__INLINE_ALWAYS int shift_step(float np[3], float nq[3], window *w, const float p[3], const float q[3],
                       float inv_pos, float inv_nrm)
 {
     size_t m = w->m;
@@ -103,7 +103,7 @@ static int shift_step(float np[3], float nq[3], window *w, const float p[3], con
 }
 
 /* Iterate point i to its mode; returns the iterations used. */
-static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const double *pi,
+static RS__INLINE_ALWAYS unsigned shift_point(double *out_pos, float *out_nrm, window *w, const double *pi,
                             const float *ni, double h, const rs__ms_params *mp)
 {
     float p[3] = {0, 0, 0}, q[3] = {ni[0], ni[1], ni[2]};
@@ -132,7 +132,7 @@ static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const do
     return it;
 }
 
-uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
+RS__CLONES_AVX uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
                        const uint32_t *nbr, const uint8_t *nbr_count, const float *h, size_t k,
                        const rs__ms_params *mp, const uint32_t *order, size_t begin, size_t end)
 {

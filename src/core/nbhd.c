@@ -7,7 +7,7 @@
 
 #define PREFETCH_AHEAD 8   /* points ahead whose kNN row is prefetched (rows are read in tree order) */
 
-static double dist2(const double *a, const double *b)
+static RS__INLINE_ALWAYS double dist2(const double *a, const double *b)
 {
     double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
     return dx * dx + dy * dy + dz * dz;
@@ -16,7 +16,7 @@ static double dist2(const double *a, const double *b)
 /* Cut row of point i in place; returns the kept count and sets *h. The maxima are taken over squared
  * distances and rooted once: sqrt is correctly rounded, so monotone, and sqrt(max) = max(sqrt), and
  * sqrt(d2) = 0 only for d2 = 0. */
-static size_t cut_one(uint32_t *row, float *h, const double *xyz, const float *nrm, int signed_normals,
+static RS__INLINE_ALWAYS size_t cut_one(uint32_t *row, float *h, const double *xyz, const float *nrm, int signed_normals,
                       size_t k, double cos_cone, size_t i)
 {
     const float *ni = &nrm[3 * i];
@@ -42,7 +42,7 @@ static size_t cut_one(uint32_t *row, float *h, const double *xyz, const float *n
     return kept;
 }
 
-void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double *xyz,
+RS__CLONES_AVX void rs__nbhd_cut(uint32_t *nbr, uint8_t *out_count, float *out_h, const double *xyz,
                   const float *nrm, int signed_normals, size_t k, double cos_cone,
                   const uint32_t *order, size_t begin, size_t end)
 {

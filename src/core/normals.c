@@ -16,7 +16,7 @@ typedef double v2d __attribute__((vector_size(16)));
  * once and the six distinct sums kept in registers, two to a register where their terms pair up (a
  * lane is its scalar sum, term for term; a product's factors commute exactly); each sum adds the same
  * terms in the same order as the plain triple loop, so the matrix is bit-identical to it. */
-static void covariance(double cov[9], const double *xyz, const uint32_t *idx, size_t m)
+static RS__INLINE_ALWAYS void covariance(double cov[9], const double *xyz, const uint32_t *idx, size_t m)
 {
     v2d q01[RS__KNN_MAX], c01 = {0, 0};
     double q2[RS__KNN_MAX], c2 = 0;
@@ -41,7 +41,7 @@ static void covariance(double cov[9], const double *xyz, const uint32_t *idx, si
 }
 
 /* Unit normal of the covariance of the points idx[0..m). */
-static void pca_normal(float out[3], const double *xyz, const uint32_t *idx, size_t m)
+static RS__INLINE_ALWAYS void pca_normal(float out[3], const double *xyz, const uint32_t *idx, size_t m)
 {
     double cov[9], w[3], v[9];
     if (m < 3) {
@@ -58,7 +58,7 @@ static void pca_normal(float out[3], const double *xyz, const uint32_t *idx, siz
     for (int d = 0; d < 3; d++) out[d] = (float)v[d];
 }
 
-void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k,
+RS__CLONES_AVX void rs__normals_pca(float *out_nrm, const double *xyz, const uint32_t *nbr, size_t k,
                      const uint32_t *order, size_t begin, size_t end)
 {
     for (size_t t = begin; t < end; t++) {

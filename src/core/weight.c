@@ -60,7 +60,7 @@ typedef double v2d __attribute__((vector_size(16)));
 /* rs__chol_factor and rs__chol_solve for n = 6, the same operations in the same order, with their
  * loops unrolled so that the factor stays in registers: their chains of divisions and square roots
  * no longer pass through memory. */
-static inline int chol6_factor(double *a)
+static RS__INLINE_ALWAYS int chol6_factor(double *a)
 {
     double ridge = 0;
     _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) ridge += a[i * 6 + i];
@@ -80,7 +80,7 @@ static inline int chol6_factor(double *a)
     return 0;
 }
 
-static inline void chol6_solve(const double *l, const double *b, double *x)
+static RS__INLINE_ALWAYS void chol6_solve(const double *l, const double *b, double *x)
 {
     double y[6];
     _Pragma("GCC unroll 6") for (int i = 0; i < 6; i++) {
@@ -98,7 +98,7 @@ static inline void chol6_solve(const double *l, const double *b, double *x)
 /* (A^-1)_cc from the factor l of chol6_factor: chol6_solve's x[c] for b = e_c, bit for bit. Its
  * forward pass gives y = +0 above c, and subtracting l * (+0) leaves every sum as it is, so the
  * sums start at c; the backward pass stops at c, which x[c] alone needs. */
-static inline double inv_diag(const double *l, int c)
+static RS__INLINE_ALWAYS double inv_diag(const double *l, int c)
 {
     double y[6], x[6];
     y[c] = 1 / l[c * 6 + c];
@@ -117,7 +117,7 @@ static inline double inv_diag(const double *l, int c)
 
 /* v[3..6) and v[6..9): unit tangent axes for the unit normal v[0..3), the coordinate axis least along
  * it made orthogonal to it, then the normal times that. */
-static void tangent_axes(double *v)
+static RS__INLINE_ALWAYS void tangent_axes(double *v)
 {
     int ax = fabs(v[0]) <= fabs(v[1]) && fabs(v[0]) <= fabs(v[2]) ? 0 : fabs(v[1]) <= fabs(v[2]) ? 1 : 2;
     double t[3] = {0, 0, 0};
@@ -140,8 +140,8 @@ typedef struct fit_pts {
 
 /* The pair (a[0], b[0]) and the pair (a[1], b[1]): the terms of two sums for the first and for the
  * second point of a vector (unpcklpd, unpckhpd). */
-static inline v2d lo2(v2d a, v2d b) { return (v2d){a[0], b[0]}; }
-static inline v2d hi2(v2d a, v2d b) { return (v2d){a[1], b[1]}; }
+static RS__INLINE_ALWAYS v2d lo2(v2d a, v2d b) { return (v2d){a[0], b[0]}; }
+static RS__INLINE_ALWAYS v2d hi2(v2d a, v2d b) { return (v2d){a[1], b[1]}; }
 
 /* The normal equations of the quadric fit (lower triangle of A, and B) over the centred points of d,
  * whose frame coordinates (x, y, z) replace them, v the frame (rows: normal, two tangent axes). The
@@ -149,7 +149,7 @@ static inline v2d hi2(v2d a, v2d b) { return (v2d){a[1], b[1]}; }
  * y x and y y are those of the basis' x^2, xy and y^2 (the same products), and the sum of 1 * 1 is
  * m (exact). Each sum adds its terms in the plain loop's order; two sums share a register where
  * their terms pair up. */
-static void normal_equations(double *A, double *B, fit_pts *d, size_t m, const double *v)
+static RS__INLINE_ALWAYS void normal_equations(double *A, double *B, fit_pts *d, size_t m, const double *v)
 {
     v2d s00_10 = {0, 0}, s11_21 = {0, 0}, s20_22 = {0, 0}, s30_31 = {0, 0}, s32_40 = {0, 0};
     v2d s41_42 = {0, 0}, s50_51 = {0, 0}, s52_53 = {0, 0};
@@ -182,7 +182,7 @@ static void normal_equations(double *A, double *B, fit_pts *d, size_t m, const d
 
 /* The residual sum of squares of the quadric q over the frame coordinates of d, the fit's terms
  * summed from 0 in the basis' order, the squares added point after point. */
-static double residual_ss(const fit_pts *d, size_t m, const double *q)
+static RS__INLINE_ALWAYS double residual_ss(const fit_pts *d, size_t m, const double *q)
 {
     double rss = 0;
     for (size_t i = 0; i < (m + 1) / 2; i++) {
@@ -203,7 +203,7 @@ static double residual_ss(const fit_pts *d, size_t m, const double *q)
  * Bit for bit the plain loops over the points with their sums through arrays, only cheaper: every
  * sum is a local, so the compiler keeps it in a register, two sums share an SSE2 register where
  * their terms pair up, and two points share one in the arithmetic before the sums (fit_pts). */
-static double curvedness(fit_pts *d, size_t m, const double *g, double r, double *out_s2)
+RS__CLONES_AVX static double curvedness(fit_pts *d, size_t m, const double *g, double r, double *out_s2)
 {
     if (m & 1) {   /* the phantom, centred to +0 */
         d->x[m / 2][1] = g[0], d->y[m / 2][1] = g[1], d->z[m / 2][1] = g[2];
@@ -247,7 +247,7 @@ static double curvedness(fit_pts *d, size_t m, const double *g, double r, double
 
 /* gather's loop, pow2 a constant where it is inlined: dividing by m is multiplying by 1 / m when m
  * is a power of two (both are the exact quotient, rounded once), which the 2-ring's 32 points are. */
-static inline double gather_loop(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m,
+static RS__INLINE_ALWAYS double gather_loop(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m,
                                  int pow2)
 {
     const double *o = &pts[3 * (size_t)set[0]];
@@ -272,7 +272,7 @@ static inline double gather_loop(fit_pts *d, double *g, const double *pts, const
 
 /* d = the points pts[set[a]] - pts[set[0]] for a < m (m > 0), g = their mean; returns the largest
  * squared length of them. */
-static double gather(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m)
+static RS__INLINE_ALWAYS double gather(fit_pts *d, double *g, const double *pts, const uint32_t *set, size_t m)
 {
     return (m & (m - 1)) == 0 ? gather_loop(d, g, pts, set, m, 1) : gather_loop(d, g, pts, set, m, 0);
 }
@@ -298,7 +298,7 @@ void rs__weight_c2(float *out_c2, float *out_r, float *out_s2, const double *pts
     }
 }
 
-void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
+RS__CLONES_AVX void rs__weight_c2_set(float *out_c2, float *out_s2, const double *pts, const uint32_t *set, size_t m)
 {
     fit_pts d;
     double g[3], s2 = 0, r = m ? sqrt(gather(&d, g, pts, set, m)) : 0;

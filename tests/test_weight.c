@@ -306,6 +306,34 @@ static void test_eig3_spectra(void)
         }
 }
 
+/* rs__eig3_min on rotated diagonal matrices: the unit eigenvector of the smallest eigenvalue (up to
+ * sign), from a flat patch's spectrum to a strip's (the two smallest 1% of the largest apart), and -1
+ * for a multiple of the identity. (Where the two smallest nearly meet, 1e-6 of the largest apart, any
+ * closed form loses the vector to the rounding of the eigenvalue: the trigonometric one before it
+ * was 6e-6 off there, as this one is.) */
+static void test_eig3_min_spectra(void)
+{
+    const double spectra[][3] = {{1, 2, 3}, {1e-6, 1, 1}, {0, 0.01, 1}, {0, 1, 1}, {-1, 0.5, 4}, {3, 7, 7}};
+    for (size_t c = 0; c < sizeof spectra / sizeof *spectra; c++)
+        for (int pose = 0; pose < 3; pose++) {
+            double rot[9], ax[3] = {0.36, 0.48, 0.8}, a[9] = {0}, v[3] = {0, 0, 0};
+            rotation(rot, ax, 0.7 * pose);
+            for (int i = 0; i < 3; i++)
+                for (int j = 0; j < 3; j++)
+                    for (int e = 0; e < 3; e++) a[3 * i + j] += rot[3 * i + e] * spectra[c][e] * rot[3 * j + e];
+            ASSERT_EQ(rs__eig3_min(a, v), 0);
+            /* column 0 of rot is the eigenvector of spectra[c][0]: the sine of the angle to it, the
+             * cross product's length */
+            double e[3] = {rot[0], rot[3], rot[6]};
+            double x0 = v[1] * e[2] - v[2] * e[1], x1 = v[2] * e[0] - v[0] * e[2], x2 = v[0] * e[1] - v[1] * e[0];
+            ASSERT_NEAR(sqrt(x0 * x0 + x1 * x1 + x2 * x2), 0.0, 1e-12);
+            ASSERT_NEAR(v[0] * v[0] + v[1] * v[1] + v[2] * v[2], 1.0, 1e-14);
+        }
+    double iso[9] = {2, 0, 0, 0, 2, 0, 0, 0, 2}, v[3] = {7, 7, 7};
+    ASSERT_EQ(rs__eig3_min(iso, v), -1);
+    ASSERT_EQ(v[0], 7.0);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_weight_ring_small);
@@ -314,5 +342,6 @@ int main(int argc, char **argv)
     RUN_TEST(test_weight_quadric_noise);
     RUN_TEST(test_weight_quadric_reference);
     RUN_TEST(test_eig3_spectra);
+    RUN_TEST(test_eig3_min_spectra);
     return rs_test_finish(argv[0]);
 }

@@ -14,8 +14,9 @@
  * need no register copies, 25% fewer instructions in the weight stage's fit (bench/history.md). The
  * results are bit for bit the same on either path: the same IEEE operations in the same order, and
  * no contraction into FMA (ISO C mode keeps -ffp-contract=off, and the avx target has no FMA). GCC on
- * x86-64 Linux only (the ifunc needs the GNU loader); elsewhere the one baseline build. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+ * x86-64 with glibc only (the ifunc needs its loader); elsewhere, or built with -DRS_NO_CLONES (to
+ * test the baseline build on an AVX machine), the one baseline build. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__GLIBC__) && !defined(RS_NO_CLONES)
 #define RS__CLONES_AVX __attribute__((target_clones("avx", "default")))
 #else
 #define RS__CLONES_AVX

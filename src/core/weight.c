@@ -306,14 +306,14 @@ RS__CLONES_AVX void rs__weight_c2_set(float *out_c2, float *out_s2, const double
     *out_s2 = (float)s2;
 }
 
-#define RING_SLOTS 128   /* open addressing for at most FIT_K_MAX keys: never full, seldom a collision */
+#define RING_SLOTS 256   /* open addressing for at most FIT_K_MAX keys: never full, rarely a collision (128: 3% fewer instructions, 7% more time, the collisions mispredicting) */
 
 /* Appends q to out[0..m) unless seen holds it, and returns the new count; out[m] is written either
  * way (m < the room of out). Branch-free but for collisions: whether q is new follows no pattern, and
  * a branch on it mispredicted. */
 static inline size_t ring_add(uint32_t *seen, uint32_t *out, size_t m, uint32_t q)
 {
-    uint32_t h = (q * 2654435761u) >> 25;   /* the top 7 bits: RING_SLOTS */
+    uint32_t h = (q * 2654435761u) >> 24;   /* the top 8 bits: RING_SLOTS */
     /* The slot is taken by another key iff s + 1 (0 for an empty slot) and s ^ q are both non-zero:
      * one test of their product (exact in 64 bits), where two comparisons became a branch on each. */
     for (uint32_t s = seen[h]; (uint64_t)(uint32_t)(s + 1u) * (s ^ q) != 0; s = seen[h]) h = (h + 1) & (RING_SLOTS - 1);

@@ -11,17 +11,25 @@
 #define MAX_K 255
 #define PREFETCH_AHEAD 4   /* points ahead whose kNN row is prefetched */
 
-/* Samples of one window in structure-of-arrays form, so the weight loop vectorises. */
+/* Four floats in one SSE register (GCC and Clang vectors: element-wise IEEE operations, a scalar
+ * operand broadcast). */
+typedef float v4f __attribute__((vector_size(16)));
+
+/* Samples of one window in structure-of-arrays form, so the weight loop vectorises, and again one
+ * sample a vector, so the weighted sums are two vector sums: lane by lane the scalar sums, term for
+ * term (1 * w = w exactly, and the zero lane sums zeros that nothing reads). */
 typedef struct window {
     float ox[MAX_K], oy[MAX_K], oz[MAX_K];   /* positions relative to the start point */
     float nx[MAX_K], ny[MAX_K], nz[MAX_K];
     float w[MAX_K];
+    v4f pos1[MAX_K];                         /* (1, ox, oy, oz) */
+    v4f nrm0[MAX_K];                         /* (nx, ny, nz, 0) (-0 once flipped: never read) */
     size_t m;
 } window;
 
 /* exp(-x) for x >= 0 to about 2e-7 relative: 2^-n times a degree-7 polynomial of 2^-f. Branch-free
  * (the caller's loop vectorises) and the same on every machine, unlike libm's expf across versions. */
-static inline float exp_neg(float x)
+static RS__INLINE_ALWAYS float exp_neg(float x)
 {
     float y = x * 1.44269504f;
     /* y = min(y, 126) on the bits: x is a sum of squares times positive factors, so y >= 0 or NaN.
@@ -43,7 +51,7 @@ static inline float exp_neg(float x)
 }
 
 /* Gather the samples of point i, positions relative to p_i so float keeps full precision. */
-static void gather(window *w, const double *xyz, const float *nrm, const uint32_t *row, size_t m,
+static RS__INLINE_ALWAYS void gather(window *w, const double *xyz, const float *nrm, const uint32_t *row, size_t m,
                    size_t i)
 {
     const double *pi = &xyz[3 * i];
@@ -53,21 +61,23 @@ static void gather(window *w, const double *xyz, const float *nrm, const uint32_
         w->oy[a] = (float)(xyz[3 * j + 1] - pi[1]);
         w->oz[a] = (float)(xyz[3 * j + 2] - pi[2]);
         w->nx[a] = nrm[3 * j], w->ny[a] = nrm[3 * j + 1], w->nz[a] = nrm[3 * j + 2];
+        w->pos1[a] = (v4f){1.0f, w->ox[a], w->oy[a], w->oz[a]};
+        w->nrm0[a] = (v4f){w->nx[a], w->ny[a], w->nz[a], 0.0f};
     }
     w->m = m;
 }
 
 /* With unsigned normals, flip the samples whose normal opposes q (done once per window: the sign
  * relative to the start normal is the sign relative to every later estimate in the cone). */
-static void align_window(window *w, const float q[3])
+static RS__INLINE_ALWAYS void align_window(window *w, const float q[3])
 {
     for (size_t a = 0; a < w->m; a++)
         if (w->nx[a] * q[0] + w->ny[a] * q[1] + w->nz[a] * q[2] < 0)
-            w->nx[a] = -w->nx[a], w->ny[a] = -w->ny[a], w->nz[a] = -w->nz[a];
+            w->nx[a] = -w->nx[a], w->ny[a] = -w->ny[a], w->nz[a] = -w->nz[a], w->nrm0[a] = -w->nrm0[a];
 }
 
 /* One mean-shift step from (p, q); writes the new estimate. Returns 0 if all weights vanished. */
-static int shift_step(float np[3], float nq[3], window *w, const float p[3], const float q[3],
+static RS__INLINE_ALWAYS int shift_step(float np[3], float nq[3], window *w, const float p[3], const float q[3],
                       float inv_pos, float inv_nrm)
 {
     size_t m = w->m;
@@ -76,13 +86,13 @@ static int shift_step(float np[3], float nq[3], window *w, const float p[3], con
         float ex = w->nx[a] - q[0], ey = w->ny[a] - q[1], ez = w->nz[a] - q[2];
         w->w[a] = exp_neg((dx * dx + dy * dy + dz * dz) * inv_pos + (ex * ex + ey * ey + ez * ez) * inv_nrm);
     }
-    float sw = 0, sp[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
-    for (size_t a = 0; a < m; a++) {
+    v4f s_wp = {0, 0, 0, 0}, s_q = {0, 0, 0, 0};   /* (sw, sp[0..3)) and (sq[0..3), 0) */
+    _Pragma("GCC unroll 4") for (size_t a = 0; a < m; a++) {
         float wt = w->w[a];
-        sw += wt;
-        sp[0] += wt * w->ox[a], sp[1] += wt * w->oy[a], sp[2] += wt * w->oz[a];
-        sq[0] += wt * w->nx[a], sq[1] += wt * w->ny[a], sq[2] += wt * w->nz[a];
+        s_wp += wt * w->pos1[a];
+        s_q += wt * w->nrm0[a];
     }
+    float sw = s_wp[0], sp[3] = {s_wp[1], s_wp[2], s_wp[3]}, sq[3] = {s_q[0], s_q[1], s_q[2]};
     if (!(sw > 0)) return 0;
     float len = sqrtf(sq[0] * sq[0] + sq[1] * sq[1] + sq[2] * sq[2]);
     for (int d = 0; d < 3; d++) {
@@ -93,7 +103,7 @@ static int shift_step(float np[3], float nq[3], window *w, const float p[3], con
 }
 
 /* Iterate point i to its mode; returns the iterations used. */
-static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const double *pi,
+static RS__INLINE_ALWAYS unsigned shift_point(double *out_pos, float *out_nrm, window *w, const double *pi,
                             const float *ni, double h, const rs__ms_params *mp)
 {
     float p[3] = {0, 0, 0}, q[3] = {ni[0], ni[1], ni[2]};
@@ -122,7 +132,7 @@ static unsigned shift_point(double *out_pos, float *out_nrm, window *w, const do
     return it;
 }
 
-uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
+RS__CLONES_AVX uint64_t rs__meanshift(double *out_pos, float *out_nrm, const double *xyz, const float *nrm,
                        const uint32_t *nbr, const uint8_t *nbr_count, const float *h, size_t k,
                        const rs__ms_params *mp, const uint32_t *order, size_t begin, size_t end)
 {

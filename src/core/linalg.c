@@ -100,7 +100,8 @@ RS__CLONES_AVX int rs__eig3_min(const double a[9], double vec[3])
     double p = sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
     if (!(p > 0)) return -1;
     /* det((A - qI) / p) / 2 = cos(3 phi) */
-    double b00 = d0 / p, b11 = d1 / p, b22 = d2 / p, b01 = a[1] / p, b02 = a[2] / p, b12 = a[5] / p;
+    double ip = 1.0 / p;   /* one division, not six */
+    double b00 = d0 * ip, b11 = d1 * ip, b22 = d2 * ip, b01 = a[1] * ip, b02 = a[2] * ip, b12 = a[5] * ip;
     double r = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02));
     r = r < -1 ? -1 : (r > 1 ? 1 : r);
     double lmin = q + p * smallest_root(r);
@@ -116,7 +117,7 @@ RS__CLONES_AVX int rs__eig3_min(const double a[9], double vec[3])
         if (n > bn) bn = n, best = i;
     }
     if (!(bn > 0)) return -1;
-    bn = sqrt(bn);
-    for (int d = 0; d < 3; d++) vec[d] = c[best][d] / bn;
+    bn = 1.0 / sqrt(bn);
+    for (int d = 0; d < 3; d++) vec[d] = c[best][d] * bn;
     return 0;
 }

@@ -1,6 +1,7 @@
 /* test_kd.c - the kd-tree's exact queries (core/knn.c) against brute force where its lists are long:
  * radius hit lists of hundreds of points with many equal distances (the merge sort of long lists),
- * and the leaf-batched kNN at the largest k, with rows as tree positions (out_pos) and no index rows. */
+ * and the leaf-batched kNN at the largest k, with rows as tree positions (out_pos) and no index rows;
+ * and the tree order itself, which the output follows, against the plain Wirth-Hoare build. */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -132,9 +133,101 @@ static void test_kd_knn_leaves_long_rows(void)
     free(xyz);
 }
 
+/* The reference build: knn.c's tree order as the plain loops give it (widest dimension measured from
+ * the points at depth < 3, else from the box; Wirth's selection with Hoare passes stopping on equal
+ * keys; leaves of 12), on perm and the tree-order coordinates pts. */
+static void ref_swap(uint32_t *perm, double *pts, ptrdiff_t i, ptrdiff_t j)
+{
+    uint32_t t = perm[i];
+    perm[i] = perm[j], perm[j] = t;
+    for (int d = 0; d < 3; d++) {
+        double v = pts[3 * i + d];
+        pts[3 * i + d] = pts[3 * j + d], pts[3 * j + d] = v;
+    }
+}
+
+static void ref_build(uint32_t *perm, double *pts, size_t b, size_t e, const double lo[3], const double hi[3], int depth)
+{
+    if (e - b <= 12) return;
+    int dim = 0;
+    double l3[3] = {INFINITY, INFINITY, INFINITY}, h3[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = b; depth < 3 && i < e; i++)
+        for (int d = 0; d < 3; d++) l3[d] = fmin(l3[d], pts[3 * i + d]), h3[d] = fmax(h3[d], pts[3 * i + d]);
+    const double *bl = depth < 3 ? l3 : lo, *bh = depth < 3 ? h3 : hi;
+    for (int d = 1; d < 3; d++)
+        if (bh[d] - bl[d] > bh[dim] - bl[dim]) dim = d;
+    ptrdiff_t l = (ptrdiff_t)b, r = (ptrdiff_t)e - 1, k = (ptrdiff_t)(b + (e - b) / 2);
+#define RKEY(i) pts[3 * (i) + dim]
+    while (l < r) {
+        double x0 = RKEY(l), x1 = RKEY(k), x2 = RKEY(r);
+        double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
+        ptrdiff_t i = l, j = r;
+        do {
+            while (RKEY(i) < pivot) i++;
+            while (pivot < RKEY(j)) j--;
+            if (i <= j) ref_swap(perm, pts, i++, j--);
+        } while (i <= j);
+        if (j < k) l = i;
+        if (k < i) r = j;
+    }
+    double split = RKEY(k);
+#undef RKEY
+    double lhi[3] = {hi[0], hi[1], hi[2]}, rlo[3] = {lo[0], lo[1], lo[2]};
+    lhi[dim] = split, rlo[dim] = split;
+    ref_build(perm, pts, b, (size_t)k, lo, lhi, depth + 1);
+    ref_build(perm, pts, (size_t)k, e, rlo, hi, depth + 1);
+}
+
+/* 0 if rs__kd_order of xyz is the reference build's order; -1 if not or out of memory. */
+static int order_matches(const double *xyz, size_t n)
+{
+    uint32_t *perm = malloc(n * sizeof *perm);
+    double *pts = malloc(n * 3 * sizeof *pts);
+    rs__kdtree *kd = NULL;
+    int rc = -1;
+    if (!perm || !pts) goto out;
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (size_t i = 0; i < n; i++) {
+        perm[i] = (uint32_t)i;
+        for (int d = 0; d < 3; d++) lo[d] = fmin(lo[d], xyz[3 * i + d]), hi[d] = fmax(hi[d], xyz[3 * i + d]);
+    }
+    memcpy(pts, xyz, n * 3 * sizeof *pts);
+    ref_build(perm, pts, 0, n, lo, hi, 0);
+    if (rs__kd_build(&kd, xyz, n) < 0) goto out;
+    rc = memcmp(rs__kd_order(kd), perm, n * sizeof *perm) ? -1 : 0;
+out:
+    rs__kd_free(kd);
+    free(perm);
+    free(pts);
+    return rc;
+}
+
+/* The tree order is the plain Wirth-Hoare build's, entry for entry (the block partition makes the same
+ * swaps): on random points, on few distinct coordinates (long runs of keys equal to the pivot), on
+ * sorted and reversed input, and on a plane (one dimension constant). */
+static void test_kd_order_is_wirths(void)
+{
+    size_t n = 60000;
+    double *xyz = malloc(n * 3 * sizeof *xyz);
+    ASSERT_TRUE(xyz != NULL);
+    unsigned long long s = 5;
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = rs_test_rand(&s);
+    ASSERT_EQ(order_matches(xyz, n), 0);
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = floor(rs_test_rand(&s) * 5);
+    ASSERT_EQ(order_matches(xyz, n), 0);
+    for (size_t i = 0; i < n; i++) xyz[3 * i] = (double)i, xyz[3 * i + 1] = (double)(i % 977), xyz[3 * i + 2] = 0.5;
+    ASSERT_EQ(order_matches(xyz, n), 0);
+    for (size_t i = 0; i < n; i++) xyz[3 * i] = (double)(n - i), xyz[3 * i + 1] = floor(rs_test_rand(&s) * 300);
+    ASSERT_EQ(order_matches(xyz, n), 0);
+    for (size_t i = 0; i < 3 * n; i++) xyz[i] = 1.0;
+    ASSERT_EQ(order_matches(xyz, 1000), 0);
+    free(xyz);
+}
+
 int main(int argc, char **argv)
 {
     RUN_TEST(test_kd_radius_long_lists);
     RUN_TEST(test_kd_knn_leaves_long_rows);
+    RUN_TEST(test_kd_order_is_wirths);
     return rs_test_finish(argv[0]);
 }

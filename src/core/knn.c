@@ -72,10 +72,55 @@ static void swap_entry(uint32_t *perm, double *pts, size_t i, size_t j)
     }
 }
 
+#define PART_BLOCK 64   /* the block partition's block, in entries (offsets fit an unsigned char) */
+
+/* Block phase of one Hoare pass of select_median over [*pi, *pj] with this pivot (BlockQuicksort's
+ * idea, Edelkamp and Weiss): record without branches the offsets of the left scan's stops (keys not
+ * below the pivot) in a block from the left and of the right scan's stops (not above) in a block from
+ * the right, then swap the t-th left stop with the t-th right stop, refilling whichever list runs
+ * out, while the unscanned middle still holds a whole block. Hoare's loop swaps exactly these pairs in
+ * this order (its scans read only entries no swap has touched until they cross, and the blocks never
+ * overlap), so on return *pi, *pj are its i, j after the same swaps; returns 1 if it made any. */
+static int block_pass(uint32_t *perm, double *pts, int dim, double pivot, ptrdiff_t *pi, ptrdiff_t *pj)
+{
+#define KEY(i) pts[3 * (size_t)(i) + (size_t)dim]
+    unsigned char offl[PART_BLOCK], offr[PART_BLOCK];
+    size_t nl = 0, nr = 0, sl = 0, sr = 0;
+    ptrdiff_t lo = *pi, hi = *pj, basel = 0, baser = 0, lastl = 0, lastr = 0;
+    int swapped = 0;
+    for (;;) {
+        if (sl == nl) {
+            if (hi - lo + 1 < PART_BLOCK) break;
+            nl = sl = 0;
+            for (int t = 0; t < PART_BLOCK; t++) offl[nl] = (unsigned char)t, nl += !(KEY(lo + t) < pivot);
+            basel = lo, lo += PART_BLOCK;
+        }
+        if (sr == nr) {
+            if (hi - lo + 1 < PART_BLOCK) break;
+            nr = sr = 0;
+            for (int t = 0; t < PART_BLOCK; t++) offr[nr] = (unsigned char)t, nr += !(pivot < KEY(hi - t));
+            baser = hi, hi -= PART_BLOCK;
+        }
+        size_t c = RS_MIN(nl - sl, nr - sr);
+        for (size_t t = 0; t < c; t++)
+            swap_entry(perm, pts, (size_t)(basel + offl[sl + t]), (size_t)(baser - offr[sr + t]));
+        if (c) {
+            lastl = basel + offl[sl + c - 1], lastr = baser - offr[sr + c - 1];
+            swapped = 1;
+        }
+        sl += c, sr += c;
+    }
+    if (swapped) *pi = lastl + 1, *pj = lastr - 1;
+    return swapped;
+#undef KEY
+}
+
 /* Wirth's selection (Hoare partitions that stop on keys equal to the pivot, so many equal coordinates
  * still split evenly): reorder perm[b, e) and pts with it so entry m holds the median by coordinate
  * dim, with no larger value before it and no smaller after. Keys are read from pts, which always holds
- * the coordinates of perm, so every pass reads contiguous memory. */
+ * the coordinates of perm, so every pass reads contiguous memory. Each pass starts with block_pass,
+ * which makes the first of its swaps without the scans' mispredicted exits; the scalar loop goes on
+ * from the same i, j, so the swaps, hence the order the tree is built in, are the plain loop's. */
 static void select_median(uint32_t *perm, double *pts, size_t b, size_t e, size_t m, int dim)
 {
 #define KEY(i) pts[3 * (size_t)(i) + (size_t)dim]
@@ -84,11 +129,13 @@ static void select_median(uint32_t *perm, double *pts, size_t b, size_t e, size_
         double x0 = KEY(l), x1 = KEY(k), x2 = KEY(r);
         double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
         ptrdiff_t i = l, j = r;
-        do {
-            while (KEY(i) < pivot) i++;
-            while (pivot < KEY(j)) j--;
-            if (i <= j) swap_entry(perm, pts, (size_t)i++, (size_t)j--);
-        } while (i <= j);
+        if (!block_pass(perm, pts, dim, pivot, &i, &j) || i <= j) {
+            do {
+                while (KEY(i) < pivot) i++;
+                while (pivot < KEY(j)) j--;
+                if (i <= j) swap_entry(perm, pts, (size_t)i++, (size_t)j--);
+            } while (i <= j);
+        }
         if (j < k) l = i;
         if (k < i) r = j;
     }

@@ -45,24 +45,26 @@ struct rs__kdtree {
     volatile const int *cancel;   /* during the build: stop once set (NULL: never) */
 };
 
-/* Widest dimension of the points pts[b, e) (tree order). */
+/* Widest dimension of the points pts[b, e) (tree order). The bounds are locals, not arrays, so they
+ * stay in registers (gcc kept the arrays in memory, a store and reload on each point). */
 static int widest_dim(const double *pts, size_t b, size_t e)
 {
-    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    for (size_t i = b; i < e; i++)
-        for (int d = 0; d < 3; d++) {
-            double v = pts[3 * i + d];
-            if (v < lo[d]) lo[d] = v;
-            if (v > hi[d]) hi[d] = v;
-        }
+    double l0 = INFINITY, l1 = INFINITY, l2 = INFINITY, h0 = -INFINITY, h1 = -INFINITY, h2 = -INFINITY;
+    for (size_t i = b; i < e; i++) {
+        double x = pts[3 * i], y = pts[3 * i + 1], z = pts[3 * i + 2];
+        l0 = x < l0 ? x : l0, h0 = x > h0 ? x : h0;
+        l1 = y < l1 ? y : l1, h1 = y > h1 ? y : h1;
+        l2 = z < l2 ? z : l2, h2 = z > h2 ? z : h2;
+    }
+    double w[3] = {h0 - l0, h1 - l1, h2 - l2};
     int best = 0;
     for (int d = 1; d < 3; d++)
-        if (hi[d] - lo[d] > hi[best] - lo[best]) best = d;
+        if (w[d] > w[best]) best = d;
     return best;
 }
 
 /* Exchange entries i and j of perm and of the tree-order coordinates pts. */
-static void swap_entry(uint32_t *perm, double *pts, size_t i, size_t j)
+static inline void swap_entry(uint32_t *perm, double *pts, size_t i, size_t j)
 {
     uint32_t t = perm[i];
     perm[i] = perm[j], perm[j] = t;
@@ -239,9 +241,13 @@ int rs__kd_build_in(rs__kdtree **out, const double *xyz, size_t n, rs__arena *ar
     if (!kd->perm || !kd->pts || add_node(kd) == SIZE_MAX) goto fail;
     for (size_t i = 0; i < n; i++) kd->perm[i] = (uint32_t)i;
     if (n) memcpy(kd->pts, xyz, n * 3 * sizeof(double));
-    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    for (size_t i = 0; i < n; i++)
-        for (int d = 0; d < 3; d++) lo[d] = RS_MIN(lo[d], xyz[3 * i + d]), hi[d] = RS_MAX(hi[d], xyz[3 * i + d]);
+    double l0 = INFINITY, l1 = INFINITY, l2 = INFINITY, h0 = -INFINITY, h1 = -INFINITY, h2 = -INFINITY;
+    for (size_t i = 0; i < n; i++) {   /* locals, not arrays: in registers (see widest_dim) */
+        l0 = RS_MIN(l0, xyz[3 * i]), h0 = RS_MAX(h0, xyz[3 * i]);
+        l1 = RS_MIN(l1, xyz[3 * i + 1]), h1 = RS_MAX(h1, xyz[3 * i + 1]);
+        l2 = RS_MIN(l2, xyz[3 * i + 2]), h2 = RS_MAX(h2, xyz[3 * i + 2]);
+    }
+    double lo[3] = {l0, l1, l2}, hi[3] = {h0, h1, h2};
     if ((rc = build_node(kd, 0, 0, n, lo, hi, 0)) < 0 || (rc = finish_boxes(kd)) < 0) goto fail;
     kd->cancel = NULL;
     *out = kd;

@@ -79,13 +79,15 @@ static RS__INLINE_ALWAYS void cross3(const double *a, const double *b, double *o
  * simple and as well conditioned at every u, where Newton's method in t slows down to halving steps
  * as the two smallest eigenvalues meet (strip- and line-like neighbourhoods). The straight line
  * through the two ends starts within 1e-2 of the root, and Newton's method (quadratic here) has
- * converged after 3 steps; 4 are taken, with no test. Against a long double reference over r in
- * [-1, 1]: at most 3.5e-16 off, where 2 cos(acos(r) / 3 + 2 pi / 3) in double was 8.6e-16 off. */
+ * converged after 3 steps, which are taken with no test. Against a long double reference over r in
+ * [-1, 1] (2e7 values): at most 4.3e-16 off with 3 steps, 4.1e-16 with 4 (they differ by at most
+ * 2 ulps, and every output of bench/compare.sh is the same), where 2 cos(acos(r) / 3 + 2 pi / 3) in
+ * double was 8.6e-16 off. */
 static RS__INLINE_ALWAYS double smallest_root(double r)
 {
     double u = sqrt(1 - r);
     double y = 0.81649658092772603 - 0.077350269189625764 * u;   /* sqrt(2/3) - (sqrt(2/3) - sqrt(1/2)) u / sqrt(2) */
-    for (int it = 0; it < 4; it++) {
+    for (int it = 0; it < 3; it++) {
         double uy = u * y;
         y -= (y * y * (3 + uy) - 2) / (y * (6 + 3 * uy));
     }

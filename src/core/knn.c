@@ -304,18 +304,41 @@ static void knn_offer(knn_state *s, double d, uint32_t i)
     s->idx[pos] = i;
 }
 
-/* Distances of a whole leaf first (a tight loop), then only the candidates within the current k-th
+/* out[j] = the squared distance from q to the point p[3j..] (point minus query, then (x + y) + z, as
+ * knn_leaf), j < m; returns the mask of those at most worst (bit j). Two points at a time where SSE2
+ * is there: packed operations round as the scalar ones. */
+static inline unsigned leaf_dists(double *restrict out, const double *restrict p, size_t m, const double *q,
+                                  double worst)
+{
+    unsigned mask = 0;
+    size_t j = 0;
+#if defined(__SSE2__)
+    __m128d qx = _mm_set1_pd(q[0]), qy = _mm_set1_pd(q[1]), qz = _mm_set1_pd(q[2]), w = _mm_set1_pd(worst);
+    for (; j + 1 < m; j += 2) {
+        __m128d a = _mm_loadu_pd(&p[3 * j]), b = _mm_loadu_pd(&p[3 * j + 2]), c = _mm_loadu_pd(&p[3 * j + 4]);
+        __m128d dx = _mm_sub_pd(_mm_shuffle_pd(a, b, 2), qx);   /* (x0, x1) from (x0, y0), (z0, x1) */
+        __m128d dy = _mm_sub_pd(_mm_shuffle_pd(a, c, 1), qy);   /* (y0, y1) from (x0, y0), (y1, z1) */
+        __m128d dz = _mm_sub_pd(_mm_shuffle_pd(b, c, 2), qz);   /* (z0, z1) from (z0, x1), (y1, z1) */
+        __m128d dd = _mm_add_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)), _mm_mul_pd(dz, dz));
+        _mm_storeu_pd(&out[j], dd);
+        mask |= (unsigned)_mm_movemask_pd(_mm_cmple_pd(dd, w)) << j;
+    }
+#endif
+    for (; j < m; j++) {
+        double dx = p[3 * j] - q[0], dy = p[3 * j + 1] - q[1], dz = p[3 * j + 2] - q[2];
+        out[j] = dx * dx + dy * dy + dz * dz;
+        mask |= (unsigned)(out[j] <= worst) << j;
+    }
+    return mask;
+}
+
+/* Distances of a whole leaf first (leaf_dists), then only the candidates within the current k-th
  * distance go through the ordered insertion. */
 static void knn_leaf(knn_state *s, const kd_node *nd)
 {
-    const double *p = s->kd->pts;
-    double d[LEAF_SIZE + 1], qx = s->q[0], qy = s->q[1], qz = s->q[2];
+    double d[LEAF_SIZE];
     uint32_t b = nd->begin, m = nd->end - nd->begin;
-    for (uint32_t j = 0; j < m; j++) {
-        const double *pj = &p[3 * (size_t)(b + j)];
-        double dx = pj[0] - qx, dy = pj[1] - qy, dz = pj[2] - qz;
-        d[j] = dx * dx + dy * dy + dz * dz;
-    }
+    (void)leaf_dists(d, &s->kd->pts[3 * (size_t)b], m, s->q, INFINITY);
     double worst = s->count == s->k ? s->d2[s->k - 1] : INFINITY;
     for (uint32_t j = 0; j < m; j++) {
         if (d[j] > worst) continue;
@@ -497,34 +520,6 @@ static void batch_bound(batch_state *s)
 static inline int batch_may_take(const batch_state *s, double g, uint32_t mi)
 {
     return g < s->bound || (g == s->bound && mi < s->tie);
-}
-
-/* out[j] = the squared distance from q to the point p[3j..] (point minus query, then (x + y) + z, as
- * knn_leaf), j < m; returns the mask of those at most worst (bit j). Two points at a time where SSE2
- * is there: packed operations round as the scalar ones. */
-static inline unsigned leaf_dists(double *restrict out, const double *restrict p, size_t m, const double *q,
-                                  double worst)
-{
-    unsigned mask = 0;
-    size_t j = 0;
-#if defined(__SSE2__)
-    __m128d qx = _mm_set1_pd(q[0]), qy = _mm_set1_pd(q[1]), qz = _mm_set1_pd(q[2]), w = _mm_set1_pd(worst);
-    for (; j + 1 < m; j += 2) {
-        __m128d a = _mm_loadu_pd(&p[3 * j]), b = _mm_loadu_pd(&p[3 * j + 2]), c = _mm_loadu_pd(&p[3 * j + 4]);
-        __m128d dx = _mm_sub_pd(_mm_shuffle_pd(a, b, 2), qx);   /* (x0, x1) from (x0, y0), (z0, x1) */
-        __m128d dy = _mm_sub_pd(_mm_shuffle_pd(a, c, 1), qy);   /* (y0, y1) from (x0, y0), (y1, z1) */
-        __m128d dz = _mm_sub_pd(_mm_shuffle_pd(b, c, 2), qz);   /* (z0, z1) from (z0, x1), (y1, z1) */
-        __m128d dd = _mm_add_pd(_mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy)), _mm_mul_pd(dz, dz));
-        _mm_storeu_pd(&out[j], dd);
-        mask |= (unsigned)_mm_movemask_pd(_mm_cmple_pd(dd, w)) << j;
-    }
-#endif
-    for (; j < m; j++) {
-        double dx = p[3 * j] - q[0], dy = p[3 * j + 1] - q[1], dz = p[3 * j + 2] - q[2];
-        out[j] = dx * dx + dy * dy + dz * dz;
-        mask |= (unsigned)(out[j] <= worst) << j;
-    }
-    return mask;
 }
 
 /* The mask of the queries (bit qi) whose k-th distance reaches the box of node ni: its gap below
